@@ -1,0 +1,18 @@
+//! `frog-core`: the pure computational heart of `frog`.
+//!
+//! It owns the data layout of many scans in flat arrays ([`scans`]), the
+//! per-scan matching of both evaluation protocols with their slow literal
+//! oracles ([`matching`]), and the people-proposal geometry shared by
+//! training, offline detection and the ROS node.
+//!
+//! Architecture invariant: this crate never does I/O (no files, no network,
+//! no environment, no logging sinks) and never panics on data it is given:
+//! malformed layouts come back as typed errors. Everything here is a pure
+//! function of its arguments, so every binding (CLI, Python, ROS) computes the
+//! same bits.
+
+pub mod matching;
+pub mod scans;
+
+pub use matching::Protocol;
+pub use scans::{Detection, LayoutError, PerScan, Point};

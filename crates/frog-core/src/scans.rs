@@ -1,0 +1,128 @@
+//! Many scans' worth of items (ground truths, detections) in one flat array,
+//! addressed per scan by the dataset's `idx`/`num` layout.
+
+use thiserror::Error;
+
+/// A position in the robot frame (metres, X forward, Y left).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Point {
+    pub x: f32,
+    pub y: f32,
+}
+
+/// One scored detection: a person hypothesis at `(x, y)` with confidence `score`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Detection {
+    pub score: f32,
+    pub x: f32,
+    pub y: f32,
+}
+
+impl Detection {
+    /// The detection's position.
+    pub fn point(&self) -> Point {
+        Point { x: self.x, y: self.y }
+    }
+}
+
+/// Why an `idx`/`num` layout does not describe a valid set of scans.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum LayoutError {
+    #[error("idx has {idx} entries but num has {num}: they must have one entry per scan")]
+    LengthMismatch { idx: usize, num: usize },
+    #[error("scan {scan}: idx {idx} + num {num} = {end} exceeds the {len} available rows")]
+    OutOfBounds { scan: usize, idx: u64, num: u64, end: u64, len: usize },
+}
+
+/// Items of many scans in one flat array; scan `i` owns
+/// `items[start[i] .. start[i] + count[i]]`.
+///
+/// Ranges may overlap or leave gaps (the file format allows it); every range is
+/// checked to lie inside `items` at construction, so [`PerScan::scan`] never
+/// panics.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PerScan<T> {
+    items: Vec<T>,
+    start: Vec<usize>,
+    count: Vec<usize>,
+}
+
+impl<T> PerScan<T> {
+    /// Builds from the dataset layout: `idx[i]` is the first row of scan `i`,
+    /// `num[i]` its number of rows.
+    pub fn from_idx_num(items: Vec<T>, idx: &[u64], num: &[u64]) -> Result<Self, LayoutError> {
+        if idx.len() != num.len() {
+            return Err(LayoutError::LengthMismatch { idx: idx.len(), num: num.len() });
+        }
+        let len = items.len();
+        let mut start = Vec::with_capacity(idx.len());
+        let mut count = Vec::with_capacity(idx.len());
+        for (scan, (&i, &n)) in idx.iter().zip(num).enumerate() {
+            let end = i.checked_add(n).unwrap_or(u64::MAX);
+            if end > len as u64 {
+                return Err(LayoutError::OutOfBounds { scan, idx: i, num: n, end, len });
+            }
+            start.push(i as usize);
+            count.push(n as usize);
+        }
+        Ok(Self { items, start, count })
+    }
+
+    /// Builds a contiguous layout from per-scan item lists.
+    pub fn from_scans<I: IntoIterator<Item = Vec<T>>>(scans: I) -> Self {
+        let mut out = Self { items: Vec::new(), start: Vec::new(), count: Vec::new() };
+        for scan in scans {
+            out.push_scan(scan);
+        }
+        out
+    }
+
+    /// Appends one scan at the end.
+    pub fn push_scan<I: IntoIterator<Item = T>>(&mut self, scan: I) {
+        let first = self.items.len();
+        self.items.extend(scan);
+        self.start.push(first);
+        self.count.push(self.items.len() - first);
+    }
+
+    /// Number of scans.
+    pub fn num_scans(&self) -> usize {
+        self.start.len()
+    }
+
+    /// Total number of items addressed by the scans (overlapping rows count once per scan).
+    pub fn num_items(&self) -> usize {
+        self.count.iter().sum()
+    }
+
+    /// The items of scan `i`. Panics only if `i >= num_scans()`.
+    pub fn scan(&self, i: usize) -> &[T] {
+        &self.items[self.start[i]..self.start[i] + self.count[i]]
+    }
+
+    /// Iterates over the scans in order.
+    pub fn iter(&self) -> impl ExactSizeIterator<Item = &[T]> + '_ {
+        (0..self.num_scans()).map(move |i| self.scan(i))
+    }
+
+    /// The per-scan item counts.
+    pub fn counts(&self) -> &[usize] {
+        &self.count
+    }
+
+    /// Keeps only the scans for which `keep(scan_index)` is true, in order.
+    pub fn select_scans(&self, mut keep: impl FnMut(usize) -> bool) -> Self
+    where
+        T: Clone,
+    {
+        Self::from_scans((0..self.num_scans()).filter(|&i| keep(i)).map(|i| self.scan(i).to_vec()))
+    }
+
+    /// Keeps only the items for which `keep` is true; scans keep their order.
+    pub fn filter_items(&self, mut keep: impl FnMut(&T) -> bool) -> Self
+    where
+        T: Clone,
+    {
+        Self::from_scans(self.iter().map(|s| s.iter().filter(|t| keep(t)).cloned().collect()))
+    }
+}

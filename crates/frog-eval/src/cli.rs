@@ -1,0 +1,460 @@
+//! The `frog-eval` command line: argument parsing, orchestration, output.
+//! Exit codes: 0 success, 2 bad input or arguments, 1 anything else (for
+//! example an output file that cannot be written).
+
+use crate::evaluate::{DetectionFilter, EvalError, EvalRequest};
+use crate::io::{self, ReadError, Split};
+use crate::plot::{self, PlotPanel, PlotSeries};
+use crate::report::{self, EvalOptions, ModelReport};
+use crate::synth;
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use frog_core::{PerScan, Protocol};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use tracing::info;
+
+/// Exact, fast evaluator for people detection in 2D LiDAR scans (FROG and DROW protocols).
+#[derive(Debug, Parser)]
+#[command(name = "frog-eval", version, args_conflicts_with_subcommands = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    #[command(flatten)]
+    pub eval: EvalArgs,
+    /// Log progress details to stderr (repeat for more).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Time the evaluator on a generated set shaped like the FROG test split,
+    /// against the slow literal oracle measured in the same run.
+    Bench(BenchArgs),
+    /// Write a synthetic FROG-format dataset and detections (the bundled sample is made this way).
+    Synth(SynthArgs),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ProtocolChoice {
+    Frog,
+    Drow,
+    Both,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SplitChoice {
+    Train,
+    Val,
+    All,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// FROG-format HDF5 dataset (circles, circle_idx, circle_num).
+    #[arg(long, value_name = "D.h5")]
+    pub dataset: Option<PathBuf>,
+    /// Detections of one model: [NAME=]FILE_OR_DIR (.npz, HDF5, or a DR-SPAAM directory). Repeatable.
+    #[arg(long, value_name = "[NAME=]FILE_OR_DIR")]
+    pub detections: Vec<String>,
+    /// Evaluation protocol.
+    #[arg(long, value_enum, default_value = "frog")]
+    pub protocol: ProtocolChoice,
+    /// FROG association distances in metres: START:STEP:END or a comma list.
+    #[arg(long, default_value = "0.30:0.05:0.50")]
+    pub distances: String,
+    /// DROW association distances in metres: START:STEP:END or a comma list.
+    #[arg(long, default_value = "0.30,0.50")]
+    pub drow_distances: String,
+    /// Recall levels of the interpolated AP (101 as in the paper; 11 as the released benchmark.py).
+    #[arg(long, default_value_t = 101, value_parser = clap::value_parser!(u32).range(2..=100_000))]
+    pub ap_points: u32,
+    /// Drop detections scoring below this before matching.
+    #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
+    pub min_score: f32,
+    /// Drop detections farther than this (metres) before matching; `inf` keeps all.
+    #[arg(long, default_value_t = 10.0)]
+    pub max_range: f32,
+    /// Which scans to evaluate, by the dataset's `split` array.
+    #[arg(long, value_enum, default_value = "all")]
+    pub split: SplitChoice,
+    /// Width of the range bins for per-range recall/precision (metres).
+    #[arg(long, default_value_t = 2.0)]
+    pub range_bin: f64,
+    /// Write all metrics as JSON.
+    #[arg(long, value_name = "OUT.json")]
+    pub json: Option<PathBuf>,
+    /// Write every curve as CSV into this directory.
+    #[arg(long, value_name = "DIR")]
+    pub curves: Option<PathBuf>,
+    /// Plot the PR curves at 0.5 and 0.3 m (PNG or SVG by extension).
+    #[arg(long, value_name = "OUT.png|OUT.svg")]
+    pub plot: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print nothing but errors.
+    #[arg(short, long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Scans in the generated set.
+    #[arg(long, default_value_t = 50_088)]
+    pub scans: usize,
+    /// Scans on which the oracle and the fast evaluator are compared.
+    #[arg(long, default_value_t = 2_000)]
+    pub oracle_scans: usize,
+    /// Timed repetitions of the full run (the best is reported).
+    #[arg(long, default_value_t = 5)]
+    pub repeat: usize,
+    /// Directory for the generated files (default: a temporary one).
+    #[arg(long)]
+    pub workdir: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    #[arg(long, default_value_t = 300)]
+    pub scans: usize,
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Also write the (N, 720) range array.
+    #[arg(long)]
+    pub with_ranges: bool,
+    /// Fraction of scans labelled validation.
+    #[arg(long, default_value_t = 0.3)]
+    pub validation_fraction: f64,
+    #[arg(long, value_name = "OUT.h5")]
+    pub dataset: PathBuf,
+    #[arg(long, value_name = "OUT.npz")]
+    pub detections: PathBuf,
+}
+
+/// An error with the exit code it maps to.
+#[derive(Debug)]
+pub struct CliError {
+    pub code: i32,
+    pub error: anyhow::Error,
+}
+
+impl From<anyhow::Error> for CliError {
+    fn from(error: anyhow::Error) -> Self {
+        // Bad input is exit 2 wherever in the chain it was reported.
+        let bad_input = error.chain().any(|e| e.is::<ReadError>() || e.is::<EvalError>() || e.is::<UsageError>());
+        Self { code: if bad_input { 2 } else { 1 }, error }
+    }
+}
+
+/// A semantically invalid argument (one clap cannot check).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+/// Parses `START:STEP:END` (inclusive, rounded to micrometres) or `a,b,c`.
+pub fn parse_distances(text: &str) -> Result<Vec<f64>, UsageError> {
+    let bad = || UsageError(format!("invalid distances '{text}': expected START:STEP:END (e.g. 0.30:0.05:0.50) or a comma list of metres"));
+    let number = |s: &str| s.trim().parse::<f64>().ok().filter(|v| v.is_finite() && *v > 0.0).ok_or_else(bad);
+    let parts: Vec<&str> = text.split(':').collect();
+    let values = match parts.as_slice() {
+        [start, step, end] => {
+            let (start, step, end) = (number(start)?, number(step)?, number(end)?);
+            if end < start {
+                return Err(bad());
+            }
+            let count = ((end - start) / step + 1e-9).floor() as usize + 1;
+            if count > 1000 {
+                return Err(UsageError(format!("distances '{text}' would give {count} values; at most 1000")));
+            }
+            (0..count).map(|i| ((start + i as f64 * step) * 1e6).round() / 1e6).collect()
+        }
+        [_] => text.split(',').map(number).collect::<Result<Vec<_>, _>>()?,
+        _ => return Err(bad()),
+    };
+    if values.is_empty() {
+        return Err(bad());
+    }
+    Ok(values)
+}
+
+/// Splits `NAME=PATH`; without a name (or when the whole string is an
+/// existing path) the name is the file stem.
+pub fn parse_model_arg(arg: &str) -> (String, PathBuf) {
+    if let Some((name, path)) = arg.split_once('=') {
+        if !name.is_empty() && !name.contains(['/', '\\']) && !Path::new(arg).exists() {
+            return (name.to_string(), PathBuf::from(path));
+        }
+    }
+    let path = PathBuf::from(arg);
+    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("model").to_string();
+    (stem, path)
+}
+
+fn progress(enabled: bool, len: u64, what: &str) -> ProgressBar {
+    if !enabled {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(len);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}")
+            .expect("static template is valid"),
+    );
+    bar.set_message(what.to_string());
+    bar
+}
+
+/// Runs the evaluator on parsed arguments.
+pub fn run(cli: Cli) -> Result<(), CliError> {
+    if let Some(threads) = cli.eval.threads {
+        // Only fails if a pool already exists, which is harmless.
+        let _ = rayon::ThreadPoolBuilder::new().num_threads(threads.max(1)).build_global();
+    }
+    match cli.command {
+        Some(Command::Bench(args)) => crate::cli::bench(&args).map_err(CliError::from),
+        Some(Command::Synth(args)) => synth_command(&args).map_err(CliError::from),
+        None => evaluate_command(&cli.eval).map_err(CliError::from),
+    }
+}
+
+fn options_from(args: &EvalArgs) -> Result<EvalOptions, UsageError> {
+    let (frog, drow) = match args.protocol {
+        ProtocolChoice::Frog => (true, false),
+        ProtocolChoice::Drow => (false, true),
+        ProtocolChoice::Both => (true, true),
+    };
+    let request = EvalRequest {
+        frog: if frog { parse_distances(&args.distances)? } else { Vec::new() },
+        drow: if drow { parse_distances(&args.drow_distances)? } else { Vec::new() },
+    };
+    if args.min_score.is_nan() || args.max_range.is_nan() || args.max_range <= 0.0 {
+        return Err(UsageError("--min-score must be a number and --max-range a positive number (or inf)".into()));
+    }
+    if !(args.range_bin.is_finite() && args.range_bin > 0.0) {
+        return Err(UsageError("--range-bin must be a positive number of metres".into()));
+    }
+    Ok(EvalOptions {
+        request,
+        filter: DetectionFilter { min_score: args.min_score, max_range: args.max_range },
+        ap_points: args.ap_points as usize,
+        range_bin_width: args.range_bin,
+    })
+}
+
+fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
+    let dataset_path = args.dataset.as_ref().ok_or_else(|| UsageError("--dataset is required (try --help)".into()))?;
+    if args.detections.is_empty() {
+        return Err(UsageError("at least one --detections [NAME=]FILE_OR_DIR is required".into()).into());
+    }
+    let options = options_from(args)?;
+    let started = Instant::now();
+    let dataset = io::read_dataset(dataset_path)?;
+    let split = match args.split {
+        SplitChoice::Train => Split::Train,
+        SplitChoice::Val => Split::Validation,
+        SplitChoice::All => Split::All,
+    };
+    let selected = dataset.scans_in(split)?;
+    let keep: Vec<bool> = {
+        let mut keep = vec![false; dataset.num_scans()];
+        selected.iter().for_each(|&i| keep[i] = true);
+        keep
+    };
+    let ground_truth = if split == Split::All { dataset.ground_truth.clone() } else { dataset.ground_truth.select_scans(|i| keep[i]) };
+    info!(scans = ground_truth.num_scans(), ground_truth = ground_truth.num_items(), "read {}", dataset_path.display());
+
+    let bar = progress(!args.quiet, args.detections.len() as u64, "models");
+    let mut models: Vec<ModelReport> = Vec::new();
+    for arg in &args.detections {
+        let (name, path) = parse_model_arg(arg);
+        if models.iter().any(|m| m.name == name) {
+            return Err(UsageError(format!("two models are named '{name}'; name them with NAME=FILE")).into());
+        }
+        bar.set_message(name.clone());
+        let file = io::read_detections(&path)?;
+        if file.detections.num_scans() != dataset.num_scans() {
+            return Err(anyhow::Error::new(EvalError::ScanCountMismatch {
+                ground_truth: dataset.num_scans(),
+                detections: file.detections.num_scans(),
+            }))
+            .with_context(|| format!("{} does not match {}", path.display(), dataset_path.display()));
+        }
+        let detections: PerScan<_> =
+            if split == Split::All { file.detections } else { file.detections.select_scans(|i| keep[i]) };
+        let report = report::evaluate_model(&name, &path.display().to_string(), &ground_truth, &detections, &options)?;
+        info!(model = %name, detections = report.detections, "evaluated");
+        models.push(report);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+
+    if !args.quiet {
+        println!(
+            "{}: {} scans, {} ground truths ({} split); evaluated in {:.1} ms",
+            dataset_path.display(),
+            ground_truth.num_scans(),
+            ground_truth.num_items(),
+            format!("{:?}", args.split).to_lowercase(),
+            started.elapsed().as_secs_f64() * 1e3
+        );
+        for protocol in [Protocol::Frog, Protocol::Drow] {
+            if models.iter().any(|m| m.mean(protocol).is_some()) {
+                println!();
+                print!("{}", report::table(protocol, &models, options.ap_points));
+            }
+        }
+    }
+    write_outputs(args, dataset_path, &ground_truth, &options, &models)
+}
+
+fn write_outputs(
+    args: &EvalArgs,
+    dataset_path: &Path,
+    ground_truth: &PerScan<frog_core::Point>,
+    options: &EvalOptions,
+    models: &[ModelReport],
+) -> anyhow::Result<()> {
+    if let Some(path) = &args.json {
+        let doc = report::to_json(
+            &dataset_path.display().to_string(),
+            ground_truth.num_scans(),
+            ground_truth.num_items(),
+            options,
+            models,
+        );
+        let text = serde_json::to_string_pretty(&doc).context("serialising the JSON report")?;
+        io::write_atomically(path, text.as_bytes()).with_context(|| format!("{}: cannot write JSON", path.display()))?;
+    }
+    if let Some(dir) = &args.curves {
+        std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create directory", dir.display()))?;
+        for model in models {
+            for c in &model.curves {
+                let path = dir.join(report::curve_file_name(&model.name, c.protocol, c.distance));
+                io::write_atomically(&path, report::curve_csv(&c.curve).as_bytes())
+                    .with_context(|| format!("{}: cannot write curve", path.display()))?;
+            }
+        }
+    }
+    if let Some(path) = &args.plot {
+        let protocol = if models.iter().any(|m| m.mean(Protocol::Frog).is_some()) { Protocol::Frog } else { Protocol::Drow };
+        let panels: Vec<PlotPanel> = [0.5, 0.3]
+            .iter()
+            .filter(|&&d| models.iter().any(|m| m.at(protocol, d).is_some()))
+            .map(|&d| PlotPanel {
+                title: format!("{} protocol, d = {d:.1} m", protocol.name().to_uppercase()),
+                series: models
+                    .iter()
+                    .filter_map(|m| {
+                        m.at(protocol, d).map(|c| PlotSeries {
+                            label: format!("{} (AP {:.3})", m.name, c.metrics.ap),
+                            curve: &c.curve,
+                        })
+                    })
+                    .collect(),
+            })
+            .collect();
+        if panels.is_empty() {
+            return Err(UsageError("--plot needs curves at 0.5 or 0.3 m; add them to --distances".into()).into());
+        }
+        plot::write_plot(path, &panels)?;
+    }
+    Ok(())
+}
+
+fn synth_command(args: &SynthArgs) -> anyhow::Result<()> {
+    let config = synth::SynthConfig {
+        scans: args.scans,
+        seed: args.seed,
+        with_ranges: args.with_ranges,
+        validation_fraction: args.validation_fraction,
+        ..synth::SynthConfig::frog_test_split()
+    };
+    let set = synth::generate(&config);
+    synth::write_dataset(&args.dataset, &set).map_err(anyhow::Error::msg)?;
+    synth::write_detections_npz(&args.detections, &set.detections)
+        .with_context(|| format!("{}: cannot write detections", args.detections.display()))?;
+    println!(
+        "wrote {} ({} scans, {} people) and {} ({} detections)",
+        args.dataset.display(),
+        args.scans,
+        set.circles.len(),
+        args.detections.display(),
+        set.detections.num_items()
+    );
+    Ok(())
+}
+
+/// `frog-eval bench`: see [`BenchArgs`].
+pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
+    let tmp;
+    let dir = match &args.workdir {
+        Some(d) => {
+            std::fs::create_dir_all(d)?;
+            d.clone()
+        }
+        None => {
+            tmp = std::env::temp_dir().join(format!("frog-bench-{}", std::process::id()));
+            std::fs::create_dir_all(&tmp)?;
+            tmp.clone()
+        }
+    };
+    let config = synth::SynthConfig { scans: args.scans, ..synth::SynthConfig::frog_test_split() };
+    let set = synth::generate(&config);
+    let (dataset_path, detections_path) = (dir.join("bench.h5"), dir.join("bench.npz"));
+    synth::write_dataset(&dataset_path, &set).map_err(anyhow::Error::msg)?;
+    synth::write_detections_npz(&detections_path, &set.detections)?;
+    println!(
+        "generated {} scans, {:.2} people/scan, {:.1} detections/scan in {}",
+        args.scans,
+        set.circles.len() as f64 / args.scans as f64,
+        set.detections.num_items() as f64 / args.scans as f64,
+        dir.display()
+    );
+    let options = EvalOptions::default();
+    let full_run = || -> anyhow::Result<ModelReport> {
+        let dataset = io::read_dataset(&dataset_path)?;
+        let file = io::read_detections(&detections_path)?;
+        Ok(report::evaluate_model("bench", "", &dataset.ground_truth, &file.detections, &options)?)
+    };
+    let mut best = f64::INFINITY;
+    let mut report = None;
+    for _ in 0..args.repeat.max(1) {
+        let t = Instant::now();
+        report = Some(full_run()?);
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    let report = report.expect("at least one repetition");
+    println!(
+        "full run (read HDF5 + npz, FROG at 5 distances, DROW at 0.3 and 0.5, metrics): best of {} = {:.1} ms (target 300 ms: {})",
+        args.repeat.max(1),
+        best * 1e3,
+        if best < 0.3 { "met" } else { "MISSED" }
+    );
+    println!("  mAP {:.4}, AP@0.5 {:.4}", report.mean(Protocol::Frog).map_or(f64::NAN, |m| m.ap), report.at(Protocol::Frog, 0.5).map_or(f64::NAN, |c| c.metrics.ap));
+
+    // Oracle comparison on a prefix of the same set, both measured here.
+    let k = args.oracle_scans.min(args.scans);
+    let dataset = io::read_dataset(&dataset_path)?;
+    let file = io::read_detections(&detections_path)?;
+    let gt = dataset.ground_truth.select_scans(|i| i < k);
+    let dets = options.filter.apply(&file.detections.select_scans(|i| i < k));
+    let t = Instant::now();
+    let fast = crate::evaluate(&gt, &dets, &options.request)?;
+    let fast_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let slow = crate::evaluate_oracle(&gt, &dets, &options.request)?;
+    let slow_s = t.elapsed().as_secs_f64();
+    anyhow::ensure!(fast == slow, "fast and oracle curves differ on the benchmark set");
+    println!(
+        "oracle vs fast on {k} scans (7 curves): oracle {:.1} ms, fast {:.2} ms, ratio {:.0}x (curves identical)",
+        slow_s * 1e3,
+        fast_s * 1e3,
+        slow_s / fast_s
+    );
+    if args.workdir.is_none() {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    Ok(())
+}

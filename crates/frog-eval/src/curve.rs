@@ -1,0 +1,258 @@
+//! Precision-recall curves and the metrics derived from them (SPEC 4 and 5).
+//!
+//! Element-wise formulas (F1, |P - R|) are evaluated in float32 like the
+//! reference NumPy code, so that arg-max/arg-min pick the same point; sums
+//! (AP mean, trapezoid area) accumulate in float64.
+
+use serde::Serialize;
+
+/// One precision-recall curve: parallel arrays, one entry per emitted point.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PrCurve {
+    pub recall: Vec<f32>,
+    pub precision: Vec<f32>,
+    /// The score of the detection at which the point was emitted.
+    pub threshold: Vec<f32>,
+}
+
+impl PrCurve {
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.recall.len()
+    }
+
+    /// Whether the curve has no point (no detections).
+    pub fn is_empty(&self) -> bool {
+        self.recall.is_empty()
+    }
+
+    /// Appends a point from running counts, computed in float64 and stored as
+    /// float32 (SPEC 4).
+    pub fn push_counts(&mut self, true_positives: u64, admitted: u64, total_ground_truth: u64, score: f32) {
+        self.precision.push((true_positives as f64 / admitted as f64) as f32);
+        self.recall.push((true_positives as f64 / total_ground_truth as f64) as f32);
+        self.threshold.push(score);
+    }
+}
+
+/// The summary metrics of one curve.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Metrics {
+    /// Interpolated AP at the requested number of recall levels (101 by default).
+    pub ap: f64,
+    /// Interpolated AP at 11 recall levels (the released `benchmark.py` default).
+    pub ap11: f64,
+    /// Trapezoidal area under the curve (scikit-learn `auc`, DROW's AP).
+    pub auc: f64,
+    pub peak_f1: f64,
+    /// The score at the Peak-F1 point: the natural deployment `score_threshold`.
+    pub peak_f1_threshold: f64,
+    pub eer: f64,
+    pub points: usize,
+}
+
+/// How the equal-error rate is located; the two protocols differ (SPEC 4, 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EerRule {
+    Frog,
+    Drow,
+}
+
+impl Metrics {
+    /// Computes every metric of `curve`, with `ap_points` recall levels for `ap`.
+    pub fn of(curve: &PrCurve, ap_points: usize, eer_rule: EerRule) -> Self {
+        let (peak_f1, peak_f1_threshold) = peak_f1(curve);
+        Metrics {
+            ap: interpolated_ap(curve, ap_points),
+            ap11: interpolated_ap(curve, 11),
+            auc: trapezoid_auc(curve),
+            peak_f1,
+            peak_f1_threshold,
+            eer: match eer_rule {
+                EerRule::Frog => eer_frog(curve),
+                EerRule::Drow => eer_drow(curve),
+            },
+            points: curve.len(),
+        }
+    }
+}
+
+/// Recall levels `t_i = i * (1 / (n - 1))`, last exactly 1, as `numpy.linspace(0, 1, n)`.
+pub fn recall_levels(n: usize) -> Vec<f64> {
+    match n {
+        0 => Vec::new(),
+        1 => vec![0.0],
+        _ => {
+            let step = 1.0 / (n - 1) as f64;
+            let mut t: Vec<f64> = (0..n).map(|i| i as f64 * step).collect();
+            t[n - 1] = 1.0;
+            t
+        }
+    }
+}
+
+/// Interpolated average precision: the mean over `levels` recall levels `t`
+/// of the maximum precision among points with recall `>= t` (0 when none).
+///
+/// Linear in the number of points: each point raises the best precision of
+/// the highest level it reaches, then a suffix maximum spreads it downwards.
+pub fn interpolated_ap(curve: &PrCurve, levels: usize) -> f64 {
+    let t = recall_levels(levels);
+    if t.is_empty() {
+        return f64::NAN;
+    }
+    let mut best = vec![f32::NEG_INFINITY; t.len()];
+    for (&r, &p) in curve.recall.iter().zip(&curve.precision) {
+        let reached = t.partition_point(|&level| level <= r as f64);
+        if reached > 0 && p > best[reached - 1] {
+            best[reached - 1] = p;
+        }
+    }
+    let mut running = f32::NEG_INFINITY;
+    let mut sum = 0.0;
+    for b in best.iter().rev() {
+        running = running.max(*b);
+        if running > f32::NEG_INFINITY {
+            sum += running as f64;
+        }
+    }
+    sum / t.len() as f64
+}
+
+/// Trapezoidal area under precision over recall (scikit-learn `auc`: the
+/// sign is flipped when recall decreases monotonically).
+pub fn trapezoid_auc(curve: &PrCurve) -> f64 {
+    let (r, p) = (&curve.recall, &curve.precision);
+    let area: f64 = r
+        .windows(2)
+        .zip(p.windows(2))
+        .map(|(rw, pw)| (rw[1] as f64 - rw[0] as f64) * (pw[0] as f64 + pw[1] as f64) / 2.0)
+        .sum();
+    let decreasing = r.windows(2).all(|w| w[1] <= w[0]) && r.windows(2).any(|w| w[1] < w[0]);
+    if decreasing {
+        -area
+    } else {
+        area
+    }
+}
+
+/// Peak F1 `max 2PR / clip(P + R, 1e-16, 2 + 1e-16)` and the threshold at the
+/// first maximum; `(NaN, NaN)` for a curve without a defined F1.
+pub fn peak_f1(curve: &PrCurve) -> (f64, f64) {
+    let lo = 1e-16f64 as f32;
+    let hi = (2.0 + 1e-16f64) as f32;
+    let mut best: Option<(f32, usize)> = None;
+    for (i, (&p, &r)) in curve.precision.iter().zip(&curve.recall).enumerate() {
+        let f1 = 2.0 * p * r / (p + r).clamp(lo, hi);
+        if f1.is_nan() {
+            continue;
+        }
+        if best.is_none_or(|(b, _)| f1 > b) {
+            best = Some((f1, i));
+        }
+    }
+    match best {
+        Some((f1, i)) => (f1 as f64, curve.threshold[i] as f64),
+        None => (f64::NAN, f64::NAN),
+    }
+}
+
+fn first_nonzero(v: &[f32]) -> Option<usize> {
+    v.iter().position(|&x| x != 0.0)
+}
+
+fn argmin_abs_diff(pairs: impl Iterator<Item = (f32, f32)>) -> Option<usize> {
+    let mut best: Option<(f32, usize)> = None;
+    for (i, (a, b)) in pairs.enumerate() {
+        let diff = (a - b).abs();
+        if !diff.is_nan() && best.is_none_or(|(d, _)| diff < d) {
+            best = Some((diff, i));
+        }
+    }
+    best.map(|(_, i)| i)
+}
+
+/// FROG equal-error rate: from `q = max(first P != 0, first R != 0)` (0 where
+/// all are zero, as NumPy's `argmax` of an all-false mask), the first point
+/// minimising `|P - R|`, averaged.
+pub fn eer_frog(curve: &PrCurve) -> f64 {
+    let (p, r) = (&curve.precision, &curve.recall);
+    let q = first_nonzero(p).unwrap_or(0).max(first_nonzero(r).unwrap_or(0));
+    match argmin_abs_diff(p[q.min(p.len())..].iter().copied().zip(r[q.min(r.len())..].iter().copied())) {
+        Some(k) => (p[q + k] as f64 + r[q + k] as f64) / 2.0,
+        None => f64::NAN,
+    }
+}
+
+/// DROW equal-error rate: precision from its first non-zero point and recall
+/// from its first non-zero point are compared index by index.
+pub fn eer_drow(curve: &PrCurve) -> f64 {
+    let (p, r) = (&curve.precision, &curve.recall);
+    let (Some(p1), Some(r1)) = (first_nonzero(p), first_nonzero(r)) else {
+        return f64::NAN;
+    };
+    match argmin_abs_diff(p[p1..].iter().copied().zip(r[r1..].iter().copied())) {
+        Some(k) => (p[p1 + k] as f64 + r[r1 + k] as f64) / 2.0,
+        None => f64::NAN,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn curve(r: &[f32], p: &[f32]) -> PrCurve {
+        PrCurve { recall: r.to_vec(), precision: p.to_vec(), threshold: (0..r.len()).map(|i| 1.0 - i as f32 * 0.1).collect() }
+    }
+
+    #[test]
+    fn ap_of_perfect_curve_is_one() {
+        let c = curve(&[0.5, 1.0], &[1.0, 1.0]);
+        assert_eq!(interpolated_ap(&c, 101), 1.0);
+        assert_eq!(interpolated_ap(&c, 11), 1.0);
+    }
+
+    #[test]
+    fn ap_matches_literal_definition() {
+        let c = curve(&[0.1, 0.25, 0.25, 0.6, 0.7], &[1.0, 0.8, 0.9, 0.5, 0.55]);
+        for n in [11, 101] {
+            let literal: f64 = recall_levels(n)
+                .iter()
+                .map(|&t| {
+                    c.recall.iter().zip(&c.precision).filter(|(&r, _)| r as f64 >= t).map(|(_, &p)| p).fold(0.0f32, f32::max)
+                        as f64
+                })
+                .sum::<f64>()
+                / n as f64;
+            assert!((interpolated_ap(&c, n) - literal).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn levels_match_linspace() {
+        let t = recall_levels(101);
+        assert_eq!(t[0], 0.0);
+        assert_eq!(t[29], 29.0 * 0.01);
+        assert_eq!(t[100], 1.0);
+    }
+
+    #[test]
+    fn peak_f1_and_eer() {
+        let c = curve(&[0.0, 0.5, 1.0], &[1.0, 0.5, 0.25]);
+        let (f1, thr) = peak_f1(&c);
+        assert!((f1 - 0.5).abs() < 1e-7);
+        assert_eq!(thr, c.threshold[1] as f64);
+        assert_eq!(eer_frog(&c), 0.5);
+        // DROW pairs P from index 0 with R from index 1: (1, 0.5), (0.5, 1).
+        assert_eq!(eer_drow(&c), 0.75);
+        assert!((trapezoid_auc(&c) - (0.5 * 0.75 + 0.5 * 0.375)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn empty_curve_metrics() {
+        let m = Metrics::of(&PrCurve::default(), 101, EerRule::Frog);
+        assert_eq!(m.ap, 0.0);
+        assert_eq!(m.auc, 0.0);
+        assert!(m.peak_f1.is_nan() && m.eer.is_nan());
+    }
+}

@@ -1,0 +1,170 @@
+//! The FROG HDF5 dataset (SPEC section 2).
+
+use super::{h5, RawArray, ReadError};
+use frog_core::{PerScan, Point};
+use std::path::{Path, PathBuf};
+
+/// Which scans of a dataset to evaluate, by its optional `split` array.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Split {
+    /// `split == 0`.
+    Train,
+    /// `split == 1`.
+    Validation,
+    /// Every scan (no `split` array needed).
+    All,
+}
+
+/// What the evaluator needs from a dataset: ground-truth centres per scan and
+/// the optional split labels.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    pub path: PathBuf,
+    /// Person centres (columns 0 and 1 of `circles`) per scan.
+    pub ground_truth: PerScan<Point>,
+    /// Per-scan `split` labels (0 train, 1 validation), when the file has them.
+    pub split: Option<Vec<u8>>,
+}
+
+impl Dataset {
+    /// Number of scans.
+    pub fn num_scans(&self) -> usize {
+        self.ground_truth.num_scans()
+    }
+
+    /// Indices of the scans belonging to `split`.
+    pub fn scans_in(&self, split: Split) -> Result<Vec<usize>, ReadError> {
+        let label = match split {
+            Split::All => return Ok((0..self.num_scans()).collect()),
+            Split::Train => 0,
+            Split::Validation => 1,
+        };
+        let labels = self.split.as_ref().ok_or_else(|| ReadError::MissingArray {
+            path: self.path.clone(),
+            array: "split".into(),
+            expected: "uint8 (N,) with 0 train, 1 validation; use --split all for files without it".into(),
+        })?;
+        Ok(labels.iter().enumerate().filter(|(_, &l)| l == label).map(|(i, _)| i).collect())
+    }
+}
+
+/// Every array of a FROG dataset, as stored (for `frog_py.read_dataset`).
+#[derive(Debug, Clone)]
+pub struct DatasetArrays {
+    /// `(N, W)` ranges, row-major.
+    pub scans: Vec<f32>,
+    pub num_beams: usize,
+    pub timestamps: Vec<f64>,
+    /// `(M, 6)` annotation rows, row-major.
+    pub circles: Vec<f32>,
+    pub circle_idx: Vec<u32>,
+    pub circle_num: Vec<u32>,
+    pub split: Option<Vec<u8>>,
+}
+
+const CIRCLES: &str = "float32 (M, 6): x, y, radius, distance, angle, half-angle";
+const INDEX: &str = "uint32 (N,): first row of `circles` for each scan";
+const COUNT: &str = "uint32 (N,): number of `circles` rows for each scan";
+
+/// Reads and validates the annotation arrays of a FROG dataset (the `scans`
+/// array itself is never read, so this is fast on big files).
+pub fn read_dataset(path: &Path) -> Result<Dataset, ReadError> {
+    let file = h5::open(path)?;
+    let circles = read_circles(&file, path)?;
+    let (idx, num) = read_layout(&file, path)?;
+    let split = read_split(&file, path, idx.len())?;
+    let points: Vec<Point> = circles.chunks_exact(6).map(|r| Point { x: r[0], y: r[1] }).collect();
+    let ground_truth = PerScan::from_idx_num(points, &idx, &num).map_err(|e| ReadError::InvalidValue {
+        path: path.into(),
+        array: "circle_idx/circle_num".into(),
+        detail: format!("{e} (the file is damaged or its layout arrays do not match `circles`)"),
+    })?;
+    Ok(Dataset { path: path.into(), ground_truth, split })
+}
+
+/// Reads every array of a FROG dataset, validated as [`read_dataset`] does.
+pub fn read_dataset_arrays(path: &Path) -> Result<DatasetArrays, ReadError> {
+    let dataset = read_dataset(path)?;
+    let file = h5::open(path)?;
+    let n = dataset.num_scans();
+    let scans = h5::read(&file, path, "scans", "float32 (N, W) ranges in metres")?;
+    if scans.shape.len() != 2 || scans.shape[0] != n {
+        return Err(ReadError::WrongShape {
+            path: path.into(),
+            array: "scans".into(),
+            found: scans.shape.clone(),
+            expected: format!("({n}, W): one row of ranges per scan"),
+        });
+    }
+    let num_beams = scans.shape[1];
+    let scans = scans.into_f32(path, "scans")?;
+    let timestamps = h5::read(&file, path, "timestamps", "float64 (N,) seconds since the Unix epoch")?;
+    timestamps.expect_1d(path, "timestamps", Some(n))?;
+    let timestamps = timestamps.into_f64(path, "timestamps")?;
+    let circles = read_circles(&file, path)?;
+    let (idx, num) = read_layout(&file, path)?;
+    Ok(DatasetArrays {
+        scans,
+        num_beams,
+        timestamps,
+        circles,
+        circle_idx: idx.into_iter().map(|v| v as u32).collect(),
+        circle_num: num.into_iter().map(|v| v as u32).collect(),
+        split: dataset.split,
+    })
+}
+
+fn read_circles(file: &hdf5::File, path: &Path) -> Result<Vec<f32>, ReadError> {
+    let circles = h5::read(file, path, "circles", CIRCLES)?;
+    let empty = circles.is_empty() && circles.shape.len() == 1;
+    if !(empty || circles.shape.len() == 2 && circles.shape[1] == 6) {
+        return Err(ReadError::WrongShape {
+            path: path.into(),
+            array: "circles".into(),
+            found: circles.shape.clone(),
+            expected: "(M, 6)".into(),
+        });
+    }
+    let values = circles.into_f32(path, "circles")?;
+    if let Some(row) = values.chunks_exact(6).position(|r| !(r[0].is_finite() && r[1].is_finite())) {
+        return Err(ReadError::InvalidValue {
+            path: path.into(),
+            array: "circles".into(),
+            detail: format!("row {row} has a non-finite centre (x, y); expected finite metres"),
+        });
+    }
+    Ok(values)
+}
+
+fn read_layout(file: &hdf5::File, path: &Path) -> Result<(Vec<u64>, Vec<u64>), ReadError> {
+    let idx = h5::read(file, path, "circle_idx", INDEX)?;
+    idx.expect_1d(path, "circle_idx", None)?;
+    let n = idx.shape[0];
+    if n == 0 {
+        return Err(ReadError::InvalidValue {
+            path: path.into(),
+            array: "circle_idx".into(),
+            detail: "the dataset has no scans; expected at least one".into(),
+        });
+    }
+    let num = h5::read(file, path, "circle_num", COUNT)?;
+    num.expect_1d(path, "circle_num", Some(n))?;
+    Ok((idx.into_index(path, "circle_idx")?, num.into_index(path, "circle_num")?))
+}
+
+fn read_split(file: &hdf5::File, path: &Path, n: usize) -> Result<Option<Vec<u8>>, ReadError> {
+    if !h5::has(file, "split") {
+        return Ok(None);
+    }
+    let split: RawArray = h5::read(file, path, "split", "uint8 (N,)")?;
+    split.expect_1d(path, "split", Some(n))?;
+    let values = split.into_index(path, "split")?;
+    if let Some(i) = values.iter().position(|&v| v > 1) {
+        return Err(ReadError::InvalidValue {
+            path: path.into(),
+            array: "split".into(),
+            detail: format!("entry {i} is {}, expected 0 (train) or 1 (validation)", values[i]),
+        });
+    }
+    Ok(Some(values.into_iter().map(|v| v as u8).collect()))
+}

@@ -1,0 +1,69 @@
+//! Thin HDF5 access through `hdf5-metno`: open a file with a clear error, and
+//! read one dataset into a [`RawArray`] without silent type conversion.
+
+use super::{Elements, RawArray, ReadError};
+use hdf5::types::{FloatSize, IntSize, TypeDescriptor};
+use std::path::Path;
+
+/// The 8-byte HDF5 signature (at offset 0 in files written by h5py / this crate).
+pub const SIGNATURE: &[u8] = b"\x89HDF\r\n\x1a\n";
+
+/// Opens an HDF5 file for reading.
+pub fn open(path: &Path) -> Result<hdf5::File, ReadError> {
+    let metadata = std::fs::metadata(path).map_err(|source| ReadError::Io { path: path.into(), source })?;
+    if metadata.is_dir() {
+        return Err(ReadError::Format {
+            path: path.into(),
+            expected: "an HDF5 file".into(),
+            detail: "it is a directory".into(),
+        });
+    }
+    hdf5::File::open(path).map_err(|e| ReadError::Format {
+        path: path.into(),
+        expected: "an HDF5 file".into(),
+        detail: e.to_string(),
+    })
+}
+
+/// Whether `file` has a dataset called `name` at its root.
+pub fn has(file: &hdf5::File, name: &str) -> bool {
+    file.link_exists(name) && file.dataset(name).is_ok()
+}
+
+/// Reads the root dataset `name`; `expected` describes it for the error when absent.
+pub fn read(file: &hdf5::File, path: &Path, name: &str, expected: &str) -> Result<RawArray, ReadError> {
+    if !has(file, name) {
+        return Err(ReadError::MissingArray { path: path.into(), array: name.into(), expected: expected.into() });
+    }
+    let h5err = |e: hdf5::Error| ReadError::Hdf5 { path: path.into(), array: name.into(), detail: e.to_string() };
+    let ds = file.dataset(name).map_err(h5err)?;
+    let descriptor = ds.dtype().and_then(|t| t.to_descriptor()).map_err(h5err)?;
+    let shape = ds.shape();
+    let reader = || ds.as_reader().no_convert();
+    macro_rules! ints {
+        ($t:ty, $variant:ident, $wide:ty) => {
+            Elements::$variant(reader().read_raw::<$t>().map_err(h5err)?.into_iter().map(<$wide>::from).collect())
+        };
+    }
+    let (dtype, elements) = match &descriptor {
+        TypeDescriptor::Float(FloatSize::U4) => ("float32", Elements::F32(reader().read_raw::<f32>().map_err(h5err)?)),
+        TypeDescriptor::Float(FloatSize::U8) => ("float64", Elements::F64(reader().read_raw::<f64>().map_err(h5err)?)),
+        TypeDescriptor::Integer(IntSize::U1) => ("int8", ints!(i8, Int, i64)),
+        TypeDescriptor::Integer(IntSize::U2) => ("int16", ints!(i16, Int, i64)),
+        TypeDescriptor::Integer(IntSize::U4) => ("int32", ints!(i32, Int, i64)),
+        TypeDescriptor::Integer(IntSize::U8) => ("int64", ints!(i64, Int, i64)),
+        TypeDescriptor::Unsigned(IntSize::U1) => ("uint8", ints!(u8, UInt, u64)),
+        TypeDescriptor::Unsigned(IntSize::U2) => ("uint16", ints!(u16, UInt, u64)),
+        TypeDescriptor::Unsigned(IntSize::U4) => ("uint32", ints!(u32, UInt, u64)),
+        TypeDescriptor::Unsigned(IntSize::U8) => ("uint64", ints!(u64, UInt, u64)),
+        other => {
+            return Err(ReadError::WrongDtype {
+                path: path.into(),
+                array: name.into(),
+                found: format!("{other}"),
+                expected: format!("a numeric array ({expected})"),
+            })
+        }
+    };
+    Ok(RawArray { shape, dtype: dtype.into(), elements })
+}

@@ -1,0 +1,77 @@
+//! DR-SPAAM's detection output: a directory with one KITTI-style text file per
+//! scan, `000000.txt`, `000001.txt`, ..., one line per detection:
+//! `Pedestrian 0 0 0 0 0 0 0 0 0 0 0 <x> <y> 0 0 <score>` (16 fields; x at
+//! field 11, y at 12, score at 15, counting from 0).
+
+use super::ReadError;
+use frog_core::{Detection, PerScan};
+use std::path::Path;
+
+/// Reads a directory of per-scan KITTI files. Every scan `0..N-1` must have
+/// its file (an empty file is a scan without detections).
+pub fn read_dir(dir: &Path) -> Result<PerScan<Detection>, ReadError> {
+    let io = |source| ReadError::Io { path: dir.into(), source };
+    let mut files = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(io)? {
+        let entry = entry.map_err(io)?;
+        let name = entry.file_name();
+        let Some(stem) = name.to_str().and_then(|n| n.strip_suffix(".txt")) else { continue };
+        if stem.is_empty() || !stem.bytes().all(|b| b.is_ascii_digit()) {
+            continue;
+        }
+        let index: usize = stem.parse().map_err(|_| ReadError::Format {
+            path: entry.path(),
+            expected: "a file named by its scan number".into(),
+            detail: "the number is too large".into(),
+        })?;
+        files.push((index, entry.path()));
+    }
+    files.sort();
+    if files.is_empty() {
+        return Err(ReadError::Format {
+            path: dir.into(),
+            expected: "a DR-SPAAM detections directory".into(),
+            detail: "it holds no NNNNNN.txt files".into(),
+        });
+    }
+    let mut detections = PerScan::default();
+    for (expected, (index, path)) in files.iter().enumerate() {
+        if *index != expected {
+            return Err(ReadError::Format {
+                path: dir.into(),
+                expected: "one NNNNNN.txt file per scan, numbered from 0 without gaps".into(),
+                detail: format!("scan {expected} has no file (next file is {})", path.display()),
+            });
+        }
+        let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io { path: path.clone(), source })?;
+        detections.push_scan(parse_file(path, &text)?);
+    }
+    Ok(detections)
+}
+
+/// Parses one KITTI-style file's detections.
+pub fn parse_file(path: &Path, text: &str) -> Result<Vec<Detection>, ReadError> {
+    let mut out = Vec::new();
+    for (line_no, line) in text.lines().enumerate() {
+        let fields: Vec<&str> = line.split_whitespace().collect();
+        if fields.is_empty() {
+            continue;
+        }
+        let bad = |detail: String| ReadError::InvalidValue {
+            path: path.into(),
+            array: format!("line {}", line_no + 1),
+            detail,
+        };
+        if fields.len() < 16 {
+            return Err(bad(format!("has {} fields, expected 16 (KITTI: x at 11, y at 12, score at 15)", fields.len())));
+        }
+        let number = |i: usize, what: &str| -> Result<f32, ReadError> {
+            match fields[i].parse::<f32>() {
+                Ok(v) if v.is_finite() => Ok(v),
+                _ => Err(bad(format!("field {i} ({what}) is '{}', expected a finite number", fields[i]))),
+            }
+        };
+        out.push(Detection { x: number(11, "x")?, y: number(12, "y")?, score: number(15, "score")? });
+    }
+    Ok(out)
+}

@@ -1,0 +1,59 @@
+//! NumPy `.npz` archives: a zip of `.npy` members (stored or deflated).
+
+use super::{npy, RawArray, ReadError};
+use std::collections::BTreeMap;
+use std::io::{Cursor, Read, Write};
+use std::path::Path;
+
+/// Reads every `.npy` member of an `.npz` file, keyed by array name.
+///
+/// `wanted` limits which members are decoded (others are skipped unread).
+pub fn read(path: &Path, bytes: &[u8], wanted: &[&str]) -> Result<BTreeMap<String, RawArray>, ReadError> {
+    let format = |detail: String| ReadError::Format { path: path.into(), expected: "a valid .npz archive".into(), detail };
+    let mut archive = zip::ZipArchive::new(Cursor::new(bytes)).map_err(|e| format(e.to_string()))?;
+    let mut out = BTreeMap::new();
+    for i in 0..archive.len() {
+        let mut member = archive.by_index(i).map_err(|e| format(e.to_string()))?;
+        let name = member.name().map_err(|e| format(e.to_string()))?.trim_end_matches(".npy").to_string();
+        if !wanted.contains(&name.as_str()) {
+            continue;
+        }
+        // Never trust the declared size for an allocation: cap the reserve.
+        let mut data = Vec::with_capacity((member.size() as usize).min(1 << 28));
+        member.read_to_end(&mut data).map_err(|e| format(format!("member `{name}`: {e}")))?;
+        let array = npy::parse(&data).map_err(|e| ReadError::InvalidValue {
+            path: path.into(),
+            array: name.clone(),
+            detail: e.0,
+        })?;
+        out.insert(name, array);
+    }
+    Ok(out)
+}
+
+/// An array to store in an `.npz` archive.
+pub enum NpzMember<'a> {
+    F32(&'a [usize], &'a [f32]),
+    F64(&'a [usize], &'a [f64]),
+    U32(&'a [usize], &'a [u32]),
+    U8(&'a [usize], &'a [u8]),
+}
+
+/// Serialises named arrays as an uncompressed `.npz` archive.
+pub fn write(members: &[(&str, NpzMember)]) -> Vec<u8> {
+    let mut writer = zip::ZipWriter::new(Cursor::new(Vec::new()));
+    let options = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Stored)
+        .large_file(false);
+    for (name, member) in members {
+        let bytes = match member {
+            NpzMember::F32(s, d) => npy::write(s, d),
+            NpzMember::F64(s, d) => npy::write(s, d),
+            NpzMember::U32(s, d) => npy::write(s, d),
+            NpzMember::U8(s, d) => npy::write(s, d),
+        };
+        writer.start_file(format!("{name}.npy"), options).expect("writing to memory cannot fail");
+        writer.write_all(&bytes).expect("writing to memory cannot fail");
+    }
+    writer.finish().expect("writing to memory cannot fail").into_inner()
+}

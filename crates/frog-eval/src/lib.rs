@@ -1,0 +1,26 @@
+//! `frog-eval`: the FROG / DROW benchmark evaluator.
+//!
+//! It owns everything between files and numbers: readers for datasets and
+//! detections ([`io`]), whole-dataset evaluation on top of `frog-core`'s
+//! per-scan matching ([`evaluate`]), PR curves and their metrics ([`curve`]),
+//! per-range statistics ([`range_bins`]), reports ([`report`]), plots
+//! ([`plot`]), synthetic benchmark data ([`synth`]) and the `frog-eval` CLI
+//! ([`cli`]).
+//!
+//! Architecture invariant: matching semantics live in `frog-core` only; this
+//! crate orders, aggregates and presents. It never prints from library code
+//! (the CLI does) and never panics on file contents: bad input is a typed
+//! [`io::ReadError`] or [`evaluate::EvalError`].
+
+pub mod cli;
+pub mod curve;
+pub mod evaluate;
+pub mod io;
+pub mod plot;
+pub mod range_bins;
+pub mod report;
+pub mod synth;
+
+pub use curve::{Metrics, PrCurve};
+pub use evaluate::{evaluate, evaluate_oracle, CurveResult, DetectionFilter, EvalError, EvalRequest};
+pub use report::{evaluate_model, EvalOptions, ModelReport};

@@ -1,0 +1,93 @@
+//! Recall and precision per range bin (distance from the sensor), at one
+//! association distance and one score threshold, with FROG matching.
+
+use frog_core::matching;
+use frog_core::{Detection, PerScan, Point, Protocol};
+use serde::Serialize;
+
+/// Counts and rates of one range bin `[min_range, max_range)` metres.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RangeBin {
+    pub min_range: f64,
+    pub max_range: f64,
+    /// Ground truths whose centre lies in the bin.
+    pub ground_truth: u64,
+    /// Of those, how many were claimed by an admitted detection.
+    pub detected: u64,
+    /// Admitted detections (score at or above the threshold) in the bin.
+    pub detections: u64,
+    /// Of those, how many were credited a true positive.
+    pub true_positives: u64,
+    /// `detected / ground_truth` (NaN when the bin has no ground truth).
+    pub recall: f64,
+    /// `true_positives / detections` (NaN when the bin has no detection).
+    pub precision: f64,
+}
+
+fn range(p: Point) -> f64 {
+    (p.x as f64).hypot(p.y as f64)
+}
+
+/// Bins of `width` metres covering `[0, max_range)`; things beyond the last
+/// bin are not counted. Detections with `score >= threshold` are admitted per
+/// scan in FROG order and matched at distance `d` (SPEC 4 rule 1).
+pub fn range_bins(
+    ground_truth: &PerScan<Point>,
+    detections: &PerScan<Detection>,
+    d: f32,
+    threshold: f32,
+    width: f64,
+    max_range: f64,
+) -> Vec<RangeBin> {
+    if !(width > 0.0 && max_range > 0.0 && max_range.is_finite()) {
+        return Vec::new();
+    }
+    let count = (max_range / width).ceil() as usize;
+    let bin_of = |p: Point| {
+        let b = (range(p) / width).floor();
+        (b >= 0.0 && (b as usize) < count).then_some(b as usize)
+    };
+    let mut bins: Vec<RangeBin> = (0..count)
+        .map(|i| RangeBin {
+            min_range: i as f64 * width,
+            max_range: ((i + 1) as f64 * width).min(max_range),
+            ground_truth: 0,
+            detected: 0,
+            detections: 0,
+            true_positives: 0,
+            recall: f64::NAN,
+            precision: f64::NAN,
+        })
+        .collect();
+    let mut admit = Vec::new();
+    let mut taken = Vec::new();
+    for s in 0..ground_truth.num_scans().min(detections.num_scans()) {
+        let (gt, dets) = (ground_truth.scan(s), detections.scan(s));
+        matching::admission_order(Protocol::Frog, dets, &mut admit);
+        admit.retain(|&i| dets[i].score >= threshold);
+        let nearest: Vec<_> = admit.iter().map(|&i| matching::nearest_ground_truth(gt, dets[i].point())).collect();
+        let mut credits = vec![0u8; admit.len()];
+        matching::frog_credits_from_nearest(&nearest, gt.len(), d, &mut taken, &mut credits);
+        for &g in gt {
+            if let Some(b) = bin_of(g) {
+                bins[b].ground_truth += 1;
+            }
+        }
+        for ((&i, &c), near) in admit.iter().zip(&credits).zip(&nearest) {
+            if let Some(b) = bin_of(dets[i].point()) {
+                bins[b].detections += 1;
+                bins[b].true_positives += c as u64;
+            }
+            if let (1, Some((g, _))) = (c, near) {
+                if let Some(b) = bin_of(gt[*g]) {
+                    bins[b].detected += 1;
+                }
+            }
+        }
+    }
+    for b in &mut bins {
+        b.recall = b.detected as f64 / b.ground_truth as f64;
+        b.precision = b.true_positives as f64 / b.detections as f64;
+    }
+    bins
+}

@@ -1,0 +1,254 @@
+//! Evaluation of whole models against a dataset, and the reports made from
+//! it: the paper's table, the JSON document and per-curve CSV files.
+
+use crate::curve::{EerRule, Metrics, PrCurve};
+use crate::evaluate::{evaluate, CurveResult, DetectionFilter, EvalError, EvalRequest};
+use crate::range_bins::{range_bins, RangeBin};
+use frog_core::{Detection, PerScan, Point, Protocol};
+use serde_json::{json, Map, Value};
+use std::fmt::Write as _;
+
+/// Everything that shapes an evaluation besides its inputs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalOptions {
+    pub request: EvalRequest,
+    pub filter: DetectionFilter,
+    /// Recall levels of the headline AP (101 by default, 11 for `benchmark.py`).
+    pub ap_points: usize,
+    /// Width of the range bins in metres.
+    pub range_bin_width: f64,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        Self {
+            request: EvalRequest { frog: paper_distances(), drow: vec![0.3, 0.5] },
+            filter: DetectionFilter::default(),
+            ap_points: 101,
+            range_bin_width: 2.0,
+        }
+    }
+}
+
+/// The paper's association distances, 0.30:0.05:0.50 m.
+pub fn paper_distances() -> Vec<f64> {
+    vec![0.30, 0.35, 0.40, 0.45, 0.50]
+}
+
+/// One curve with its metrics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CurveReport {
+    pub protocol: Protocol,
+    pub distance: f64,
+    pub curve: PrCurve,
+    pub metrics: Metrics,
+}
+
+/// Means of the metrics over a protocol's distances (`mAP`, `mPeak-F1`, `mEER`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeanMetrics {
+    pub ap: f64,
+    pub ap11: f64,
+    pub peak_f1: f64,
+    pub eer: f64,
+}
+
+/// The evaluation of one model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelReport {
+    pub name: String,
+    pub detections_path: String,
+    /// Detections left after the filter.
+    pub detections: usize,
+    pub curves: Vec<CurveReport>,
+    /// Per-range recall/precision at the FROG Peak-F1 threshold (d = 0.5 m
+    /// when evaluated, else the largest FROG distance); empty without FROG.
+    pub range_bins: Vec<RangeBin>,
+    pub range_bins_distance: Option<f64>,
+    pub range_bins_threshold: Option<f64>,
+}
+
+impl ModelReport {
+    /// The curves of one protocol, in request order.
+    pub fn protocol(&self, protocol: Protocol) -> impl Iterator<Item = &CurveReport> {
+        self.curves.iter().filter(move |c| c.protocol == protocol)
+    }
+
+    /// The curve of `protocol` at `distance` (to the centimetre).
+    pub fn at(&self, protocol: Protocol, distance: f64) -> Option<&CurveReport> {
+        self.protocol(protocol).find(|c| (c.distance - distance).abs() < 0.005)
+    }
+
+    /// Means over all distances of `protocol`, when any was evaluated.
+    pub fn mean(&self, protocol: Protocol) -> Option<MeanMetrics> {
+        let curves: Vec<&CurveReport> = self.protocol(protocol).collect();
+        if curves.is_empty() {
+            return None;
+        }
+        let n = curves.len() as f64;
+        let mean = |f: fn(&Metrics) -> f64| curves.iter().map(|c| f(&c.metrics)).sum::<f64>() / n;
+        Some(MeanMetrics { ap: mean(|m| m.ap), ap11: mean(|m| m.ap11), peak_f1: mean(|m| m.peak_f1), eer: mean(|m| m.eer) })
+    }
+}
+
+/// Filters, evaluates and summarises one model's detections.
+pub fn evaluate_model(
+    name: &str,
+    detections_path: &str,
+    ground_truth: &PerScan<Point>,
+    detections: &PerScan<Detection>,
+    options: &EvalOptions,
+) -> Result<ModelReport, EvalError> {
+    let kept = options.filter.apply(detections);
+    let curves: Vec<CurveReport> = evaluate(ground_truth, &kept, &options.request)?
+        .into_iter()
+        .map(|CurveResult { protocol, distance, curve }| {
+            let rule = match protocol {
+                Protocol::Frog => EerRule::Frog,
+                Protocol::Drow => EerRule::Drow,
+            };
+            let metrics = Metrics::of(&curve, options.ap_points, rule);
+            CurveReport { protocol, distance, curve, metrics }
+        })
+        .collect();
+    let mut report = ModelReport {
+        name: name.into(),
+        detections_path: detections_path.into(),
+        detections: kept.num_items(),
+        curves,
+        range_bins: Vec::new(),
+        range_bins_distance: None,
+        range_bins_threshold: None,
+    };
+    let anchor = report.at(Protocol::Frog, 0.5).or_else(|| {
+        report.protocol(Protocol::Frog).max_by(|a, b| a.distance.total_cmp(&b.distance))
+    });
+    if let Some(anchor) = anchor {
+        let (d, threshold) = (anchor.distance, anchor.metrics.peak_f1_threshold);
+        if threshold.is_finite() {
+            let max_range = if options.filter.max_range.is_finite() {
+                options.filter.max_range as f64
+            } else {
+                ground_truth.iter().flatten().map(|p| (p.x as f64).hypot(p.y as f64)).fold(0.0, f64::max) + 1e-9
+            };
+            report.range_bins =
+                range_bins(ground_truth, &kept, d as f32, threshold as f32, options.range_bin_width, max_range);
+            report.range_bins_distance = Some(d);
+            report.range_bins_threshold = Some(threshold);
+        }
+    }
+    Ok(report)
+}
+
+/// The key of a distance in reports: two decimals, e.g. `"0.30"`.
+pub fn distance_key(d: f64) -> String {
+    format!("{d:.2}")
+}
+
+fn metrics_json(m: &Metrics) -> Value {
+    json!({
+        "ap": m.ap, "ap11": m.ap11, "auc": m.auc, "peak_f1": m.peak_f1,
+        "peak_f1_threshold": m.peak_f1_threshold, "eer": m.eer, "points": m.points,
+    })
+}
+
+/// The `--json` document (schema in the README).
+pub fn to_json(dataset: &str, scans: usize, ground_truth: usize, options: &EvalOptions, models: &[ModelReport]) -> Value {
+    let models: Vec<Value> = models
+        .iter()
+        .map(|model| {
+            let mut entry = Map::new();
+            entry.insert("name".into(), json!(model.name));
+            entry.insert("detections".into(), json!(model.detections_path));
+            entry.insert("kept_detections".into(), json!(model.detections));
+            for protocol in [Protocol::Frog, Protocol::Drow] {
+                let Some(mean) = model.mean(protocol) else { continue };
+                let distances: Map<String, Value> =
+                    model.protocol(protocol).map(|c| (distance_key(c.distance), metrics_json(&c.metrics))).collect();
+                entry.insert(
+                    protocol.name().into(),
+                    json!({
+                        "distances": distances,
+                        "mean": {"ap": mean.ap, "ap11": mean.ap11, "peak_f1": mean.peak_f1, "eer": mean.eer},
+                    }),
+                );
+            }
+            entry.insert("range_bins".into(), json!(model.range_bins));
+            entry.insert("range_bins_distance".into(), json!(model.range_bins_distance));
+            entry.insert("range_bins_threshold".into(), json!(model.range_bins_threshold));
+            Value::Object(entry)
+        })
+        .collect();
+    json!({
+        "dataset": dataset,
+        "scans": scans,
+        "ground_truth": ground_truth,
+        "options": {
+            "min_score": options.filter.min_score,
+            "max_range": if options.filter.max_range.is_finite() { json!(options.filter.max_range) } else { Value::Null },
+            "ap_points": options.ap_points,
+        },
+        "models": models,
+    })
+}
+
+fn cell(v: Option<f64>) -> String {
+    match v {
+        Some(x) if x.is_finite() => format!("{:.4}", x),
+        _ => "-".into(),
+    }
+}
+
+/// The paper's table for one protocol: mAP, mPeak-F1, mEER, then AP, Peak-F1
+/// and EER at 0.5 and at 0.3, one row per model, and each model's Peak-F1
+/// threshold at 0.5.
+pub fn table(protocol: Protocol, models: &[ModelReport], ap_points: usize) -> String {
+    let mut out = String::new();
+    let name_width = models.iter().map(|m| m.name.len()).max().unwrap_or(5).max(5);
+    let headers = ["mAP", "mPeak-F1", "mEER", "AP@0.5", "F1@0.5", "EER@0.5", "AP@0.3", "F1@0.3", "EER@0.3", "thr@0.5"];
+    let _ = writeln!(out, "{} protocol (AP over {} recall levels; means over its distances)", protocol.name().to_uppercase(), ap_points);
+    let _ = write!(out, "{:<name_width$}", "model");
+    for h in headers {
+        let _ = write!(out, " {h:>8}");
+    }
+    out.push('\n');
+    for m in models {
+        let mean = m.mean(protocol);
+        let at = |d: f64| m.at(protocol, d).map(|c| c.metrics);
+        let (m5, m3) = (at(0.5), at(0.3));
+        let cells = [
+            cell(mean.map(|x| x.ap)),
+            cell(mean.map(|x| x.peak_f1)),
+            cell(mean.map(|x| x.eer)),
+            cell(m5.map(|x| x.ap)),
+            cell(m5.map(|x| x.peak_f1)),
+            cell(m5.map(|x| x.eer)),
+            cell(m3.map(|x| x.ap)),
+            cell(m3.map(|x| x.peak_f1)),
+            cell(m3.map(|x| x.eer)),
+            cell(m5.map(|x| x.peak_f1_threshold)),
+        ];
+        let _ = write!(out, "{:<name_width$}", m.name);
+        for c in cells {
+            let _ = write!(out, " {c:>8}");
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// A curve as CSV (`recall,precision,threshold`); float32 values are printed
+/// in their shortest form that parses back to the same bits.
+pub fn curve_csv(curve: &PrCurve) -> String {
+    let mut out = String::with_capacity(curve.len() * 30 + 32);
+    out.push_str("recall,precision,threshold\n");
+    for i in 0..curve.len() {
+        let _ = writeln!(out, "{},{},{}", curve.recall[i], curve.precision[i], curve.threshold[i]);
+    }
+    out
+}
+
+/// The CSV file name of a curve: `<name>.<protocol>.d<0.30>.csv`.
+pub fn curve_file_name(model: &str, protocol: Protocol, distance: f64) -> String {
+    format!("{model}.{}.d{}.csv", protocol.name(), distance_key(distance))
+}
