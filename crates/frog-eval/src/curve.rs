@@ -7,12 +7,24 @@
 use serde::Serialize;
 
 /// One precision-recall curve: parallel arrays, one entry per emitted point.
-#[derive(Debug, Clone, PartialEq, Default)]
+///
+/// Equality is bitwise, so that two curves with `NaN` recall (no ground
+/// truth at all) compare equal when they are the same bits.
+#[derive(Debug, Clone, Default)]
 pub struct PrCurve {
     pub recall: Vec<f32>,
     pub precision: Vec<f32>,
     /// The score of the detection at which the point was emitted.
     pub threshold: Vec<f32>,
+}
+
+impl PartialEq for PrCurve {
+    fn eq(&self, other: &Self) -> bool {
+        let same = |a: &[f32], b: &[f32]| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+        same(&self.recall, &other.recall)
+            && same(&self.precision, &other.precision)
+            && same(&self.threshold, &other.threshold)
+    }
 }
 
 impl PrCurve {
@@ -123,11 +135,12 @@ pub fn interpolated_ap(curve: &PrCurve, levels: usize) -> f64 {
 /// sign is flipped when recall decreases monotonically).
 pub fn trapezoid_auc(curve: &PrCurve) -> f64 {
     let (r, p) = (&curve.recall, &curve.precision);
+    // A fold from +0.0: the empty float `sum()` is -0.0.
     let area: f64 = r
         .windows(2)
         .zip(p.windows(2))
         .map(|(rw, pw)| (rw[1] as f64 - rw[0] as f64) * (pw[0] as f64 + pw[1] as f64) / 2.0)
-        .sum();
+        .fold(0.0, |acc, x| acc + x);
     let decreasing = r.windows(2).all(|w| w[1] <= w[0]) && r.windows(2).any(|w| w[1] < w[0]);
     if decreasing {
         -area

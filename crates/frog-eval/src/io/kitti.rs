@@ -1,7 +1,8 @@
 //! DR-SPAAM's detection output: a directory with one KITTI-style text file per
-//! scan, `000000.txt`, `000001.txt`, ..., one line per detection:
-//! `Pedestrian 0 0 0 0 0 0 0 0 0 0 0 <x> <y> 0 0 <score>` (16 fields; x at
-//! field 11, y at 12, score at 15, counting from 0).
+//! scan, `000000.txt`, `000001.txt`, ..., one line per detection. DR-SPAAM
+//! writes `Pedestrian 0 <occ> 0 0 0 0 0 0 0 0 0 <x> <y> 0 0 <score>` (17
+//! fields); standard KITTI result lines have 16. Both put x and y fifth and
+//! fourth from the end and the score last, which is how they are read.
 
 use super::ReadError;
 use frog_core::{Detection, PerScan};
@@ -63,7 +64,7 @@ pub fn parse_file(path: &Path, text: &str) -> Result<Vec<Detection>, ReadError> 
             detail,
         };
         if fields.len() < 16 {
-            return Err(bad(format!("has {} fields, expected 16 (KITTI: x at 11, y at 12, score at 15)", fields.len())));
+            return Err(bad(format!("has {} fields, expected at least 16 (KITTI: ... x y z rotation score)", fields.len())));
         }
         let number = |i: usize, what: &str| -> Result<f32, ReadError> {
             match fields[i].parse::<f32>() {
@@ -71,7 +72,8 @@ pub fn parse_file(path: &Path, text: &str) -> Result<Vec<Detection>, ReadError> 
                 _ => Err(bad(format!("field {i} ({what}) is '{}', expected a finite number", fields[i]))),
             }
         };
-        out.push(Detection { x: number(11, "x")?, y: number(12, "y")?, score: number(15, "score")? });
+        let n = fields.len();
+        out.push(Detection { x: number(n - 5, "x")?, y: number(n - 4, "y")?, score: number(n - 1, "score")? });
     }
     Ok(out)
 }

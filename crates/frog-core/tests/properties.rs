@@ -1,0 +1,96 @@
+//! Property tests of the per-scan matchers: fast equals the literal oracle,
+//! credits are 0/1 and bounded, and DROW is an optimal assignment.
+
+use frog_core::matching::{self, oracle, DrowMatcher};
+use frog_core::Point;
+use proptest::prelude::*;
+
+/// Coordinates on a coarse grid so that ties and exact-boundary distances
+/// (0.3, 0.5, ...) happen often.
+fn point() -> impl Strategy<Value = Point> {
+    (-12i32..=12, -12i32..=12).prop_map(|(x, y)| Point { x: x as f32 * 0.05, y: y as f32 * 0.05 })
+}
+
+fn scene() -> impl Strategy<Value = (Vec<Point>, Vec<Point>)> {
+    (prop::collection::vec(point(), 0..7), prop::collection::vec(point(), 0..12))
+}
+
+fn distance() -> impl Strategy<Value = f64> {
+    prop_oneof![Just(0.3), Just(0.35), Just(0.4), Just(0.45), Just(0.5), 0.01f64..1.0]
+}
+
+/// Maximum matching by exhaustive search: obviously right, exponential.
+fn brute_force_matching(gt: &[Point], dets: &[Point], d: f64) -> usize {
+    fn go(k: usize, gt: &[Point], dets: &[Point], d: f64, used: &mut Vec<bool>) -> usize {
+        if k == dets.len() {
+            return 0;
+        }
+        let mut best = go(k + 1, gt, dets, d, used);
+        for g in 0..gt.len() {
+            if !used[g] && matching::distance_f64(dets[k], gt[g]) <= d {
+                used[g] = true;
+                best = best.max(1 + go(k + 1, gt, dets, d, used));
+                used[g] = false;
+            }
+        }
+        best
+    }
+    go(0, gt, dets, d, &mut vec![false; gt.len()])
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 3000, ..ProptestConfig::default() })]
+
+    #[test]
+    fn frog_fast_equals_oracle((gt, dets) in scene(), d in distance()) {
+        let fast = matching::frog_credits(&gt, &dets, d as f32);
+        let slow = oracle::frog_credits(&gt, &dets, d as f32);
+        prop_assert_eq!(&fast, &slow);
+        prop_assert!(fast.iter().all(|&c| c <= 1));
+        let total: usize = fast.iter().map(|&c| c as usize).sum();
+        prop_assert!(total <= gt.len().min(dets.len()));
+    }
+
+    #[test]
+    fn drow_fast_equals_oracle((gt, dets) in scene(), d in distance()) {
+        let fast = matching::drow_credits(&gt, &dets, d);
+        let slow = oracle::drow_credits(&gt, &dets, d);
+        prop_assert_eq!(&fast, &slow);
+        prop_assert!(fast.iter().all(|&c| c <= 1));
+        let total: usize = fast.iter().map(|&c| c as usize).sum();
+        prop_assert!(total <= gt.len().min(dets.len()));
+    }
+
+    #[test]
+    fn drow_prefix_totals_are_maximum_matchings(
+        gt in prop::collection::vec(point(), 0..5),
+        dets in prop::collection::vec(point(), 0..7),
+        d in distance(),
+    ) {
+        let credits = matching::drow_credits(&gt, &dets, d);
+        for k in 0..=dets.len() {
+            let tp: usize = credits[..k].iter().map(|&c| c as usize).sum();
+            prop_assert_eq!(tp, brute_force_matching(&gt, &dets[..k], d));
+        }
+    }
+
+    #[test]
+    fn drow_matcher_reuse_across_distances((gt, dets) in scene(), d1 in distance(), d2 in distance()) {
+        // One load, several distances: must equal independent runs.
+        let mut matcher = DrowMatcher::new();
+        matcher.load(&gt, &dets);
+        for d in [d1, d2, d1] {
+            let mut credits = vec![0; dets.len()];
+            matcher.credits(d, &mut credits);
+            prop_assert_eq!(credits, matching::drow_credits(&gt, &dets, d));
+        }
+    }
+
+    #[test]
+    fn frog_credits_are_monotone_in_distance((gt, dets) in scene(), d in 0.05f32..0.8) {
+        // A larger association distance never lowers the total.
+        let small: u32 = matching::frog_credits(&gt, &dets, d).iter().map(|&c| c as u32).sum();
+        let large: u32 = matching::frog_credits(&gt, &dets, d * 1.5).iter().map(|&c| c as u32).sum();
+        prop_assert!(large >= small);
+    }
+}
