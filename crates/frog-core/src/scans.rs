@@ -123,6 +123,10 @@ impl<T> PerScan<T> {
     where
         T: Clone,
     {
-        Self::from_scans(self.iter().map(|s| s.iter().filter(|t| keep(t)).cloned().collect()))
+        let mut out = Self { items: Vec::with_capacity(self.num_items()), start: Vec::new(), count: Vec::new() };
+        for scan in self.iter() {
+            out.push_scan(scan.iter().filter(|t| keep(t)).cloned());
+        }
+        out
     }
 }

@@ -426,6 +426,24 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         best = best.min(t.elapsed().as_secs_f64());
     }
     let report = report.expect("at least one repetition");
+    // Where the time goes, stage by stage (one more run).
+    let t = Instant::now();
+    let dataset = io::read_dataset(&dataset_path)?;
+    let t_dataset = t.elapsed();
+    let file = io::read_detections(&detections_path)?;
+    let t_detections = t.elapsed() - t_dataset;
+    let kept = options.filter.apply(&file.detections);
+    let t_filter = t.elapsed() - t_dataset - t_detections;
+    let curves = crate::evaluate(&dataset.ground_truth, &kept, &options.request)?;
+    let t_curves = t.elapsed() - t_dataset - t_detections - t_filter;
+    println!(
+        "  stages: dataset {:.1} ms, detections {:.1} ms, filter {:.1} ms, 7 curves {:.1} ms ({} points), metrics + range bins the rest",
+        t_dataset.as_secs_f64() * 1e3,
+        t_detections.as_secs_f64() * 1e3,
+        t_filter.as_secs_f64() * 1e3,
+        t_curves.as_secs_f64() * 1e3,
+        curves.iter().map(|c| c.curve.len()).sum::<usize>()
+    );
     println!(
         "full run (read HDF5 + npz, FROG at 5 distances, DROW at 0.3 and 0.5, metrics): best of {} = {:.1} ms (target 300 ms: {})",
         args.repeat.max(1),

@@ -113,9 +113,50 @@ pub fn interpolated_ap(curve: &PrCurve, levels: usize) -> f64 {
     if t.is_empty() {
         return f64::NAN;
     }
+    let monotone = curve.recall.windows(2).all(|w| w[0] <= w[1]) && curve.recall.first().is_none_or(|&r| r >= 0.0);
+    if monotone {
+        interpolated_ap_monotone(curve, &t)
+    } else {
+        interpolated_ap_general(curve, &t)
+    }
+}
+
+/// For recall that never decreases (every curve this crate builds): walk the
+/// points backwards with a running maximum of precision; a level is final as
+/// soon as recall drops below it.
+fn interpolated_ap_monotone(curve: &PrCurve, t: &[f64]) -> f64 {
+    let mut sum = 0.0;
+    let mut level = t.len(); // levels >= `level` are final
+    let mut running = f32::NEG_INFINITY;
+    for (&r, &p) in curve.recall.iter().zip(&curve.precision).rev() {
+        let r = r as f64;
+        while level > 0 && t[level - 1] > r {
+            level -= 1;
+            if running > f32::NEG_INFINITY {
+                sum += running as f64;
+            }
+        }
+        if level == 0 {
+            break;
+        }
+        running = running.max(p);
+    }
+    if running > f32::NEG_INFINITY {
+        sum += running as f64 * level as f64;
+    }
+    sum / t.len() as f64
+}
+
+/// Any curve: each point raises the best precision of the highest level it
+/// reaches, then a suffix maximum spreads it downwards.
+fn interpolated_ap_general(curve: &PrCurve, t: &[f64]) -> f64 {
     let mut best = vec![f32::NEG_INFINITY; t.len()];
     for (&r, &p) in curve.recall.iter().zip(&curve.precision) {
-        let reached = t.partition_point(|&level| level <= r as f64);
+        let r = r as f64;
+        if !(r >= 0.0) {
+            continue; // NaN or negative recall reaches no level.
+        }
+        let reached = t.partition_point(|&level| level <= r);
         if reached > 0 && p > best[reached - 1] {
             best[reached - 1] = p;
         }
@@ -227,8 +268,9 @@ mod tests {
 
     #[test]
     fn ap_matches_literal_definition() {
-        let c = curve(&[0.1, 0.25, 0.25, 0.6, 0.7], &[1.0, 0.8, 0.9, 0.5, 0.55]);
-        for n in [11, 101] {
+        let monotone = curve(&[0.1, 0.25, 0.25, 0.6, 0.7, 0.7], &[1.0, 0.8, 0.9, 0.5, 0.55, 0.2]);
+        let unordered = curve(&[0.7, 0.1, 0.6, 0.25, f32::NAN, 0.3], &[0.55, 1.0, 0.5, 0.8, 0.9, 0.2]);
+        for (c, n) in [(&monotone, 11), (&monotone, 101), (&unordered, 11), (&unordered, 101), (&monotone, 2)] {
             let literal: f64 = recall_levels(n)
                 .iter()
                 .map(|&t| {
@@ -237,7 +279,7 @@ mod tests {
                 })
                 .sum::<f64>()
                 / n as f64;
-            assert!((interpolated_ap(&c, n) - literal).abs() < 1e-12);
+            assert!((interpolated_ap(c, n) - literal).abs() < 1e-12, "{n} levels: {c:?}");
         }
     }
 

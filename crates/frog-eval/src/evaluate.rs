@@ -156,6 +156,7 @@ pub fn evaluate(
     let flat = Flat::new(ground_truth, detections)?;
     let total_gt = ground_truth.num_items() as u64;
     let order = flat.frog_order();
+    let sorted_scores: Vec<f32> = order.iter().map(|&p| flat.scores[p as usize]).collect();
     let mut results = Vec::new();
 
     if !request.frog.is_empty() {
@@ -179,10 +180,8 @@ pub fn evaluate(
                 }
             }
         });
-        for (k, &distance) in request.frog.iter().enumerate() {
-            let curve = frog_curve(&flat.scores, &order, |pos| credits[pos * nd + k], total_gt);
-            results.push(CurveResult { protocol: Protocol::Frog, distance, curve });
-        }
+        let curves = walk_curves(&order, &sorted_scores, &credits, nd, total_gt, true);
+        results.extend(request.frog.iter().zip(curves).map(|(&distance, curve)| CurveResult { protocol: Protocol::Frog, distance, curve }));
     }
 
     if !request.drow.is_empty() {
@@ -207,54 +206,60 @@ pub fn evaluate(
                 }
             }
         });
-        let drow_order = reverse_equal_score_runs(&flat.scores, order.clone());
-        for (k, &distance) in request.drow.iter().enumerate() {
-            let curve = drow_curve(&flat.scores, &drow_order, |pos| credits[pos * nd + k], total_gt);
-            results.push(CurveResult { protocol: Protocol::Drow, distance, curve });
-        }
+        let (drow_order, drow_scores) = reverse_equal_score_runs(&sorted_scores, order.clone());
+        let curves = walk_curves(&drow_order, &drow_scores, &credits, nd, total_gt, false);
+        results.extend(request.drow.iter().zip(curves).map(|(&distance, curve)| CurveResult { protocol: Protocol::Drow, distance, curve }));
     }
     Ok(results)
 }
 
-/// FROG curve: walk the global order accumulating credits; emit one point at
-/// the last detection of every run of equal scores.
-fn frog_curve(scores: &[f32], order: &[u32], credit: impl Fn(usize) -> u8, total_gt: u64) -> PrCurve {
-    let mut curve = PrCurve::default();
-    let mut cumulative = 0u64;
-    for (i, &pos) in order.iter().enumerate() {
-        let pos = pos as usize;
-        cumulative += credit(pos) as u64;
-        let score = scores[pos];
-        let run_ends = order.get(i + 1).is_none_or(|&next| scores[next as usize] != score);
-        if run_ends {
-            curve.push_counts(cumulative, i as u64 + 1, total_gt, score);
+/// Builds one curve per distance from a global order: credits are gathered
+/// into order once (`credits[pos * nd + k]`), then each distance is walked
+/// sequentially, in parallel. Points are emitted after every detection, or
+/// (`group_ties`, FROG) only at the last detection of each run of equal
+/// scores. `sorted_scores[i]` is the score at `order[i]`.
+fn walk_curves(order: &[u32], sorted_scores: &[f32], credits: &[u8], nd: usize, total_gt: u64, group_ties: bool) -> Vec<PrCurve> {
+    let mut sorted_credits = vec![0u8; order.len() * nd];
+    sorted_credits.par_chunks_mut(nd.max(1) * 4096).enumerate().for_each(|(chunk, out)| {
+        let first = chunk * 4096;
+        for (j, row) in out.chunks_exact_mut(nd).enumerate() {
+            let pos = order[first + j] as usize;
+            row.copy_from_slice(&credits[pos * nd..pos * nd + nd]);
         }
-    }
-    curve
-}
-
-/// DROW curve: one point after every detection.
-fn drow_curve(scores: &[f32], order: &[u32], credit: impl Fn(usize) -> u8, total_gt: u64) -> PrCurve {
-    let mut curve = PrCurve::default();
-    let mut cumulative = 0u64;
-    for (i, &pos) in order.iter().enumerate() {
-        cumulative += credit(pos as usize) as u64;
-        curve.push_counts(cumulative, i as u64 + 1, total_gt, scores[pos as usize]);
-    }
-    curve
+    });
+    let emits = |i: usize| !group_ties || sorted_scores.get(i + 1).is_none_or(|&next| next != sorted_scores[i]);
+    let points = if group_ties { (0..order.len()).filter(|&i| emits(i)).count() } else { order.len() };
+    (0..nd)
+        .into_par_iter()
+        .map(|k| {
+            let mut curve = PrCurve {
+                recall: Vec::with_capacity(points),
+                precision: Vec::with_capacity(points),
+                threshold: Vec::with_capacity(points),
+            };
+            let mut cumulative = 0u64;
+            for i in 0..order.len() {
+                cumulative += sorted_credits[i * nd + k] as u64;
+                if emits(i) {
+                    curve.push_counts(cumulative, i as u64 + 1, total_gt, sorted_scores[i]);
+                }
+            }
+            curve
+        })
+        .collect()
 }
 
 /// DR-SPAAM's order (a stable ascending sort, reversed) is the FROG order
-/// with every run of equal scores reversed.
-fn reverse_equal_score_runs(scores: &[f32], mut order: Vec<u32>) -> Vec<u32> {
+/// with every run of equal scores reversed; returns it with its scores.
+fn reverse_equal_score_runs(sorted_scores: &[f32], mut order: Vec<u32>) -> (Vec<u32>, Vec<f32>) {
     let mut start = 0;
     while start < order.len() {
-        let score = scores[order[start] as usize];
-        let end = start + order[start..].iter().take_while(|&&p| scores[p as usize] == score).count();
+        let score = sorted_scores[start];
+        let end = start + sorted_scores[start..].iter().take_while(|&&s| s == score).count();
         order[start..end].reverse();
         start = end;
     }
-    order
+    (order, sorted_scores.to_vec())
 }
 
 /// The slow, literal evaluator: sorts with the standard library's stable sort

@@ -5,6 +5,7 @@ use crate::curve::{EerRule, Metrics, PrCurve};
 use crate::evaluate::{evaluate, CurveResult, DetectionFilter, EvalError, EvalRequest};
 use crate::range_bins::{range_bins, RangeBin};
 use frog_core::{Detection, PerScan, Point, Protocol};
+use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 use std::fmt::Write as _;
 
@@ -101,7 +102,7 @@ pub fn evaluate_model(
 ) -> Result<ModelReport, EvalError> {
     let kept = options.filter.apply(detections);
     let curves: Vec<CurveReport> = evaluate(ground_truth, &kept, &options.request)?
-        .into_iter()
+        .into_par_iter()
         .map(|CurveResult { protocol, distance, curve }| {
             let rule = match protocol {
                 Protocol::Frog => EerRule::Frog,
