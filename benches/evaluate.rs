@@ -10,8 +10,20 @@ use std::hint::black_box;
 fn protocols(c: &mut Criterion) {
     let (gt, dets) = frog_like(2_000);
     let requests = [
-        ("frog_5_distances", EvalRequest { frog: vec![0.3, 0.35, 0.4, 0.45, 0.5], drow: vec![] }),
-        ("drow_2_distances", EvalRequest { frog: vec![], drow: vec![0.3, 0.5] }),
+        (
+            "frog_5_distances",
+            EvalRequest {
+                frog: vec![0.3, 0.35, 0.4, 0.45, 0.5],
+                drow: vec![],
+            },
+        ),
+        (
+            "drow_2_distances",
+            EvalRequest {
+                frog: vec![],
+                drow: vec![0.3, 0.5],
+            },
+        ),
     ];
     let mut group = c.benchmark_group("evaluate_2000_scans");
     group.throughput(Throughput::Elements(dets.num_items() as u64));
@@ -29,11 +41,23 @@ fn protocols(c: &mut Criterion) {
 
 fn metrics(c: &mut Criterion) {
     let (gt, dets) = frog_like(20_000);
-    let curve = evaluate(&gt, &dets, &EvalRequest { frog: vec![0.5], drow: vec![] }).unwrap().remove(0).curve;
+    let curve = evaluate(
+        &gt,
+        &dets,
+        &EvalRequest {
+            frog: vec![0.5],
+            drow: vec![],
+        },
+    )
+    .unwrap()
+    .remove(0)
+    .curve;
     let mut group = c.benchmark_group("metrics");
     group.throughput(Throughput::Elements(curve.len() as u64));
     group.sample_size(20);
-    group.bench_function("frog_curve_all_metrics", |b| b.iter(|| Metrics::of(black_box(&curve), 101, EerRule::Frog)));
+    group.bench_function("frog_curve_all_metrics", |b| {
+        b.iter(|| Metrics::of(black_box(&curve), 101, EerRule::Frog))
+    });
     group.finish();
 }
 

@@ -9,14 +9,21 @@ use frog_tests::{golden_dir, GOLDEN_CASES};
 use serde_json::Value;
 
 fn expected_curve(case: &str, protocol: &str, d: &str) -> PrCurve {
-    let path = golden_dir().join(case).join("expected").join(format!("{protocol}_d{d}.npz"));
+    let path = golden_dir()
+        .join(case)
+        .join("expected")
+        .join(format!("{protocol}_d{d}.npz"));
     let bytes = std::fs::read(&path).unwrap();
     let mut arrays = npz::read(&path, &bytes, &["R", "P", "T"]).unwrap();
     let mut take = |k: &str| match arrays.remove(k).unwrap().elements {
         Elements::F32(v) => v,
         other => panic!("{k}: {other:?}"),
     };
-    PrCurve { recall: take("R"), precision: take("P"), threshold: take("T") }
+    PrCurve {
+        recall: take("R"),
+        precision: take("P"),
+        threshold: take("T"),
+    }
 }
 
 fn bits(v: &[f32]) -> Vec<u32> {
@@ -24,19 +31,34 @@ fn bits(v: &[f32]) -> Vec<u32> {
 }
 
 fn assert_close(case: &str, what: &str, got: f64, want: &Value) {
-    let want = want.as_f64().unwrap_or_else(|| panic!("{case} {what}: expected is {want}"));
-    assert!((got - want).abs() <= 1e-6, "{case} {what}: got {got}, expected {want}");
+    let want = want
+        .as_f64()
+        .unwrap_or_else(|| panic!("{case} {what}: expected is {want}"));
+    assert!(
+        (got - want).abs() <= 1e-6,
+        "{case} {what}: got {got}, expected {want}"
+    );
 }
 
 fn check_case(case: &str) {
     let dir = golden_dir().join(case);
     let dataset = io::read_dataset(&dir.join("dataset.h5")).unwrap();
-    let detections = io::read_detections(&dir.join("detections.npz")).unwrap().detections;
+    let detections = io::read_detections(&dir.join("detections.npz"))
+        .unwrap()
+        .detections;
     let filtered = DetectionFilter::default().apply(&detections);
-    assert_eq!(filtered.num_items(), detections.num_items(), "the golden README says the filter removes nothing");
+    assert_eq!(
+        filtered.num_items(),
+        detections.num_items(),
+        "the golden README says the filter removes nothing"
+    );
     let expected: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("expected/expected.json")).unwrap()).unwrap();
-    let request = EvalRequest { frog: vec![0.30, 0.35, 0.40, 0.45, 0.50], drow: vec![0.30, 0.50] };
+        serde_json::from_str(&std::fs::read_to_string(dir.join("expected/expected.json")).unwrap())
+            .unwrap();
+    let request = EvalRequest {
+        frog: vec![0.30, 0.35, 0.40, 0.45, 0.50],
+        drow: vec![0.30, 0.50],
+    };
     let fast = evaluate(&dataset.ground_truth, &filtered, &request).unwrap();
     let oracle = evaluate_oracle(&dataset.ground_truth, &filtered, &request).unwrap();
     assert_eq!(fast, oracle, "{case}: fast and oracle differ");
@@ -53,15 +75,36 @@ fn check_case(case: &str) {
         assert_eq!(got.len(), want.len(), "{label}: number of points");
         match result.protocol {
             Protocol::Frog => {
-                assert_eq!(bits(&got.recall), bits(&want.recall), "{label}: recall bits");
-                assert_eq!(bits(&got.precision), bits(&want.precision), "{label}: precision bits");
-                assert_eq!(bits(&got.threshold), bits(&want.threshold), "{label}: threshold bits");
+                assert_eq!(
+                    bits(&got.recall),
+                    bits(&want.recall),
+                    "{label}: recall bits"
+                );
+                assert_eq!(
+                    bits(&got.precision),
+                    bits(&want.precision),
+                    "{label}: precision bits"
+                );
+                assert_eq!(
+                    bits(&got.threshold),
+                    bits(&want.threshold),
+                    "{label}: threshold bits"
+                );
             }
             Protocol::Drow => {
                 for i in 0..got.len() {
-                    assert!((got.recall[i] - want.recall[i]).abs() <= 1e-6, "{label}: recall[{i}]");
-                    assert!((got.precision[i] - want.precision[i]).abs() <= 1e-6, "{label}: precision[{i}]");
-                    assert_eq!(got.threshold[i], want.threshold[i], "{label}: threshold[{i}]");
+                    assert!(
+                        (got.recall[i] - want.recall[i]).abs() <= 1e-6,
+                        "{label}: recall[{i}]"
+                    );
+                    assert!(
+                        (got.precision[i] - want.precision[i]).abs() <= 1e-6,
+                        "{label}: precision[{i}]"
+                    );
+                    assert_eq!(
+                        got.threshold[i], want.threshold[i],
+                        "{label}: threshold[{i}]"
+                    );
                 }
             }
         }
@@ -71,19 +114,48 @@ fn check_case(case: &str) {
         assert_close(&label, "ap11", m.ap11, &e["ap11"]);
         assert_close(&label, "auc", m.auc, &e["auc"]);
         assert_close(&label, "peak_f1", m.peak_f1, &e["peak_f1"]);
-        assert_close(&label, "peak_f1_threshold", m.peak_f1_threshold, &e["peak_f1_threshold"]);
+        assert_close(
+            &label,
+            "peak_f1_threshold",
+            m.peak_f1_threshold,
+            &e["peak_f1_threshold"],
+        );
         assert_close(&label, "eer", m.eer, &e["eer"]);
-        assert_eq!(m.points as u64, e["points"].as_u64().unwrap(), "{label}: points");
+        assert_eq!(
+            m.points as u64,
+            e["points"].as_u64().unwrap(),
+            "{label}: points"
+        );
         if result.protocol == Protocol::Frog {
             frog_metrics.push(m);
         }
     }
     let n = frog_metrics.len() as f64;
     let mean = &expected["frog_mean"];
-    assert_close(case, "mean ap101", frog_metrics.iter().map(|m| m.ap).sum::<f64>() / n, &mean["ap101"]);
-    assert_close(case, "mean ap11", frog_metrics.iter().map(|m| m.ap11).sum::<f64>() / n, &mean["ap11"]);
-    assert_close(case, "mean peak_f1", frog_metrics.iter().map(|m| m.peak_f1).sum::<f64>() / n, &mean["peak_f1"]);
-    assert_close(case, "mean eer", frog_metrics.iter().map(|m| m.eer).sum::<f64>() / n, &mean["eer"]);
+    assert_close(
+        case,
+        "mean ap101",
+        frog_metrics.iter().map(|m| m.ap).sum::<f64>() / n,
+        &mean["ap101"],
+    );
+    assert_close(
+        case,
+        "mean ap11",
+        frog_metrics.iter().map(|m| m.ap11).sum::<f64>() / n,
+        &mean["ap11"],
+    );
+    assert_close(
+        case,
+        "mean peak_f1",
+        frog_metrics.iter().map(|m| m.peak_f1).sum::<f64>() / n,
+        &mean["peak_f1"],
+    );
+    assert_close(
+        case,
+        "mean eer",
+        frog_metrics.iter().map(|m| m.eer).sum::<f64>() / n,
+        &mean["eer"],
+    );
 }
 
 #[test]

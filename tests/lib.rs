@@ -5,7 +5,10 @@ use std::path::PathBuf;
 
 /// The repository root.
 pub fn repo_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ has a parent")
+        .to_path_buf()
 }
 
 /// `shared/golden` beside the repository (override with `FROG_GOLDEN`).
@@ -15,7 +18,11 @@ pub fn golden_dir() -> PathBuf {
     let dir = std::env::var_os("FROG_GOLDEN")
         .map(PathBuf::from)
         .unwrap_or_else(|| repo_root().join("../shared/golden"));
-    assert!(dir.join("basic/dataset.h5").exists(), "golden cases not found at {} (set FROG_GOLDEN)", dir.display());
+    assert!(
+        dir.join("basic/dataset.h5").exists(),
+        "golden cases not found at {} (set FROG_GOLDEN)",
+        dir.display()
+    );
     dir
 }
 

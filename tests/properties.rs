@@ -18,7 +18,13 @@ fn detection() -> impl Strategy<Value = Detection> {
 fn dataset() -> impl Strategy<Value = (PerScan<Point>, PerScan<Detection>)> {
     prop::collection::vec(
         (
-            prop::collection::vec((-20i32..=20, -20i32..=20).prop_map(|(x, y)| Point { x: x as f32 * 0.05, y: y as f32 * 0.05 }), 0..5),
+            prop::collection::vec(
+                (-20i32..=20, -20i32..=20).prop_map(|(x, y)| Point {
+                    x: x as f32 * 0.05,
+                    y: y as f32 * 0.05,
+                }),
+                0..5,
+            ),
             prop::collection::vec(detection(), 0..9),
         ),
         1..8,
@@ -30,7 +36,10 @@ fn dataset() -> impl Strategy<Value = (PerScan<Point>, PerScan<Detection>)> {
 }
 
 fn request() -> EvalRequest {
-    EvalRequest { frog: vec![0.3, 0.35, 0.4, 0.45, 0.5], drow: vec![0.3, 0.5] }
+    EvalRequest {
+        frog: vec![0.3, 0.35, 0.4, 0.45, 0.5],
+        drow: vec![0.3, 0.5],
+    }
 }
 
 proptest! {

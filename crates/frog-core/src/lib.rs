@@ -11,8 +11,12 @@
 //! function of its arguments, so every binding (CLI, Python, ROS) computes the
 //! same bits.
 
+pub mod geometry;
 pub mod matching;
+pub mod ppn;
 pub mod scans;
 
+pub use geometry::ScanGeometry;
 pub use matching::Protocol;
+pub use ppn::AnchorGrid;
 pub use scans::{Detection, LayoutError, PerScan, Point};

@@ -53,7 +53,11 @@ pub fn descending_score_key(score: f32) -> u32 {
     let score = if score == 0.0 { 0.0 } else { score };
     // Map f32 to u32 so that larger floats give smaller keys.
     let bits = score.to_bits();
-    let ascending = if bits & 0x8000_0000 != 0 { !bits } else { bits | 0x8000_0000 };
+    let ascending = if bits & 0x8000_0000 != 0 {
+        !bits
+    } else {
+        bits | 0x8000_0000
+    };
     if score.is_nan() {
         u32::MAX
     } else {
@@ -138,7 +142,10 @@ pub fn frog_credits_from_nearest(
 /// FROG credits of one scan; `admitted` holds the detections' positions in
 /// admission order. Convenience wrapper over [`frog_credits_from_nearest`].
 pub fn frog_credits(gt: &[Point], admitted: &[Point], d: f32) -> Vec<u8> {
-    let nearest: Vec<_> = admitted.iter().map(|&p| nearest_ground_truth(gt, p)).collect();
+    let nearest: Vec<_> = admitted
+        .iter()
+        .map(|&p| nearest_ground_truth(gt, p))
+        .collect();
     let mut credits = vec![0; admitted.len()];
     frog_credits_from_nearest(&nearest, gt.len(), d, &mut Vec::new(), &mut credits);
     credits
@@ -174,7 +181,8 @@ impl DrowMatcher {
     pub fn load(&mut self, gt: &[Point], admitted: &[Point]) {
         self.distances.clear();
         for &p in admitted {
-            self.distances.extend(gt.iter().map(|&g| distance_f64(p, g)));
+            self.distances
+                .extend(gt.iter().map(|&g| distance_f64(p, g)));
         }
         self.owner.clear();
         self.owner.resize(gt.len(), NO_OWNER);
@@ -193,7 +201,12 @@ impl DrowMatcher {
         for k in 0..num_det {
             self.adjacency_start.push(self.adjacency.len());
             let row = &self.distances[k * num_gt..(k + 1) * num_gt];
-            self.adjacency.extend(row.iter().enumerate().filter(|(_, &x)| x <= d).map(|(g, _)| g as u32));
+            self.adjacency.extend(
+                row.iter()
+                    .enumerate()
+                    .filter(|(_, &x)| x <= d)
+                    .map(|(g, _)| g as u32),
+            );
         }
         self.adjacency_start.push(self.adjacency.len());
         self.owner.fill(NO_OWNER);
@@ -411,9 +424,21 @@ mod tests {
     #[test]
     fn admission_orders() {
         let dets = [
-            Detection { score: 0.5, x: 0.0, y: 0.0 },
-            Detection { score: 0.9, x: 0.0, y: 0.0 },
-            Detection { score: 0.5, x: 0.0, y: 0.0 },
+            Detection {
+                score: 0.5,
+                x: 0.0,
+                y: 0.0,
+            },
+            Detection {
+                score: 0.9,
+                x: 0.0,
+                y: 0.0,
+            },
+            Detection {
+                score: 0.5,
+                x: 0.0,
+                y: 0.0,
+            },
         ];
         let mut order = Vec::new();
         admission_order(Protocol::Frog, &dets, &mut order);
@@ -426,7 +451,10 @@ mod tests {
     fn descending_key_orders_all_floats() {
         let xs = [f32::INFINITY, 1.0, 0.5, 0.0, -0.0, -1.0, f32::NEG_INFINITY];
         for w in xs.windows(2) {
-            assert!(descending_score_key(w[0]) <= descending_score_key(w[1]), "{w:?}");
+            assert!(
+                descending_score_key(w[0]) <= descending_score_key(w[1]),
+                "{w:?}"
+            );
         }
         assert_eq!(descending_score_key(f32::NAN), u32::MAX);
         assert_eq!(descending_score_key(0.0), descending_score_key(-0.0));

@@ -21,7 +21,10 @@ pub struct Detection {
 impl Detection {
     /// The detection's position.
     pub fn point(&self) -> Point {
-        Point { x: self.x, y: self.y }
+        Point {
+            x: self.x,
+            y: self.y,
+        }
     }
 }
 
@@ -31,7 +34,13 @@ pub enum LayoutError {
     #[error("idx has {idx} entries but num has {num}: they must have one entry per scan")]
     LengthMismatch { idx: usize, num: usize },
     #[error("scan {scan}: idx {idx} + num {num} = {end} exceeds the {len} available rows")]
-    OutOfBounds { scan: usize, idx: u64, num: u64, end: u64, len: usize },
+    OutOfBounds {
+        scan: usize,
+        idx: u64,
+        num: u64,
+        end: u64,
+        len: usize,
+    },
 }
 
 /// Items of many scans in one flat array; scan `i` owns
@@ -52,7 +61,10 @@ impl<T> PerScan<T> {
     /// `num[i]` its number of rows.
     pub fn from_idx_num(items: Vec<T>, idx: &[u64], num: &[u64]) -> Result<Self, LayoutError> {
         if idx.len() != num.len() {
-            return Err(LayoutError::LengthMismatch { idx: idx.len(), num: num.len() });
+            return Err(LayoutError::LengthMismatch {
+                idx: idx.len(),
+                num: num.len(),
+            });
         }
         let len = items.len();
         let mut start = Vec::with_capacity(idx.len());
@@ -60,17 +72,31 @@ impl<T> PerScan<T> {
         for (scan, (&i, &n)) in idx.iter().zip(num).enumerate() {
             let end = i.checked_add(n).unwrap_or(u64::MAX);
             if end > len as u64 {
-                return Err(LayoutError::OutOfBounds { scan, idx: i, num: n, end, len });
+                return Err(LayoutError::OutOfBounds {
+                    scan,
+                    idx: i,
+                    num: n,
+                    end,
+                    len,
+                });
             }
             start.push(i as usize);
             count.push(n as usize);
         }
-        Ok(Self { items, start, count })
+        Ok(Self {
+            items,
+            start,
+            count,
+        })
     }
 
     /// Builds a contiguous layout from per-scan item lists.
     pub fn from_scans<I: IntoIterator<Item = Vec<T>>>(scans: I) -> Self {
-        let mut out = Self { items: Vec::new(), start: Vec::new(), count: Vec::new() };
+        let mut out = Self {
+            items: Vec::new(),
+            start: Vec::new(),
+            count: Vec::new(),
+        };
         for scan in scans {
             out.push_scan(scan);
         }
@@ -115,7 +141,11 @@ impl<T> PerScan<T> {
     where
         T: Clone,
     {
-        Self::from_scans((0..self.num_scans()).filter(|&i| keep(i)).map(|i| self.scan(i).to_vec()))
+        Self::from_scans(
+            (0..self.num_scans())
+                .filter(|&i| keep(i))
+                .map(|i| self.scan(i).to_vec()),
+        )
     }
 
     /// Keeps only the items for which `keep` is true; scans keep their order.
@@ -123,7 +153,11 @@ impl<T> PerScan<T> {
     where
         T: Clone,
     {
-        let mut out = Self { items: Vec::with_capacity(self.num_items()), start: Vec::new(), count: Vec::new() };
+        let mut out = Self {
+            items: Vec::with_capacity(self.num_items()),
+            start: Vec::new(),
+            count: Vec::new(),
+        };
         for scan in self.iter() {
             out.push_scan(scan.iter().filter(|t| keep(t)).cloned());
         }

@@ -8,15 +8,28 @@ use proptest::prelude::*;
 /// Coordinates on a coarse grid so that ties and exact-boundary distances
 /// (0.3, 0.5, ...) happen often.
 fn point() -> impl Strategy<Value = Point> {
-    (-12i32..=12, -12i32..=12).prop_map(|(x, y)| Point { x: x as f32 * 0.05, y: y as f32 * 0.05 })
+    (-12i32..=12, -12i32..=12).prop_map(|(x, y)| Point {
+        x: x as f32 * 0.05,
+        y: y as f32 * 0.05,
+    })
 }
 
 fn scene() -> impl Strategy<Value = (Vec<Point>, Vec<Point>)> {
-    (prop::collection::vec(point(), 0..7), prop::collection::vec(point(), 0..12))
+    (
+        prop::collection::vec(point(), 0..7),
+        prop::collection::vec(point(), 0..12),
+    )
 }
 
 fn distance() -> impl Strategy<Value = f64> {
-    prop_oneof![Just(0.3), Just(0.35), Just(0.4), Just(0.45), Just(0.5), 0.01f64..1.0]
+    prop_oneof![
+        Just(0.3),
+        Just(0.35),
+        Just(0.4),
+        Just(0.45),
+        Just(0.5),
+        0.01f64..1.0
+    ]
 }
 
 /// Maximum matching by exhaustive search: obviously right, exponential.

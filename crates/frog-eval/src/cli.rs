@@ -144,8 +144,13 @@ pub struct CliError {
 impl From<anyhow::Error> for CliError {
     fn from(error: anyhow::Error) -> Self {
         // Bad input is exit 2 wherever in the chain it was reported.
-        let bad_input = error.chain().any(|e| e.is::<ReadError>() || e.is::<EvalError>() || e.is::<UsageError>());
-        Self { code: if bad_input { 2 } else { 1 }, error }
+        let bad_input = error
+            .chain()
+            .any(|e| e.is::<ReadError>() || e.is::<EvalError>() || e.is::<UsageError>());
+        Self {
+            code: if bad_input { 2 } else { 1 },
+            error,
+        }
     }
 }
 
@@ -156,8 +161,16 @@ pub struct UsageError(pub String);
 
 /// Parses `START:STEP:END` (inclusive, rounded to micrometres) or `a,b,c`.
 pub fn parse_distances(text: &str) -> Result<Vec<f64>, UsageError> {
-    let bad = || UsageError(format!("invalid distances '{text}': expected START:STEP:END (e.g. 0.30:0.05:0.50) or a comma list of metres"));
-    let number = |s: &str| s.trim().parse::<f64>().ok().filter(|v| v.is_finite() && *v > 0.0).ok_or_else(bad);
+    let bad = || {
+        UsageError(format!("invalid distances '{text}': expected START:STEP:END (e.g. 0.30:0.05:0.50) or a comma list of metres"))
+    };
+    let number = |s: &str| {
+        s.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite() && *v > 0.0)
+            .ok_or_else(bad)
+    };
     let parts: Vec<&str> = text.split(':').collect();
     let values = match parts.as_slice() {
         [start, step, end] => {
@@ -167,9 +180,13 @@ pub fn parse_distances(text: &str) -> Result<Vec<f64>, UsageError> {
             }
             let count = ((end - start) / step + 1e-9).floor() as usize + 1;
             if count > 1000 {
-                return Err(UsageError(format!("distances '{text}' would give {count} values; at most 1000")));
+                return Err(UsageError(format!(
+                    "distances '{text}' would give {count} values; at most 1000"
+                )));
             }
-            (0..count).map(|i| ((start + i as f64 * step) * 1e6).round() / 1e6).collect()
+            (0..count)
+                .map(|i| ((start + i as f64 * step) * 1e6).round() / 1e6)
+                .collect()
         }
         [_] => text.split(',').map(number).collect::<Result<Vec<_>, _>>()?,
         _ => return Err(bad()),
@@ -189,7 +206,11 @@ pub fn parse_model_arg(arg: &str) -> (String, PathBuf) {
         }
     }
     let path = PathBuf::from(arg);
-    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("model").to_string();
+    let stem = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("model")
+        .to_string();
     (stem, path)
 }
 
@@ -210,7 +231,9 @@ fn progress(enabled: bool, len: u64, what: &str) -> ProgressBar {
 pub fn run(cli: Cli) -> Result<(), CliError> {
     if let Some(threads) = cli.eval.threads {
         // Only fails if a pool already exists, which is harmless.
-        let _ = rayon::ThreadPoolBuilder::new().num_threads(threads.max(1)).build_global();
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.max(1))
+            .build_global();
     }
     match cli.command {
         Some(Command::Bench(args)) => crate::cli::bench(&args).map_err(CliError::from),
@@ -226,27 +249,47 @@ fn options_from(args: &EvalArgs) -> Result<EvalOptions, UsageError> {
         ProtocolChoice::Both => (true, true),
     };
     let request = EvalRequest {
-        frog: if frog { parse_distances(&args.distances)? } else { Vec::new() },
-        drow: if drow { parse_distances(&args.drow_distances)? } else { Vec::new() },
+        frog: if frog {
+            parse_distances(&args.distances)?
+        } else {
+            Vec::new()
+        },
+        drow: if drow {
+            parse_distances(&args.drow_distances)?
+        } else {
+            Vec::new()
+        },
     };
     if args.min_score.is_nan() || args.max_range.is_nan() || args.max_range <= 0.0 {
-        return Err(UsageError("--min-score must be a number and --max-range a positive number (or inf)".into()));
+        return Err(UsageError(
+            "--min-score must be a number and --max-range a positive number (or inf)".into(),
+        ));
     }
     if !(args.range_bin.is_finite() && args.range_bin > 0.0) {
-        return Err(UsageError("--range-bin must be a positive number of metres".into()));
+        return Err(UsageError(
+            "--range-bin must be a positive number of metres".into(),
+        ));
     }
     Ok(EvalOptions {
         request,
-        filter: DetectionFilter { min_score: args.min_score, max_range: args.max_range },
+        filter: DetectionFilter {
+            min_score: args.min_score,
+            max_range: args.max_range,
+        },
         ap_points: args.ap_points as usize,
         range_bin_width: args.range_bin,
     })
 }
 
 fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
-    let dataset_path = args.dataset.as_ref().ok_or_else(|| UsageError("--dataset is required (try --help)".into()))?;
+    let dataset_path = args
+        .dataset
+        .as_ref()
+        .ok_or_else(|| UsageError("--dataset is required (try --help)".into()))?;
     if args.detections.is_empty() {
-        return Err(UsageError("at least one --detections [NAME=]FILE_OR_DIR is required".into()).into());
+        return Err(
+            UsageError("at least one --detections [NAME=]FILE_OR_DIR is required".into()).into(),
+        );
     }
     let options = options_from(args)?;
     let started = Instant::now();
@@ -262,15 +305,27 @@ fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
         selected.iter().for_each(|&i| keep[i] = true);
         keep
     };
-    let ground_truth = if split == Split::All { dataset.ground_truth.clone() } else { dataset.ground_truth.select_scans(|i| keep[i]) };
-    info!(scans = ground_truth.num_scans(), ground_truth = ground_truth.num_items(), "read {}", dataset_path.display());
+    let ground_truth = if split == Split::All {
+        dataset.ground_truth.clone()
+    } else {
+        dataset.ground_truth.select_scans(|i| keep[i])
+    };
+    info!(
+        scans = ground_truth.num_scans(),
+        ground_truth = ground_truth.num_items(),
+        "read {}",
+        dataset_path.display()
+    );
 
     let bar = progress(!args.quiet, args.detections.len() as u64, "models");
     let mut models: Vec<ModelReport> = Vec::new();
     for arg in &args.detections {
         let (name, path) = parse_model_arg(arg);
         if models.iter().any(|m| m.name == name) {
-            return Err(UsageError(format!("two models are named '{name}'; name them with NAME=FILE")).into());
+            return Err(UsageError(format!(
+                "two models are named '{name}'; name them with NAME=FILE"
+            ))
+            .into());
         }
         bar.set_message(name.clone());
         let file = io::read_detections(&path)?;
@@ -279,11 +334,26 @@ fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
                 ground_truth: dataset.num_scans(),
                 detections: file.detections.num_scans(),
             }))
-            .with_context(|| format!("{} does not match {}", path.display(), dataset_path.display()));
+            .with_context(|| {
+                format!(
+                    "{} does not match {}",
+                    path.display(),
+                    dataset_path.display()
+                )
+            });
         }
-        let detections: PerScan<_> =
-            if split == Split::All { file.detections } else { file.detections.select_scans(|i| keep[i]) };
-        let report = report::evaluate_model(&name, &path.display().to_string(), &ground_truth, &detections, &options)?;
+        let detections: PerScan<_> = if split == Split::All {
+            file.detections
+        } else {
+            file.detections.select_scans(|i| keep[i])
+        };
+        let report = report::evaluate_model(
+            &name,
+            &path.display().to_string(),
+            &ground_truth,
+            &detections,
+            &options,
+        )?;
         info!(model = %name, detections = report.detections, "evaluated");
         models.push(report);
         bar.inc(1);
@@ -325,10 +395,12 @@ fn write_outputs(
             models,
         );
         let text = serde_json::to_string_pretty(&doc).context("serialising the JSON report")?;
-        io::write_atomically(path, text.as_bytes()).with_context(|| format!("{}: cannot write JSON", path.display()))?;
+        io::write_atomically(path, text.as_bytes())
+            .with_context(|| format!("{}: cannot write JSON", path.display()))?;
     }
     if let Some(dir) = &args.curves {
-        std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create directory", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create directory", dir.display()))?;
         for model in models {
             for c in &model.curves {
                 let path = dir.join(report::curve_file_name(&model.name, c.protocol, c.distance));
@@ -338,7 +410,11 @@ fn write_outputs(
         }
     }
     if let Some(path) = &args.plot {
-        let protocol = if models.iter().any(|m| m.mean(Protocol::Frog).is_some()) { Protocol::Frog } else { Protocol::Drow };
+        let protocol = if models.iter().any(|m| m.mean(Protocol::Frog).is_some()) {
+            Protocol::Frog
+        } else {
+            Protocol::Drow
+        };
         let panels: Vec<PlotPanel> = [0.5, 0.3]
             .iter()
             .filter(|&&d| models.iter().any(|m| m.at(protocol, d).is_some()))
@@ -356,7 +432,10 @@ fn write_outputs(
             })
             .collect();
         if panels.is_empty() {
-            return Err(UsageError("--plot needs curves at 0.5 or 0.3 m; add them to --distances".into()).into());
+            return Err(UsageError(
+                "--plot needs curves at 0.5 or 0.3 m; add them to --distances".into(),
+            )
+            .into());
         }
         plot::write_plot(path, &panels)?;
     }
@@ -400,7 +479,10 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             tmp.clone()
         }
     };
-    let config = synth::SynthConfig { scans: args.scans, ..synth::SynthConfig::frog_test_split() };
+    let config = synth::SynthConfig {
+        scans: args.scans,
+        ..synth::SynthConfig::frog_test_split()
+    };
     let set = synth::generate(&config);
     let (dataset_path, detections_path) = (dir.join("bench.h5"), dir.join("bench.npz"));
     synth::write_dataset(&dataset_path, &set).map_err(anyhow::Error::msg)?;
@@ -416,7 +498,13 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     let full_run = || -> anyhow::Result<ModelReport> {
         let dataset = io::read_dataset(&dataset_path)?;
         let file = io::read_detections(&detections_path)?;
-        Ok(report::evaluate_model("bench", "", &dataset.ground_truth, &file.detections, &options)?)
+        Ok(report::evaluate_model(
+            "bench",
+            "",
+            &dataset.ground_truth,
+            &file.detections,
+            &options,
+        )?)
     };
     let mut best = f64::INFINITY;
     let mut report = None;
@@ -450,21 +538,32 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         best * 1e3,
         if best < 0.3 { "met" } else { "MISSED" }
     );
-    println!("  mAP {:.4}, AP@0.5 {:.4}", report.mean(Protocol::Frog).map_or(f64::NAN, |m| m.ap), report.at(Protocol::Frog, 0.5).map_or(f64::NAN, |c| c.metrics.ap));
+    println!(
+        "  mAP {:.4}, AP@0.5 {:.4}",
+        report.mean(Protocol::Frog).map_or(f64::NAN, |m| m.ap),
+        report
+            .at(Protocol::Frog, 0.5)
+            .map_or(f64::NAN, |c| c.metrics.ap)
+    );
 
     // Oracle comparison on a prefix of the same set, both measured here.
     let k = args.oracle_scans.min(args.scans);
     let dataset = io::read_dataset(&dataset_path)?;
     let file = io::read_detections(&detections_path)?;
     let gt = dataset.ground_truth.select_scans(|i| i < k);
-    let dets = options.filter.apply(&file.detections.select_scans(|i| i < k));
+    let dets = options
+        .filter
+        .apply(&file.detections.select_scans(|i| i < k));
     let t = Instant::now();
     let fast = crate::evaluate(&gt, &dets, &options.request)?;
     let fast_s = t.elapsed().as_secs_f64();
     let t = Instant::now();
     let slow = crate::evaluate_oracle(&gt, &dets, &options.request)?;
     let slow_s = t.elapsed().as_secs_f64();
-    anyhow::ensure!(fast == slow, "fast and oracle curves differ on the benchmark set");
+    anyhow::ensure!(
+        fast == slow,
+        "fast and oracle curves differ on the benchmark set"
+    );
     println!(
         "oracle vs fast on {k} scans (7 curves): oracle {:.1} ms, fast {:.2} ms, ratio {:.0}x (curves identical)",
         slow_s * 1e3,

@@ -20,7 +20,9 @@ pub struct PrCurve {
 
 impl PartialEq for PrCurve {
     fn eq(&self, other: &Self) -> bool {
-        let same = |a: &[f32], b: &[f32]| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+        let same = |a: &[f32], b: &[f32]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+        };
         same(&self.recall, &other.recall)
             && same(&self.precision, &other.precision)
             && same(&self.threshold, &other.threshold)
@@ -40,9 +42,17 @@ impl PrCurve {
 
     /// Appends a point from running counts, computed in float64 and stored as
     /// float32 (SPEC 4).
-    pub fn push_counts(&mut self, true_positives: u64, admitted: u64, total_ground_truth: u64, score: f32) {
-        self.precision.push((true_positives as f64 / admitted as f64) as f32);
-        self.recall.push((true_positives as f64 / total_ground_truth as f64) as f32);
+    pub fn push_counts(
+        &mut self,
+        true_positives: u64,
+        admitted: u64,
+        total_ground_truth: u64,
+        score: f32,
+    ) {
+        self.precision
+            .push((true_positives as f64 / admitted as f64) as f32);
+        self.recall
+            .push((true_positives as f64 / total_ground_truth as f64) as f32);
         self.threshold.push(score);
     }
 }
@@ -113,7 +123,8 @@ pub fn interpolated_ap(curve: &PrCurve, levels: usize) -> f64 {
     if t.is_empty() {
         return f64::NAN;
     }
-    let monotone = curve.recall.windows(2).all(|w| w[0] <= w[1]) && curve.recall.first().is_none_or(|&r| r >= 0.0);
+    let monotone = curve.recall.windows(2).all(|w| w[0] <= w[1])
+        && curve.recall.first().is_none_or(|&r| r >= 0.0);
     if monotone {
         interpolated_ap_monotone(curve, &t)
     } else {
@@ -231,8 +242,15 @@ fn argmin_abs_diff(pairs: impl Iterator<Item = (f32, f32)>) -> Option<usize> {
 /// minimising `|P - R|`, averaged.
 pub fn eer_frog(curve: &PrCurve) -> f64 {
     let (p, r) = (&curve.precision, &curve.recall);
-    let q = first_nonzero(p).unwrap_or(0).max(first_nonzero(r).unwrap_or(0));
-    match argmin_abs_diff(p[q.min(p.len())..].iter().copied().zip(r[q.min(r.len())..].iter().copied())) {
+    let q = first_nonzero(p)
+        .unwrap_or(0)
+        .max(first_nonzero(r).unwrap_or(0));
+    match argmin_abs_diff(
+        p[q.min(p.len())..]
+            .iter()
+            .copied()
+            .zip(r[q.min(r.len())..].iter().copied()),
+    ) {
         Some(k) => (p[q + k] as f64 + r[q + k] as f64) / 2.0,
         None => f64::NAN,
     }
@@ -256,7 +274,11 @@ mod tests {
     use super::*;
 
     fn curve(r: &[f32], p: &[f32]) -> PrCurve {
-        PrCurve { recall: r.to_vec(), precision: p.to_vec(), threshold: (0..r.len()).map(|i| 1.0 - i as f32 * 0.1).collect() }
+        PrCurve {
+            recall: r.to_vec(),
+            precision: p.to_vec(),
+            threshold: (0..r.len()).map(|i| 1.0 - i as f32 * 0.1).collect(),
+        }
     }
 
     #[test]
@@ -268,18 +290,37 @@ mod tests {
 
     #[test]
     fn ap_matches_literal_definition() {
-        let monotone = curve(&[0.1, 0.25, 0.25, 0.6, 0.7, 0.7], &[1.0, 0.8, 0.9, 0.5, 0.55, 0.2]);
-        let unordered = curve(&[0.7, 0.1, 0.6, 0.25, f32::NAN, 0.3], &[0.55, 1.0, 0.5, 0.8, 0.9, 0.2]);
-        for (c, n) in [(&monotone, 11), (&monotone, 101), (&unordered, 11), (&unordered, 101), (&monotone, 2)] {
+        let monotone = curve(
+            &[0.1, 0.25, 0.25, 0.6, 0.7, 0.7],
+            &[1.0, 0.8, 0.9, 0.5, 0.55, 0.2],
+        );
+        let unordered = curve(
+            &[0.7, 0.1, 0.6, 0.25, f32::NAN, 0.3],
+            &[0.55, 1.0, 0.5, 0.8, 0.9, 0.2],
+        );
+        for (c, n) in [
+            (&monotone, 11),
+            (&monotone, 101),
+            (&unordered, 11),
+            (&unordered, 101),
+            (&monotone, 2),
+        ] {
             let literal: f64 = recall_levels(n)
                 .iter()
                 .map(|&t| {
-                    c.recall.iter().zip(&c.precision).filter(|(&r, _)| r as f64 >= t).map(|(_, &p)| p).fold(0.0f32, f32::max)
-                        as f64
+                    c.recall
+                        .iter()
+                        .zip(&c.precision)
+                        .filter(|(&r, _)| r as f64 >= t)
+                        .map(|(_, &p)| p)
+                        .fold(0.0f32, f32::max) as f64
                 })
                 .sum::<f64>()
                 / n as f64;
-            assert!((interpolated_ap(c, n) - literal).abs() < 1e-12, "{n} levels: {c:?}");
+            assert!(
+                (interpolated_ap(c, n) - literal).abs() < 1e-12,
+                "{n} levels: {c:?}"
+            );
         }
     }
 

@@ -11,7 +11,10 @@ use thiserror::Error;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum EvalError {
     #[error("the detections cover {detections} scans but the dataset has {ground_truth}: they must have one entry per dataset scan, in dataset order")]
-    ScanCountMismatch { ground_truth: usize, detections: usize },
+    ScanCountMismatch {
+        ground_truth: usize,
+        detections: usize,
+    },
     #[error("association distance {0} is not a positive finite number of metres")]
     InvalidDistance(f64),
     #[error("{0} detections exceed the supported 4294967295")]
@@ -29,7 +32,10 @@ pub struct DetectionFilter {
 
 impl Default for DetectionFilter {
     fn default() -> Self {
-        Self { min_score: 0.01, max_range: 10.0 }
+        Self {
+            min_score: 0.01,
+            max_range: 10.0,
+        }
     }
 }
 
@@ -54,7 +60,12 @@ pub struct EvalRequest {
 
 impl EvalRequest {
     fn validate(&self) -> Result<(), EvalError> {
-        match self.frog.iter().chain(&self.drow).find(|d| !(d.is_finite() && **d > 0.0)) {
+        match self
+            .frog
+            .iter()
+            .chain(&self.drow)
+            .find(|d| !(d.is_finite() && **d > 0.0))
+        {
             Some(&d) => Err(EvalError::InvalidDistance(d)),
             None => Ok(()),
         }
@@ -78,7 +89,10 @@ struct Flat<'a> {
 }
 
 impl<'a> Flat<'a> {
-    fn new(ground_truth: &'a PerScan<Point>, detections: &'a PerScan<Detection>) -> Result<Self, EvalError> {
+    fn new(
+        ground_truth: &'a PerScan<Point>,
+        detections: &'a PerScan<Detection>,
+    ) -> Result<Self, EvalError> {
         if ground_truth.num_scans() != detections.num_scans() {
             return Err(EvalError::ScanCountMismatch {
                 ground_truth: ground_truth.num_scans(),
@@ -95,7 +109,11 @@ impl<'a> Flat<'a> {
         if scores.len() > u32::MAX as usize {
             return Err(EvalError::TooManyDetections(scores.len()));
         }
-        Ok(Self { detections, scan_start, scores })
+        Ok(Self {
+            detections,
+            scan_start,
+            scores,
+        })
     }
 
     /// Flat positions in FROG global order: descending score, then scan order,
@@ -164,16 +182,27 @@ pub fn evaluate(
         let nd = thresholds.len();
         let credits = flat.credits(nd, |block, out| {
             let base = flat.scan_start[block.start];
-            let (mut admit, mut nearest, mut taken, mut scan_credits) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            let (mut admit, mut nearest, mut taken, mut scan_credits) =
+                (Vec::new(), Vec::new(), Vec::new(), Vec::new());
             for s in block {
                 let (gt, dets) = (ground_truth.scan(s), detections.scan(s));
                 matching::admission_order(Protocol::Frog, dets, &mut admit);
                 nearest.clear();
-                nearest.extend(admit.iter().map(|&i| matching::nearest_ground_truth(gt, dets[i].point())));
+                nearest.extend(
+                    admit
+                        .iter()
+                        .map(|&i| matching::nearest_ground_truth(gt, dets[i].point())),
+                );
                 scan_credits.resize(dets.len(), 0);
                 let offset = flat.scan_start[s] - base;
                 for (k, &d) in thresholds.iter().enumerate() {
-                    matching::frog_credits_from_nearest(&nearest, gt.len(), d, &mut taken, &mut scan_credits);
+                    matching::frog_credits_from_nearest(
+                        &nearest,
+                        gt.len(),
+                        d,
+                        &mut taken,
+                        &mut scan_credits,
+                    );
                     for (&i, &c) in admit.iter().zip(&scan_credits) {
                         out[(offset + i) * nd + k] = c;
                     }
@@ -181,7 +210,17 @@ pub fn evaluate(
             }
         });
         let curves = walk_curves(&order, &sorted_scores, &credits, nd, total_gt, true);
-        results.extend(request.frog.iter().zip(curves).map(|(&distance, curve)| CurveResult { protocol: Protocol::Frog, distance, curve }));
+        results.extend(
+            request
+                .frog
+                .iter()
+                .zip(curves)
+                .map(|(&distance, curve)| CurveResult {
+                    protocol: Protocol::Frog,
+                    distance,
+                    curve,
+                }),
+        );
     }
 
     if !request.drow.is_empty() {
@@ -208,7 +247,17 @@ pub fn evaluate(
         });
         let (drow_order, drow_scores) = reverse_equal_score_runs(&sorted_scores, order.clone());
         let curves = walk_curves(&drow_order, &drow_scores, &credits, nd, total_gt, false);
-        results.extend(request.drow.iter().zip(curves).map(|(&distance, curve)| CurveResult { protocol: Protocol::Drow, distance, curve }));
+        results.extend(
+            request
+                .drow
+                .iter()
+                .zip(curves)
+                .map(|(&distance, curve)| CurveResult {
+                    protocol: Protocol::Drow,
+                    distance,
+                    curve,
+                }),
+        );
     }
     Ok(results)
 }
@@ -218,17 +267,36 @@ pub fn evaluate(
 /// sequentially, in parallel. Points are emitted after every detection, or
 /// (`group_ties`, FROG) only at the last detection of each run of equal
 /// scores. `sorted_scores[i]` is the score at `order[i]`.
-fn walk_curves(order: &[u32], sorted_scores: &[f32], credits: &[u8], nd: usize, total_gt: u64, group_ties: bool) -> Vec<PrCurve> {
+fn walk_curves(
+    order: &[u32],
+    sorted_scores: &[f32],
+    credits: &[u8],
+    nd: usize,
+    total_gt: u64,
+    group_ties: bool,
+) -> Vec<PrCurve> {
     let mut sorted_credits = vec![0u8; order.len() * nd];
-    sorted_credits.par_chunks_mut(nd.max(1) * 4096).enumerate().for_each(|(chunk, out)| {
-        let first = chunk * 4096;
-        for (j, row) in out.chunks_exact_mut(nd).enumerate() {
-            let pos = order[first + j] as usize;
-            row.copy_from_slice(&credits[pos * nd..pos * nd + nd]);
-        }
-    });
-    let emits = |i: usize| !group_ties || sorted_scores.get(i + 1).is_none_or(|&next| next != sorted_scores[i]);
-    let points = if group_ties { (0..order.len()).filter(|&i| emits(i)).count() } else { order.len() };
+    sorted_credits
+        .par_chunks_mut(nd.max(1) * 4096)
+        .enumerate()
+        .for_each(|(chunk, out)| {
+            let first = chunk * 4096;
+            for (j, row) in out.chunks_exact_mut(nd).enumerate() {
+                let pos = order[first + j] as usize;
+                row.copy_from_slice(&credits[pos * nd..pos * nd + nd]);
+            }
+        });
+    let emits = |i: usize| {
+        !group_ties
+            || sorted_scores
+                .get(i + 1)
+                .is_none_or(|&next| next != sorted_scores[i])
+    };
+    let points = if group_ties {
+        (0..order.len()).filter(|&i| emits(i)).count()
+    } else {
+        order.len()
+    };
     (0..nd)
         .into_par_iter()
         .map(|k| {
@@ -255,7 +323,11 @@ fn reverse_equal_score_runs(sorted_scores: &[f32], mut order: Vec<u32>) -> (Vec<
     let mut start = 0;
     while start < order.len() {
         let score = sorted_scores[start];
-        let end = start + sorted_scores[start..].iter().take_while(|&&s| s == score).count();
+        let end = start
+            + sorted_scores[start..]
+                .iter()
+                .take_while(|&&s| s == score)
+                .count();
         order[start..end].reverse();
         start = end;
     }
@@ -280,7 +352,10 @@ pub fn evaluate_oracle(
     let total_gt = ground_truth.num_items() as u64;
     let desc = |a: &f32, b: &f32| b.partial_cmp(a).unwrap_or(std::cmp::Ordering::Equal);
     let mut results = Vec::new();
-    for (protocol, distances) in [(Protocol::Frog, &request.frog), (Protocol::Drow, &request.drow)] {
+    for (protocol, distances) in [
+        (Protocol::Frog, &request.frog),
+        (Protocol::Drow, &request.drow),
+    ] {
         for &distance in distances {
             // (score, credit) of every detection, scans in order, file order within.
             let mut all: Vec<(f32, u8)> = Vec::new();
@@ -289,7 +364,9 @@ pub fn evaluate_oracle(
                 let mut admission: Vec<usize> = (0..dets.len()).collect();
                 match protocol {
                     // A stable sort by descending score.
-                    Protocol::Frog => admission.sort_by(|&a, &b| desc(&dets[a].score, &dets[b].score)),
+                    Protocol::Frog => {
+                        admission.sort_by(|&a, &b| desc(&dets[a].score, &dets[b].score))
+                    }
                     // A stable ascending sort, reversed.
                     Protocol::Drow => {
                         admission.sort_by(|&a, &b| desc(&dets[b].score, &dets[a].score));
@@ -328,7 +405,11 @@ pub fn evaluate_oracle(
                     }
                 }
             }
-            results.push(CurveResult { protocol, distance, curve });
+            results.push(CurveResult {
+                protocol,
+                distance,
+                curve,
+            });
         }
     }
     Ok(results)

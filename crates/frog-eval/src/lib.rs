@@ -22,5 +22,7 @@ pub mod report;
 pub mod synth;
 
 pub use curve::{Metrics, PrCurve};
-pub use evaluate::{evaluate, evaluate_oracle, CurveResult, DetectionFilter, EvalError, EvalRequest};
+pub use evaluate::{
+    evaluate, evaluate_oracle, CurveResult, DetectionFilter, EvalError, EvalRequest,
+};
 pub use report::{evaluate_model, EvalOptions, ModelReport};

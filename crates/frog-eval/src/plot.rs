@@ -40,15 +40,21 @@ const MAX_DRAWN_POINTS: usize = 4000;
 fn decimated(curve: &PrCurve) -> Vec<(f32, f32)> {
     let n = curve.len();
     let step = n.div_ceil(MAX_DRAWN_POINTS).max(1);
-    let mut points: Vec<(f32, f32)> =
-        (0..n).step_by(step).map(|i| (curve.recall[i], curve.precision[i])).filter(|(r, p)| r.is_finite() && p.is_finite()).collect();
+    let mut points: Vec<(f32, f32)> = (0..n)
+        .step_by(step)
+        .map(|i| (curve.recall[i], curve.precision[i]))
+        .filter(|(r, p)| r.is_finite() && p.is_finite())
+        .collect();
     if n > 0 && (n - 1) % step != 0 && curve.recall[n - 1].is_finite() {
         points.push((curve.recall[n - 1], curve.precision[n - 1]));
     }
     points
 }
 
-fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, panels: &[PlotPanel]) -> Result<(), String> {
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    panels: &[PlotPanel],
+) -> Result<(), String> {
     let e = |err: DrawingAreaErrorKind<DB::ErrorType>| err.to_string();
     root.fill(&WHITE).map_err(e)?;
     let areas = root.split_evenly((1, panels.len().max(1)));
@@ -70,10 +76,15 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, panels: &[PlotPanel]) 
         for (i, series) in panel.series.iter().enumerate() {
             let color = Palette99::pick(i).to_rgba();
             chart
-                .draw_series(LineSeries::new(decimated(series.curve), color.stroke_width(2)))
+                .draw_series(LineSeries::new(
+                    decimated(series.curve),
+                    color.stroke_width(2),
+                ))
                 .map_err(e)?
                 .label(series.label.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
         }
         chart
             .configure_series_labels()
@@ -92,17 +103,29 @@ pub fn write_plot(path: &Path, panels: &[PlotPanel]) -> Result<(), PlotError> {
     // Registering twice is harmless; the font is valid by construction.
     let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
     let size = (560 * panels.len().max(1) as u32, 520);
-    let extension = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let extension = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
     let draw_err = |msg: String| PlotError::Draw(path.into(), msg);
     match extension.as_deref() {
         Some("svg") => {
             let mut svg = String::new();
-            draw(SVGBackend::with_string(&mut svg, size).into_drawing_area(), panels).map_err(draw_err)?;
-            crate::io::write_atomically(path, svg.as_bytes()).map_err(|err| PlotError::Io(path.into(), err))
+            draw(
+                SVGBackend::with_string(&mut svg, size).into_drawing_area(),
+                panels,
+            )
+            .map_err(draw_err)?;
+            crate::io::write_atomically(path, svg.as_bytes())
+                .map_err(|err| PlotError::Io(path.into(), err))
         }
         Some("png") => {
             let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
-            draw(BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area(), panels).map_err(draw_err)?;
+            draw(
+                BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area(),
+                panels,
+            )
+            .map_err(draw_err)?;
             let png = encode_png(&rgb, size).map_err(draw_err)?;
             crate::io::write_atomically(path, &png).map_err(|err| PlotError::Io(path.into(), err))
         }

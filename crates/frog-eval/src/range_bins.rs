@@ -65,7 +65,10 @@ pub fn range_bins(
         let (gt, dets) = (ground_truth.scan(s), detections.scan(s));
         matching::admission_order(Protocol::Frog, dets, &mut admit);
         admit.retain(|&i| dets[i].score >= threshold);
-        let nearest: Vec<_> = admit.iter().map(|&i| matching::nearest_ground_truth(gt, dets[i].point())).collect();
+        let nearest: Vec<_> = admit
+            .iter()
+            .map(|&i| matching::nearest_ground_truth(gt, dets[i].point()))
+            .collect();
         let mut credits = vec![0u8; admit.len()];
         matching::frog_credits_from_nearest(&nearest, gt.len(), d, &mut taken, &mut credits);
         for &g in gt {

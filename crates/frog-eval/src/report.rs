@@ -23,7 +23,10 @@ pub struct EvalOptions {
 impl Default for EvalOptions {
     fn default() -> Self {
         Self {
-            request: EvalRequest { frog: paper_distances(), drow: vec![0.3, 0.5] },
+            request: EvalRequest {
+                frog: paper_distances(),
+                drow: vec![0.3, 0.5],
+            },
             filter: DetectionFilter::default(),
             ap_points: 101,
             range_bin_width: 2.0,
@@ -77,7 +80,8 @@ impl ModelReport {
 
     /// The curve of `protocol` at `distance` (to the centimetre).
     pub fn at(&self, protocol: Protocol, distance: f64) -> Option<&CurveReport> {
-        self.protocol(protocol).find(|c| (c.distance - distance).abs() < 0.005)
+        self.protocol(protocol)
+            .find(|c| (c.distance - distance).abs() < 0.005)
     }
 
     /// Means over all distances of `protocol`, when any was evaluated.
@@ -88,7 +92,12 @@ impl ModelReport {
         }
         let n = curves.len() as f64;
         let mean = |f: fn(&Metrics) -> f64| curves.iter().map(|c| f(&c.metrics)).sum::<f64>() / n;
-        Some(MeanMetrics { ap: mean(|m| m.ap), ap11: mean(|m| m.ap11), peak_f1: mean(|m| m.peak_f1), eer: mean(|m| m.eer) })
+        Some(MeanMetrics {
+            ap: mean(|m| m.ap),
+            ap11: mean(|m| m.ap11),
+            peak_f1: mean(|m| m.peak_f1),
+            eer: mean(|m| m.eer),
+        })
     }
 }
 
@@ -103,14 +112,25 @@ pub fn evaluate_model(
     let kept = options.filter.apply(detections);
     let curves: Vec<CurveReport> = evaluate(ground_truth, &kept, &options.request)?
         .into_par_iter()
-        .map(|CurveResult { protocol, distance, curve }| {
-            let rule = match protocol {
-                Protocol::Frog => EerRule::Frog,
-                Protocol::Drow => EerRule::Drow,
-            };
-            let metrics = Metrics::of(&curve, options.ap_points, rule);
-            CurveReport { protocol, distance, curve, metrics }
-        })
+        .map(
+            |CurveResult {
+                 protocol,
+                 distance,
+                 curve,
+             }| {
+                let rule = match protocol {
+                    Protocol::Frog => EerRule::Frog,
+                    Protocol::Drow => EerRule::Drow,
+                };
+                let metrics = Metrics::of(&curve, options.ap_points, rule);
+                CurveReport {
+                    protocol,
+                    distance,
+                    curve,
+                    metrics,
+                }
+            },
+        )
         .collect();
     let mut report = ModelReport {
         name: name.into(),
@@ -122,7 +142,9 @@ pub fn evaluate_model(
         range_bins_threshold: None,
     };
     let anchor = report.at(Protocol::Frog, 0.5).or_else(|| {
-        report.protocol(Protocol::Frog).max_by(|a, b| a.distance.total_cmp(&b.distance))
+        report
+            .protocol(Protocol::Frog)
+            .max_by(|a, b| a.distance.total_cmp(&b.distance))
     });
     if let Some(anchor) = anchor {
         let (d, threshold) = (anchor.distance, anchor.metrics.peak_f1_threshold);
@@ -130,10 +152,21 @@ pub fn evaluate_model(
             let max_range = if options.filter.max_range.is_finite() {
                 options.filter.max_range as f64
             } else {
-                ground_truth.iter().flatten().map(|p| (p.x as f64).hypot(p.y as f64)).fold(0.0, f64::max) + 1e-9
+                ground_truth
+                    .iter()
+                    .flatten()
+                    .map(|p| (p.x as f64).hypot(p.y as f64))
+                    .fold(0.0, f64::max)
+                    + 1e-9
             };
-            report.range_bins =
-                range_bins(ground_truth, &kept, d as f32, threshold as f32, options.range_bin_width, max_range);
+            report.range_bins = range_bins(
+                ground_truth,
+                &kept,
+                d as f32,
+                threshold as f32,
+                options.range_bin_width,
+                max_range,
+            );
             report.range_bins_distance = Some(d);
             report.range_bins_threshold = Some(threshold);
         }
@@ -154,7 +187,13 @@ fn metrics_json(m: &Metrics) -> Value {
 }
 
 /// The `--json` document (schema in the README).
-pub fn to_json(dataset: &str, scans: usize, ground_truth: usize, options: &EvalOptions, models: &[ModelReport]) -> Value {
+pub fn to_json(
+    dataset: &str,
+    scans: usize,
+    ground_truth: usize,
+    options: &EvalOptions,
+    models: &[ModelReport],
+) -> Value {
     let models: Vec<Value> = models
         .iter()
         .map(|model| {
@@ -205,9 +244,22 @@ fn cell(v: Option<f64>) -> String {
 /// threshold at 0.5.
 pub fn table(protocol: Protocol, models: &[ModelReport], ap_points: usize) -> String {
     let mut out = String::new();
-    let name_width = models.iter().map(|m| m.name.len()).max().unwrap_or(5).max(5);
-    let headers = ["mAP", "mPeak-F1", "mEER", "AP@0.5", "F1@0.5", "EER@0.5", "AP@0.3", "F1@0.3", "EER@0.3", "thr@0.5"];
-    let _ = writeln!(out, "{} protocol (AP over {} recall levels; means over its distances)", protocol.name().to_uppercase(), ap_points);
+    let name_width = models
+        .iter()
+        .map(|m| m.name.len())
+        .max()
+        .unwrap_or(5)
+        .max(5);
+    let headers = [
+        "mAP", "mPeak-F1", "mEER", "AP@0.5", "F1@0.5", "EER@0.5", "AP@0.3", "F1@0.3", "EER@0.3",
+        "thr@0.5",
+    ];
+    let _ = writeln!(
+        out,
+        "{} protocol (AP over {} recall levels; means over its distances)",
+        protocol.name().to_uppercase(),
+        ap_points
+    );
     let _ = write!(out, "{:<name_width$}", "model");
     for h in headers {
         let _ = write!(out, " {h:>8}");
@@ -244,12 +296,20 @@ pub fn curve_csv(curve: &PrCurve) -> String {
     let mut out = String::with_capacity(curve.len() * 30 + 32);
     out.push_str("recall,precision,threshold\n");
     for i in 0..curve.len() {
-        let _ = writeln!(out, "{},{},{}", curve.recall[i], curve.precision[i], curve.threshold[i]);
+        let _ = writeln!(
+            out,
+            "{},{},{}",
+            curve.recall[i], curve.precision[i], curve.threshold[i]
+        );
     }
     out
 }
 
 /// The CSV file name of a curve: `<name>.<protocol>.d<0.30>.csv`.
 pub fn curve_file_name(model: &str, protocol: Protocol, distance: f64) -> String {
-    format!("{model}.{}.d{}.csv", protocol.name(), distance_key(distance))
+    format!(
+        "{model}.{}.d{}.csv",
+        protocol.name(),
+        distance_key(distance)
+    )
 }

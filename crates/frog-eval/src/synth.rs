@@ -24,7 +24,14 @@ pub struct SynthConfig {
 impl SynthConfig {
     /// The shape of the FROG test split: 50,088 scans.
     pub fn frog_test_split() -> Self {
-        Self { scans: 50_088, mean_people: 2.5, mean_detections: 22.0, seed: 2024, with_ranges: false, validation_fraction: 0.0 }
+        Self {
+            scans: 50_088,
+            mean_people: 2.5,
+            mean_detections: 22.0,
+            seed: 2024,
+            with_ranges: false,
+            validation_fraction: 0.0,
+        }
     }
 }
 
@@ -126,7 +133,8 @@ pub fn generate(config: &SynthConfig) -> SynthSet {
                 });
             }
         }
-        let false_alarms = rng.poisson((config.mean_detections - 1.4 * config.mean_people).max(0.0));
+        let false_alarms =
+            rng.poisson((config.mean_detections - 1.4 * config.mean_people).max(0.0));
         for _ in 0..false_alarms {
             let distance = rng.range(0.3, 10.5);
             let angle = rng.range(-FOV / 2.0, FOV / 2.0);
@@ -144,7 +152,14 @@ pub fn generate(config: &SynthConfig) -> SynthSet {
         }
         split.push(u8::from(rng.uniform() < config.validation_fraction));
     }
-    SynthSet { circles, circle_num, ranges, timestamps, split, detections }
+    SynthSet {
+        circles,
+        circle_num,
+        ranges,
+        timestamps,
+        split,
+        detections,
+    }
 }
 
 /// Ranges of one scan: a rectangular room, legs as two small circles per person.
@@ -197,14 +212,27 @@ pub fn write_dataset(path: &Path, set: &SynthSet) -> Result<(), String> {
             next += num;
         }
         let flat: Vec<f32> = set.circles.iter().flatten().copied().collect();
-        let circles = ndarray::Array2::from_shape_vec((set.circles.len(), 6), flat).expect("rows have 6 columns");
-        file.new_dataset_builder().deflate(4).with_data(&circles).create("circles")?;
-        file.new_dataset_builder().with_data(&ndarray::Array1::from(idx)).create("circle_idx")?;
-        file.new_dataset_builder().with_data(&ndarray::Array1::from(set.circle_num.clone())).create("circle_num")?;
-        file.new_dataset_builder().with_data(&ndarray::Array1::from(set.timestamps.clone())).create("timestamps")?;
-        file.new_dataset_builder().with_data(&ndarray::Array1::from(set.split.clone())).create("split")?;
+        let circles = ndarray::Array2::from_shape_vec((set.circles.len(), 6), flat)
+            .expect("rows have 6 columns");
+        file.new_dataset_builder()
+            .deflate(4)
+            .with_data(&circles)
+            .create("circles")?;
+        file.new_dataset_builder()
+            .with_data(&ndarray::Array1::from(idx))
+            .create("circle_idx")?;
+        file.new_dataset_builder()
+            .with_data(&ndarray::Array1::from(set.circle_num.clone()))
+            .create("circle_num")?;
+        file.new_dataset_builder()
+            .with_data(&ndarray::Array1::from(set.timestamps.clone()))
+            .create("timestamps")?;
+        file.new_dataset_builder()
+            .with_data(&ndarray::Array1::from(set.split.clone()))
+            .create("split")?;
         if let Some(ranges) = &set.ranges {
-            let scans = ndarray::Array2::from_shape_vec((n, BEAMS), ranges.clone()).expect("rows have 720 beams");
+            let scans = ndarray::Array2::from_shape_vec((n, BEAMS), ranges.clone())
+                .expect("rows have 720 beams");
             file.new_dataset_builder()
                 .chunk((n.clamp(1, 64), BEAMS))
                 .shuffle()

@@ -11,12 +11,18 @@ fn repo() -> PathBuf {
 }
 
 fn frog_eval(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_frog-eval")).args(args).output().expect("binary runs")
+    Command::new(env!("CARGO_BIN_EXE_frog-eval"))
+        .args(args)
+        .output()
+        .expect("binary runs")
 }
 
 fn sample() -> (String, String) {
     let dir = repo().join("data/sample");
-    (dir.join("dataset.h5").display().to_string(), dir.join("detections.npz").display().to_string())
+    (
+        dir.join("dataset.h5").display().to_string(),
+        dir.join("detections.npz").display().to_string(),
+    )
 }
 
 /// Asserts exit code 2, no panic, and that stderr mentions every `needle`.
@@ -39,8 +45,12 @@ fn valid_layout(file: &hdf5::File, circles: &[f32], idx: &[u32], num: &[u32]) ->
     let rows = circles.len() / 6;
     let c = ndarray::Array2::from_shape_vec((rows, 6), circles.to_vec()).unwrap();
     file.new_dataset_builder().with_data(&c).create("circles")?;
-    file.new_dataset_builder().with_data(&ndarray::Array1::from(idx.to_vec())).create("circle_idx")?;
-    file.new_dataset_builder().with_data(&ndarray::Array1::from(num.to_vec())).create("circle_num")?;
+    file.new_dataset_builder()
+        .with_data(&ndarray::Array1::from(idx.to_vec()))
+        .create("circle_idx")?;
+    file.new_dataset_builder()
+        .with_data(&ndarray::Array1::from(num.to_vec()))
+        .create("circle_num")?;
     Ok(())
 }
 
@@ -63,19 +73,47 @@ fn sample_runs_and_writes_every_output() {
     let curves = tmp.path().join("curves");
     let png = tmp.path().join("pr.png");
     let out = frog_eval(&[
-        "--dataset", &dataset, "--detections", &format!("lfe={detections}"), "--protocol", "both",
-        "--json", json.to_str().unwrap(), "--curves", curves.to_str().unwrap(), "--plot", png.to_str().unwrap(),
+        "--dataset",
+        &dataset,
+        "--detections",
+        &format!("lfe={detections}"),
+        "--protocol",
+        "both",
+        "--json",
+        json.to_str().unwrap(),
+        "--curves",
+        curves.to_str().unwrap(),
+        "--plot",
+        png.to_str().unwrap(),
     ]);
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(stdout.contains("FROG protocol") && stdout.contains("DROW protocol") && stdout.contains("lfe"), "{stdout}");
-    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("FROG protocol")
+            && stdout.contains("DROW protocol")
+            && stdout.contains("lfe"),
+        "{stdout}"
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(doc["scans"], 200);
     let model = &doc["models"][0];
     assert_eq!(model["name"], "lfe");
     for key in ["0.30", "0.35", "0.40", "0.45", "0.50"] {
         let m = &model["frog"]["distances"][key];
-        for field in ["ap", "ap11", "auc", "peak_f1", "peak_f1_threshold", "eer", "points"] {
+        for field in [
+            "ap",
+            "ap11",
+            "auc",
+            "peak_f1",
+            "peak_f1_threshold",
+            "eer",
+            "points",
+        ] {
             assert!(m[field].is_number(), "frog {key} {field}: {m}");
         }
     }
@@ -85,12 +123,22 @@ fn sample_runs_and_writes_every_output() {
     let csv = std::fs::read_to_string(curves.join("lfe.frog.d0.30.csv")).unwrap();
     assert!(csv.starts_with("recall,precision,threshold\n"));
     // Round trip: every value parses back.
-    let points = model["frog"]["distances"]["0.30"]["points"].as_u64().unwrap() as usize;
+    let points = model["frog"]["distances"]["0.30"]["points"]
+        .as_u64()
+        .unwrap() as usize;
     assert_eq!(csv.lines().count(), points + 1);
     let png_bytes = std::fs::read(&png).unwrap();
     assert!(png_bytes.starts_with(b"\x89PNG"));
     let svg = tmp.path().join("pr.svg");
-    let out = frog_eval(&["--dataset", &dataset, "--detections", &detections, "--plot", svg.to_str().unwrap(), "-q"]);
+    let out = frog_eval(&[
+        "--dataset",
+        &dataset,
+        "--detections",
+        &detections,
+        "--plot",
+        svg.to_str().unwrap(),
+        "-q",
+    ]);
     assert!(out.status.success());
     assert!(out.stdout.is_empty(), "--quiet prints nothing");
     assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
@@ -99,39 +147,76 @@ fn sample_runs_and_writes_every_output() {
 #[test]
 fn golden_case_via_cli_matches_expected_json() {
     let golden = repo().join("../shared/golden/crowded");
-    assert!(golden.exists(), "golden cases missing at {}", golden.display());
+    assert!(
+        golden.exists(),
+        "golden cases missing at {}",
+        golden.display()
+    );
     let tmp = tempfile::tempdir().unwrap();
     let json = tmp.path().join("out.json");
     let out = frog_eval(&[
-        "--dataset", golden.join("dataset.h5").to_str().unwrap(),
-        "--detections", golden.join("detections.npz").to_str().unwrap(),
-        "--protocol", "both", "--json", json.to_str().unwrap(),
+        "--dataset",
+        golden.join("dataset.h5").to_str().unwrap(),
+        "--detections",
+        golden.join("detections.npz").to_str().unwrap(),
+        "--protocol",
+        "both",
+        "--json",
+        json.to_str().unwrap(),
     ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let got: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    let want: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(golden.join("expected/expected.json")).unwrap()).unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let got: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let want: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(golden.join("expected/expected.json")).unwrap(),
+    )
+    .unwrap();
     let model = &got["models"][0];
-    for (proto, keys) in [("frog", vec!["0.30", "0.35", "0.40", "0.45", "0.50"]), ("drow", vec!["0.30", "0.50"])] {
+    for (proto, keys) in [
+        ("frog", vec!["0.30", "0.35", "0.40", "0.45", "0.50"]),
+        ("drow", vec!["0.30", "0.50"]),
+    ] {
         for k in keys {
             let (g, w) = (&model[proto]["distances"][k], &want[proto][k]);
-            for (gf, wf) in [("ap", "ap101"), ("ap11", "ap11"), ("auc", "auc"), ("peak_f1", "peak_f1"), ("eer", "eer")] {
+            for (gf, wf) in [
+                ("ap", "ap101"),
+                ("ap11", "ap11"),
+                ("auc", "auc"),
+                ("peak_f1", "peak_f1"),
+                ("eer", "eer"),
+            ] {
                 let (a, b) = (g[gf].as_f64().unwrap(), w[wf].as_f64().unwrap());
                 assert!((a - b).abs() <= 1e-6, "{proto} {k} {gf}: {a} vs {b}");
             }
         }
     }
-    let mean = (model["frog"]["mean"]["ap"].as_f64().unwrap() - want["frog_mean"]["ap101"].as_f64().unwrap()).abs();
+    let mean = (model["frog"]["mean"]["ap"].as_f64().unwrap()
+        - want["frog_mean"]["ap101"].as_f64().unwrap())
+    .abs();
     assert!(mean <= 1e-6);
 }
 
 #[test]
 fn missing_file() {
     let (_, detections) = sample();
-    let out = frog_eval(&["--dataset", "/nonexistent/data.h5", "--detections", &detections]);
+    let out = frog_eval(&[
+        "--dataset",
+        "/nonexistent/data.h5",
+        "--detections",
+        &detections,
+    ]);
     assert_bad_input(&out, &["/nonexistent/data.h5", "cannot read"]);
     let (dataset, _) = sample();
-    let out = frog_eval(&["--dataset", &dataset, "--detections", "/nonexistent/dets.npz"]);
+    let out = frog_eval(&[
+        "--dataset",
+        &dataset,
+        "--detections",
+        "/nonexistent/dets.npz",
+    ]);
     assert_bad_input(&out, &["/nonexistent/dets.npz"]);
 }
 
@@ -141,9 +226,19 @@ fn not_hdf5() {
     let bogus = tmp.path().join("bogus.h5");
     std::fs::write(&bogus, b"this is not an HDF5 file at all").unwrap();
     let (_, detections) = sample();
-    let out = frog_eval(&["--dataset", bogus.to_str().unwrap(), "--detections", &detections]);
+    let out = frog_eval(&[
+        "--dataset",
+        bogus.to_str().unwrap(),
+        "--detections",
+        &detections,
+    ]);
     assert_bad_input(&out, &["bogus.h5", "not an HDF5 file"]);
-    let out = frog_eval(&["--dataset", &sample().0, "--detections", bogus.to_str().unwrap()]);
+    let out = frog_eval(&[
+        "--dataset",
+        &sample().0,
+        "--detections",
+        bogus.to_str().unwrap(),
+    ]);
     assert_bad_input(&out, &["bogus.h5", "unrecognised file signature"]);
 }
 
@@ -154,15 +249,34 @@ fn missing_array() {
     write_h5(&path, |f| {
         let c = ndarray::Array2::from_shape_vec((1, 6), ONE_PERSON.to_vec()).unwrap();
         f.new_dataset_builder().with_data(&c).create("circles")?;
-        f.new_dataset_builder().with_data(&ndarray::arr1(&[0u32])).create("circle_idx")?;
+        f.new_dataset_builder()
+            .with_data(&ndarray::arr1(&[0u32]))
+            .create("circle_idx")?;
         Ok(())
     });
-    let out = frog_eval(&["--dataset", path.to_str().unwrap(), "--detections", &sample().1]);
+    let out = frog_eval(&[
+        "--dataset",
+        path.to_str().unwrap(),
+        "--detections",
+        &sample().1,
+    ]);
     assert_bad_input(&out, &["no_num.h5", "missing array `circle_num`", "uint32"]);
     // Detections without `nums` (either spelling).
     let npz_path = tmp.path().join("no_nums.npz");
-    std::fs::write(&npz_path, npz::write(&[("people", NpzMember::F32(&[1, 3], &[0.9, 1.0, 0.0])), ("idxs", NpzMember::U32(&[1], &[0]))])).unwrap();
-    let out = frog_eval(&["--dataset", path.to_str().unwrap(), "--detections", npz_path.to_str().unwrap()]);
+    std::fs::write(
+        &npz_path,
+        npz::write(&[
+            ("people", NpzMember::F32(&[1, 3], &[0.9, 1.0, 0.0])),
+            ("idxs", NpzMember::U32(&[1], &[0])),
+        ]),
+    )
+    .unwrap();
+    let out = frog_eval(&[
+        "--dataset",
+        path.to_str().unwrap(),
+        "--detections",
+        npz_path.to_str().unwrap(),
+    ]);
     assert_bad_input(&out, &["no_num.h5"]);
 }
 
@@ -171,14 +285,28 @@ fn wrong_dtype() {
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("f64.h5");
     write_h5(&path, |f| {
-        let c = ndarray::Array2::from_shape_vec((1, 6), ONE_PERSON.iter().map(|&v| v as f64).collect()).unwrap();
+        let c =
+            ndarray::Array2::from_shape_vec((1, 6), ONE_PERSON.iter().map(|&v| v as f64).collect())
+                .unwrap();
         f.new_dataset_builder().with_data(&c).create("circles")?;
-        f.new_dataset_builder().with_data(&ndarray::arr1(&[0u32])).create("circle_idx")?;
-        f.new_dataset_builder().with_data(&ndarray::arr1(&[1u32])).create("circle_num")?;
+        f.new_dataset_builder()
+            .with_data(&ndarray::arr1(&[0u32]))
+            .create("circle_idx")?;
+        f.new_dataset_builder()
+            .with_data(&ndarray::arr1(&[1u32]))
+            .create("circle_num")?;
         Ok(())
     });
-    let out = frog_eval(&["--dataset", path.to_str().unwrap(), "--detections", &sample().1]);
-    assert_bad_input(&out, &["f64.h5", "`circles`", "float64", "expected float32"]);
+    let out = frog_eval(&[
+        "--dataset",
+        path.to_str().unwrap(),
+        "--detections",
+        &sample().1,
+    ]);
+    assert_bad_input(
+        &out,
+        &["f64.h5", "`circles`", "float64", "expected float32"],
+    );
     let npz_path = tmp.path().join("float_idx.npz");
     std::fs::write(
         &npz_path,
@@ -191,8 +319,16 @@ fn wrong_dtype() {
     .unwrap();
     let good = tmp.path().join("good.h5");
     write_h5(&good, |f| valid_layout(f, &ONE_PERSON, &[0], &[1]));
-    let out = frog_eval(&["--dataset", good.to_str().unwrap(), "--detections", npz_path.to_str().unwrap()]);
-    assert_bad_input(&out, &["float_idx.npz", "`idxs`", "float64", "unsigned integer"]);
+    let out = frog_eval(&[
+        "--dataset",
+        good.to_str().unwrap(),
+        "--detections",
+        npz_path.to_str().unwrap(),
+    ]);
+    assert_bad_input(
+        &out,
+        &["float_idx.npz", "`idxs`", "float64", "unsigned integer"],
+    );
 }
 
 #[test]
@@ -200,13 +336,26 @@ fn layout_beyond_array() {
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("damaged.h5");
     write_h5(&path, |f| valid_layout(f, &ONE_PERSON, &[0, 1], &[1, 1]));
-    let out = frog_eval(&["--dataset", path.to_str().unwrap(), "--detections", &sample().1]);
-    assert_bad_input(&out, &["damaged.h5", "circle_idx/circle_num", "scan 1", "exceeds"]);
+    let out = frog_eval(&[
+        "--dataset",
+        path.to_str().unwrap(),
+        "--detections",
+        &sample().1,
+    ]);
+    assert_bad_input(
+        &out,
+        &["damaged.h5", "circle_idx/circle_num", "scan 1", "exceeds"],
+    );
     let good = tmp.path().join("good.h5");
     write_h5(&good, |f| valid_layout(f, &ONE_PERSON, &[0], &[1]));
     let dets = tmp.path().join("dets.npz");
     write_npz(&dets, &[0.9, 1.0, 0.0], &[0], &[4]);
-    let out = frog_eval(&["--dataset", good.to_str().unwrap(), "--detections", dets.to_str().unwrap()]);
+    let out = frog_eval(&[
+        "--dataset",
+        good.to_str().unwrap(),
+        "--detections",
+        dets.to_str().unwrap(),
+    ]);
     assert_bad_input(&out, &["dets.npz", "idxs/nums", "exceeds"]);
 }
 
@@ -214,10 +363,17 @@ fn layout_beyond_array() {
 fn scan_count_mismatch() {
     let tmp = tempfile::tempdir().unwrap();
     let good = tmp.path().join("two.h5");
-    write_h5(&good, |f| valid_layout(f, &[ONE_PERSON, ONE_PERSON].concat(), &[0, 1], &[1, 1]));
+    write_h5(&good, |f| {
+        valid_layout(f, &[ONE_PERSON, ONE_PERSON].concat(), &[0, 1], &[1, 1])
+    });
     let dets = tmp.path().join("three.npz");
     write_npz(&dets, &[0.9, 1.0, 0.0], &[0, 1, 1], &[1, 0, 0]);
-    let out = frog_eval(&["--dataset", good.to_str().unwrap(), "--detections", dets.to_str().unwrap()]);
+    let out = frog_eval(&[
+        "--dataset",
+        good.to_str().unwrap(),
+        "--detections",
+        dets.to_str().unwrap(),
+    ]);
     assert_bad_input(&out, &["three.npz", "two.h5", "3 scans", "has 2"]);
 }
 
@@ -226,11 +382,23 @@ fn non_finite_detections() {
     let tmp = tempfile::tempdir().unwrap();
     let good = tmp.path().join("good.h5");
     write_h5(&good, |f| valid_layout(f, &ONE_PERSON, &[0], &[1]));
-    for (name, row) in [("nan_score", [f32::NAN, 1.0, 0.0]), ("inf_x", [0.5, f32::INFINITY, 0.0]), ("nan_y", [0.5, 1.0, f32::NAN])] {
+    for (name, row) in [
+        ("nan_score", [f32::NAN, 1.0, 0.0]),
+        ("inf_x", [0.5, f32::INFINITY, 0.0]),
+        ("nan_y", [0.5, 1.0, f32::NAN]),
+    ] {
         let dets = tmp.path().join(format!("{name}.npz"));
         write_npz(&dets, &[[0.9, 1.0, 0.0], row].concat(), &[0], &[2]);
-        let out = frog_eval(&["--dataset", good.to_str().unwrap(), "--detections", dets.to_str().unwrap()]);
-        assert_bad_input(&out, &[&format!("{name}.npz"), "`people`", "row 1", "finite"]);
+        let out = frog_eval(&[
+            "--dataset",
+            good.to_str().unwrap(),
+            "--detections",
+            dets.to_str().unwrap(),
+        ]);
+        assert_bad_input(
+            &out,
+            &[&format!("{name}.npz"), "`people`", "row 1", "finite"],
+        );
     }
 }
 
@@ -239,12 +407,23 @@ fn empty_dataset() {
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("empty.h5");
     write_h5(&path, |f| {
-        f.new_dataset_builder().with_data(&ndarray::Array2::<f32>::zeros((0, 6))).create("circles")?;
-        f.new_dataset_builder().with_data(&ndarray::Array1::<u32>::zeros(0)).create("circle_idx")?;
-        f.new_dataset_builder().with_data(&ndarray::Array1::<u32>::zeros(0)).create("circle_num")?;
+        f.new_dataset_builder()
+            .with_data(&ndarray::Array2::<f32>::zeros((0, 6)))
+            .create("circles")?;
+        f.new_dataset_builder()
+            .with_data(&ndarray::Array1::<u32>::zeros(0))
+            .create("circle_idx")?;
+        f.new_dataset_builder()
+            .with_data(&ndarray::Array1::<u32>::zeros(0))
+            .create("circle_num")?;
         Ok(())
     });
-    let out = frog_eval(&["--dataset", path.to_str().unwrap(), "--detections", &sample().1]);
+    let out = frog_eval(&[
+        "--dataset",
+        path.to_str().unwrap(),
+        "--detections",
+        &sample().1,
+    ]);
     assert_bad_input(&out, &["empty.h5", "no scans"]);
 }
 
@@ -255,7 +434,12 @@ fn truncated_npz() {
     for cut in [bytes.len() / 2, bytes.len() - 10, 30] {
         let path = tmp.path().join(format!("cut{cut}.npz"));
         std::fs::write(&path, &bytes[..cut]).unwrap();
-        let out = frog_eval(&["--dataset", &sample().0, "--detections", path.to_str().unwrap()]);
+        let out = frog_eval(&[
+            "--dataset",
+            &sample().0,
+            "--detections",
+            path.to_str().unwrap(),
+        ]);
         assert_bad_input(&out, &[&format!("cut{cut}.npz")]);
     }
 }
@@ -263,46 +447,111 @@ fn truncated_npz() {
 #[test]
 fn bad_arguments() {
     let (dataset, detections) = sample();
-    let out = frog_eval(&["--dataset", &dataset, "--detections", &detections, "--distances", "0.5:0.1:0.3"]);
+    let out = frog_eval(&[
+        "--dataset",
+        &dataset,
+        "--detections",
+        &detections,
+        "--distances",
+        "0.5:0.1:0.3",
+    ]);
     assert_bad_input(&out, &["invalid distances"]);
-    let out = frog_eval(&["--dataset", &dataset, "--detections", &detections, "--plot", "/tmp/x.gif"]);
-    assert_eq!(out.status.code(), Some(1), "an unsupported output is not bad input");
-    let out = frog_eval(&["--dataset", &dataset, "--detections", &detections, "--split", "train"]);
-    assert!(out.status.success(), "the sample has a split array: {}", String::from_utf8_lossy(&out.stderr));
+    let out = frog_eval(&[
+        "--dataset",
+        &dataset,
+        "--detections",
+        &detections,
+        "--plot",
+        "/tmp/x.gif",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "an unsupported output is not bad input"
+    );
+    let out = frog_eval(&[
+        "--dataset",
+        &dataset,
+        "--detections",
+        &detections,
+        "--split",
+        "train",
+    ]);
+    assert!(
+        out.status.success(),
+        "the sample has a split array: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]
 fn kitti_directory_and_h5_detections_agree_with_npz() {
     let tmp = tempfile::tempdir().unwrap();
     let dataset = tmp.path().join("d.h5");
-    write_h5(&dataset, |f| valid_layout(f, &[ONE_PERSON, [3.0, 1.0, 0.3, 3.16, 0.32, 0.09]].concat(), &[0, 1], &[1, 1]));
+    write_h5(&dataset, |f| {
+        valid_layout(
+            f,
+            &[ONE_PERSON, [3.0, 1.0, 0.3, 3.16, 0.32, 0.09]].concat(),
+            &[0, 1],
+            &[1, 1],
+        )
+    });
     let rows = [0.9f32, 1.1, 0.0, 0.4, 5.0, 5.0, 0.7, 3.0, 1.2];
     let npz_path = tmp.path().join("d.npz");
     write_npz(&npz_path, &rows, &[0, 2], &[2, 1]);
     let kitti = tmp.path().join("kitti");
     std::fs::create_dir(&kitti).unwrap();
     std::fs::write(kitti.join("000000.txt"), "Pedestrian 0 0 0 0 0 0 0 0 0 0 0 1.1 0.0 0 0 0.9\nPedestrian 0 1 0 0 0 0 0 0 0 0 0 5.0 5.0 0 0 0.4\n").unwrap();
-    std::fs::write(kitti.join("000001.txt"), "Pedestrian 0 0 0 0 0 0 0 0 0 0 0 0 3.0 1.2 0 0 0.7\n").unwrap();
+    std::fs::write(
+        kitti.join("000001.txt"),
+        "Pedestrian 0 0 0 0 0 0 0 0 0 0 0 0 3.0 1.2 0 0 0.7\n",
+    )
+    .unwrap();
     let h5_path = tmp.path().join("dets.h5");
     write_h5(&h5_path, |f| {
         let people = ndarray::Array2::from_shape_vec((3, 3), rows.to_vec()).unwrap();
-        f.new_dataset_builder().with_data(&people).create("circles")?;
-        f.new_dataset_builder().with_data(&ndarray::arr1(&[0u32, 2])).create("circle_idx")?;
-        f.new_dataset_builder().with_data(&ndarray::arr1(&[2u32, 1])).create("circle_num")?;
+        f.new_dataset_builder()
+            .with_data(&people)
+            .create("circles")?;
+        f.new_dataset_builder()
+            .with_data(&ndarray::arr1(&[0u32, 2]))
+            .create("circle_idx")?;
+        f.new_dataset_builder()
+            .with_data(&ndarray::arr1(&[2u32, 1]))
+            .create("circle_num")?;
         Ok(())
     });
     let mut outputs = Vec::new();
     for det in [&npz_path, &kitti, &h5_path] {
         let json = tmp.path().join("o.json");
-        let out = frog_eval(&["--dataset", dataset.to_str().unwrap(), "--detections", &format!("m={}", det.display()), "--json", json.to_str().unwrap(), "-q"]);
-        assert!(out.status.success(), "{}: {}", det.display(), String::from_utf8_lossy(&out.stderr));
-        let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let out = frog_eval(&[
+            "--dataset",
+            dataset.to_str().unwrap(),
+            "--detections",
+            &format!("m={}", det.display()),
+            "--json",
+            json.to_str().unwrap(),
+            "-q",
+        ]);
+        assert!(
+            out.status.success(),
+            "{}: {}",
+            det.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let doc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
         outputs.push(doc["models"][0]["frog"].clone());
     }
     assert_eq!(outputs[0], outputs[1]);
     assert_eq!(outputs[0], outputs[2]);
     // A gap in the KITTI numbering is an error naming the missing scan.
     std::fs::rename(kitti.join("000001.txt"), kitti.join("000002.txt")).unwrap();
-    let out = frog_eval(&["--dataset", dataset.to_str().unwrap(), "--detections", kitti.to_str().unwrap()]);
+    let out = frog_eval(&[
+        "--dataset",
+        dataset.to_str().unwrap(),
+        "--detections",
+        kitti.to_str().unwrap(),
+    ]);
     assert_bad_input(&out, &["scan 1 has no file"]);
 }

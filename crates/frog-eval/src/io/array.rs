@@ -87,7 +87,11 @@ impl RawArray {
                 })
             }
         };
-        if let Some((i, &x)) = values.iter().enumerate().find(|(_, &x)| x > u32::MAX as u64) {
+        if let Some((i, &x)) = values
+            .iter()
+            .enumerate()
+            .find(|(_, &x)| x > u32::MAX as u64)
+        {
             return Err(invalid(i, x.to_string()));
         }
         Ok(values)
@@ -95,7 +99,12 @@ impl RawArray {
 
     /// Checks that the array is one-dimensional with `expected_len` entries
     /// (when given).
-    pub fn expect_1d(&self, path: &Path, array: &str, expected_len: Option<usize>) -> Result<(), ReadError> {
+    pub fn expect_1d(
+        &self,
+        path: &Path,
+        array: &str,
+        expected_len: Option<usize>,
+    ) -> Result<(), ReadError> {
         let ok = self.shape.len() == 1 && expected_len.is_none_or(|n| self.shape[0] == n);
         if ok {
             Ok(())

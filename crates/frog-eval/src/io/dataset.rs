@@ -42,9 +42,15 @@ impl Dataset {
         let labels = self.split.as_ref().ok_or_else(|| ReadError::MissingArray {
             path: self.path.clone(),
             array: "split".into(),
-            expected: "uint8 (N,) with 0 train, 1 validation; use --split all for files without it".into(),
+            expected: "uint8 (N,) with 0 train, 1 validation; use --split all for files without it"
+                .into(),
         })?;
-        Ok(labels.iter().enumerate().filter(|(_, &l)| l == label).map(|(i, _)| i).collect())
+        Ok(labels
+            .iter()
+            .enumerate()
+            .filter(|(_, &l)| l == label)
+            .map(|(i, _)| i)
+            .collect())
     }
 }
 
@@ -73,13 +79,23 @@ pub fn read_dataset(path: &Path) -> Result<Dataset, ReadError> {
     let circles = read_circles(&file, path)?;
     let (idx, num) = read_layout(&file, path)?;
     let split = read_split(&file, path, idx.len())?;
-    let points: Vec<Point> = circles.chunks_exact(6).map(|r| Point { x: r[0], y: r[1] }).collect();
-    let ground_truth = PerScan::from_idx_num(points, &idx, &num).map_err(|e| ReadError::InvalidValue {
+    let points: Vec<Point> = circles
+        .chunks_exact(6)
+        .map(|r| Point { x: r[0], y: r[1] })
+        .collect();
+    let ground_truth =
+        PerScan::from_idx_num(points, &idx, &num).map_err(|e| ReadError::InvalidValue {
+            path: path.into(),
+            array: "circle_idx/circle_num".into(),
+            detail: format!(
+                "{e} (the file is damaged or its layout arrays do not match `circles`)"
+            ),
+        })?;
+    Ok(Dataset {
         path: path.into(),
-        array: "circle_idx/circle_num".into(),
-        detail: format!("{e} (the file is damaged or its layout arrays do not match `circles`)"),
-    })?;
-    Ok(Dataset { path: path.into(), ground_truth, split })
+        ground_truth,
+        split,
+    })
 }
 
 /// Reads every array of a FROG dataset, validated as [`read_dataset`] does.
@@ -98,7 +114,12 @@ pub fn read_dataset_arrays(path: &Path) -> Result<DatasetArrays, ReadError> {
     }
     let num_beams = scans.shape[1];
     let scans = scans.into_f32(path, "scans")?;
-    let timestamps = h5::read(&file, path, "timestamps", "float64 (N,) seconds since the Unix epoch")?;
+    let timestamps = h5::read(
+        &file,
+        path,
+        "timestamps",
+        "float64 (N,) seconds since the Unix epoch",
+    )?;
     timestamps.expect_1d(path, "timestamps", Some(n))?;
     let timestamps = timestamps.into_f64(path, "timestamps")?;
     let circles = read_circles(&file, path)?;
@@ -126,7 +147,10 @@ fn read_circles(file: &hdf5::File, path: &Path) -> Result<Vec<f32>, ReadError> {
         });
     }
     let values = circles.into_f32(path, "circles")?;
-    if let Some(row) = values.chunks_exact(6).position(|r| !(r[0].is_finite() && r[1].is_finite())) {
+    if let Some(row) = values
+        .chunks_exact(6)
+        .position(|r| !(r[0].is_finite() && r[1].is_finite()))
+    {
         return Err(ReadError::InvalidValue {
             path: path.into(),
             array: "circles".into(),
@@ -149,7 +173,10 @@ fn read_layout(file: &hdf5::File, path: &Path) -> Result<(Vec<u64>, Vec<u64>), R
     }
     let num = h5::read(file, path, "circle_num", COUNT)?;
     num.expect_1d(path, "circle_num", Some(n))?;
-    Ok((idx.into_index(path, "circle_idx")?, num.into_index(path, "circle_num")?))
+    Ok((
+        idx.into_index(path, "circle_idx")?,
+        num.into_index(path, "circle_num")?,
+    ))
 }
 
 fn read_split(file: &hdf5::File, path: &Path, n: usize) -> Result<Option<Vec<u8>>, ReadError> {
@@ -163,7 +190,10 @@ fn read_split(file: &hdf5::File, path: &Path, n: usize) -> Result<Option<Vec<u8>
         return Err(ReadError::InvalidValue {
             path: path.into(),
             array: "split".into(),
-            detail: format!("entry {i} is {}, expected 0 (train) or 1 (validation)", values[i]),
+            detail: format!(
+                "entry {i} is {}, expected 0 (train) or 1 (validation)",
+                values[i]
+            ),
         });
     }
     Ok(Some(values.into_iter().map(|v| v as u8).collect()))

@@ -22,11 +22,17 @@ const NUMS: [&str; 2] = ["nums", "circle_num"];
 
 /// Reads detections from a `.npz` file, an HDF5 file or a KITTI directory.
 pub fn read_detections(path: &Path) -> Result<DetectionsFile, ReadError> {
-    let meta = std::fs::metadata(path).map_err(|source| ReadError::Io { path: path.into(), source })?;
+    let meta = std::fs::metadata(path).map_err(|source| ReadError::Io {
+        path: path.into(),
+        source,
+    })?;
     let detections = if meta.is_dir() {
         kitti::read_dir(path)?
     } else {
-        let bytes = std::fs::read(path).map_err(|source| ReadError::Io { path: path.into(), source })?;
+        let bytes = std::fs::read(path).map_err(|source| ReadError::Io {
+            path: path.into(),
+            source,
+        })?;
         let arrays = if bytes.starts_with(b"PK") {
             let wanted: Vec<&str> = PEOPLE.iter().chain(&IDXS).chain(&NUMS).copied().collect();
             npz::read(path, &bytes, &wanted)?
@@ -41,7 +47,10 @@ pub fn read_detections(path: &Path) -> Result<DetectionsFile, ReadError> {
         };
         from_arrays(path, arrays)?
     };
-    Ok(DetectionsFile { path: path.into(), detections })
+    Ok(DetectionsFile {
+        path: path.into(),
+        detections,
+    })
 }
 
 fn read_h5_arrays(path: &Path) -> Result<BTreeMap<String, RawArray>, ReadError> {
@@ -74,7 +83,10 @@ fn take(
 }
 
 /// Validates the three benchmark arrays and builds per-scan detections.
-pub fn from_arrays(path: &Path, mut arrays: BTreeMap<String, RawArray>) -> Result<PerScan<Detection>, ReadError> {
+pub fn from_arrays(
+    path: &Path,
+    mut arrays: BTreeMap<String, RawArray>,
+) -> Result<PerScan<Detection>, ReadError> {
     let (people_name, people) = take(path, &mut arrays, PEOPLE, "float32 (M, 3) rows score, x, y")?;
     let (idx_name, idx) = take(path, &mut arrays, IDXS, "uint32 (N,) first row per scan")?;
     let (num_name, num) = take(path, &mut arrays, NUMS, "uint32 (N,) rows per scan")?;
@@ -101,7 +113,11 @@ pub fn from_arrays(path: &Path, mut arrays: BTreeMap<String, RawArray>) -> Resul
                 detail: format!("row {row} is {r:?}; expected finite score, x, y"),
             });
         }
-        detections.push(Detection { score: r[0], x: r[1], y: r[2] });
+        detections.push(Detection {
+            score: r[0],
+            x: r[1],
+            y: r[2],
+        });
     }
     idx.expect_1d(path, &idx_name, None)?;
     num.expect_1d(path, &num_name, Some(idx.shape[0]))?;

@@ -6,19 +6,48 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 pub enum ReadError {
     #[error("{}: cannot read: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{}: not {expected} ({detail})", path.display())]
-    Format { path: PathBuf, expected: String, detail: String },
+    Format {
+        path: PathBuf,
+        expected: String,
+        detail: String,
+    },
     #[error("{}: missing array `{array}` (expected {expected})", path.display())]
-    MissingArray { path: PathBuf, array: String, expected: String },
+    MissingArray {
+        path: PathBuf,
+        array: String,
+        expected: String,
+    },
     #[error("{}: array `{array}` has dtype {found}, expected {expected}", path.display())]
-    WrongDtype { path: PathBuf, array: String, found: String, expected: String },
+    WrongDtype {
+        path: PathBuf,
+        array: String,
+        found: String,
+        expected: String,
+    },
     #[error("{}: array `{array}` has shape {found:?}, expected {expected}", path.display())]
-    WrongShape { path: PathBuf, array: String, found: Vec<usize>, expected: String },
+    WrongShape {
+        path: PathBuf,
+        array: String,
+        found: Vec<usize>,
+        expected: String,
+    },
     #[error("{}: array `{array}`: {detail}", path.display())]
-    InvalidValue { path: PathBuf, array: String, detail: String },
+    InvalidValue {
+        path: PathBuf,
+        array: String,
+        detail: String,
+    },
     #[error("{}: HDF5 error on `{array}`: {detail}", path.display())]
-    Hdf5 { path: PathBuf, array: String, detail: String },
+    Hdf5 {
+        path: PathBuf,
+        array: String,
+        detail: String,
+    },
 }
 
 impl ReadError {

@@ -10,7 +10,10 @@ pub const SIGNATURE: &[u8] = b"\x89HDF\r\n\x1a\n";
 
 /// Opens an HDF5 file for reading.
 pub fn open(path: &Path) -> Result<hdf5::File, ReadError> {
-    let metadata = std::fs::metadata(path).map_err(|source| ReadError::Io { path: path.into(), source })?;
+    let metadata = std::fs::metadata(path).map_err(|source| ReadError::Io {
+        path: path.into(),
+        source,
+    })?;
     if metadata.is_dir() {
         return Err(ReadError::Format {
             path: path.into(),
@@ -31,23 +34,49 @@ pub fn has(file: &hdf5::File, name: &str) -> bool {
 }
 
 /// Reads the root dataset `name`; `expected` describes it for the error when absent.
-pub fn read(file: &hdf5::File, path: &Path, name: &str, expected: &str) -> Result<RawArray, ReadError> {
+pub fn read(
+    file: &hdf5::File,
+    path: &Path,
+    name: &str,
+    expected: &str,
+) -> Result<RawArray, ReadError> {
     if !has(file, name) {
-        return Err(ReadError::MissingArray { path: path.into(), array: name.into(), expected: expected.into() });
+        return Err(ReadError::MissingArray {
+            path: path.into(),
+            array: name.into(),
+            expected: expected.into(),
+        });
     }
-    let h5err = |e: hdf5::Error| ReadError::Hdf5 { path: path.into(), array: name.into(), detail: e.to_string() };
+    let h5err = |e: hdf5::Error| ReadError::Hdf5 {
+        path: path.into(),
+        array: name.into(),
+        detail: e.to_string(),
+    };
     let ds = file.dataset(name).map_err(h5err)?;
     let descriptor = ds.dtype().and_then(|t| t.to_descriptor()).map_err(h5err)?;
     let shape = ds.shape();
     let reader = || ds.as_reader().no_convert();
     macro_rules! ints {
         ($t:ty, $variant:ident, $wide:ty) => {
-            Elements::$variant(reader().read_raw::<$t>().map_err(h5err)?.into_iter().map(<$wide>::from).collect())
+            Elements::$variant(
+                reader()
+                    .read_raw::<$t>()
+                    .map_err(h5err)?
+                    .into_iter()
+                    .map(<$wide>::from)
+                    .collect(),
+            )
         };
     }
     let (dtype, elements) = match &descriptor {
-        TypeDescriptor::Float(FloatSize::U4) => ("float32", Elements::F32(reader().read_raw::<f32>().map_err(h5err)?)),
-        TypeDescriptor::Float(FloatSize::U8) => ("float64", Elements::F64(reader().read_raw::<f64>().map_err(h5err)?)),
+        TypeDescriptor::Float(FloatSize::U4) => (
+            "float32",
+            Elements::F32(reader().read_raw::<f32>().map_err(h5err)?),
+        ),
+        TypeDescriptor::Float(FloatSize::U8) => (
+            "float64",
+            Elements::F64(reader().read_raw::<f64>().map_err(h5err)?),
+        ),
         TypeDescriptor::Integer(IntSize::U1) => ("int8", ints!(i8, Int, i64)),
         TypeDescriptor::Integer(IntSize::U2) => ("int16", ints!(i16, Int, i64)),
         TypeDescriptor::Integer(IntSize::U4) => ("int32", ints!(i32, Int, i64)),
@@ -65,5 +94,9 @@ pub fn read(file: &hdf5::File, path: &Path, name: &str, expected: &str) -> Resul
             })
         }
     };
-    Ok(RawArray { shape, dtype: dtype.into(), elements })
+    Ok(RawArray {
+        shape,
+        dtype: dtype.into(),
+        elements,
+    })
 }

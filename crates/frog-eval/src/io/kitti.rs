@@ -11,12 +11,17 @@ use std::path::Path;
 /// Reads a directory of per-scan KITTI files. Every scan `0..N-1` must have
 /// its file (an empty file is a scan without detections).
 pub fn read_dir(dir: &Path) -> Result<PerScan<Detection>, ReadError> {
-    let io = |source| ReadError::Io { path: dir.into(), source };
+    let io = |source| ReadError::Io {
+        path: dir.into(),
+        source,
+    };
     let mut files = Vec::new();
     for entry in std::fs::read_dir(dir).map_err(io)? {
         let entry = entry.map_err(io)?;
         let name = entry.file_name();
-        let Some(stem) = name.to_str().and_then(|n| n.strip_suffix(".txt")) else { continue };
+        let Some(stem) = name.to_str().and_then(|n| n.strip_suffix(".txt")) else {
+            continue;
+        };
         if stem.is_empty() || !stem.bytes().all(|b| b.is_ascii_digit()) {
             continue;
         }
@@ -41,10 +46,16 @@ pub fn read_dir(dir: &Path) -> Result<PerScan<Detection>, ReadError> {
             return Err(ReadError::Format {
                 path: dir.into(),
                 expected: "one NNNNNN.txt file per scan, numbered from 0 without gaps".into(),
-                detail: format!("scan {expected} has no file (next file is {})", path.display()),
+                detail: format!(
+                    "scan {expected} has no file (next file is {})",
+                    path.display()
+                ),
             });
         }
-        let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io { path: path.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io {
+            path: path.clone(),
+            source,
+        })?;
         detections.push_scan(parse_file(path, &text)?);
     }
     Ok(detections)
@@ -64,16 +75,26 @@ pub fn parse_file(path: &Path, text: &str) -> Result<Vec<Detection>, ReadError> 
             detail,
         };
         if fields.len() < 16 {
-            return Err(bad(format!("has {} fields, expected at least 16 (KITTI: ... x y z rotation score)", fields.len())));
+            return Err(bad(format!(
+                "has {} fields, expected at least 16 (KITTI: ... x y z rotation score)",
+                fields.len()
+            )));
         }
         let number = |i: usize, what: &str| -> Result<f32, ReadError> {
             match fields[i].parse::<f32>() {
                 Ok(v) if v.is_finite() => Ok(v),
-                _ => Err(bad(format!("field {i} ({what}) is '{}', expected a finite number", fields[i]))),
+                _ => Err(bad(format!(
+                    "field {i} ({what}) is '{}', expected a finite number",
+                    fields[i]
+                ))),
             }
         };
         let n = fields.len();
-        out.push(Detection { x: number(n - 5, "x")?, y: number(n - 4, "y")?, score: number(n - 1, "score")? });
+        out.push(Detection {
+            x: number(n - 5, "x")?,
+            y: number(n - 4, "y")?,
+            score: number(n - 1, "score")?,
+        });
     }
     Ok(out)
 }

@@ -72,9 +72,9 @@ fn parse_header(text: &str) -> Result<Vec<(String, HeaderValue)>, NpyError> {
                         Some(ch) if ch.is_ascii_digit() => current.push(ch),
                         Some(ch) if ch == ',' || ch == ')' || ch.is_whitespace() => {
                             if !current.is_empty() {
-                                let dim = current
-                                    .parse::<u64>()
-                                    .map_err(|_| NpyError(format!("shape entry {current} is too large")))?;
+                                let dim = current.parse::<u64>().map_err(|_| {
+                                    NpyError(format!("shape entry {current} is too large"))
+                                })?;
                                 dims.push(dim);
                                 current.clear();
                             }
@@ -129,16 +129,25 @@ fn parse_descr(descr: &str) -> Result<Descr, NpyError> {
         _ => ('=', descr),
     };
     let mut rest_chars = rest.chars();
-    let kind = rest_chars.next().ok_or_else(|| NpyError(format!("empty dtype '{descr}'")))?;
-    let size: usize = rest_chars
-        .as_str()
-        .parse()
-        .map_err(|_| NpyError(format!("unsupported dtype '{descr}' (expected e.g. '<f4' or '<u4')")))?;
+    let kind = rest_chars
+        .next()
+        .ok_or_else(|| NpyError(format!("empty dtype '{descr}'")))?;
+    let size: usize = rest_chars.as_str().parse().map_err(|_| {
+        NpyError(format!(
+            "unsupported dtype '{descr}' (expected e.g. '<f4' or '<u4')"
+        ))
+    })?;
     let supported = matches!((kind, size), ('f', 4 | 8) | ('i' | 'u', 1 | 2 | 4 | 8));
     if !supported {
-        return err(format!("unsupported dtype '{descr}' (expected a float32/float64 or integer array)"));
+        return err(format!(
+            "unsupported dtype '{descr}' (expected a float32/float64 or integer array)"
+        ));
     }
-    Ok(Descr { kind, size, big_endian: order == '>' })
+    Ok(Descr {
+        kind,
+        size,
+        big_endian: order == '>',
+    })
 }
 
 /// A human name for a dtype, as NumPy spells it.
@@ -162,7 +171,10 @@ pub fn parse(bytes: &[u8]) -> Result<RawArray, NpyError> {
             if bytes.len() < 12 {
                 return err("truncated .npy header");
             }
-            (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
+            (
+                u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+                12,
+            )
         }
         v => return err(format!("unsupported .npy version {v}")),
     };
@@ -194,7 +206,9 @@ pub fn parse(bytes: &[u8]) -> Result<RawArray, NpyError> {
         .try_fold(1usize, |acc, &d| acc.checked_mul(d))
         .ok_or_else(|| NpyError("shape too large".into()))?;
     let data = &bytes[data_start..];
-    let expected = count.checked_mul(descr.size).ok_or_else(|| NpyError("shape too large".into()))?;
+    let expected = count
+        .checked_mul(descr.size)
+        .ok_or_else(|| NpyError("shape too large".into()))?;
     if data.len() != expected {
         return err(format!(
             "data has {} bytes, expected {expected} for shape {shape:?} of {} (truncated or corrupt)",
@@ -206,7 +220,11 @@ pub fn parse(bytes: &[u8]) -> Result<RawArray, NpyError> {
     if fortran && shape.len() > 1 {
         elements = fortran_to_c(elements, &shape);
     }
-    Ok(RawArray { shape, dtype: dtype_name(descr), elements })
+    Ok(RawArray {
+        shape,
+        dtype: dtype_name(descr),
+        elements,
+    })
 }
 
 fn decode(data: &[u8], d: Descr) -> Elements {
@@ -214,7 +232,11 @@ fn decode(data: &[u8], d: Descr) -> Elements {
         ($t:ty, $n:expr) => {
             data.chunks_exact($n).map(|c| {
                 let arr: [u8; $n] = c.try_into().expect("chunk has the element size");
-                if d.big_endian { <$t>::from_be_bytes(arr) } else { <$t>::from_le_bytes(arr) }
+                if d.big_endian {
+                    <$t>::from_be_bytes(arr)
+                } else {
+                    <$t>::from_le_bytes(arr)
+                }
             })
         };
     }
@@ -298,8 +320,15 @@ impl NpyElement for u8 {
 /// Serialises a row-major array as `.npy` version 1.0.
 pub fn write<T: NpyElement>(shape: &[usize], data: &[T]) -> Vec<u8> {
     let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
-    let shape_text = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
-    let mut header = format!("{{'descr': '{}', 'fortran_order': False, 'shape': {shape_text}, }}", T::DESCR);
+    let shape_text = if dims.len() == 1 {
+        format!("({},)", dims[0])
+    } else {
+        format!("({})", dims.join(", "))
+    };
+    let mut header = format!(
+        "{{'descr': '{}', 'fortran_order': False, 'shape': {shape_text}, }}",
+        T::DESCR
+    );
     // Pad so that the data starts at a multiple of 64 bytes, ending in '\n'.
     let unpadded = MAGIC.len() + 4 + header.len() + 1;
     header.push_str(&" ".repeat((64 - unpadded % 64) % 64));
@@ -322,10 +351,16 @@ mod tests {
     #[test]
     fn round_trip() {
         let bytes = write(&[2, 3], &[1.0f32, 2.0, 3.0, 4.0, 5.0, 6.0]);
-        assert_eq!((MAGIC.len() + 4 + u16::from_le_bytes([bytes[8], bytes[9]]) as usize) % 64, 0);
+        assert_eq!(
+            (MAGIC.len() + 4 + u16::from_le_bytes([bytes[8], bytes[9]]) as usize) % 64,
+            0
+        );
         let a = parse(&bytes).unwrap();
         assert_eq!(a.shape, vec![2, 3]);
-        assert_eq!(a.elements, Elements::F32(vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]));
+        assert_eq!(
+            a.elements,
+            Elements::F32(vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+        );
     }
 
     #[test]
@@ -340,7 +375,10 @@ mod tests {
     #[test]
     fn truncated_data_is_an_error() {
         let bytes = write(&[4], &[1.0f32; 4]);
-        assert!(parse(&bytes[..bytes.len() - 1]).unwrap_err().0.contains("truncated"));
+        assert!(parse(&bytes[..bytes.len() - 1])
+            .unwrap_err()
+            .0
+            .contains("truncated"));
         assert!(parse(&bytes[..5]).is_err());
     }
 

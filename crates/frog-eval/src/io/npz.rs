@@ -8,19 +8,34 @@ use std::path::Path;
 /// Reads every `.npy` member of an `.npz` file, keyed by array name.
 ///
 /// `wanted` limits which members are decoded (others are skipped unread).
-pub fn read(path: &Path, bytes: &[u8], wanted: &[&str]) -> Result<BTreeMap<String, RawArray>, ReadError> {
-    let format = |detail: String| ReadError::Format { path: path.into(), expected: "a valid .npz archive".into(), detail };
-    let mut archive = zip::ZipArchive::new(Cursor::new(bytes)).map_err(|e| format(e.to_string()))?;
+pub fn read(
+    path: &Path,
+    bytes: &[u8],
+    wanted: &[&str],
+) -> Result<BTreeMap<String, RawArray>, ReadError> {
+    let format = |detail: String| ReadError::Format {
+        path: path.into(),
+        expected: "a valid .npz archive".into(),
+        detail,
+    };
+    let mut archive =
+        zip::ZipArchive::new(Cursor::new(bytes)).map_err(|e| format(e.to_string()))?;
     let mut out = BTreeMap::new();
     for i in 0..archive.len() {
         let mut member = archive.by_index(i).map_err(|e| format(e.to_string()))?;
-        let name = member.name().map_err(|e| format(e.to_string()))?.trim_end_matches(".npy").to_string();
+        let name = member
+            .name()
+            .map_err(|e| format(e.to_string()))?
+            .trim_end_matches(".npy")
+            .to_string();
         if !wanted.contains(&name.as_str()) {
             continue;
         }
         // Never trust the declared size for an allocation: cap the reserve.
         let mut data = Vec::with_capacity((member.size() as usize).min(1 << 28));
-        member.read_to_end(&mut data).map_err(|e| format(format!("member `{name}`: {e}")))?;
+        member
+            .read_to_end(&mut data)
+            .map_err(|e| format(format!("member `{name}`: {e}")))?;
         let array = npy::parse(&data).map_err(|e| ReadError::InvalidValue {
             path: path.into(),
             array: name.clone(),
@@ -52,8 +67,15 @@ pub fn write(members: &[(&str, NpzMember)]) -> Vec<u8> {
             NpzMember::U32(s, d) => npy::write(s, d),
             NpzMember::U8(s, d) => npy::write(s, d),
         };
-        writer.start_file(format!("{name}.npy"), options).expect("writing to memory cannot fail");
-        writer.write_all(&bytes).expect("writing to memory cannot fail");
+        writer
+            .start_file(format!("{name}.npy"), options)
+            .expect("writing to memory cannot fail");
+        writer
+            .write_all(&bytes)
+            .expect("writing to memory cannot fail");
     }
-    writer.finish().expect("writing to memory cannot fail").into_inner()
+    writer
+        .finish()
+        .expect("writing to memory cannot fail")
+        .into_inner()
 }

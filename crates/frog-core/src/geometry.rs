@@ -1,0 +1,246 @@
+//! Scan geometry (SPEC section 1): beam angles, the known sensors, polar to
+//! Cartesian, and the network input normalisation shared by training, the
+//! offline detector and the ROS node.
+
+use crate::scans::Point;
+use thiserror::Error;
+
+/// Why a geometry cannot be built.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum GeometryError {
+    #[error("no known sensor has {0} beams (known: 720 for FROG, 450 for DROW); give the geometry explicitly")]
+    UnknownSensor(usize),
+    #[error("invalid scan geometry: {0}")]
+    Invalid(String),
+}
+
+/// Where the beams of a scan point and which ranges are meaningful.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScanGeometry {
+    pub num_beams: usize,
+    /// Angle of beam 0 (radians, counter-clockwise, 0 = forward).
+    pub angle_min: f64,
+    pub angle_increment: f64,
+    /// Ranges are clipped to `[near, far]` metres for the network.
+    pub near: f64,
+    pub far: f64,
+    /// Person radius in metres (anchor spacing and NMS radius).
+    pub person_radius: f64,
+}
+
+impl ScanGeometry {
+    /// A scan of `num_beams` covering `[-fov/2, +fov/2)`, the dataset convention.
+    pub fn centred(
+        num_beams: usize,
+        fov: f64,
+        near: f64,
+        far: f64,
+        person_radius: f64,
+    ) -> Result<Self, GeometryError> {
+        Self::new(
+            num_beams,
+            -fov / 2.0,
+            fov / num_beams.max(1) as f64,
+            near,
+            far,
+            person_radius,
+        )
+    }
+
+    /// A geometry from explicit values, validated.
+    pub fn new(
+        num_beams: usize,
+        angle_min: f64,
+        angle_increment: f64,
+        near: f64,
+        far: f64,
+        person_radius: f64,
+    ) -> Result<Self, GeometryError> {
+        let g = Self {
+            num_beams,
+            angle_min,
+            angle_increment,
+            near,
+            far,
+            person_radius,
+        };
+        let finite = [angle_min, angle_increment, near, far, person_radius]
+            .iter()
+            .all(|v| v.is_finite());
+        if num_beams == 0
+            || !finite
+            || angle_increment <= 0.0
+            || near < 0.0
+            || far <= near
+            || person_radius <= 0.0
+        {
+            return Err(GeometryError::Invalid(format!(
+                "{g:?}: need beams > 0, increment > 0, 0 <= near < far and radius > 0, all finite"
+            )));
+        }
+        Ok(g)
+    }
+
+    /// The FROG sensor: 720 beams over 180 degrees, 0.2-10 m, person radius 0.4 m.
+    pub fn frog() -> Self {
+        Self::centred(720, std::f64::consts::PI, 0.2, 10.0, 0.4).expect("constants are valid")
+    }
+
+    /// The DROW sensor: 450 beams over 225 degrees, 0.2-15 m, person radius 0.35 m.
+    pub fn drow() -> Self {
+        Self::centred(450, 225f64.to_radians(), 0.2, 15.0, 0.35).expect("constants are valid")
+    }
+
+    /// The known sensor with `num_beams` beams.
+    pub fn from_width(num_beams: usize) -> Result<Self, GeometryError> {
+        match num_beams {
+            720 => Ok(Self::frog()),
+            450 => Ok(Self::drow()),
+            w => Err(GeometryError::UnknownSensor(w)),
+        }
+    }
+
+    /// From `sensor_msgs/LaserScan` metadata. The field of view is
+    /// `count * angle_increment` (not `angle_max - angle_min`, one increment short).
+    pub fn from_laser_scan(
+        angle_min: f32,
+        angle_increment: f32,
+        count: usize,
+        near: f64,
+        far: f64,
+        person_radius: f64,
+    ) -> Result<Self, GeometryError> {
+        Self::new(
+            count,
+            angle_min as f64,
+            angle_increment as f64,
+            near,
+            far,
+            person_radius,
+        )
+    }
+
+    /// Field of view in radians.
+    pub fn fov(&self) -> f64 {
+        self.num_beams as f64 * self.angle_increment
+    }
+
+    /// Angle of beam `i`.
+    pub fn beam_angle(&self, i: usize) -> f64 {
+        self.angle_min + i as f64 * self.angle_increment
+    }
+
+    /// Angles of every beam.
+    pub fn beam_angles(&self) -> Vec<f64> {
+        (0..self.num_beams).map(|i| self.beam_angle(i)).collect()
+    }
+
+    /// Cartesian points of a scan's finite ranges (non-finite ranges give NaN points).
+    pub fn to_points(&self, ranges: &[f32]) -> Vec<Point> {
+        ranges
+            .iter()
+            .enumerate()
+            .map(|(i, &r)| {
+                let (r, a) = (r as f64, self.beam_angle(i));
+                if r.is_finite() {
+                    polar_to_point(r, a)
+                } else {
+                    Point {
+                        x: f32::NAN,
+                        y: f32::NAN,
+                    }
+                }
+            })
+            .collect()
+    }
+
+    /// Network input normalisation of one range (SPEC 1).
+    pub fn normalize_range(&self, r: f32) -> f32 {
+        normalize_range(r, self.near, self.far)
+    }
+}
+
+/// `(distance, angle)` to a point.
+pub fn polar_to_point(distance: f64, angle: f64) -> Point {
+    Point {
+        x: (distance * angle.cos()) as f32,
+        y: (distance * angle.sin()) as f32,
+    }
+}
+
+/// A point's `(distance, angle)`.
+pub fn point_to_polar(p: Point) -> (f64, f64) {
+    let (x, y) = (p.x as f64, p.y as f64);
+    (x.hypot(y), y.atan2(x))
+}
+
+/// `x = 1 - clip(r', near, far) / far` with `r' = r` for finite `r`, 100 for
+/// `+inf` (no return) and 0 for NaN and `-inf` (invalid, too close), as the
+/// released training loader did.
+pub fn normalize_range(r: f32, near: f64, far: f64) -> f32 {
+    let r = if r.is_finite() {
+        r as f64
+    } else if r == f32::INFINITY {
+        100.0
+    } else {
+        0.0
+    };
+    (1.0 - r.clamp(near, far) / far) as f32
+}
+
+/// Normalises every range of `ranges` in place-free fashion into `out`.
+pub fn normalize_into(ranges: &[f32], near: f64, far: f64, out: &mut [f32]) {
+    for (o, &r) in out.iter_mut().zip(ranges) {
+        *o = normalize_range(r, near, far);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frog_beams_cover_half_open_fov() {
+        let g = ScanGeometry::frog();
+        assert_eq!(g.beam_angle(0), -std::f64::consts::FRAC_PI_2);
+        assert!(
+            (g.beam_angle(719) - (std::f64::consts::FRAC_PI_2 - std::f64::consts::PI / 720.0))
+                .abs()
+                < 1e-12
+        );
+        assert!((g.fov() - std::f64::consts::PI).abs() < 1e-12);
+        assert_eq!(ScanGeometry::from_width(450).unwrap(), ScanGeometry::drow());
+        assert!(ScanGeometry::from_width(100).is_err());
+    }
+
+    #[test]
+    fn laser_scan_fov_is_count_times_increment() {
+        let g = ScanGeometry::from_laser_scan(-1.0, 0.01, 200, 0.2, 10.0, 0.4).unwrap();
+        assert!((g.fov() - 2.0).abs() < 1e-6);
+        assert!(ScanGeometry::from_laser_scan(0.0, 0.0, 10, 0.2, 10.0, 0.4).is_err());
+        assert!(ScanGeometry::from_laser_scan(0.0, 0.01, 10, 5.0, 1.0, 0.4).is_err());
+    }
+
+    #[test]
+    fn normalisation_rules() {
+        assert_eq!(normalize_range(5.0, 0.2, 10.0), 0.5);
+        assert_eq!(normalize_range(f32::INFINITY, 0.2, 10.0), 0.0);
+        assert_eq!(
+            normalize_range(f32::NAN, 0.2, 10.0),
+            (1.0 - 0.2 / 10.0) as f32
+        );
+        assert_eq!(
+            normalize_range(f32::NEG_INFINITY, 0.2, 10.0),
+            (1.0 - 0.02f64) as f32
+        );
+        assert_eq!(normalize_range(0.05, 0.2, 10.0), (1.0 - 0.02f64) as f32);
+        assert_eq!(normalize_range(50.0, 0.2, 10.0), 0.0);
+    }
+
+    #[test]
+    fn polar_round_trip() {
+        let p = polar_to_point(3.0, 0.5);
+        let (d, a) = point_to_polar(p);
+        assert!((d - 3.0).abs() < 1e-6 && (a - 0.5).abs() < 1e-6);
+    }
+}
