@@ -312,17 +312,24 @@ pub mod oracle {
         tp
     }
 
-    /// FROG credits by literal recomputation after every admission.
-    pub fn frog_credits(gt: &[Point], admitted: &[Point], d: f32) -> Vec<u8> {
+    /// Credits `TP(k) - TP(k-1)` for `k = 1..=n`, from a `TP` computed from scratch.
+    fn credits_from_totals(n: usize, true_positives: impl Fn(usize) -> usize) -> Vec<u8> {
         let mut previous = 0;
-        (1..=admitted.len())
+        (1..=n)
             .map(|k| {
-                let tp = frog_true_positives(gt, &admitted[..k], d);
+                let tp = true_positives(k);
                 let credit = (tp - previous) as u8;
                 previous = tp;
                 credit
             })
             .collect()
+    }
+
+    /// FROG credits by literal recomputation after every admission.
+    pub fn frog_credits(gt: &[Point], admitted: &[Point], d: f32) -> Vec<u8> {
+        credits_from_totals(admitted.len(), |k| {
+            frog_true_positives(gt, &admitted[..k], d)
+        })
     }
 
     /// Maximum matching size between `admitted` and `gt` where a pair counts
@@ -357,15 +364,9 @@ pub mod oracle {
 
     /// DROW credits by literal recomputation after every admission.
     pub fn drow_credits(gt: &[Point], admitted: &[Point], d: f64) -> Vec<u8> {
-        let mut previous = 0;
-        (1..=admitted.len())
-            .map(|k| {
-                let tp = drow_true_positives(gt, &admitted[..k], d);
-                let credit = (tp - previous) as u8;
-                previous = tp;
-                credit
-            })
-            .collect()
+        credits_from_totals(admitted.len(), |k| {
+            drow_true_positives(gt, &admitted[..k], d)
+        })
     }
 }
 

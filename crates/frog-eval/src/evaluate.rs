@@ -80,6 +80,21 @@ pub struct CurveResult {
     pub curve: PrCurve,
 }
 
+/// Ground truth and detections must describe the same scans.
+fn check_scan_counts(
+    ground_truth: &PerScan<Point>,
+    detections: &PerScan<Detection>,
+) -> Result<(), EvalError> {
+    if ground_truth.num_scans() == detections.num_scans() {
+        Ok(())
+    } else {
+        Err(EvalError::ScanCountMismatch {
+            ground_truth: ground_truth.num_scans(),
+            detections: detections.num_scans(),
+        })
+    }
+}
+
 /// All detections flattened in scan order, with each scan's range.
 struct Flat<'a> {
     detections: &'a PerScan<Detection>,
@@ -93,12 +108,7 @@ impl<'a> Flat<'a> {
         ground_truth: &'a PerScan<Point>,
         detections: &'a PerScan<Detection>,
     ) -> Result<Self, EvalError> {
-        if ground_truth.num_scans() != detections.num_scans() {
-            return Err(EvalError::ScanCountMismatch {
-                ground_truth: ground_truth.num_scans(),
-                detections: detections.num_scans(),
-            });
-        }
+        check_scan_counts(ground_truth, detections)?;
         let mut scan_start = Vec::with_capacity(detections.num_scans() + 1);
         let mut scores = Vec::with_capacity(detections.num_items());
         for scan in detections.iter() {
@@ -343,12 +353,7 @@ pub fn evaluate_oracle(
     request: &EvalRequest,
 ) -> Result<Vec<CurveResult>, EvalError> {
     request.validate()?;
-    if ground_truth.num_scans() != detections.num_scans() {
-        return Err(EvalError::ScanCountMismatch {
-            ground_truth: ground_truth.num_scans(),
-            detections: detections.num_scans(),
-        });
-    }
+    check_scan_counts(ground_truth, detections)?;
     let total_gt = ground_truth.num_items() as u64;
     let desc = |a: &f32, b: &f32| b.partial_cmp(a).unwrap_or(std::cmp::Ordering::Equal);
     let mut results = Vec::new();
