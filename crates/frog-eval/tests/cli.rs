@@ -39,6 +39,8 @@ fn assert_bad_input(out: &Output, needles: &[&str]) {
 fn write_h5(path: &Path, build: impl FnOnce(&hdf5::File) -> hdf5::Result<()>) {
     let file = hdf5::File::create(path).unwrap();
     build(&file).unwrap();
+    // Close strongly now: a weakly closed file stays locked against the child process.
+    file.close().unwrap();
 }
 
 fn valid_layout(file: &hdf5::File, circles: &[f32], idx: &[u32], num: &[u32]) -> hdf5::Result<()> {

@@ -21,11 +21,33 @@ pub fn open(path: &Path) -> Result<hdf5::File, ReadError> {
             detail: "it is a directory".into(),
         });
     }
-    hdf5::File::open(path).map_err(|e| ReadError::Format {
+    if !has_signature(path)? {
+        return Err(ReadError::Format {
+            path: path.into(),
+            expected: "an HDF5 file".into(),
+            detail: "no HDF5 signature at offset 0, 512, 1024 or 2048".into(),
+        });
+    }
+    hdf5::File::open(path).map_err(|e| ReadError::Hdf5 {
         path: path.into(),
-        expected: "an HDF5 file".into(),
-        detail: e.to_string(),
+        array: "(file)".into(),
+        detail: format!("cannot open: {e}"),
     })
+}
+
+/// Whether the HDF5 superblock signature is where the format allows it.
+fn has_signature(path: &Path) -> Result<bool, ReadError> {
+    use std::io::Read;
+    let mut head = Vec::with_capacity(2048 + SIGNATURE.len());
+    std::fs::File::open(path)
+        .and_then(|f| f.take(2048 + SIGNATURE.len() as u64).read_to_end(&mut head))
+        .map_err(|source| ReadError::Io {
+            path: path.into(),
+            source,
+        })?;
+    Ok([0usize, 512, 1024, 2048]
+        .iter()
+        .any(|&o| head.get(o..o + SIGNATURE.len()) == Some(SIGNATURE)))
 }
 
 /// Whether `file` has a dataset called `name` at its root.
