@@ -10,7 +10,13 @@ fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
+/// Held while an HDF5 file is being written and while a child runs: a child
+/// spawned by one test thread would otherwise inherit (and keep locked) the
+/// descriptor of a file another thread is still writing.
+static HDF5_AND_CHILDREN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn frog_eval(args: &[&str]) -> Output {
+    let _guard = HDF5_AND_CHILDREN.lock().unwrap_or_else(|e| e.into_inner());
     Command::new(env!("CARGO_BIN_EXE_frog-eval"))
         .args(args)
         .output()
@@ -37,6 +43,7 @@ fn assert_bad_input(out: &Output, needles: &[&str]) {
 }
 
 fn write_h5(path: &Path, build: impl FnOnce(&hdf5::File) -> hdf5::Result<()>) {
+    let _guard = HDF5_AND_CHILDREN.lock().unwrap_or_else(|e| e.into_inner());
     let file = hdf5::File::create(path).unwrap();
     build(&file).unwrap();
     // Close strongly now: a weakly closed file stays locked against the child process.
