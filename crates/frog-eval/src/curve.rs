@@ -84,9 +84,10 @@ impl Metrics {
     /// Computes every metric of `curve`, with `ap_points` recall levels for `ap`.
     pub fn of(curve: &PrCurve, ap_points: usize, eer_rule: EerRule) -> Self {
         let (peak_f1, peak_f1_threshold) = peak_f1(curve);
+        let monotone = recall_is_monotone(curve);
         Metrics {
-            ap: interpolated_ap(curve, ap_points),
-            ap11: interpolated_ap(curve, 11),
+            ap: interpolated_ap_with(curve, ap_points, monotone),
+            ap11: interpolated_ap_with(curve, 11, monotone),
             auc: trapezoid_auc(curve),
             peak_f1,
             peak_f1_threshold,
@@ -116,15 +117,22 @@ pub fn recall_levels(n: usize) -> Vec<f64> {
 /// Interpolated average precision: the mean over `levels` recall levels `t`
 /// of the maximum precision among points with recall `>= t` (0 when none).
 ///
-/// Linear in the number of points: each point raises the best precision of
-/// the highest level it reaches, then a suffix maximum spreads it downwards.
+/// Linear in the number of points (one backward pass when recall never
+/// decreases, as on every curve this crate builds).
 pub fn interpolated_ap(curve: &PrCurve, levels: usize) -> f64 {
+    interpolated_ap_with(curve, levels, recall_is_monotone(curve))
+}
+
+/// Whether recall never decreases and starts non-negative (the fast AP path).
+fn recall_is_monotone(curve: &PrCurve) -> bool {
+    curve.recall.windows(2).all(|w| w[0] <= w[1]) && curve.recall.first().is_none_or(|&r| r >= 0.0)
+}
+
+fn interpolated_ap_with(curve: &PrCurve, levels: usize, monotone: bool) -> f64 {
     let t = recall_levels(levels);
     if t.is_empty() {
         return f64::NAN;
     }
-    let monotone = curve.recall.windows(2).all(|w| w[0] <= w[1])
-        && curve.recall.first().is_none_or(|&r| r >= 0.0);
     if monotone {
         interpolated_ap_monotone(curve, &t)
     } else {

@@ -255,8 +255,9 @@ pub fn evaluate(
                 }
             }
         });
-        let (drow_order, drow_scores) = reverse_equal_score_runs(&sorted_scores, order.clone());
-        let curves = walk_curves(&drow_order, &drow_scores, &credits, nd, total_gt, false);
+        // Reversing runs of equal scores leaves the sorted scores as they are.
+        let drow_order = reverse_equal_score_runs(&sorted_scores, order.clone());
+        let curves = walk_curves(&drow_order, &sorted_scores, &credits, nd, total_gt, false);
         results.extend(
             request
                 .drow
@@ -328,8 +329,8 @@ fn walk_curves(
 }
 
 /// DR-SPAAM's order (a stable ascending sort, reversed) is the FROG order
-/// with every run of equal scores reversed; returns it with its scores.
-fn reverse_equal_score_runs(sorted_scores: &[f32], mut order: Vec<u32>) -> (Vec<u32>, Vec<f32>) {
+/// with every run of equal scores reversed.
+fn reverse_equal_score_runs(sorted_scores: &[f32], mut order: Vec<u32>) -> Vec<u32> {
     let mut start = 0;
     while start < order.len() {
         let score = sorted_scores[start];
@@ -341,7 +342,7 @@ fn reverse_equal_score_runs(sorted_scores: &[f32], mut order: Vec<u32>) -> (Vec<
         order[start..end].reverse();
         start = end;
     }
-    (order, sorted_scores.to_vec())
+    order
 }
 
 /// The slow, literal evaluator: sorts with the standard library's stable sort
