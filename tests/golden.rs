@@ -172,3 +172,33 @@ fn golden_ties_empty() {
 fn golden_crowded() {
     check_case(GOLDEN_CASES[2]);
 }
+
+#[test]
+fn dataset_arrays_of_golden_and_sample() {
+    // The golden files have no `split`; the sample has one and ranges with +inf.
+    let golden = io::dataset::read_dataset_arrays(&golden_dir().join("basic/dataset.h5")).unwrap();
+    assert_eq!(
+        (
+            golden.num_beams,
+            golden.scans.len(),
+            golden.timestamps.len()
+        ),
+        (720, 300 * 720, 300)
+    );
+    assert_eq!(golden.circles.len(), 751 * 6);
+    assert_eq!(golden.circle_idx.len(), 300);
+    assert!(golden.split.is_none());
+    let sample =
+        io::dataset::read_dataset_arrays(&frog_tests::repo_root().join("data/sample/dataset.h5"))
+            .unwrap();
+    assert_eq!((sample.num_beams, sample.scans.len()), (720, 200 * 720));
+    assert_eq!(
+        sample.circle_num.iter().sum::<u32>() as usize * 6,
+        sample.circles.len()
+    );
+    assert_eq!(sample.split.as_ref().map(Vec::len), Some(200));
+    assert!(
+        sample.scans.iter().any(|r| r.is_infinite()),
+        "the sample keeps no-return beams as +inf"
+    );
+}

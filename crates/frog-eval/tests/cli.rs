@@ -23,6 +23,11 @@ fn frog_eval(args: &[&str]) -> Output {
         .expect("binary runs")
 }
 
+/// `frog-eval --dataset DATASET --detections DETECTIONS`.
+fn run_pair(dataset: &str, detections: &str) -> Output {
+    frog_eval(&["--dataset", dataset, "--detections", detections])
+}
+
 fn sample() -> (String, String) {
     let dir = repo().join("data/sample");
     (
@@ -212,20 +217,10 @@ fn golden_case_via_cli_matches_expected_json() {
 #[test]
 fn missing_file() {
     let (_, detections) = sample();
-    let out = frog_eval(&[
-        "--dataset",
-        "/nonexistent/data.h5",
-        "--detections",
-        &detections,
-    ]);
+    let out = run_pair("/nonexistent/data.h5", &detections);
     assert_bad_input(&out, &["/nonexistent/data.h5", "cannot read"]);
     let (dataset, _) = sample();
-    let out = frog_eval(&[
-        "--dataset",
-        &dataset,
-        "--detections",
-        "/nonexistent/dets.npz",
-    ]);
+    let out = run_pair(&dataset, "/nonexistent/dets.npz");
     assert_bad_input(&out, &["/nonexistent/dets.npz"]);
 }
 
@@ -235,19 +230,9 @@ fn not_hdf5() {
     let bogus = tmp.path().join("bogus.h5");
     std::fs::write(&bogus, b"this is not an HDF5 file at all").unwrap();
     let (_, detections) = sample();
-    let out = frog_eval(&[
-        "--dataset",
-        bogus.to_str().unwrap(),
-        "--detections",
-        &detections,
-    ]);
+    let out = run_pair(bogus.to_str().unwrap(), &detections);
     assert_bad_input(&out, &["bogus.h5", "not an HDF5 file"]);
-    let out = frog_eval(&[
-        "--dataset",
-        &sample().0,
-        "--detections",
-        bogus.to_str().unwrap(),
-    ]);
+    let out = run_pair(&sample().0, bogus.to_str().unwrap());
     assert_bad_input(&out, &["bogus.h5", "unrecognised file signature"]);
 }
 
@@ -263,12 +248,7 @@ fn missing_array() {
             .create("circle_idx")?;
         Ok(())
     });
-    let out = frog_eval(&[
-        "--dataset",
-        path.to_str().unwrap(),
-        "--detections",
-        &sample().1,
-    ]);
+    let out = run_pair(path.to_str().unwrap(), &sample().1);
     assert_bad_input(&out, &["no_num.h5", "missing array `circle_num`", "uint32"]);
     // Detections without `nums` (either spelling).
     let npz_path = tmp.path().join("no_nums.npz");
@@ -280,12 +260,7 @@ fn missing_array() {
         ]),
     )
     .unwrap();
-    let out = frog_eval(&[
-        "--dataset",
-        path.to_str().unwrap(),
-        "--detections",
-        npz_path.to_str().unwrap(),
-    ]);
+    let out = run_pair(path.to_str().unwrap(), npz_path.to_str().unwrap());
     assert_bad_input(&out, &["no_num.h5"]);
 }
 
@@ -306,12 +281,7 @@ fn wrong_dtype() {
             .create("circle_num")?;
         Ok(())
     });
-    let out = frog_eval(&[
-        "--dataset",
-        path.to_str().unwrap(),
-        "--detections",
-        &sample().1,
-    ]);
+    let out = run_pair(path.to_str().unwrap(), &sample().1);
     assert_bad_input(
         &out,
         &["f64.h5", "`circles`", "float64", "expected float32"],
@@ -328,12 +298,7 @@ fn wrong_dtype() {
     .unwrap();
     let good = tmp.path().join("good.h5");
     write_h5(&good, |f| valid_layout(f, &ONE_PERSON, &[0], &[1]));
-    let out = frog_eval(&[
-        "--dataset",
-        good.to_str().unwrap(),
-        "--detections",
-        npz_path.to_str().unwrap(),
-    ]);
+    let out = run_pair(good.to_str().unwrap(), npz_path.to_str().unwrap());
     assert_bad_input(
         &out,
         &["float_idx.npz", "`idxs`", "float64", "unsigned integer"],
@@ -345,12 +310,7 @@ fn layout_beyond_array() {
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("damaged.h5");
     write_h5(&path, |f| valid_layout(f, &ONE_PERSON, &[0, 1], &[1, 1]));
-    let out = frog_eval(&[
-        "--dataset",
-        path.to_str().unwrap(),
-        "--detections",
-        &sample().1,
-    ]);
+    let out = run_pair(path.to_str().unwrap(), &sample().1);
     assert_bad_input(
         &out,
         &["damaged.h5", "circle_idx/circle_num", "scan 1", "exceeds"],
@@ -359,12 +319,7 @@ fn layout_beyond_array() {
     write_h5(&good, |f| valid_layout(f, &ONE_PERSON, &[0], &[1]));
     let dets = tmp.path().join("dets.npz");
     write_npz(&dets, &[0.9, 1.0, 0.0], &[0], &[4]);
-    let out = frog_eval(&[
-        "--dataset",
-        good.to_str().unwrap(),
-        "--detections",
-        dets.to_str().unwrap(),
-    ]);
+    let out = run_pair(good.to_str().unwrap(), dets.to_str().unwrap());
     assert_bad_input(&out, &["dets.npz", "idxs/nums", "exceeds"]);
 }
 
@@ -377,12 +332,7 @@ fn scan_count_mismatch() {
     });
     let dets = tmp.path().join("three.npz");
     write_npz(&dets, &[0.9, 1.0, 0.0], &[0, 1, 1], &[1, 0, 0]);
-    let out = frog_eval(&[
-        "--dataset",
-        good.to_str().unwrap(),
-        "--detections",
-        dets.to_str().unwrap(),
-    ]);
+    let out = run_pair(good.to_str().unwrap(), dets.to_str().unwrap());
     assert_bad_input(&out, &["three.npz", "two.h5", "3 scans", "has 2"]);
 }
 
@@ -398,12 +348,7 @@ fn non_finite_detections() {
     ] {
         let dets = tmp.path().join(format!("{name}.npz"));
         write_npz(&dets, &[[0.9, 1.0, 0.0], row].concat(), &[0], &[2]);
-        let out = frog_eval(&[
-            "--dataset",
-            good.to_str().unwrap(),
-            "--detections",
-            dets.to_str().unwrap(),
-        ]);
+        let out = run_pair(good.to_str().unwrap(), dets.to_str().unwrap());
         assert_bad_input(
             &out,
             &[&format!("{name}.npz"), "`people`", "row 1", "finite"],
@@ -427,12 +372,7 @@ fn empty_dataset() {
             .create("circle_num")?;
         Ok(())
     });
-    let out = frog_eval(&[
-        "--dataset",
-        path.to_str().unwrap(),
-        "--detections",
-        &sample().1,
-    ]);
+    let out = run_pair(path.to_str().unwrap(), &sample().1);
     assert_bad_input(&out, &["empty.h5", "no scans"]);
 }
 
@@ -443,12 +383,7 @@ fn truncated_npz() {
     for cut in [bytes.len() / 2, bytes.len() - 10, 30] {
         let path = tmp.path().join(format!("cut{cut}.npz"));
         std::fs::write(&path, &bytes[..cut]).unwrap();
-        let out = frog_eval(&[
-            "--dataset",
-            &sample().0,
-            "--detections",
-            path.to_str().unwrap(),
-        ]);
+        let out = run_pair(&sample().0, path.to_str().unwrap());
         assert_bad_input(&out, &[&format!("cut{cut}.npz")]);
     }
 }
@@ -556,11 +491,6 @@ fn kitti_directory_and_h5_detections_agree_with_npz() {
     assert_eq!(outputs[0], outputs[2]);
     // A gap in the KITTI numbering is an error naming the missing scan.
     std::fs::rename(kitti.join("000001.txt"), kitti.join("000002.txt")).unwrap();
-    let out = frog_eval(&[
-        "--dataset",
-        dataset.to_str().unwrap(),
-        "--detections",
-        kitti.to_str().unwrap(),
-    ]);
+    let out = run_pair(dataset.to_str().unwrap(), kitti.to_str().unwrap());
     assert_bad_input(&out, &["scan 1 has no file"]);
 }

@@ -76,9 +76,21 @@ const COUNT: &str = "uint32 (N,): number of `circles` rows for each scan";
 /// array itself is never read, so this is fast on big files).
 pub fn read_dataset(path: &Path) -> Result<Dataset, ReadError> {
     let file = h5::open(path)?;
-    let circles = read_circles(&file, path)?;
-    let (idx, num) = read_layout(&file, path)?;
-    let split = read_split(&file, path, idx.len())?;
+    Ok(read_annotations(&file, path)?.dataset)
+}
+
+/// The validated annotation arrays, as stored and as per-scan ground truth.
+struct Annotations {
+    dataset: Dataset,
+    circles: Vec<f32>,
+    idx: Vec<u64>,
+    num: Vec<u64>,
+}
+
+fn read_annotations(file: &hdf5::File, path: &Path) -> Result<Annotations, ReadError> {
+    let circles = read_circles(file, path)?;
+    let (idx, num) = read_layout(file, path)?;
+    let split = read_split(file, path, idx.len())?;
     let points: Vec<Point> = circles
         .chunks_exact(6)
         .map(|r| Point { x: r[0], y: r[1] })
@@ -91,17 +103,27 @@ pub fn read_dataset(path: &Path) -> Result<Dataset, ReadError> {
                 "{e} (the file is damaged or its layout arrays do not match `circles`)"
             ),
         })?;
-    Ok(Dataset {
-        path: path.into(),
-        ground_truth,
-        split,
+    Ok(Annotations {
+        dataset: Dataset {
+            path: path.into(),
+            ground_truth,
+            split,
+        },
+        circles,
+        idx,
+        num,
     })
 }
 
 /// Reads every array of a FROG dataset, validated as [`read_dataset`] does.
 pub fn read_dataset_arrays(path: &Path) -> Result<DatasetArrays, ReadError> {
-    let dataset = read_dataset(path)?;
     let file = h5::open(path)?;
+    let Annotations {
+        dataset,
+        circles,
+        idx,
+        num,
+    } = read_annotations(&file, path)?;
     let n = dataset.num_scans();
     let scans = h5::read(&file, path, "scans", "float32 (N, W) ranges in metres")?;
     if scans.shape.len() != 2 || scans.shape[0] != n {
@@ -122,8 +144,6 @@ pub fn read_dataset_arrays(path: &Path) -> Result<DatasetArrays, ReadError> {
     )?;
     timestamps.expect_1d(path, "timestamps", Some(n))?;
     let timestamps = timestamps.into_f64(path, "timestamps")?;
-    let circles = read_circles(&file, path)?;
-    let (idx, num) = read_layout(&file, path)?;
     Ok(DatasetArrays {
         scans,
         num_beams,
