@@ -136,11 +136,15 @@ fn sample_runs_and_writes_every_output() {
     assert_eq!(model["range_bins"].as_array().unwrap().len(), 5);
     let csv = std::fs::read_to_string(curves.join("lfe.frog.d0.30.csv")).unwrap();
     assert!(csv.starts_with("recall,precision,threshold\n"));
-    // Round trip: every value parses back.
+    // One row per point, every value a float32 that parses back.
     let points = model["frog"]["distances"]["0.30"]["points"]
         .as_u64()
         .unwrap() as usize;
     assert_eq!(csv.lines().count(), points + 1);
+    for line in csv.lines().skip(1) {
+        let fields: Vec<f32> = line.split(',').map(|v| v.parse().unwrap()).collect();
+        assert_eq!(fields.len(), 3, "{line}");
+    }
     let png_bytes = std::fs::read(&png).unwrap();
     assert!(png_bytes.starts_with(b"\x89PNG"));
     let svg = tmp.path().join("pr.svg");
