@@ -2,8 +2,10 @@
 //!
 //! It owns the data layout of many scans in flat arrays ([`scans`]), the
 //! per-scan matching of both evaluation protocols with their slow literal
-//! oracles ([`matching`]), and the people-proposal geometry shared by
-//! training, offline detection and the ROS node.
+//! oracles ([`matching`]), and the detector geometry shared by training,
+//! offline detection and the ROS node: scan geometry and normalisation
+//! ([`geometry`]), the PPN anchor grid, targets, decoding and NMS ([`ppn`]),
+//! and LFE-Peaks post-processing ([`peaks`]).
 //!
 //! Architecture invariant: this crate never does I/O (no files, no network,
 //! no environment, no logging sinks) and never panics on data it is given:
@@ -13,10 +15,12 @@
 
 pub mod geometry;
 pub mod matching;
+pub mod peaks;
 pub mod ppn;
 pub mod scans;
 
 pub use geometry::ScanGeometry;
 pub use matching::Protocol;
+pub use peaks::PeakParams;
 pub use ppn::AnchorGrid;
 pub use scans::{Detection, LayoutError, PerScan, Point};

@@ -2,7 +2,8 @@
 //! training-target encoding, decoding of a network output, and distance NMS.
 
 use crate::geometry::{point_to_polar, ScanGeometry};
-use crate::scans::{Detection, Point};
+use crate::scans::{Detection, PerScan, Point};
+use rayon::prelude::*;
 use thiserror::Error;
 
 /// Beams per sector: the LFE feature extractor downsamples by 6.
@@ -29,6 +30,19 @@ pub enum PpnError {
         expected: usize,
         sectors: usize,
         anchors: usize,
+    },
+    #[error("ground truth {index} of the scan is ({x}, {y}); coordinates must be finite metres")]
+    NonFiniteGroundTruth { index: usize, x: f32, y: f32 },
+    #[error("positive overlap {0} must lie in (0, 1]")]
+    PositiveOverlap(f64),
+    #[error("NMS distance {0} must be a number >= 0 (metres)")]
+    NmsDistance(f64),
+    #[error("batch buffer has {found} values for {scans} scans; expected {expected} ({scans} x {grid_len})")]
+    BatchSize {
+        found: usize,
+        expected: usize,
+        scans: usize,
+        grid_len: usize,
     },
 }
 
@@ -174,6 +188,8 @@ impl AnchorGrid {
         out: &mut [f32],
     ) -> Result<(), PpnError> {
         self.check_len(out.len())?;
+        check_overlap(positive_overlap)?;
+        check_finite(ground_truth)?;
         out.fill(0.0);
         if ground_truth.is_empty() {
             return Ok(());
@@ -237,11 +253,61 @@ impl AnchorGrid {
     }
 
     /// Training targets of one scan as a new `S * A * 3` vector.
-    pub fn encode(&self, ground_truth: &[Point], positive_overlap: f64) -> Vec<f32> {
+    pub fn encode(
+        &self,
+        ground_truth: &[Point],
+        positive_overlap: f64,
+    ) -> Result<Vec<f32>, PpnError> {
         let mut out = vec![0.0; self.grid_len()];
-        self.encode_into(ground_truth, positive_overlap, &mut out)
-            .expect("buffer has the grid size");
-        out
+        self.encode_into(ground_truth, positive_overlap, &mut out)?;
+        Ok(out)
+    }
+
+    /// Training targets of a batch into `out` (`B * S * A * 3`, scan-major,
+    /// so it reshapes to `(B, S, A, 3)`). Scans are encoded in parallel; the
+    /// result is the same as encoding each scan alone.
+    pub fn encode_batch_into(
+        &self,
+        ground_truth: &PerScan<Point>,
+        positive_overlap: f64,
+        out: &mut [f32],
+    ) -> Result<(), PpnError> {
+        let scans = ground_truth.num_scans();
+        self.check_batch_len(out.len(), scans)?;
+        check_overlap(positive_overlap)?;
+        if scans == 0 {
+            return Ok(());
+        }
+        out.par_chunks_mut(self.grid_len())
+            .enumerate()
+            .try_for_each(|(b, grid)| {
+                self.encode_into(ground_truth.scan(b), positive_overlap, grid)
+            })
+    }
+
+    /// Training targets of a batch as a new `B * S * A * 3` vector.
+    pub fn encode_batch(
+        &self,
+        ground_truth: &PerScan<Point>,
+        positive_overlap: f64,
+    ) -> Result<Vec<f32>, PpnError> {
+        let mut out = vec![0.0; ground_truth.num_scans() * self.grid_len()];
+        self.encode_batch_into(ground_truth, positive_overlap, &mut out)?;
+        Ok(out)
+    }
+
+    fn check_batch_len(&self, found: usize, scans: usize) -> Result<(), PpnError> {
+        let expected = scans * self.grid_len();
+        if found == expected {
+            Ok(())
+        } else {
+            Err(PpnError::BatchSize {
+                found,
+                expected,
+                scans,
+                grid_len: self.grid_len(),
+            })
+        }
     }
 
     /// The literal encoding over every anchor and ground truth (test oracle
@@ -307,7 +373,21 @@ impl AnchorGrid {
     /// probability): candidates with score `>= threshold` in descending score
     /// (ties: lower flat index first), then greedy NMS at `2 * person_radius`.
     pub fn decode(&self, grid: &[f32], threshold: f32) -> Result<Vec<Detection>, PpnError> {
+        self.decode_with(grid, threshold, 2.0 * self.geometry.person_radius)
+    }
+
+    /// [`AnchorGrid::decode`] with an explicit NMS distance (metres; 0 keeps
+    /// every candidate).
+    pub fn decode_with(
+        &self,
+        grid: &[f32],
+        threshold: f32,
+        nms_distance: f64,
+    ) -> Result<Vec<Detection>, PpnError> {
         self.check_len(grid.len())?;
+        if !(nms_distance >= 0.0) {
+            return Err(PpnError::NmsDistance(nms_distance));
+        }
         let mut candidates: Vec<(usize, Detection)> = Vec::new();
         for (i, cell) in grid.chunks_exact(CHANNELS).enumerate() {
             let score = cell[0];
@@ -326,7 +406,48 @@ impl AnchorGrid {
         }
         candidates.sort_by(|a, b| b.1.score.total_cmp(&a.1.score).then(a.0.cmp(&b.0)));
         let sorted: Vec<Detection> = candidates.into_iter().map(|(_, d)| d).collect();
-        Ok(nms(&sorted, 2.0 * self.geometry.person_radius))
+        Ok(nms(&sorted, nms_distance))
+    }
+
+    /// Decodes a batch (`B * S * A * 3`, scan-major) in parallel: detections
+    /// per scan, each scan's in descending score order.
+    pub fn decode_batch(
+        &self,
+        grids: &[f32],
+        threshold: f32,
+        nms_distance: f64,
+    ) -> Result<PerScan<Detection>, PpnError> {
+        let scans = grids.len() / self.grid_len();
+        self.check_batch_len(grids.len(), scans)?;
+        let per_scan: Vec<Vec<Detection>> = grids
+            .par_chunks_exact(self.grid_len())
+            .map(|grid| self.decode_with(grid, threshold, nms_distance))
+            .collect::<Result<_, _>>()?;
+        Ok(PerScan::from_scans(per_scan))
+    }
+}
+
+fn check_overlap(positive_overlap: f64) -> Result<(), PpnError> {
+    // Zero would make every anchor positive, which no sparse encoding (and no
+    // sane training) wants.
+    if positive_overlap > 0.0 && positive_overlap <= 1.0 {
+        Ok(())
+    } else {
+        Err(PpnError::PositiveOverlap(positive_overlap))
+    }
+}
+
+fn check_finite(ground_truth: &[Point]) -> Result<(), PpnError> {
+    match ground_truth
+        .iter()
+        .position(|p| !(p.x.is_finite() && p.y.is_finite()))
+    {
+        None => Ok(()),
+        Some(index) => Err(PpnError::NonFiniteGroundTruth {
+            index,
+            x: ground_truth[index].x,
+            y: ground_truth[index].y,
+        }),
     }
 }
 
@@ -379,13 +500,15 @@ mod tests {
         let g = AnchorGrid::new(ScanGeometry::frog()).unwrap();
         // A person exactly on anchor (s = 60, a = 10): overlap 1 there.
         let (x, y) = g.centre(60 * 30 + 10);
-        let t = g.encode(
-            &[Point {
-                x: x as f32,
-                y: y as f32,
-            }],
-            0.25,
-        );
+        let t = g
+            .encode(
+                &[Point {
+                    x: x as f32,
+                    y: y as f32,
+                }],
+                0.25,
+            )
+            .unwrap();
         let i = (60 * 30 + 10) * 3;
         assert_eq!(t[i], 1.0);
         assert!(t[i + 1].abs() < 1e-5 && t[i + 2].abs() < 1e-5);
@@ -396,13 +519,13 @@ mod tests {
         // Two anchors deeper: 1 - 2Δ/0.8 = 0.183 < 0.25: negative, regression zeroed.
         let k = (60 * 30 + 12) * 3;
         assert_eq!(&t[k..k + 3], &[0.0, 0.0, 0.0]);
-        assert!(g.encode(&[], 0.25).iter().all(|&v| v == 0.0));
+        assert!(g.encode(&[], 0.25).unwrap().iter().all(|&v| v == 0.0));
     }
 
     #[test]
     fn best_anchor_is_positive_even_below_threshold() {
         let g = AnchorGrid::new(ScanGeometry::frog()).unwrap();
-        let t = g.encode(&[Point { x: 5.0, y: 0.3 }], 0.99);
+        let t = g.encode(&[Point { x: 5.0, y: 0.3 }], 0.99).unwrap();
         assert_eq!(t.chunks_exact(3).filter(|c| c[0] == 1.0).count(), 1);
     }
 

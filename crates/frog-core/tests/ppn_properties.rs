@@ -16,12 +16,12 @@ proptest! {
     #[test]
     fn sparse_encoding_equals_literal(
         people in prop::collection::vec(person(11.0, std::f64::consts::PI * 1.1), 0..5),
-        threshold in prop_oneof![Just(0.25), 0.0f64..1.0],
+        threshold in prop_oneof![Just(0.25), Just(1.0), 1e-9f64..1.0],
         drow in any::<bool>(),
     ) {
         let geometry = if drow { ScanGeometry::drow() } else { ScanGeometry::frog() };
         let grid = AnchorGrid::new(geometry).unwrap();
-        prop_assert_eq!(grid.encode(&people, threshold), grid.encode_literal(&people, threshold));
+        prop_assert_eq!(grid.encode(&people, threshold).unwrap(), grid.encode_literal(&people, threshold));
     }
 
     #[test]
@@ -37,7 +37,7 @@ proptest! {
                 separated.push(p);
             }
         }
-        let targets = grid.encode(&separated, 0.25);
+        let targets = grid.encode(&separated, 0.25).unwrap();
         let decoded = grid.decode(&targets, 0.5).unwrap();
         prop_assert_eq!(decoded.len(), separated.len(), "{:?} -> {:?}", separated, decoded);
         for p in &separated {
@@ -77,5 +77,40 @@ proptest! {
             full[i * 37 % len] = *v;
         }
         let _ = grid.decode(&full, 0.01).unwrap();
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 60, ..ProptestConfig::default() })]
+
+    #[test]
+    fn batch_encode_and_decode_equal_per_scan(
+        scenes in prop::collection::vec(prop::collection::vec(person(10.5, std::f64::consts::PI), 0..4), 0..6),
+    ) {
+        let grid = AnchorGrid::new(ScanGeometry::frog()).unwrap();
+        let batch = frog_core::PerScan::from_scans(scenes.clone());
+        let targets = grid.encode_batch(&batch, 0.25).unwrap();
+        prop_assert_eq!(targets.len(), scenes.len() * grid.grid_len());
+        for (b, scene) in scenes.iter().enumerate() {
+            let one = grid.encode(scene, 0.25).unwrap();
+            prop_assert_eq!(&targets[b * grid.grid_len()..(b + 1) * grid.grid_len()], &one[..]);
+        }
+        let decoded = grid.decode_batch(&targets, 0.5, 0.8).unwrap();
+        prop_assert_eq!(decoded.num_scans(), scenes.len());
+        for b in 0..scenes.len() {
+            let one = grid.decode(&targets[b * grid.grid_len()..(b + 1) * grid.grid_len()], 0.5).unwrap();
+            prop_assert_eq!(decoded.scan(b), &one[..]);
+        }
+    }
+
+    #[test]
+    fn encode_rejects_non_finite_and_bad_overlap(x in prop_oneof![Just(f32::NAN), Just(f32::INFINITY), Just(f32::NEG_INFINITY)], overlap in prop_oneof![Just(0.0), Just(-1.0), Just(1.5), Just(f64::NAN)]) {
+        let grid = AnchorGrid::new(ScanGeometry::frog()).unwrap();
+        let bad_point = grid.encode(&[Point { x: 1.0, y: 0.0 }, Point { x, y: 1.0 }], 0.25);
+        prop_assert!(bad_point.is_err());
+        let bad_overlap = grid.encode(&[Point { x: 1.0, y: 0.0 }], overlap);
+        prop_assert!(bad_overlap.is_err());
+        prop_assert!(grid.decode_batch(&vec![0.0; grid.grid_len() + 1], 0.5, 0.8).is_err());
+        prop_assert!(grid.decode_with(&vec![0.0; grid.grid_len()], 0.5, f64::NAN).is_err());
     }
 }
