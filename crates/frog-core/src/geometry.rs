@@ -100,6 +100,32 @@ impl ScanGeometry {
         }
     }
 
+    /// A centred geometry of `num_beams` beams: the known sensor's values
+    /// where one has that width, each replaced by the value given. An unknown
+    /// width needs all four values.
+    pub fn with_overrides(
+        num_beams: usize,
+        fov: Option<f64>,
+        near: Option<f64>,
+        far: Option<f64>,
+        person_radius: Option<f64>,
+    ) -> Result<Self, GeometryError> {
+        let base = match Self::from_width(num_beams) {
+            Ok(known) => (known.fov(), known.near, known.far, known.person_radius),
+            Err(unknown) => match (fov, near, far, person_radius) {
+                (Some(f), Some(n), Some(x), Some(r)) => (f, n, x, r),
+                _ => return Err(unknown),
+            },
+        };
+        Self::centred(
+            num_beams,
+            fov.unwrap_or(base.0),
+            near.unwrap_or(base.1),
+            far.unwrap_or(base.2),
+            person_radius.unwrap_or(base.3),
+        )
+    }
+
     /// From `sensor_msgs/LaserScan` metadata. The field of view is
     /// `count * angle_increment` (not `angle_max - angle_min`, one increment short).
     pub fn from_laser_scan(
@@ -198,6 +224,23 @@ pub fn normalize_into(ranges: &[f32], near: f64, far: f64, out: &mut [f32]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn overrides_replace_known_values_and_unknown_widths_need_all() {
+        assert_eq!(
+            ScanGeometry::with_overrides(720, None, None, None, None),
+            Ok(ScanGeometry::frog())
+        );
+        let g = ScanGeometry::with_overrides(720, None, None, Some(8.0), None).unwrap();
+        assert_eq!((g.far, g.near, g.person_radius), (8.0, 0.2, 0.4));
+        assert_eq!(
+            ScanGeometry::with_overrides(600, Some(3.0), Some(0.1), Some(5.0), None),
+            Err(GeometryError::UnknownSensor(600))
+        );
+        let custom = ScanGeometry::with_overrides(600, Some(3.0), Some(0.1), Some(5.0), Some(0.3));
+        assert_eq!(custom, ScanGeometry::centred(600, 3.0, 0.1, 5.0, 0.3));
+        assert!(ScanGeometry::with_overrides(720, None, Some(20.0), None, None).is_err());
+    }
 
     #[test]
     fn frog_beams_cover_half_open_fov() {

@@ -41,6 +41,15 @@ impl Protocol {
             Protocol::Drow => "drow",
         }
     }
+
+    /// The protocol called `name` (`"frog"` or `"drow"`, any case).
+    pub fn from_name(name: &str) -> Option<Protocol> {
+        match name.to_ascii_lowercase().as_str() {
+            "frog" => Some(Protocol::Frog),
+            "drow" => Some(Protocol::Drow),
+            _ => None,
+        }
+    }
 }
 
 /// Total order on scores for sorting in descending order; NaN sorts last.

@@ -20,7 +20,8 @@
 //! [`lfe_peaks`] chains the three for one scan.
 
 use crate::geometry::{polar_to_point, ScanGeometry};
-use crate::scans::{Detection, Point};
+use crate::scans::{Detection, PerScan, Point};
+use rayon::prelude::*;
 
 /// Errors of LFE-Peaks inputs.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -386,6 +387,37 @@ pub fn lfe_peaks(
     )
 }
 
+/// [`lfe_peaks`] on a batch: `ranges` and `confidence` hold `B` scans of
+/// `geometry.num_beams` values each, scan-major. Scans run in parallel; the
+/// result equals running each alone.
+pub fn lfe_peaks_batch(
+    geometry: &ScanGeometry,
+    ranges: &[f32],
+    confidence: &[f32],
+    params: &PeakParams,
+) -> Result<PerScan<Detection>, PeaksError> {
+    let w = geometry.num_beams;
+    if confidence.len() != ranges.len() {
+        return Err(PeaksError::LengthMismatch {
+            confidence: confidence.len(),
+            ranges: ranges.len(),
+        });
+    }
+    if w == 0 || ranges.len() % w != 0 {
+        return Err(PeaksError::BeamCount {
+            found: ranges.len(),
+            expected: w,
+        });
+    }
+    params.validate()?;
+    let per_scan: Vec<Vec<Detection>> = ranges
+        .par_chunks_exact(w)
+        .zip(confidence.par_chunks_exact(w))
+        .map(|(r, c)| lfe_peaks(geometry, r, c, params))
+        .collect::<Result<_, _>>()?;
+    Ok(PerScan::from_scans(per_scan))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -520,5 +552,10 @@ mod tests {
         assert!((d.x.hypot(d.y) - 2.0).abs() < 0.01, "{d:?}");
         assert!(lfe_peaks(&g, &ranges, &conf[1..], &PeakParams::default()).is_err());
         assert!(lfe_peaks(&g, &ranges[1..], &conf[1..], &PeakParams::default()).is_err());
+        let two_r = [ranges.clone(), vec![f32::NAN; 720]].concat();
+        let two_c = [conf.clone(), conf.clone()].concat();
+        let batch = lfe_peaks_batch(&g, &two_r, &two_c, &PeakParams::default()).unwrap();
+        assert_eq!((batch.scan(0), batch.scan(1)), (&dets[..], &[][..]));
+        assert!(lfe_peaks_batch(&g, &two_r[1..], &two_c[1..], &PeakParams::default()).is_err());
     }
 }

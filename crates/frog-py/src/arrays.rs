@@ -1,0 +1,244 @@
+//! numpy in, Rust slices out (and back): dtype, shape and value checks that
+//! turn bad input into `TypeError` / `ValueError` naming the argument.
+//!
+//! Contiguous inputs of the documented dtype are read in place (zero-copy);
+//! strided views are copied once. Outputs move their `Vec` into numpy.
+
+use frog_core::{Detection, Point};
+use numpy::ndarray::{ArrayD, IxDyn};
+use numpy::{
+    Element, IntoPyArray, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn,
+    PyUntypedArray, PyUntypedArrayMethods,
+};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use std::borrow::Cow;
+
+/// A borrowed numpy array of one dtype with its shape.
+pub struct Input<'py, T: Element> {
+    array: PyReadonlyArrayDyn<'py, T>,
+    pub shape: Vec<usize>,
+}
+
+impl<'py, T: Element + Copy> Input<'py, T> {
+    /// The elements in C order: borrowed when contiguous, else copied.
+    pub fn data(&self) -> Cow<'_, [T]> {
+        match self.array.as_slice() {
+            Ok(s) => Cow::Borrowed(s),
+            Err(_) => Cow::Owned(self.array.as_array().iter().copied().collect()),
+        }
+    }
+}
+
+fn untyped<'a, 'py>(
+    obj: &'a Bound<'py, PyAny>,
+    name: &str,
+) -> PyResult<&'a Bound<'py, PyUntypedArray>> {
+    obj.cast::<PyUntypedArray>().map_err(|_| {
+        let found = obj
+            .get_type()
+            .name()
+            .map(|n| n.to_string())
+            .unwrap_or_else(|_| "?".into());
+        PyTypeError::new_err(format!("`{name}` must be a numpy array, got {found}"))
+    })
+}
+
+fn dtype_name(arr: &Bound<'_, PyUntypedArray>) -> String {
+    arr.dtype()
+        .str()
+        .map(|s| s.to_string())
+        .unwrap_or_else(|_| "?".into())
+}
+
+/// `obj` as an array of exactly dtype `T` (named `dtype` in messages).
+pub fn typed<'py, T: Element>(
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+    dtype: &str,
+) -> PyResult<Input<'py, T>> {
+    let arr = untyped(obj, name)?;
+    if !arr.dtype().is_equiv_to(&numpy::dtype::<T>(obj.py())) {
+        return Err(PyTypeError::new_err(format!(
+            "`{name}` must have dtype {dtype}, got {}; convert with `{name}.astype(np.{dtype})`",
+            dtype_name(arr)
+        )));
+    }
+    let shape = arr.shape().to_vec();
+    let array = arr
+        .cast::<PyArrayDyn<T>>()?
+        .try_readonly()
+        .map_err(|e| PyValueError::new_err(format!("`{name}` cannot be read: {e}")))?;
+    Ok(Input { array, shape })
+}
+
+/// A float32 array.
+pub fn float32<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Input<'py, f32>> {
+    typed::<f32>(obj, name, "float32")
+}
+
+fn shape_str(shape: &[usize]) -> String {
+    let parts: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+    if parts.len() == 1 {
+        format!("({},)", parts[0])
+    } else {
+        format!("({})", parts.join(", "))
+    }
+}
+
+/// Fails unless `shape` has `ndim` axes (a message naming `expected`).
+pub fn expect_ndim(name: &str, shape: &[usize], ndims: &[usize], expected: &str) -> PyResult<()> {
+    if ndims.contains(&shape.len()) {
+        Ok(())
+    } else {
+        Err(PyValueError::new_err(format!(
+            "`{name}` must have shape {expected}, got {}",
+            shape_str(shape)
+        )))
+    }
+}
+
+macro_rules! try_integer {
+    ($obj:expr, $name:expr, $($t:ty),*) => {{
+        $(
+            if let Ok(arr) = $obj.cast::<PyArrayDyn<$t>>() {
+                let arr = arr
+                    .try_readonly()
+                    .map_err(|e| PyValueError::new_err(format!("`{}` cannot be read: {e}", $name)))?;
+                let view = arr.as_array();
+                let mut out = Vec::with_capacity(view.len());
+                for (i, &v) in view.iter().enumerate() {
+                    #[allow(unused_comparisons)]
+                    if v < 0 {
+                        return Err(PyValueError::new_err(format!(
+                            "`{}[{i}]` = {v}: indices and counts must be >= 0", $name
+                        )));
+                    }
+                    out.push(v as u64);
+                }
+                return Ok(out);
+            }
+        )*
+    }};
+}
+
+/// A 1-D array of any integer dtype as `u64`, every value `>= 0`.
+pub fn indices(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<u64>> {
+    let arr = untyped(obj, name)?;
+    expect_ndim(name, arr.shape(), &[1], "(N,) of integers")?;
+    try_integer!(obj, name, i64, i32, u64, u32, i16, u16, i8, u8);
+    Err(PyTypeError::new_err(format!(
+        "`{name}` must have an integer dtype (int64, uint32, ...), got {}",
+        dtype_name(arr)
+    )))
+}
+
+/// Points from a float32 `(N, k >= 2)` array (columns 0 and 1 are x and y,
+/// so a dataset's `(M, 6)` `circles` work as they are); every value finite.
+pub fn points(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Point>> {
+    let input = float32(obj, name)?;
+    let shape = &input.shape;
+    if !(shape.len() == 2 && shape[1] >= 2) {
+        // `np.array([])` and other empty arrays mean "no points".
+        if shape.iter().product::<usize>() == 0 {
+            return Ok(Vec::new());
+        }
+        return Err(PyValueError::new_err(format!(
+            "`{name}` must have shape (N, 2) (x, y per row; extra columns are ignored), got {}",
+            shape_str(shape)
+        )));
+    }
+    let cols = shape[1];
+    let data = input.data();
+    let mut out = Vec::with_capacity(shape[0]);
+    for (i, row) in data.chunks_exact(cols).enumerate() {
+        let p = Point {
+            x: row[0],
+            y: row[1],
+        };
+        if !(p.x.is_finite() && p.y.is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "`{name}[{i}]` = ({}, {}): coordinates must be finite metres",
+                p.x, p.y
+            )));
+        }
+        out.push(p);
+    }
+    Ok(out)
+}
+
+/// Detections from a float32 `(N, 3)` array of rows `score, x, y`, all finite.
+pub fn detections(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Detection>> {
+    let input = float32(obj, name)?;
+    let shape = &input.shape;
+    if !(shape.len() == 2 && shape[1] == 3) {
+        if shape.iter().product::<usize>() == 0 {
+            return Ok(Vec::new());
+        }
+        return Err(PyValueError::new_err(format!(
+            "`{name}` must have shape (N, 3) (score, x, y per row), got {}",
+            shape_str(shape)
+        )));
+    }
+    let data = input.data();
+    let mut out = Vec::with_capacity(shape[0]);
+    for (i, row) in data.chunks_exact(3).enumerate() {
+        if !row.iter().all(|v| v.is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "`{name}[{i}]` = ({}, {}, {}): score, x and y must be finite",
+                row[0], row[1], row[2]
+            )));
+        }
+        out.push(Detection {
+            score: row[0],
+            x: row[1],
+            y: row[2],
+        });
+    }
+    Ok(out)
+}
+
+/// A `Vec` as a numpy array of `shape`, without copying.
+pub fn output<'py, T: Element>(
+    py: Python<'py>,
+    shape: &[usize],
+    data: Vec<T>,
+) -> PyResult<Bound<'py, PyArrayDyn<T>>> {
+    let array = ArrayD::from_shape_vec(IxDyn(shape), data)
+        .map_err(|e| PyValueError::new_err(format!("internal shape error: {e}")))?;
+    Ok(array.into_pyarray(py))
+}
+
+/// Ragged per-scan detections as the FROG arrays: `(N, 3)` float32 rows
+/// `score, x, y`, and int64 `idx`, `num` per scan.
+pub fn ragged_detections<'py>(
+    py: Python<'py>,
+    per_scan: &frog_core::PerScan<Detection>,
+) -> PyResult<(
+    Bound<'py, PyArrayDyn<f32>>,
+    Bound<'py, PyArrayDyn<i64>>,
+    Bound<'py, PyArrayDyn<i64>>,
+)> {
+    let mut rows = Vec::with_capacity(per_scan.num_items() * 3);
+    let mut idx = Vec::with_capacity(per_scan.num_scans());
+    let mut num = Vec::with_capacity(per_scan.num_scans());
+    for scan in per_scan.iter() {
+        idx.push((rows.len() / 3) as i64);
+        num.push(scan.len() as i64);
+        for d in scan {
+            rows.extend([d.score, d.x, d.y]);
+        }
+    }
+    let n = rows.len() / 3;
+    let scans = idx.len();
+    Ok((
+        output(py, &[n, 3], rows)?,
+        output(py, &[scans], idx)?,
+        output(py, &[scans], num)?,
+    ))
+}
+
+/// A Rust error as a Python `ValueError` carrying its message.
+pub fn value_error(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}

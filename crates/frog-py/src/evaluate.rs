@@ -1,0 +1,262 @@
+//! `frog_py.evaluate` and the streaming `frog_py.Evaluator`, over
+//! `frog_eval::report::evaluate_model` (the CLI's own evaluation).
+
+use crate::arrays::{self, value_error};
+use frog_core::{Detection, PerScan, Point, Protocol};
+use frog_eval::report::{paper_distances, EvalOptions, ModelReport};
+use frog_eval::{evaluate_model, DetectionFilter, EvalRequest};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+/// What to evaluate: one protocol at some distances, and the filter.
+#[derive(Clone)]
+struct Setup {
+    protocol: Protocol,
+    options: EvalOptions,
+}
+
+impl Setup {
+    fn new(
+        protocol: &str,
+        distances: Option<Vec<f64>>,
+        min_score: f32,
+        max_range: f32,
+        ap_points: usize,
+    ) -> PyResult<Self> {
+        let protocol = Protocol::from_name(protocol).ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "`protocol` must be \"frog\" or \"drow\", got {protocol:?}"
+            ))
+        })?;
+        let distances = distances.unwrap_or_else(|| match protocol {
+            Protocol::Frog => paper_distances(),
+            Protocol::Drow => vec![0.3, 0.5],
+        });
+        if distances.is_empty() {
+            return Err(PyValueError::new_err(
+                "`distances` must name at least one distance (metres)",
+            ));
+        }
+        if min_score.is_nan() || max_range.is_nan() {
+            return Err(PyValueError::new_err(
+                "`min_score` and `max_range` must be numbers, not NaN",
+            ));
+        }
+        if ap_points < 2 {
+            return Err(PyValueError::new_err(format!(
+                "`ap_points` must be >= 2, got {ap_points}"
+            )));
+        }
+        let request = match protocol {
+            Protocol::Frog => EvalRequest {
+                frog: distances,
+                drow: Vec::new(),
+            },
+            Protocol::Drow => EvalRequest {
+                frog: Vec::new(),
+                drow: distances,
+            },
+        };
+        let options = EvalOptions {
+            request,
+            filter: DetectionFilter {
+                min_score,
+                max_range,
+            },
+            ap_points,
+            ..EvalOptions::default()
+        };
+        Ok(Setup { protocol, options })
+    }
+
+    fn run<'py>(
+        &self,
+        py: Python<'py>,
+        gt: &PerScan<Point>,
+        dets: &PerScan<Detection>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let report = py
+            .detach(|| evaluate_model("python", "", gt, dets, &self.options))
+            .map_err(value_error)?;
+        self.to_dict(py, &report, gt)
+    }
+
+    fn to_dict<'py>(
+        &self,
+        py: Python<'py>,
+        report: &ModelReport,
+        gt: &PerScan<Point>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let out = PyDict::new(py);
+        let curves: Vec<_> = report.protocol(self.protocol).collect();
+        let n = curves.len();
+        out.set_item("protocol", self.protocol.name())?;
+        out.set_item("scans", gt.num_scans())?;
+        out.set_item("ground_truth", gt.num_items())?;
+        out.set_item("detections", report.detections)?;
+        out.set_item(
+            "distances",
+            arrays::output(py, &[n], curves.iter().map(|c| c.distance).collect())?,
+        )?;
+        let metric = |f: fn(&frog_eval::Metrics) -> f64| {
+            curves.iter().map(|c| f(&c.metrics)).collect::<Vec<f64>>()
+        };
+        for (name, values) in [
+            ("ap", metric(|m| m.ap)),
+            ("ap11", metric(|m| m.ap11)),
+            ("auc", metric(|m| m.auc)),
+            ("peak_f1", metric(|m| m.peak_f1)),
+            ("peak_f1_threshold", metric(|m| m.peak_f1_threshold)),
+            ("eer", metric(|m| m.eer)),
+        ] {
+            out.set_item(name, arrays::output(py, &[n], values)?)?;
+        }
+        let list = PyList::empty(py);
+        for c in &curves {
+            let d = PyDict::new(py);
+            d.set_item("distance", c.distance)?;
+            let len = c.curve.len();
+            d.set_item(
+                "recall",
+                arrays::output(py, &[len], c.curve.recall.clone())?,
+            )?;
+            d.set_item(
+                "precision",
+                arrays::output(py, &[len], c.curve.precision.clone())?,
+            )?;
+            d.set_item(
+                "threshold",
+                arrays::output(py, &[len], c.curve.threshold.clone())?,
+            )?;
+            list.append(d)?;
+        }
+        out.set_item("curves", list)?;
+        if let Some(mean) = report.mean(self.protocol) {
+            let m = PyDict::new(py);
+            m.set_item("ap", mean.ap)?;
+            m.set_item("ap11", mean.ap11)?;
+            m.set_item("peak_f1", mean.peak_f1)?;
+            m.set_item("eer", mean.eer)?;
+            out.set_item("mean", m)?;
+        }
+        Ok(out)
+    }
+}
+
+fn layout<T>(
+    items: Vec<T>,
+    idx: &Bound<'_, PyAny>,
+    num: &Bound<'_, PyAny>,
+    what: &str,
+) -> PyResult<PerScan<T>> {
+    let (i, n) = (
+        arrays::indices(idx, &format!("{what}_idx"))?,
+        arrays::indices(num, &format!("{what}_num"))?,
+    );
+    PerScan::from_idx_num(items, &i, &n)
+        .map_err(|e| PyValueError::new_err(format!("{what}_idx/{what}_num: {e}")))
+}
+
+/// Evaluates detections against ground truth, both in the FROG layout.
+#[pyfunction]
+#[pyo3(signature = (gt, gt_idx, gt_num, det, det_idx, det_num, protocol="frog", distances=None, *, min_score=0.01, max_range=10.0, ap_points=101))]
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate<'py>(
+    py: Python<'py>,
+    gt: &Bound<'py, PyAny>,
+    gt_idx: &Bound<'py, PyAny>,
+    gt_num: &Bound<'py, PyAny>,
+    det: &Bound<'py, PyAny>,
+    det_idx: &Bound<'py, PyAny>,
+    det_num: &Bound<'py, PyAny>,
+    protocol: &str,
+    distances: Option<Vec<f64>>,
+    min_score: f32,
+    max_range: f32,
+    ap_points: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let setup = Setup::new(protocol, distances, min_score, max_range, ap_points)?;
+    let truth = layout(arrays::points(gt, "gt")?, gt_idx, gt_num, "gt")?;
+    let dets = layout(arrays::detections(det, "det")?, det_idx, det_num, "det")?;
+    setup.run(py, &truth, &dets)
+}
+
+/// Collects scans batch by batch (a validation loop) and evaluates them at the end.
+#[pyclass(name = "Evaluator", module = "frog_py")]
+pub struct Evaluator {
+    setup: Setup,
+    gt: PerScan<Point>,
+    dets: PerScan<Detection>,
+}
+
+#[pymethods]
+impl Evaluator {
+    #[new]
+    #[pyo3(signature = (protocol="frog", distances=None, *, min_score=0.01, max_range=10.0, ap_points=101))]
+    fn new(
+        protocol: &str,
+        distances: Option<Vec<f64>>,
+        min_score: f32,
+        max_range: f32,
+        ap_points: usize,
+    ) -> PyResult<Self> {
+        Ok(Evaluator {
+            setup: Setup::new(protocol, distances, min_score, max_range, ap_points)?,
+            gt: PerScan::from_scans(Vec::<Vec<Point>>::new()),
+            dets: PerScan::from_scans(Vec::<Vec<Detection>>::new()),
+        })
+    }
+
+    /// Adds a batch of scans in the FROG layout; all-or-nothing on bad input.
+    #[allow(clippy::too_many_arguments)]
+    fn add(
+        &mut self,
+        gt: &Bound<'_, PyAny>,
+        gt_idx: &Bound<'_, PyAny>,
+        gt_num: &Bound<'_, PyAny>,
+        det: &Bound<'_, PyAny>,
+        det_idx: &Bound<'_, PyAny>,
+        det_num: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let truth = layout(arrays::points(gt, "gt")?, gt_idx, gt_num, "gt")?;
+        let dets = layout(arrays::detections(det, "det")?, det_idx, det_num, "det")?;
+        if truth.num_scans() != dets.num_scans() {
+            return Err(PyValueError::new_err(format!(
+                "the batch has {} ground-truth scans but {} detection scans; give one entry per scan in both",
+                truth.num_scans(),
+                dets.num_scans()
+            )));
+        }
+        for (g, d) in truth.iter().zip(dets.iter()) {
+            self.gt.push_scan(g.iter().copied());
+            self.dets.push_scan(d.iter().copied());
+        }
+        Ok(())
+    }
+
+    /// Adds one scan: ground truth `(n, 2)` and detections `(k, 3)` float32.
+    fn add_scan(&mut self, gt: &Bound<'_, PyAny>, det: &Bound<'_, PyAny>) -> PyResult<()> {
+        let (g, d) = (arrays::points(gt, "gt")?, arrays::detections(det, "det")?);
+        self.gt.push_scan(g);
+        self.dets.push_scan(d);
+        Ok(())
+    }
+
+    /// Scans added so far.
+    #[getter]
+    fn num_scans(&self) -> usize {
+        self.gt.num_scans()
+    }
+
+    /// The metrics of every scan added, as `frog_py.evaluate` returns them.
+    fn compute<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.setup.run(py, &self.gt, &self.dets)
+    }
+
+    /// Forgets every scan (the settings stay).
+    fn reset(&mut self) {
+        self.gt = PerScan::from_scans(Vec::<Vec<Point>>::new());
+        self.dets = PerScan::from_scans(Vec::<Vec<Detection>>::new());
+    }
+}

@@ -1,0 +1,37 @@
+//! `frog_py`: the Python face of `frog`, a pyo3 + numpy extension.
+//!
+//! It owns only the translation between numpy arrays and the Rust crates:
+//! argument checks that become `TypeError` / `ValueError`, zero-copy reads of
+//! contiguous inputs, outputs moved into numpy, and the GIL released around
+//! every heavy call. Its modules mirror the Rust ones: [`geometry`]
+//! (`frog_core::geometry`), [`ppn`] (`frog_core::ppn`), [`peaks`]
+//! (`frog_core::peaks`), [`evaluate`] (`frog_eval::report`) and [`io`]
+//! (`frog_eval::io`).
+//!
+//! Architecture invariant: no detection, matching or metric logic lives here;
+//! every number comes from `frog-core` or `frog-eval`, so Python, the CLI and
+//! the ROS node agree bit for bit. Nothing reachable from Python may panic on
+//! bad input.
+
+mod arrays;
+mod evaluate;
+mod geometry;
+mod io;
+mod peaks;
+mod ppn;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn frog_py(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_class::<geometry::ScanGeometry>()?;
+    m.add_class::<ppn::AnchorGrid>()?;
+    m.add_class::<evaluate::Evaluator>()?;
+    m.add_function(wrap_pyfunction!(geometry::normalize, m)?)?;
+    m.add_function(wrap_pyfunction!(peaks::peaks, m)?)?;
+    m.add_function(wrap_pyfunction!(peaks::find_peaks, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate::evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(io::read_dataset, m)?)?;
+    Ok(())
+}
