@@ -25,6 +25,15 @@ use pyo3::prelude::*;
 #[pymodule]
 fn frog_py(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    // Benchmarks refuse to report numbers of an unoptimised build.
+    m.add(
+        "__build__",
+        if cfg!(debug_assertions) {
+            "debug"
+        } else {
+            "release"
+        },
+    )?;
     m.add_class::<geometry::ScanGeometry>()?;
     m.add_class::<ppn::AnchorGrid>()?;
     m.add_class::<evaluate::Evaluator>()?;

@@ -151,17 +151,14 @@ def split(items, idx, num):
 
 
 def filter_detections(det, idx, num, min_score=0.01, max_range=10.0):
-    """SPEC 3: drop score < min_score or range > max_range (float32)."""
-    kept, kidx, knum = [], [], []
-    start = 0
-    for rows in split(det, idx, num):
-        rows = rows[(rows[:, 0] >= min_score) & (np.sqrt(rows[:, 1] * rows[:, 1] + rows[:, 2] * rows[:, 2]) <= np.float32(max_range))]
-        kept.append(rows)
-        kidx.append(start)
-        knum.append(len(rows))
-        start += len(rows)
-    det = np.concatenate(kept) if kept else np.zeros((0, 3), np.float32)
-    return det.reshape(-1, 3), np.array(kidx, np.int64), np.array(knum, np.int64)
+    """SPEC 3: drop score < min_score or range > max_range (float32), per scan."""
+    idx, num = np.asarray(idx, np.int64), np.asarray(num, np.int64)
+    scan = np.repeat(np.arange(len(num)), num)
+    rows = np.repeat(idx - (np.cumsum(num) - num), num) + np.arange(int(num.sum()))
+    det = det[rows]
+    keep = (det[:, 0] >= min_score) & (np.sqrt(det[:, 1] * det[:, 1] + det[:, 2] * det[:, 2]) <= np.float32(max_range))
+    kept_num = np.bincount(scan[keep], minlength=len(num)).astype(np.int64)
+    return det[keep], np.cumsum(kept_num) - kept_num, kept_num
 
 
 def frog_credits_literal(gt, dets, d):

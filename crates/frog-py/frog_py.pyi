@@ -1,0 +1,290 @@
+"""Exact, fast FROG people-detection tools for knee-high 2D LiDAR scans.
+
+Native (Rust) implementations of the FROG specification, on numpy arrays:
+scan geometry and network-input normalisation, the PPN anchor grid (training
+targets, decoding, NMS), LFE-Peaks post-processing, and the FROG / DROW
+benchmark metrics. Every heavy call releases the GIL.
+
+Conventions:
+
+* Scans are float32 ``(W,)`` or ``(B, W)`` ranges in metres; beam ``i`` points
+  at ``angle_min + i * fov / W``; X forward, Y left.
+* Ragged per-scan data uses the FROG layout: a flat array of rows plus
+  ``idx`` (first row of each scan) and ``num`` (rows of each scan). Index
+  arrays may have any integer dtype; outputs are int64.
+* Ground truth rows are ``x, y`` float32 (extra columns, as in a dataset's
+  ``circles`` ``(M, 6)``, are ignored); detection rows are ``score, x, y``.
+* Wrong dtypes raise ``TypeError``; wrong shapes, negative counts, NaN/inf
+  values and inconsistent layouts raise ``ValueError``; messages name the
+  argument.
+"""
+
+from os import PathLike
+from typing import Literal, Sequence, TypedDict
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+__build__: Literal["debug", "release"]
+"""Cargo profile of this build: benchmarks need ``release``."""
+
+F32 = npt.NDArray[np.float32]
+F64 = npt.NDArray[np.float64]
+I64 = npt.NDArray[np.int64]
+IntArray = npt.NDArray[np.integer]
+Ragged = tuple[F32, I64, I64]
+"""``(rows (N, 3) float32 score/x/y, idx (B,) int64, num (B,) int64)``."""
+
+class ScanGeometry:
+    """Where a scan's beams point and which ranges count (SPEC section 1).
+
+    ``ScanGeometry(720)`` is the FROG sensor (180 deg, 0.2-10 m, person radius
+    0.4 m), ``ScanGeometry(450)`` the DROW sensor (225 deg, 0.2-15 m, 0.35 m).
+    Keyword values replace the known sensor's; an unknown width needs all four.
+    Beams cover ``[-fov/2, +fov/2)``.
+
+    Raises:
+        ValueError: unknown width without all values, or an invalid geometry.
+    """
+
+    def __init__(
+        self,
+        num_beams: int = 720,
+        *,
+        fov: float | None = None,
+        near: float | None = None,
+        far: float | None = None,
+        person_radius: float | None = None,
+    ) -> None: ...
+    @staticmethod
+    def from_laser_scan(
+        angle_min: float,
+        angle_increment: float,
+        count: int,
+        range_min: float,
+        range_max: float,
+        person_radius: float = 0.4,
+    ) -> ScanGeometry:
+        """The geometry of a ``sensor_msgs/LaserScan``; fov = ``count * angle_increment``."""
+    @property
+    def num_beams(self) -> int: ...
+    @property
+    def angle_min(self) -> float:
+        """Angle of beam 0 (radians)."""
+    @property
+    def angle_increment(self) -> float: ...
+    @property
+    def fov(self) -> float:
+        """Field of view, ``num_beams * angle_increment`` (radians)."""
+    @property
+    def near(self) -> float: ...
+    @property
+    def far(self) -> float: ...
+    @property
+    def person_radius(self) -> float: ...
+    def beam_angles(self) -> F64:
+        """Angle of every beam, float64 ``(W,)``."""
+    def to_points(self, ranges: F32) -> F32:
+        """Cartesian points ``(W, 2)`` float32 of a scan ``(W,)``; NaN where a range is not finite."""
+
+def normalize(scans: F32, geometry: ScanGeometry | None = None) -> F32:
+    """Network input of scans ``(W,)`` or ``(B, W)`` float32, same shape.
+
+    ``x = 1 - clip(r', near, far) / far`` with ``r' = r`` for finite ranges,
+    100 for ``+inf`` and 0 for NaN and ``-inf`` (the released training rule).
+    ``geometry=None`` picks the known sensor by width.
+    """
+
+class AnchorGrid:
+    """The People Proposal Network anchor grid (SPEC section 6).
+
+    ``S = W / 6`` sectors by ``A = floor((far - near) / (0.8 r))`` anchors
+    (FROG: 120 x 30, DROW: 75 x 52). ``geometry`` is a ``ScanGeometry`` or a
+    known beam count; the default is FROG.
+    """
+
+    def __init__(self, geometry: ScanGeometry | int | None = None) -> None: ...
+    @property
+    def geometry(self) -> ScanGeometry: ...
+    @property
+    def sectors(self) -> int: ...
+    @property
+    def anchors(self) -> int: ...
+    @property
+    def depth(self) -> float:
+        """Anchor depth ``(far - near) / A`` in metres; also the regression scale."""
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """One scan's grid shape ``(S, A, 3)``."""
+    def sector_angles(self) -> F64:
+        """Centre angle of every sector, float64 ``(S,)``."""
+    def anchor_distances(self) -> F64:
+        """Distance of every anchor, float64 ``(A,)``."""
+    def centres(self) -> F64:
+        """Cartesian anchor centres, float64 ``(S, A, 2)``."""
+    def encode(
+        self,
+        gt: Sequence[F32] | F32,
+        gt_idx: IntArray | None = None,
+        gt_num: IntArray | None = None,
+        positive_overlap: float = 0.25,
+    ) -> F32:
+        """Training targets ``(B, S, A, 3)`` float32: objectness, ``Δd``, ``Δl``.
+
+        ``gt`` is a list of ``(n_i, 2)`` float32 arrays (one per scan), or a
+        flat ``(N, 2)`` array with ``gt_idx`` and ``gt_num``. Positives: best
+        overlap ``>= positive_overlap`` plus, for every ground truth, all
+        anchors reaching its highest non-zero overlap. Scans run in parallel.
+
+        Raises:
+            TypeError: ``gt`` is not a list or float32 array.
+            ValueError: non-finite coordinates, bad layout, overlap not in (0, 1].
+        """
+    def decode(self, grid: F32, threshold: float = 0.01, nms_distance: float | None = None) -> Ragged:
+        """Detections of network outputs ``(S, A, 3)`` or ``(B, S, A, 3)`` float32.
+
+        Channel 0 must already be a probability. Candidates with score
+        ``>= threshold`` in descending score (ties: lower flat index), then
+        greedy NMS dropping anything strictly closer than ``nms_distance``
+        (default ``2 * person_radius``) to a kept detection. The result feeds
+        ``evaluate`` directly.
+        """
+
+def peaks(
+    scans: F32,
+    confidence: F32,
+    geometry: ScanGeometry | None = None,
+    *,
+    height: float = 0.01,
+    prominence: float = 0.1,
+    width: float = 1.0,
+    rel_height: float = 0.5,
+) -> Ragged:
+    """LFE-Peaks: scored person centres from a per-beam confidence.
+
+    ``scans`` and ``confidence`` are float32 ``(W,)`` or ``(B, W)``. Peaks of
+    the confidence follow ``scipy.signal.find_peaks`` with the given bounds;
+    each peak's centre is the mean of the valid scan points (finite, within
+    ``[near, far]``) under its half-height width that lie within one person
+    radius of the closest such point; peaks whose centres are strictly closer
+    than 1.5 person radii merge (centre weighted by point counts, score of the
+    strongest). Rows come out by descending score per scan.
+    """
+
+class PeakProperties(TypedDict):
+    peak_heights: F64
+    prominences: F64
+    left_bases: I64
+    right_bases: I64
+    widths: F64
+    width_heights: F64
+    left_ips: F64
+    right_ips: F64
+
+def find_peaks(
+    x: F64,
+    *,
+    height: float = 0.01,
+    prominence: float = 0.1,
+    width: float = 1.0,
+    rel_height: float = 0.5,
+) -> tuple[I64, PeakProperties]:
+    """``scipy.signal.find_peaks(x, height=, prominence=, width=, rel_height=)``
+    with minimum bounds, on float64 ``(N,)``: peak indices and properties,
+    equal to SciPy's (plateau midpoints, NaN handling and all)."""
+
+class CurveDict(TypedDict):
+    distance: float
+    recall: F32
+    precision: F32
+    threshold: F32
+
+class MeanDict(TypedDict):
+    ap: float
+    ap11: float
+    peak_f1: float
+    eer: float
+
+class EvalResult(TypedDict):
+    """Metrics per distance as float64 ``(D,)`` arrays, curves, and means."""
+
+    protocol: Literal["frog", "drow"]
+    scans: int
+    ground_truth: int
+    detections: int
+    """Detections left after the score/range filter."""
+    distances: F64
+    ap: F64
+    """Interpolated AP at ``ap_points`` recall levels (101 by default)."""
+    ap11: F64
+    auc: F64
+    """Trapezoidal area under the curve (DROW's AP)."""
+    peak_f1: F64
+    peak_f1_threshold: F64
+    eer: F64
+    curves: list[CurveDict]
+    mean: MeanDict
+
+def evaluate(
+    gt: F32,
+    gt_idx: IntArray,
+    gt_num: IntArray,
+    det: F32,
+    det_idx: IntArray,
+    det_num: IntArray,
+    protocol: Literal["frog", "drow"] = "frog",
+    distances: Sequence[float] | None = None,
+    *,
+    min_score: float = 0.01,
+    max_range: float = 10.0,
+    ap_points: int = 101,
+) -> EvalResult:
+    """PR curves and metrics of detections against ground truth (SPEC 3-5).
+
+    Both in the FROG layout, one entry per scan. Detections with
+    ``score < min_score`` or farther than ``max_range`` are dropped first.
+    Default distances: FROG 0.30:0.05:0.50 m, DROW 0.3 and 0.5 m. FROG curves
+    equal the benchmark's bit for bit.
+    """
+
+class Evaluator:
+    """Streaming evaluation for validation loops: add scans batch by batch,
+    then ``compute()``, which equals ``evaluate`` on all scans at once."""
+
+    def __init__(
+        self,
+        protocol: Literal["frog", "drow"] = "frog",
+        distances: Sequence[float] | None = None,
+        *,
+        min_score: float = 0.01,
+        max_range: float = 10.0,
+        ap_points: int = 101,
+    ) -> None: ...
+    def add(self, gt: F32, gt_idx: IntArray, gt_num: IntArray, det: F32, det_idx: IntArray, det_num: IntArray) -> None:
+        """Adds a batch in the FROG layout (e.g. ``AnchorGrid.decode``'s output). Nothing is added on error."""
+    def add_scan(self, gt: F32, det: F32) -> None:
+        """Adds one scan: ground truth ``(n, 2)`` and detections ``(k, 3)`` float32."""
+    @property
+    def num_scans(self) -> int: ...
+    def compute(self) -> EvalResult:
+        """Metrics of every scan added so far."""
+    def reset(self) -> None:
+        """Forgets every scan; the settings stay."""
+
+class Dataset(TypedDict):
+    scans: F32
+    timestamps: F64
+    circles: F32
+    circle_idx: npt.NDArray[np.uint32]
+    circle_num: npt.NDArray[np.uint32]
+    split: npt.NDArray[np.uint8] | None
+
+def read_dataset(path: str | PathLike[str]) -> Dataset:
+    """Every array of a FROG dataset HDF5 file (SPEC section 2), validated.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: not HDF5, a missing array, a wrong dtype or shape, or an
+            inconsistent ``circle_idx``/``circle_num`` (the message names it).
+    """
