@@ -62,7 +62,7 @@ def main():
         if dataset is None or detections is None:
             dataset, detections = f"{tmp}/bench.h5", f"{tmp}/bench.npz"
             subprocess.run(
-                ["cargo", "run", "--release", "-q", "-p", "frog-eval", "--", "synth", "--scans", str(args.scans), "--dataset", dataset, "--detections", detections],
+                ["cargo", "run", "--release", "-q", "-p", "frog-eval", "--", "synth", "--with-ranges", "--scans", str(args.scans), "--dataset", dataset, "--detections", detections],
                 check=True,
                 cwd=HERE.parents[1],
             )
@@ -82,13 +82,19 @@ def main():
     assert np.array_equal(targets[..., 0], np.stack(expected)[..., 0])
     row("encode 32 FROG scans (per scan)", ours, theirs, len(batch))
 
-    # 2. Decode + NMS of 32 outputs: the targets, blurred into a realistic score field.
+    # 2. Decode + NMS of 32 outputs: the targets blurred into probabilities
+    #    over a log-uniform background below 10^-2.5 (a trained network: only
+    #    anchors near people pass 0.01), then a dense worst case up to 0.1.
     rng = np.random.default_rng(0)
-    outputs = targets.copy()
-    outputs[..., 0] = np.clip(outputs[..., 0] * rng.uniform(0.5, 1.0, outputs.shape[:-1]) + rng.uniform(0, 0.05, outputs.shape[:-1]), 0, 1)
-    ours, _ = best_of(args.repeat * 4, lambda: grid.decode(outputs, 0.01))
-    theirs, _ = best_of(args.repeat, lambda: [ref.decode(o, 0.01) for o in outputs])
-    row("decode + NMS 32 FROG outputs (per scan)", ours, theirs, len(outputs))
+    for name, top in [("decode + NMS 32 outputs (per scan)", -2.5), ("  dense: 40% of anchors >= 0.01", -1.0)]:
+        outputs = targets.copy()
+        background = 10.0 ** rng.uniform(-6.0, top, outputs.shape[:-1])
+        outputs[..., 0] = np.maximum(outputs[..., 0] * rng.uniform(0.5, 1.0, outputs.shape[:-1]), background)
+        ours, (_, _, num) = best_of(args.repeat * 4, lambda: grid.decode(outputs, 0.01))
+        theirs, _ = best_of(args.repeat, lambda: [ref.decode(o, 0.01) for o in outputs])
+        row(name, ours, theirs, len(outputs))
+        candidates = int((outputs[..., 0] >= 0.01).sum()) / len(outputs)
+        print(f"{'':<4}{candidates:.0f} candidates and {num.mean():.1f} kept per scan")
 
     # 3. The FROG protocol on the whole set.
     distances = [0.30, 0.35, 0.40, 0.45, 0.50]

@@ -46,6 +46,19 @@ pub enum PpnError {
     },
 }
 
+/// Bookkeeping of one sparse encoding, reused across the scans of a batch.
+/// Dense per-anchor arrays, reset entry by entry so reuse costs nothing.
+#[derive(Default)]
+struct EncodeScratch {
+    best: Vec<f64>,
+    best_gt: Vec<u32>,
+    positive: Vec<bool>,
+    touched: Vec<usize>,
+    forced: Vec<usize>,
+    cand: Vec<usize>,
+    polar: Vec<(f64, f64)>,
+}
+
 /// The anchors of one scan geometry: `sectors x anchors`, flat index `s * A + a`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AnchorGrid {
@@ -191,65 +204,89 @@ impl AnchorGrid {
         check_overlap(positive_overlap)?;
         check_finite(ground_truth)?;
         out.fill(0.0);
+        self.encode_zeroed(
+            ground_truth,
+            positive_overlap,
+            out,
+            &mut EncodeScratch::default(),
+        );
+        Ok(())
+    }
+
+    /// The sparse encoding into an all-zero `out`: only anchors within `2r`
+    /// of some ground truth are visited, and `scratch` is left clean.
+    fn encode_zeroed(
+        &self,
+        ground_truth: &[Point],
+        positive_overlap: f64,
+        out: &mut [f32],
+        scratch: &mut EncodeScratch,
+    ) {
         if ground_truth.is_empty() {
-            return Ok(());
+            return;
         }
-        // Sparse bookkeeping: only anchors within 2r of some ground truth matter.
-        let mut touched: Vec<(usize, f64, usize)> = Vec::new(); // (anchor, best overlap, best gt)
-        let mut slot = std::collections::HashMap::<usize, usize>::new();
-        let mut forced: Vec<usize> = Vec::new();
-        let mut cand = Vec::new();
-        let polar: Vec<(f64, f64)> = ground_truth.iter().map(|&p| point_to_polar(p)).collect();
-        for (g, (&p, &(dist, angle))) in ground_truth.iter().zip(&polar).enumerate() {
+        let n = self.sectors * self.anchors;
+        let EncodeScratch {
+            best,
+            best_gt,
+            positive,
+            touched,
+            forced,
+            cand,
+            polar,
+        } = scratch;
+        if best.len() != n {
+            *best = vec![0.0; n];
+            *best_gt = vec![0; n];
+            *positive = vec![false; n];
+        }
+        polar.clear();
+        polar.extend(ground_truth.iter().map(|&p| point_to_polar(p)));
+        for (g, (&p, &(dist, angle))) in ground_truth.iter().zip(polar.iter()).enumerate() {
             let xy = (p.x as f64, p.y as f64);
-            self.candidates(dist, angle, &mut cand);
+            self.candidates(dist, angle, cand);
             let mut gt_best = 0.0f64;
-            let mut gt_best_anchors: Vec<usize> = Vec::new();
-            for &i in &cand {
+            let first_forced = forced.len();
+            for &i in cand.iter() {
                 let o = self.overlap(i, xy);
                 if o <= 0.0 {
                     continue;
                 }
-                let k = *slot.entry(i).or_insert_with(|| {
-                    touched.push((i, 0.0, usize::MAX));
-                    touched.len() - 1
-                });
+                if best[i] == 0.0 {
+                    touched.push(i);
+                }
                 // Strictly greater: ties keep the lower ground-truth index.
-                if o > touched[k].1 {
-                    touched[k].1 = o;
-                    touched[k].2 = g;
+                if o > best[i] {
+                    best[i] = o;
+                    best_gt[i] = g as u32;
                 }
                 if o > gt_best {
                     gt_best = o;
-                    gt_best_anchors.clear();
+                    forced.truncate(first_forced);
                 }
                 if o == gt_best {
-                    gt_best_anchors.push(i);
+                    forced.push(i);
                 }
             }
-            forced.extend(gt_best_anchors);
         }
-        let mut positive = std::collections::HashSet::<usize>::new();
-        positive.extend(
-            touched
-                .iter()
-                .filter(|t| t.1 >= positive_overlap)
-                .map(|t| t.0),
-        );
-        positive.extend(forced);
-        for &(i, _, g) in &touched {
-            if !positive.contains(&i) {
-                continue;
+        for &i in forced.iter() {
+            positive[i] = true;
+        }
+        for &i in touched.iter() {
+            if positive[i] || best[i] >= positive_overlap {
+                let (s, a) = (i / self.anchors, i % self.anchors);
+                let (gt_dist, gt_angle) = polar[best_gt[i] as usize];
+                let anchor_dist = self.anchor_distance[a];
+                out[i * CHANNELS] = 1.0;
+                out[i * CHANNELS + 1] = ((gt_dist - anchor_dist) / self.depth) as f32;
+                out[i * CHANNELS + 2] =
+                    ((gt_angle - self.sector_angle[s]) * anchor_dist / self.depth) as f32;
             }
-            let (s, a) = (i / self.anchors, i % self.anchors);
-            let (gt_dist, gt_angle) = polar[g];
-            let anchor_dist = self.anchor_distance[a];
-            out[i * CHANNELS] = 1.0;
-            out[i * CHANNELS + 1] = ((gt_dist - anchor_dist) / self.depth) as f32;
-            out[i * CHANNELS + 2] =
-                ((gt_angle - self.sector_angle[s]) * anchor_dist / self.depth) as f32;
+            best[i] = 0.0;
+            positive[i] = false;
         }
-        Ok(())
+        touched.clear();
+        forced.clear();
     }
 
     /// Training targets of one scan as a new `S * A * 3` vector.
@@ -272,17 +309,8 @@ impl AnchorGrid {
         positive_overlap: f64,
         out: &mut [f32],
     ) -> Result<(), PpnError> {
-        let scans = ground_truth.num_scans();
-        self.check_batch_len(out.len(), scans)?;
-        check_overlap(positive_overlap)?;
-        if scans == 0 {
-            return Ok(());
-        }
-        out.par_chunks_mut(self.grid_len())
-            .enumerate()
-            .try_for_each(|(b, grid)| {
-                self.encode_into(ground_truth.scan(b), positive_overlap, grid)
-            })
+        out.fill(0.0);
+        self.encode_batch_zeroed(ground_truth, positive_overlap, out)
     }
 
     /// Training targets of a batch as a new `B * S * A * 3` vector.
@@ -291,9 +319,30 @@ impl AnchorGrid {
         ground_truth: &PerScan<Point>,
         positive_overlap: f64,
     ) -> Result<Vec<f32>, PpnError> {
+        // A fresh zeroed allocation needs no second clearing pass.
         let mut out = vec![0.0; ground_truth.num_scans() * self.grid_len()];
-        self.encode_batch_into(ground_truth, positive_overlap, &mut out)?;
+        self.encode_batch_zeroed(ground_truth, positive_overlap, &mut out)?;
         Ok(out)
+    }
+
+    fn encode_batch_zeroed(
+        &self,
+        ground_truth: &PerScan<Point>,
+        positive_overlap: f64,
+        out: &mut [f32],
+    ) -> Result<(), PpnError> {
+        let scans = ground_truth.num_scans();
+        self.check_batch_len(out.len(), scans)?;
+        check_overlap(positive_overlap)?;
+        for scan in ground_truth.iter() {
+            check_finite(scan)?;
+        }
+        out.par_chunks_mut(self.grid_len())
+            .enumerate()
+            .for_each_init(EncodeScratch::default, |scratch, (b, grid)| {
+                self.encode_zeroed(ground_truth.scan(b), positive_overlap, grid, scratch)
+            });
+        Ok(())
     }
 
     fn check_batch_len(&self, found: usize, scans: usize) -> Result<(), PpnError> {
@@ -399,12 +448,14 @@ impl AnchorGrid {
             let anchor_dist = self.anchor_distance[a];
             let dist = anchor_dist + cell[1] as f64 * self.depth;
             let angle = self.sector_angle[s] + cell[2] as f64 * self.depth / anchor_dist;
-            let (x, y) = ((dist * angle.cos()) as f32, (dist * angle.sin()) as f32);
+            let (sin, cos) = angle.sin_cos();
+            let (x, y) = ((dist * cos) as f32, (dist * sin) as f32);
             if x.is_finite() && y.is_finite() {
                 candidates.push((i, Detection { score, x, y }));
             }
         }
-        candidates.sort_by(|a, b| b.1.score.total_cmp(&a.1.score).then(a.0.cmp(&b.0)));
+        // Flat indices are unique, so an unstable sort gives the one order.
+        candidates.sort_unstable_by(|a, b| b.1.score.total_cmp(&a.1.score).then(a.0.cmp(&b.0)));
         let sorted: Vec<Detection> = candidates.into_iter().map(|(_, d)| d).collect();
         Ok(nms(&sorted, nms_distance))
     }
@@ -453,14 +504,84 @@ fn check_finite(ground_truth: &[Point]) -> Result<(), PpnError> {
 
 /// Greedy distance NMS over detections already in priority order: keeps a
 /// detection unless it lies strictly closer than `min_distance` to one kept.
+///
+/// Kept detections are bucketed in square cells of side `>= min_distance`,
+/// so each candidate is compared only with the kept ones in its own and the
+/// eight neighbouring cells: linear instead of quadratic on dense outputs.
+/// The comparison itself is [`nms_literal`]'s, so the result is identical
+/// (a property test checks it).
 pub fn nms(sorted: &[Detection], min_distance: f64) -> Vec<Detection> {
+    const SMALL: usize = 32;
+    const MAX_CELLS_PER_AXIS: f64 = 64.0;
+    if sorted.len() <= SMALL || !(min_distance > 0.0) || !min_distance.is_finite() {
+        return nms_literal(sorted, min_distance);
+    }
+    let finite = sorted.iter().filter(|d| d.x.is_finite() && d.y.is_finite());
+    let (mut lo, mut hi) = ((f64::MAX, f64::MAX), (f64::MIN, f64::MIN));
+    for d in finite {
+        lo = (lo.0.min(d.x as f64), lo.1.min(d.y as f64));
+        hi = (hi.0.max(d.x as f64), hi.1.max(d.y as f64));
+    }
+    if lo.0 > hi.0 {
+        return nms_literal(sorted, min_distance);
+    }
+    // The margin keeps two points closer than `min_distance` in the same or
+    // adjacent cells despite rounding; clamping indices to the grid is
+    // 1-Lipschitz, so points off the grid stay adjacent too.
+    let cell = min_distance * (1.0 + 1e-9);
+    let axis = |lo: f64, hi: f64| {
+        (((hi - lo) / cell).floor() + 1.0).clamp(1.0, MAX_CELLS_PER_AXIS) as usize
+    };
+    let (nx, ny) = (axis(lo.0, hi.0), axis(lo.1, hi.1));
+    let index = |v: f32, lo: f64, n: usize| {
+        let f = ((v as f64 - lo) / cell).floor();
+        if f.is_nan() || f < 0.0 {
+            0
+        } else {
+            (f as usize).min(n - 1)
+        }
+    };
+    const EMPTY: u32 = u32::MAX;
+    let mut head = vec![EMPTY; nx * ny];
+    let mut next: Vec<u32> = Vec::new();
     let mut kept: Vec<Detection> = Vec::new();
     for &d in sorted {
-        let close = kept.iter().any(|k| {
-            let (dx, dy) = (d.x as f64 - k.x as f64, d.y as f64 - k.y as f64);
-            (dx * dx + dy * dy).sqrt() < min_distance
-        });
+        let (cx, cy) = (index(d.x, lo.0, nx), index(d.y, lo.1, ny));
+        let mut close = false;
+        'cells: for gy in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
+            for gx in cx.saturating_sub(1)..=(cx + 1).min(nx - 1) {
+                let mut k = head[gy * nx + gx];
+                while k != EMPTY {
+                    if is_close(&d, &kept[k as usize], min_distance) {
+                        close = true;
+                        break 'cells;
+                    }
+                    k = next[k as usize];
+                }
+            }
+        }
         if !close {
+            let c = cy * nx + cx;
+            next.push(head[c]);
+            head[c] = kept.len() as u32;
+            kept.push(d);
+        }
+    }
+    kept
+}
+
+#[inline]
+fn is_close(a: &Detection, b: &Detection, min_distance: f64) -> bool {
+    let (dx, dy) = (a.x as f64 - b.x as f64, a.y as f64 - b.y as f64);
+    (dx * dx + dy * dy).sqrt() < min_distance
+}
+
+/// The literal greedy NMS: each detection against every kept one (the test
+/// oracle of [`nms`], and its path for short inputs).
+pub fn nms_literal(sorted: &[Detection], min_distance: f64) -> Vec<Detection> {
+    let mut kept: Vec<Detection> = Vec::new();
+    for &d in sorted {
+        if !kept.iter().any(|k| is_close(&d, k, min_distance)) {
             kept.push(d);
         }
     }

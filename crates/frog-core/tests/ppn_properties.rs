@@ -2,7 +2,7 @@
 //! encode -> decode returns the people, and NMS invariants.
 
 use frog_core::geometry::{polar_to_point, ScanGeometry};
-use frog_core::ppn::{nms, AnchorGrid};
+use frog_core::ppn::{nms, nms_literal, AnchorGrid};
 use frog_core::{Detection, Point};
 use proptest::prelude::*;
 
@@ -44,6 +44,20 @@ proptest! {
             let best = decoded.iter().map(|d| ((d.x - p.x).powi(2) + (d.y - p.y).powi(2)).sqrt()).fold(f32::INFINITY, f32::min);
             prop_assert!(best < 1e-4, "{:?} decoded {} m away", p, best);
         }
+    }
+
+    #[test]
+    fn grid_nms_equals_literal(
+        raw in prop::collection::vec((0.0f32..1.0, prop_oneof![8 => -12.0f32..12.0, 1 => Just(f32::NAN), 1 => Just(f32::INFINITY), 1 => -1e30f32..1e30], -12.0f32..12.0), 0..400),
+        r in prop_oneof![Just(0.8), Just(0.0), 0.01f64..5.0, Just(f64::INFINITY)],
+        quantise in any::<bool>(),
+    ) {
+        // Quantised positions put many points exactly on cell borders and at distance r.
+        let mut dets: Vec<Detection> = raw.into_iter().map(|(score, x, y)| {
+            if quantise { Detection { score, x: (x * 5.0).round() * 0.2, y: (y * 5.0).round() * 0.2 } } else { Detection { score, x, y } }
+        }).collect();
+        dets.sort_by(|a, b| b.score.total_cmp(&a.score));
+        prop_assert_eq!(format!("{:?}", nms(&dets, r)), format!("{:?}", nms_literal(&dets, r)));
     }
 
     #[test]
