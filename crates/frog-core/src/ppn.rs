@@ -2,6 +2,7 @@
 //! training-target encoding, decoding of a network output, and distance NMS.
 
 use crate::geometry::{point_to_polar, ScanGeometry};
+use crate::matching::descending_score_key;
 use crate::scans::{Detection, PerScan, Point};
 use rayon::prelude::*;
 use thiserror::Error;
@@ -31,6 +32,8 @@ pub enum PpnError {
         sectors: usize,
         anchors: usize,
     },
+    #[error("{sectors} sectors x {anchors} anchors exceed the supported 4294967295 anchors")]
+    TooManyAnchors { sectors: usize, anchors: usize },
     #[error("ground truth {index} of the scan is ({x}, {y}); coordinates must be finite metres")]
     NonFiniteGroundTruth { index: usize, x: f32, y: f32 },
     #[error("positive overlap {0} must lie in (0, 1]")]
@@ -92,6 +95,9 @@ impl AnchorGrid {
             });
         }
         let anchors = anchors as usize;
+        if sectors.saturating_mul(anchors) > u32::MAX as usize {
+            return Err(PpnError::TooManyAnchors { sectors, anchors });
+        }
         let depth = span / anchors as f64;
         let amplitude = geometry.fov() / sectors as f64;
         let sector_angle: Vec<f64> = (0..sectors)
@@ -437,7 +443,9 @@ impl AnchorGrid {
         if !(nms_distance >= 0.0) {
             return Err(PpnError::NmsDistance(nms_distance));
         }
-        let mut candidates: Vec<(usize, Detection)> = Vec::new();
+        // (descending score key << 32 | flat index, detection): sorting the
+        // keys orders by descending score, ties (-0 == 0 included) by index.
+        let mut candidates: Vec<(u64, Detection)> = Vec::new();
         for (i, cell) in grid.chunks_exact(CHANNELS).enumerate() {
             let score = cell[0];
             // `!(score >= threshold)` also drops NaN scores.
@@ -451,11 +459,12 @@ impl AnchorGrid {
             let (sin, cos) = angle.sin_cos();
             let (x, y) = ((dist * cos) as f32, (dist * sin) as f32);
             if x.is_finite() && y.is_finite() {
-                candidates.push((i, Detection { score, x, y }));
+                let key = (descending_score_key(score) as u64) << 32 | i as u64;
+                candidates.push((key, Detection { score, x, y }));
             }
         }
-        // Flat indices are unique, so an unstable sort gives the one order.
-        candidates.sort_unstable_by(|a, b| b.1.score.total_cmp(&a.1.score).then(a.0.cmp(&b.0)));
+        // Keys are unique, so an unstable sort gives the one order.
+        candidates.sort_unstable_by_key(|c| c.0);
         let sorted: Vec<Detection> = candidates.into_iter().map(|(_, d)| d).collect();
         Ok(nms(&sorted, nms_distance))
     }
@@ -511,10 +520,25 @@ fn check_finite(ground_truth: &[Point]) -> Result<(), PpnError> {
 /// The comparison itself is [`nms_literal`]'s, so the result is identical
 /// (a property test checks it).
 pub fn nms(sorted: &[Detection], min_distance: f64) -> Vec<Detection> {
-    const SMALL: usize = 32;
+    // Below this many kept detections a scan of the kept list beats the grid.
+    const SMALL: usize = 16;
     const MAX_CELLS_PER_AXIS: f64 = 64.0;
-    if sorted.len() <= SMALL || !(min_distance > 0.0) || !min_distance.is_finite() {
+    if !(min_distance > 0.0) || !min_distance.is_finite() {
         return nms_literal(sorted, min_distance);
+    }
+    let mut kept: Vec<Detection> = Vec::new();
+    let mut rest = sorted;
+    while let Some((&d, tail)) = rest.split_first() {
+        if kept.len() >= SMALL {
+            break;
+        }
+        if !kept.iter().any(|k| is_close(&d, k, min_distance)) {
+            kept.push(d);
+        }
+        rest = tail;
+    }
+    if rest.is_empty() {
+        return kept;
     }
     let finite = sorted.iter().filter(|d| d.x.is_finite() && d.y.is_finite());
     let (mut lo, mut hi) = ((f64::MAX, f64::MAX), (f64::MIN, f64::MIN));
@@ -523,7 +547,7 @@ pub fn nms(sorted: &[Detection], min_distance: f64) -> Vec<Detection> {
         hi = (hi.0.max(d.x as f64), hi.1.max(d.y as f64));
     }
     if lo.0 > hi.0 {
-        return nms_literal(sorted, min_distance);
+        (lo, hi) = ((0.0, 0.0), (0.0, 0.0));
     }
     // The margin keeps two points closer than `min_distance` in the same or
     // adjacent cells despite rounding; clamping indices to the grid is
@@ -543,9 +567,16 @@ pub fn nms(sorted: &[Detection], min_distance: f64) -> Vec<Detection> {
     };
     const EMPTY: u32 = u32::MAX;
     let mut head = vec![EMPTY; nx * ny];
-    let mut next: Vec<u32> = Vec::new();
-    let mut kept: Vec<Detection> = Vec::new();
-    for &d in sorted {
+    let mut next: Vec<u32> = Vec::with_capacity(kept.len());
+    let insert = |k: usize, d: &Detection, head: &mut [u32], next: &mut Vec<u32>| {
+        let c = index(d.y, lo.1, ny) * nx + index(d.x, lo.0, nx);
+        next.push(head[c]);
+        head[c] = k as u32;
+    };
+    for (k, d) in kept.iter().enumerate() {
+        insert(k, d, &mut head, &mut next);
+    }
+    for &d in rest {
         let (cx, cy) = (index(d.x, lo.0, nx), index(d.y, lo.1, ny));
         let mut close = false;
         'cells: for gy in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
@@ -561,9 +592,7 @@ pub fn nms(sorted: &[Detection], min_distance: f64) -> Vec<Detection> {
             }
         }
         if !close {
-            let c = cy * nx + cx;
-            next.push(head[c]);
-            head[c] = kept.len() as u32;
+            insert(kept.len(), &d, &mut head, &mut next);
             kept.push(d);
         }
     }
