@@ -43,7 +43,7 @@ fn decode(c: &mut Criterion) {
     let mut group = c.benchmark_group("decode_nms_per_scan");
     group.throughput(Throughput::Elements(SCANS as u64));
     // Trained-network-like: background below 10^-2.5, so only people pass 0.01.
-    // Dense: a background up to 0.1 puts ~40% of all anchors above 0.01.
+    // Dense: a background up to 0.1 puts ~20% of all anchors above 0.01.
     for (name, max_log) in [("sparse_scores", -2.5), ("dense_scores", -1.0)] {
         let outputs = network_outputs(SCANS, max_log);
         group.bench_function(name, |b| {

@@ -86,7 +86,7 @@ def main():
     #    over a log-uniform background below 10^-2.5 (a trained network: only
     #    anchors near people pass 0.01), then a dense worst case up to 0.1.
     rng = np.random.default_rng(0)
-    for name, top in [("decode + NMS 32 outputs (per scan)", -2.5), ("  dense: 40% of anchors >= 0.01", -1.0)]:
+    for name, top in [("decode + NMS 32 outputs (per scan)", -2.5), ("  dense: ~22% of anchors >= 0.01", -1.0)]:
         outputs = targets.copy()
         background = 10.0 ** rng.uniform(-6.0, top, outputs.shape[:-1])
         outputs[..., 0] = np.maximum(outputs[..., 0] * rng.uniform(0.5, 1.0, outputs.shape[:-1]), background)
