@@ -209,16 +209,19 @@ pub fn output<'py, T: Element>(
     Ok(array.into_pyarray(py))
 }
 
+/// Ragged detections as returned to Python: rows, idx, num.
+pub type Ragged<'py> = (
+    Bound<'py, PyArrayDyn<f32>>,
+    Bound<'py, PyArrayDyn<i64>>,
+    Bound<'py, PyArrayDyn<i64>>,
+);
+
 /// Ragged per-scan detections as the FROG arrays: `(N, 3)` float32 rows
 /// `score, x, y`, and int64 `idx`, `num` per scan.
 pub fn ragged_detections<'py>(
     py: Python<'py>,
     per_scan: &frog_core::PerScan<Detection>,
-) -> PyResult<(
-    Bound<'py, PyArrayDyn<f32>>,
-    Bound<'py, PyArrayDyn<i64>>,
-    Bound<'py, PyArrayDyn<i64>>,
-)> {
+) -> PyResult<Ragged<'py>> {
     let mut rows = Vec::with_capacity(per_scan.num_items() * 3);
     let mut idx = Vec::with_capacity(per_scan.num_scans());
     let mut num = Vec::with_capacity(per_scan.num_scans());

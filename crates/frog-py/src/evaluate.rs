@@ -3,7 +3,7 @@
 
 use crate::arrays::{self, value_error};
 use frog_core::{Detection, PerScan, Point, Protocol};
-use frog_eval::report::{paper_distances, EvalOptions, ModelReport};
+use frog_eval::report::{EvalOptions, ModelReport};
 use frog_eval::{evaluate_model, DetectionFilter, EvalRequest};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -29,9 +29,11 @@ impl Setup {
                 "`protocol` must be \"frog\" or \"drow\", got {protocol:?}"
             ))
         })?;
-        let distances = distances.unwrap_or_else(|| match protocol {
-            Protocol::Frog => paper_distances(),
-            Protocol::Drow => vec![0.3, 0.5],
+        // The CLI's defaults: FROG 0.30:0.05:0.50 m, DROW 0.3 and 0.5 m.
+        let defaults = EvalOptions::default().request;
+        let distances = distances.unwrap_or(match protocol {
+            Protocol::Frog => defaults.frog,
+            Protocol::Drow => defaults.drow,
         });
         if distances.is_empty() {
             return Err(PyValueError::new_err(

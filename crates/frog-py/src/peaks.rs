@@ -1,18 +1,12 @@
 //! `frog_py.peaks` and `frog_py.find_peaks`, over `frog_core::peaks`.
 
-use crate::arrays::{self, value_error};
+use crate::arrays::{self, value_error, Ragged};
 use crate::geometry::{resolve, ScanGeometry};
 use frog_core::peaks::{find_peaks as core_find_peaks, lfe_peaks_batch, PeakParams};
 use numpy::PyArrayDyn;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-
-type Ragged<'py> = (
-    Bound<'py, PyArrayDyn<f32>>,
-    Bound<'py, PyArrayDyn<i64>>,
-    Bound<'py, PyArrayDyn<i64>>,
-);
 
 /// LFE-Peaks on scans `(W,)`/`(B, W)` and per-beam confidences of the same shape.
 #[pyfunction]

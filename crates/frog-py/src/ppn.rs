@@ -1,6 +1,6 @@
 //! `frog_py.AnchorGrid`, over `frog_core::ppn`.
 
-use crate::arrays::{self, value_error};
+use crate::arrays::{self, value_error, Ragged};
 use crate::geometry::ScanGeometry;
 use frog_core::ppn::{AnchorGrid as CoreGrid, CHANNELS, DEFAULT_POSITIVE_OVERLAP};
 use frog_core::{PerScan, Point};
@@ -8,12 +8,6 @@ use numpy::PyArrayDyn;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyList;
-
-type Ragged<'py> = (
-    Bound<'py, PyArrayDyn<f32>>,
-    Bound<'py, PyArrayDyn<i64>>,
-    Bound<'py, PyArrayDyn<i64>>,
-);
 
 /// The PPN anchor grid of one scan geometry (SPEC section 6).
 #[pyclass(name = "AnchorGrid", module = "frog_py", frozen)]
