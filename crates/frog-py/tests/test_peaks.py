@@ -31,6 +31,7 @@ def adversarial():
     yield np.array([0.0, 1.0, np.nan, 2.0, 1.0, 3.0, 0.0])
     yield np.array([0.0, np.nan, 1.0, 0.0, np.nan, 0.5, 0.2])
     yield np.array([0.0, np.inf, 0.0, 1.0, 0.0])
+    yield np.array([-np.inf, 0.5, -np.inf, 1.0, 0.2, np.inf, np.inf, 0.0])
     yield np.array([0.0, 0.3, 0.0, 0.3, 0.0, 0.3, 0.0])  # equal peaks
     yield np.array([0.0, 1.0, 0.2, 0.9, 0.2, 1.0, 0.0])  # nested prominences
     yield np.linspace(0, 1, 50)  # monotone: no peak
@@ -38,9 +39,8 @@ def adversarial():
     yield np.full(30, np.nan)
 
 
-@pytest.mark.parametrize("i", range(17))
-def test_find_peaks_adversarial(i):
-    x = list(adversarial())[i]
+@pytest.mark.parametrize("x", list(adversarial()), ids=lambda x: np.array2string(x, precision=1))
+def test_find_peaks_adversarial(x):
     assert_same_as_scipy(x)
     assert_same_as_scipy(x, height=-np.inf, prominence=0.0, width=0.0)
 
@@ -60,6 +60,7 @@ def test_find_peaks_random_signals():
             x = rng.uniform(0, 1, n)
             x[rng.uniform(size=n) < 0.05] = np.nan
             x[rng.uniform(size=n) < 0.02] = np.inf
+            x[rng.uniform(size=n) < 0.02] = -np.inf
         rel = float(rng.choice([0.5, 0.0, 1.0, 2.0]))
         assert_same_as_scipy(x, rel_height=rel)
 
