@@ -164,10 +164,14 @@ fn sample_runs_and_writes_every_output() {
 
 #[test]
 fn golden_case_via_cli_matches_expected_json() {
-    let golden = repo().join("../shared/golden/crowded");
+    // Same lookup as the workspace golden tests: FROG_GOLDEN, else ../shared/golden.
+    let golden = std::env::var_os("FROG_GOLDEN")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo().join("../shared/golden"))
+        .join("crowded");
     assert!(
         golden.exists(),
-        "golden cases missing at {}",
+        "golden cases missing at {} (set FROG_GOLDEN)",
         golden.display()
     );
     let tmp = tempfile::tempdir().unwrap();
