@@ -5,6 +5,9 @@
 use crate::scans::Point;
 use thiserror::Error;
 
+/// Most beams a scan may have (2^24; real sensors have thousands).
+pub const MAX_BEAMS: usize = 1 << 24;
+
 /// Why a geometry cannot be built.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum GeometryError {
@@ -68,6 +71,7 @@ impl ScanGeometry {
             .iter()
             .all(|v| v.is_finite());
         if num_beams == 0
+            || num_beams > MAX_BEAMS
             || !finite
             || angle_increment <= 0.0
             || near < 0.0
@@ -75,7 +79,7 @@ impl ScanGeometry {
             || person_radius <= 0.0
         {
             return Err(GeometryError::Invalid(format!(
-                "{g:?}: need beams > 0, increment > 0, 0 <= near < far and radius > 0, all finite"
+                "{g:?}: need 0 < beams <= {MAX_BEAMS}, increment > 0, 0 <= near < far and radius > 0, all finite"
             )));
         }
         Ok(g)

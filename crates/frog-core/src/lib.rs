@@ -13,6 +13,10 @@
 //! function of its arguments, so every binding (CLI, Python, ROS) computes the
 //! same bits.
 
+// `!(x >= bound)` is how this crate says "fails the bound, NaN included":
+// rewriting it as `x < bound` would let NaN through.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod geometry;
 pub mod matching;
 pub mod peaks;

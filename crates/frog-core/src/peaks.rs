@@ -490,13 +490,9 @@ mod tests {
         let g = ScanGeometry::frog();
         let mut ranges = vec![f32::INFINITY; 720];
         // Two legs at 3 m around beam 360, a wall at 8 m between them.
-        for i in 355..=358 {
-            ranges[i] = 3.0;
-        }
+        ranges[355..=358].fill(3.0);
         ranges[359] = 8.0;
-        for i in 360..=362 {
-            ranges[i] = 3.05;
-        }
+        ranges[360..=362].fill(3.05);
         let peak = Peak {
             index: 359,
             height: 1.0,

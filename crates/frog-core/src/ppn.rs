@@ -13,6 +13,10 @@ pub const POINTS_PER_SECTOR: usize = 6;
 /// Default overlap from which an anchor is a positive.
 pub const DEFAULT_POSITIVE_OVERLAP: f64 = 0.25;
 
+/// Most anchors a grid may have (2^24; FROG has 3,600): bounds the memory a
+/// geometry can ask for, and keeps flat indices within 32 bits.
+pub const MAX_ANCHORS: usize = 1 << 24;
+
 /// Channels per anchor: objectness, distance offset, lateral offset.
 pub const CHANNELS: usize = 3;
 
@@ -32,7 +36,7 @@ pub enum PpnError {
         sectors: usize,
         anchors: usize,
     },
-    #[error("{sectors} sectors x {anchors} anchors exceed the supported 4294967295 anchors")]
+    #[error("{sectors} sectors x {anchors} anchors exceed the supported {MAX_ANCHORS} anchors")]
     TooManyAnchors { sectors: usize, anchors: usize },
     #[error("ground truth {index} of the scan is ({x}, {y}); coordinates must be finite metres")]
     NonFiniteGroundTruth { index: usize, x: f32, y: f32 },
@@ -95,7 +99,7 @@ impl AnchorGrid {
             });
         }
         let anchors = anchors as usize;
-        if sectors.saturating_mul(anchors) > u32::MAX as usize {
+        if sectors.saturating_mul(anchors) > MAX_ANCHORS {
             return Err(PpnError::TooManyAnchors { sectors, anchors });
         }
         let depth = span / anchors as f64;

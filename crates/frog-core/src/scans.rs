@@ -70,7 +70,7 @@ impl<T> PerScan<T> {
         let mut start = Vec::with_capacity(idx.len());
         let mut count = Vec::with_capacity(idx.len());
         for (scan, (&i, &n)) in idx.iter().zip(num).enumerate() {
-            let end = i.checked_add(n).unwrap_or(u64::MAX);
+            let end = i.saturating_add(n);
             if end > len as u64 {
                 return Err(LayoutError::OutOfBounds {
                     scan,

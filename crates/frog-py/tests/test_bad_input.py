@@ -75,6 +75,12 @@ def test_grid_rejects():
         frog_py.AnchorGrid(100)
     with pytest.raises(TypeError, match="ScanGeometry"):
         frog_py.AnchorGrid("frog")
+    # Geometries asking for absurd memory are refused, not allocated.
+    with pytest.raises(ValueError, match="beams <= 16777216"):
+        frog_py.ScanGeometry(10**9, fov=3.0, near=0.1, far=10.0, person_radius=0.4)
+    huge = frog_py.ScanGeometry(6_000_000, fov=3.0, near=0.1, far=1000.0, person_radius=0.01)
+    with pytest.raises(ValueError, match="exceed the supported 16777216 anchors"):
+        frog_py.AnchorGrid(huge)
     # Extreme but valid values never crash: huge offsets, infinities.
     out = np.zeros((1, 120, 30, 3), F32)
     out[0, :, :, 0] = 1.0

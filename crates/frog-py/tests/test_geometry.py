@@ -50,3 +50,20 @@ def test_normalize_matches_numpy_including_nan_and_inf():
     drow = rng.uniform(0, 20, size=(2, 900)).astype(np.float32)[:, ::2]
     np.testing.assert_array_equal(frog_py.normalize(drow), reference.normalize(drow, 0.2, 15.0))
     np.testing.assert_array_equal(frog_py.normalize(scans[3]), reference.normalize(scans[3]))
+
+
+def test_custom_geometry_drives_grid_and_peaks():
+    g = frog_py.ScanGeometry(360, fov=math.pi, near=0.1, far=6.0, person_radius=0.3)
+    grid = frog_py.AnchorGrid(g)
+    ref = reference.Grid(num_beams=360, fov=math.pi, near=0.1, far=6.0, radius=0.3)
+    assert grid.shape == (60, ref.A, 3) and grid.geometry == g
+    people = np.array([[2.0, 0.5]], np.float32)
+    np.testing.assert_array_equal(grid.encode([people])[0, ..., 0], ref.encode(people)[..., 0])
+    ranges = np.full(360, 5.0, np.float32)
+    ranges[170:176] = 2.0
+    conf = np.zeros(360, np.float32)
+    conf[170:176] = [0.2, 0.6, 0.9, 0.9, 0.6, 0.2]
+    det, _, _ = frog_py.peaks(ranges, conf, g)
+    expected = reference.lfe_peaks(ranges, conf, num_beams=360, fov=math.pi, near=0.1, far=6.0, radius=0.3)
+    np.testing.assert_allclose(det, expected, atol=1e-6)
+    assert len(det) == 1
