@@ -6,7 +6,9 @@ Prints, in one run, the time per scan of each and their ratio:
    numpy version of SPEC section 6 (``tests/reference.py``);
 2. decoding + NMS of 32 network outputs;
 3. ``evaluate`` (FROG protocol, 5 distances, filter and metrics) on the
-   generated 50k-scan set vs the vectorised numpy FROG protocol.
+   generated 50k-scan set vs the vectorised numpy FROG protocol;
+4. ``evaluate`` at one distance on 1,000 scans vs the protocol written
+   literally in numpy (SPEC 4 step 1 as stated).
 
 Usage (from the repository root, after ``bash scripts/python-env.sh --release``):
 
@@ -109,6 +111,16 @@ def main():
     assert abs(ms[0]["ap"] - result["ap"][0]) < 1e-6, (ms[0], result["ap"])
     row(f"evaluate FROG x5 on {len(gi)} scans (per scan)", ours, theirs, len(gi))
     print(f"  whole set: frog_py {ours * 1e3:.1f} ms, numpy {theirs * 1e3:.1f} ms; mAP {result['mean']['ap']:.4f}")
+
+    # 4. Against SPEC 4 step 1 written literally (recompute TP after every
+    #    admission), one distance, on the first 1,000 scans.
+    n = min(1000, len(gi))
+    # The generated layout is contiguous: the first n scans own the first rows.
+    sub = (gt[: gi[n - 1] + gn[n - 1]], gi[:n], gn[:n], det[: di[n - 1] + dn[n - 1]], di[:n], dn[:n])
+    ours, fast = best_of(args.repeat, lambda: frog_py.evaluate(*sub, distances=[0.5]))
+    theirs, literal = best_of(1, lambda: reference.frog_curve_literal(*sub[:3], *reference.filter_detections(*sub[3:]), 0.5))
+    assert np.array_equal(fast["curves"][0]["recall"], literal[0])
+    row(f"evaluate FROG x1 on {n} scans, literal numpy", ours, theirs, n)
 
 
 if __name__ == "__main__":
