@@ -319,8 +319,11 @@ impl AnchorGrid {
         positive_overlap: f64,
         out: &mut [f32],
     ) -> Result<(), PpnError> {
+        // Validate before touching `out`: an error leaves it as it was.
+        self.check_batch(ground_truth, positive_overlap, out.len())?;
         out.fill(0.0);
-        self.encode_batch_zeroed(ground_truth, positive_overlap, out)
+        self.encode_batch_zeroed(ground_truth, positive_overlap, out);
+        Ok(())
     }
 
     /// Training targets of a batch as a new `B * S * A * 3` vector.
@@ -329,10 +332,23 @@ impl AnchorGrid {
         ground_truth: &PerScan<Point>,
         positive_overlap: f64,
     ) -> Result<Vec<f32>, PpnError> {
+        let len = ground_truth.num_scans() * self.grid_len();
+        self.check_batch(ground_truth, positive_overlap, len)?;
         // A fresh zeroed allocation needs no second clearing pass.
-        let mut out = vec![0.0; ground_truth.num_scans() * self.grid_len()];
-        self.encode_batch_zeroed(ground_truth, positive_overlap, &mut out)?;
+        let mut out = vec![0.0; len];
+        self.encode_batch_zeroed(ground_truth, positive_overlap, &mut out);
         Ok(out)
+    }
+
+    fn check_batch(
+        &self,
+        ground_truth: &PerScan<Point>,
+        positive_overlap: f64,
+        len: usize,
+    ) -> Result<(), PpnError> {
+        self.check_batch_len(len, ground_truth.num_scans())?;
+        check_overlap(positive_overlap)?;
+        ground_truth.iter().try_for_each(check_finite)
     }
 
     fn encode_batch_zeroed(
@@ -340,19 +356,12 @@ impl AnchorGrid {
         ground_truth: &PerScan<Point>,
         positive_overlap: f64,
         out: &mut [f32],
-    ) -> Result<(), PpnError> {
-        let scans = ground_truth.num_scans();
-        self.check_batch_len(out.len(), scans)?;
-        check_overlap(positive_overlap)?;
-        for scan in ground_truth.iter() {
-            check_finite(scan)?;
-        }
+    ) {
         out.par_chunks_mut(self.grid_len())
             .enumerate()
             .for_each_init(EncodeScratch::default, |scratch, (b, grid)| {
                 self.encode_zeroed(ground_truth.scan(b), positive_overlap, grid, scratch)
             });
-        Ok(())
     }
 
     fn check_batch_len(&self, found: usize, scans: usize) -> Result<(), PpnError> {
@@ -681,6 +690,32 @@ mod tests {
         let g = AnchorGrid::new(ScanGeometry::frog()).unwrap();
         let t = g.encode(&[Point { x: 5.0, y: 0.3 }], 0.99).unwrap();
         assert_eq!(t.chunks_exact(3).filter(|c| c[0] == 1.0).count(), 1);
+    }
+
+    #[test]
+    fn batch_errors_leave_the_buffer_alone() {
+        let g = AnchorGrid::new(ScanGeometry::frog()).unwrap();
+        let gt = PerScan::from_scans([
+            vec![Point { x: 1.0, y: 0.0 }],
+            vec![Point {
+                x: f32::NAN,
+                y: 0.0,
+            }],
+        ]);
+        let mut out = vec![7.0f32; 2 * g.grid_len()];
+        assert!(matches!(
+            g.encode_batch_into(&gt, 0.25, &mut out),
+            Err(PpnError::NonFiniteGroundTruth { index: 0, .. })
+        ));
+        assert!(out.iter().all(|&v| v == 7.0));
+        assert!(g.encode_batch_into(&gt, 0.25, &mut out[1..]).is_err());
+        let good = PerScan::from_scans([vec![Point { x: 1.0, y: 0.0 }], vec![]]);
+        g.encode_batch_into(&good, 0.25, &mut out).unwrap();
+        assert_eq!(
+            &out[..g.grid_len()],
+            &g.encode(good.scan(0), 0.25).unwrap()[..]
+        );
+        assert!(out[g.grid_len()..].iter().all(|&v| v == 0.0));
     }
 
     #[test]
