@@ -198,6 +198,19 @@ pub fn detections(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Detection>
     Ok(out)
 }
 
+/// `items` split into scans by the index arrays `{what}_idx` and `{what}_num`.
+pub fn per_scan<T>(
+    items: Vec<T>,
+    idx: &Bound<'_, PyAny>,
+    num: &Bound<'_, PyAny>,
+    what: &str,
+) -> PyResult<frog_core::PerScan<T>> {
+    let idx = indices(idx, &format!("{what}_idx"))?;
+    let num = indices(num, &format!("{what}_num"))?;
+    frog_core::PerScan::from_idx_num(items, &idx, &num)
+        .map_err(|e| PyValueError::new_err(format!("{what}_idx/{what}_num: {e}")))
+}
+
 /// A `Vec` as a numpy array of `shape`, without copying.
 pub fn output<'py, T: Element>(
     py: Python<'py>,

@@ -146,20 +146,6 @@ impl Setup {
     }
 }
 
-fn layout<T>(
-    items: Vec<T>,
-    idx: &Bound<'_, PyAny>,
-    num: &Bound<'_, PyAny>,
-    what: &str,
-) -> PyResult<PerScan<T>> {
-    let (i, n) = (
-        arrays::indices(idx, &format!("{what}_idx"))?,
-        arrays::indices(num, &format!("{what}_num"))?,
-    );
-    PerScan::from_idx_num(items, &i, &n)
-        .map_err(|e| PyValueError::new_err(format!("{what}_idx/{what}_num: {e}")))
-}
-
 /// Evaluates detections against ground truth, both in the FROG layout.
 #[pyfunction]
 #[pyo3(signature = (gt, gt_idx, gt_num, det, det_idx, det_num, protocol="frog", distances=None, *, min_score=0.01, max_range=10.0, ap_points=101))]
@@ -179,8 +165,8 @@ pub fn evaluate<'py>(
     ap_points: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
     let setup = Setup::new(protocol, distances, min_score, max_range, ap_points)?;
-    let truth = layout(arrays::points(gt, "gt")?, gt_idx, gt_num, "gt")?;
-    let dets = layout(arrays::detections(det, "det")?, det_idx, det_num, "det")?;
+    let truth = arrays::per_scan(arrays::points(gt, "gt")?, gt_idx, gt_num, "gt")?;
+    let dets = arrays::per_scan(arrays::detections(det, "det")?, det_idx, det_num, "det")?;
     setup.run(py, &truth, &dets)
 }
 
@@ -221,8 +207,8 @@ impl Evaluator {
         det_idx: &Bound<'_, PyAny>,
         det_num: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
-        let truth = layout(arrays::points(gt, "gt")?, gt_idx, gt_num, "gt")?;
-        let dets = layout(arrays::detections(det, "det")?, det_idx, det_num, "det")?;
+        let truth = arrays::per_scan(arrays::points(gt, "gt")?, gt_idx, gt_num, "gt")?;
+        let dets = arrays::per_scan(arrays::detections(det, "det")?, det_idx, det_num, "det")?;
         if truth.num_scans() != dets.num_scans() {
             return Err(PyValueError::new_err(format!(
                 "the batch has {} ground-truth scans but {} detection scans; give one entry per scan in both",

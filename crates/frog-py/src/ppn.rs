@@ -4,10 +4,9 @@ use crate::arrays::{self, value_error, Ragged};
 use crate::geometry::ScanGeometry;
 use frog_core::ppn::{AnchorGrid as CoreGrid, CHANNELS, DEFAULT_POSITIVE_OVERLAP};
 use frog_core::{PerScan, Point};
-use numpy::PyArrayDyn;
+use numpy::{PyArrayDyn, PyUntypedArray};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyList;
 
 /// The PPN anchor grid of one scan geometry (SPEC section 6).
 #[pyclass(name = "AnchorGrid", module = "frog_py", frozen)]
@@ -23,24 +22,19 @@ impl AnchorGrid {
         gt_num: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PerScan<Point>> {
         match (gt_idx, gt_num) {
-            (Some(idx), Some(num)) => {
-                let points = arrays::points(gt, "gt")?;
-                let (idx, num) = (
-                    arrays::indices(idx, "gt_idx")?,
-                    arrays::indices(num, "gt_num")?,
-                );
-                PerScan::from_idx_num(points, &idx, &num)
-                    .map_err(|e| PyValueError::new_err(format!("gt_idx/gt_num: {e}")))
-            }
+            (Some(idx), Some(num)) => arrays::per_scan(arrays::points(gt, "gt")?, idx, num, "gt"),
             (None, None) => {
-                let list = gt.cast::<PyList>().map_err(|_| {
+                let not_a_list = || {
                     PyTypeError::new_err(
                         "`gt` must be a list of (n_i, 2) float32 arrays, one per scan, or a flat (N, 2) array with `gt_idx` and `gt_num`",
                     )
-                })?;
+                };
+                if gt.cast::<PyUntypedArray>().is_ok() {
+                    return Err(not_a_list());
+                }
                 let mut out = PerScan::from_scans(Vec::<Vec<Point>>::new());
-                for (b, item) in list.iter().enumerate() {
-                    out.push_scan(arrays::points(&item, &format!("gt[{b}]"))?);
+                for (b, item) in gt.try_iter().map_err(|_| not_a_list())?.enumerate() {
+                    out.push_scan(arrays::points(&item?, &format!("gt[{b}]"))?);
                 }
                 Ok(out)
             }

@@ -49,6 +49,8 @@ def test_encode_flat_layout_equals_list_layout():
     idx = np.concatenate([[0], np.cumsum(num)[:-1]]).astype(np.int64)
     grid = frog_py.AnchorGrid()
     np.testing.assert_array_equal(grid.encode(flat, idx, num), grid.encode(scenes))
+    np.testing.assert_array_equal(grid.encode(tuple(scenes)), grid.encode(scenes))
+    assert grid.encode([]).shape == (0, 120, 30, 3)
     # Circles (M, 6) work directly: only columns 0 and 1 are read.
     circles = np.concatenate([flat, np.ones((len(flat), 4), np.float32)], axis=1)
     np.testing.assert_array_equal(grid.encode(circles, idx, num), grid.encode(scenes))
