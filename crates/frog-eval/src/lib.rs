@@ -2,7 +2,7 @@
 //!
 //! It owns everything between files and numbers: readers for datasets and
 //! detections ([`io`]), whole-dataset evaluation on top of `frog-core`'s
-//! per-scan matching ([`evaluate`]), PR curves and their metrics ([`curve`]),
+//! per-scan matching ([`mod@evaluate`]), PR curves and their metrics ([`curve`]),
 //! per-range statistics ([`range_bins`]), reports ([`report`]), plots
 //! ([`plot`]), synthetic benchmark data ([`synth`]) and the `frog-eval` CLI
 //! ([`cli`]).

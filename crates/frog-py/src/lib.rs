@@ -3,10 +3,10 @@
 //! It owns only the translation between numpy arrays and the Rust crates:
 //! argument checks that become `TypeError` / `ValueError`, zero-copy reads of
 //! contiguous inputs, outputs moved into numpy, and the GIL released around
-//! every heavy call. Its modules mirror the Rust ones: [`geometry`]
-//! (`frog_core::geometry`), [`ppn`] (`frog_core::ppn`), [`peaks`]
-//! (`frog_core::peaks`), [`evaluate`] (`frog_eval::report`) and [`io`]
-//! (`frog_eval::io`).
+//! every heavy call. Its modules mirror the Rust ones: `geometry`
+//! (`frog_core::geometry`), `ppn` (`frog_core::ppn`), `peaks`
+//! (`frog_core::peaks`), `evaluate` (`frog_eval::report`) and `io`
+//! (`frog_eval::io`); `arrays` holds the numpy conversions they share.
 //!
 //! Architecture invariant: no detection, matching or metric logic lives here;
 //! every number comes from `frog-core` or `frog-eval`, so Python, the CLI and

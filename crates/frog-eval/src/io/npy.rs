@@ -287,7 +287,7 @@ fn fortran_to_c(elements: Elements, shape: &[usize]) -> Elements {
     }
 }
 
-/// Element types that [`write`] can store.
+/// Element types that [`write()`] can store.
 pub trait NpyElement: Copy {
     const DESCR: &'static str;
     fn put(self, out: &mut Vec<u8>);
