@@ -615,6 +615,13 @@ pub fn nms(sorted: &[Detection], min_distance: f64) -> Vec<Detection> {
 #[inline]
 fn is_close(a: &Detection, b: &Detection, min_distance: f64) -> bool {
     let (dx, dy) = (a.x as f64 - b.x as f64, a.y as f64 - b.y as f64);
+    // Shortcut for pairs clearly apart on one axis. The computed distance can
+    // fall one rounding below max(|dx|, |dy|), so the shortcut keeps a margin
+    // and the exact test below decides everything near the boundary.
+    let far = min_distance * (1.0 + 1e-12);
+    if dx.abs() > far || dy.abs() > far {
+        return false;
+    }
     (dx * dx + dy * dy).sqrt() < min_distance
 }
 
