@@ -58,6 +58,13 @@ proptest! {
         }).collect();
         dets.sort_by(|a, b| b.score.total_cmp(&a.score));
         prop_assert_eq!(format!("{:?}", nms(&dets, r)), format!("{:?}", nms_literal(&dets, r)));
+        // And both equal the formula of SPEC 6 written out here.
+        let mut plain: Vec<Detection> = Vec::new();
+        for &d in &dets {
+            let close = plain.iter().any(|k| ((d.x as f64 - k.x as f64).powi(2) + (d.y as f64 - k.y as f64).powi(2)).sqrt() < r);
+            if !close { plain.push(d); }
+        }
+        prop_assert_eq!(format!("{:?}", nms(&dets, r)), format!("{:?}", plain));
     }
 
     #[test]
