@@ -536,7 +536,11 @@ pub fn nms(sorted: &[Detection], min_distance: f64) -> Vec<Detection> {
     // Below this many kept detections a scan of the kept list beats the grid.
     const SMALL: usize = 16;
     const MAX_CELLS_PER_AXIS: f64 = 64.0;
-    if !(min_distance > 0.0) || !min_distance.is_finite() {
+    if !(min_distance > 0.0) {
+        // No distance is below zero (or below NaN): nothing is suppressed.
+        return sorted.to_vec();
+    }
+    if !min_distance.is_finite() {
         return nms_literal(sorted, min_distance);
     }
     let mut kept: Vec<Detection> = Vec::new();
