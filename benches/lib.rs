@@ -10,16 +10,7 @@ pub fn frog_like(scans: usize) -> (PerScan<Point>, PerScan<Detection>) {
         scans,
         ..SynthConfig::frog_test_split()
     });
-    let mut gt = PerScan::default();
-    let mut next = 0usize;
-    for &n in &set.circle_num {
-        gt.push_scan(
-            set.circles[next..next + n as usize]
-                .iter()
-                .map(|c| Point { x: c[0], y: c[1] }),
-        );
-        next += n as usize;
-    }
+    let gt = set.ground_truth();
     (gt, set.detections)
 }
 

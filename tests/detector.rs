@@ -16,16 +16,7 @@ fn rendered(scans: usize) -> (PerScan<Point>, Vec<f32>) {
         with_ranges: true,
         ..SynthConfig::frog_test_split()
     });
-    let mut gt = PerScan::default();
-    let mut next = 0;
-    for &n in &set.circle_num {
-        gt.push_scan(
-            set.circles[next..next + n as usize]
-                .iter()
-                .map(|c| Point { x: c[0], y: c[1] }),
-        );
-        next += n as usize;
-    }
+    let gt = set.ground_truth();
     (gt, set.ranges.expect("rendered ranges"))
 }
 

@@ -4,7 +4,7 @@
 //! arcs, good enough to look like a scan and to exercise every code path.
 
 use crate::io::{npz, write_atomically};
-use frog_core::{Detection, PerScan};
+use frog_core::{Detection, PerScan, Point};
 use std::f64::consts::PI;
 use std::path::Path;
 
@@ -45,6 +45,20 @@ pub struct SynthSet {
     pub timestamps: Vec<f64>,
     pub split: Vec<u8>,
     pub detections: PerScan<Detection>,
+}
+
+impl SynthSet {
+    /// The people of every scan as ground-truth centres (`circles` columns 0, 1).
+    pub fn ground_truth(&self) -> PerScan<Point> {
+        let mut gt = PerScan::default();
+        let mut next = 0usize;
+        for &n in &self.circle_num {
+            let rows = &self.circles[next..next + n as usize];
+            gt.push_scan(rows.iter().map(|c| Point { x: c[0], y: c[1] }));
+            next += n as usize;
+        }
+        gt
+    }
 }
 
 /// SplitMix64: tiny, fast and reproducible everywhere.
