@@ -40,7 +40,9 @@ fn untyped<'a, 'py>(
             .name()
             .map(|n| n.to_string())
             .unwrap_or_else(|_| "?".into());
-        PyTypeError::new_err(format!("`{name}` must be a numpy array, got {found}"))
+        PyTypeError::new_err(format!(
+            "`{name}` must be a numpy array, got {found} (convert with np.asarray(...), or .numpy() for a CPU tensor)"
+        ))
     })
 }
 
