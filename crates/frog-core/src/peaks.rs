@@ -20,6 +20,7 @@
 //! [`lfe_peaks`] chains the three for one scan.
 
 use crate::geometry::{polar_to_point, ScanGeometry};
+use crate::matching::descending_score_key;
 use crate::scans::{Detection, PerScan, Point};
 use rayon::prelude::*;
 
@@ -293,49 +294,49 @@ pub fn peak_centre(geometry: &ScanGeometry, ranges: &[f32], peak: &Peak) -> Opti
 /// a new group. A group's centre is the point-count-weighted mean of its
 /// members' centres, its score the seed's; groups come out in seed order.
 pub fn merge_peaks(candidates: &[PeakCentre], merge_distance: f64) -> Vec<PeakCentre> {
+    struct Group {
+        seed: Point,
+        score: f32,
+        // Point-count-weighted sums of the members' centres.
+        sum_x: f64,
+        sum_y: f64,
+        points: usize,
+    }
     let mut order: Vec<usize> = (0..candidates.len()).collect();
-    order.sort_by(|&a, &b| {
-        candidates[b]
-            .score
-            .total_cmp(&candidates[a].score)
-            .then(a.cmp(&b))
-    });
-    // (seed, weighted sum x, weighted sum y, points)
-    let mut groups: Vec<(Point, f64, f64, usize, f32)> = Vec::new();
+    // Descending score, equal scores (-0 == 0 included) in input order.
+    order.sort_by_key(|&k| (descending_score_key(candidates[k].score), k));
+    let mut groups: Vec<Group> = Vec::new();
     for &k in &order {
         let c = candidates[k];
-        let w = c.points as f64;
+        let (x, y, w) = (c.centre.x as f64, c.centre.y as f64, c.points as f64);
         let joined = groups.iter_mut().find(|g| {
-            let (dx, dy) = (
-                c.centre.x as f64 - g.0.x as f64,
-                c.centre.y as f64 - g.0.y as f64,
-            );
+            let (dx, dy) = (x - g.seed.x as f64, y - g.seed.y as f64);
             (dx * dx + dy * dy).sqrt() < merge_distance
         });
         match joined {
             Some(g) => {
-                g.1 += w * c.centre.x as f64;
-                g.2 += w * c.centre.y as f64;
-                g.3 += c.points;
+                g.sum_x += w * x;
+                g.sum_y += w * y;
+                g.points += c.points;
             }
-            None => groups.push((
-                c.centre,
-                w * c.centre.x as f64,
-                w * c.centre.y as f64,
-                c.points,
-                c.score,
-            )),
+            None => groups.push(Group {
+                seed: c.centre,
+                score: c.score,
+                sum_x: w * x,
+                sum_y: w * y,
+                points: c.points,
+            }),
         }
     }
     groups
         .into_iter()
-        .map(|(_, sx, sy, n, score)| PeakCentre {
-            score,
+        .map(|g| PeakCentre {
+            score: g.score,
             centre: Point {
-                x: (sx / n as f64) as f32,
-                y: (sy / n as f64) as f32,
+                x: (g.sum_x / g.points as f64) as f32,
+                y: (g.sum_y / g.points as f64) as f32,
             },
-            points: n,
+            points: g.points,
         })
         .collect()
 }
