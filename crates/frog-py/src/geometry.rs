@@ -94,7 +94,10 @@ impl ScanGeometry {
         let input = arrays::float32(ranges, "ranges")?;
         let w = self.inner.num_beams;
         if input.shape != [w] {
-            arrays::expect_ndim("ranges", &input.shape, &[], &format!("({w},)"))?;
+            return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                "`ranges` must have shape ({w},) for this geometry, got {:?}",
+                input.shape
+            )));
         }
         let points = self.inner.to_points(&input.data());
         arrays::output(

@@ -103,6 +103,8 @@ def test_peaks_and_normalize_reject():
         frog_py.normalize(np.zeros((2, 2, 720), F32))
     with pytest.raises(TypeError, match="float64"):
         frog_py.find_peaks(np.zeros(10, F32))
+    with pytest.raises(ValueError, match=r"`ranges` must have shape \(720,\)"):
+        frog_py.ScanGeometry().to_points(np.zeros(719, F32))
 
 
 def test_evaluator_add_is_all_or_nothing():
