@@ -15,7 +15,7 @@ proptest! {
 
     #[test]
     fn sparse_encoding_equals_literal(
-        people in prop::collection::vec(person(11.0, std::f64::consts::PI * 1.1), 0..5),
+        people in prop::collection::vec(prop_oneof![3 => person(11.0, std::f64::consts::PI * 1.1), 1 => person(16.0, std::f64::consts::TAU)], 0..5),
         threshold in prop_oneof![Just(0.25), Just(1.0), 1e-9f64..1.0],
         drow in any::<bool>(),
     ) {
