@@ -132,30 +132,16 @@ fn check_case(case: &str) {
     }
     let n = frog_metrics.len() as f64;
     let mean = &expected["frog_mean"];
-    assert_close(
-        case,
-        "mean ap101",
-        frog_metrics.iter().map(|m| m.ap).sum::<f64>() / n,
-        &mean["ap101"],
-    );
-    assert_close(
-        case,
-        "mean ap11",
-        frog_metrics.iter().map(|m| m.ap11).sum::<f64>() / n,
-        &mean["ap11"],
-    );
-    assert_close(
-        case,
-        "mean peak_f1",
-        frog_metrics.iter().map(|m| m.peak_f1).sum::<f64>() / n,
-        &mean["peak_f1"],
-    );
-    assert_close(
-        case,
-        "mean eer",
-        frog_metrics.iter().map(|m| m.eer).sum::<f64>() / n,
-        &mean["eer"],
-    );
+    let means: [(&str, fn(&Metrics) -> f64); 4] = [
+        ("ap101", |m| m.ap),
+        ("ap11", |m| m.ap11),
+        ("peak_f1", |m| m.peak_f1),
+        ("eer", |m| m.eer),
+    ];
+    for (key, metric) in means {
+        let ours = frog_metrics.iter().map(metric).sum::<f64>() / n;
+        assert_close(case, &format!("mean {key}"), ours, &mean[key]);
+    }
 }
 
 #[test]
