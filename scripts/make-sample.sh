@@ -4,4 +4,4 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo run -q -- synth --scans 200 --seed 7 --with-ranges --validation-fraction 0.3 \
-  --dataset data/sample/dataset.h5 --detections data/sample/detections.npz
+  --dataset data/sample/dataset.h5 --detections data/sample/synthetic.npz

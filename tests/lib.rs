@@ -11,13 +11,13 @@ pub fn repo_root() -> PathBuf {
         .to_path_buf()
 }
 
-/// `shared/golden` beside the repository (override with `FROG_GOLDEN`).
-/// Panics with a clear message when absent: the golden tests must not pass
-/// vacuously.
+/// The golden cases: `tests/golden` in the repository (override with
+/// `FROG_GOLDEN`). Panics with a clear message when absent: the golden tests
+/// must not pass vacuously.
 pub fn golden_dir() -> PathBuf {
     let dir = std::env::var_os("FROG_GOLDEN")
         .map(PathBuf::from)
-        .unwrap_or_else(|| repo_root().join("../shared/golden"));
+        .unwrap_or_else(|| repo_root().join("tests/golden"));
     assert!(
         dir.join("basic/dataset.h5").exists(),
         "golden cases not found at {} (set FROG_GOLDEN)",

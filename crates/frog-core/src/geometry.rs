@@ -8,6 +8,26 @@ use thiserror::Error;
 /// Most beams a scan may have (2^24; real sensors have thousands).
 pub const MAX_BEAMS: usize = 1 << 24;
 
+/// Relative slack on "at most one turn", for increments rounded to float32
+/// in a `LaserScan`.
+const TURN_SLACK: f64 = 1e-6;
+
+/// `a` wrapped into `[-π, π)`. Angles already in that range come back
+/// unchanged, bit for bit, so the wrap costs nothing where no seam is near.
+pub fn wrap_angle(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if (-PI..PI).contains(&a) {
+        return a;
+    }
+    let w = (a + PI).rem_euclid(TAU) - PI;
+    // `rem_euclid` can round up to exactly TAU.
+    if w >= PI {
+        w - TAU
+    } else {
+        w
+    }
+}
+
 /// Why a geometry cannot be built.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum GeometryError {
@@ -80,6 +100,21 @@ impl ScanGeometry {
         {
             return Err(GeometryError::Invalid(format!(
                 "{g:?}: need 0 < beams <= {MAX_BEAMS}, increment > 0, 0 <= near < far and radius > 0, all finite"
+            )));
+        }
+        let turn = std::f64::consts::TAU * (1.0 + TURN_SLACK);
+        // The beams may span at most one turn. A last beam that repeats the
+        // first one's direction is allowed: some 360-degree drivers publish
+        // `increment = 2π / (count - 1)`.
+        if (num_beams - 1) as f64 * angle_increment > turn {
+            return Err(GeometryError::Invalid(format!(
+                "{num_beams} beams {angle_increment} rad apart span {:.4} rad, more than one turn (2π = 6.2832); check the field of view or the increment",
+                (num_beams - 1) as f64 * angle_increment
+            )));
+        }
+        if angle_min.abs() > turn {
+            return Err(GeometryError::Invalid(format!(
+                "angle_min {angle_min} rad is beyond ±2π; give the first beam's angle within one turn of forward"
             )));
         }
         Ok(g)
@@ -282,6 +317,37 @@ mod tests {
         );
         assert_eq!(normalize_range(0.05, 0.2, 10.0), (1.0 - 0.02f64) as f32);
         assert_eq!(normalize_range(50.0, 0.2, 10.0), 0.0);
+    }
+
+    #[test]
+    fn at_most_one_turn() {
+        use std::f64::consts::{PI, TAU};
+        assert!(ScanGeometry::centred(720, 7.0, 0.2, 10.0, 0.4).is_err());
+        assert!(ScanGeometry::centred(720, 1e300, 0.2, 10.0, 0.4).is_err());
+        assert!(ScanGeometry::centred(360, TAU, 0.2, 10.0, 0.4).is_ok());
+        // A float32 increment of a full turn, and a driver repeating the first beam.
+        assert!(ScanGeometry::from_laser_scan(0.0, (TAU / 360.0) as f32, 360, 0.2, 8.0, 0.4).is_ok());
+        assert!(ScanGeometry::from_laser_scan(-PI as f32, (TAU / 359.0) as f32, 360, 0.2, 8.0, 0.4).is_ok());
+        assert!(ScanGeometry::from_laser_scan(-PI as f32, (TAU / 358.0) as f32, 360, 0.2, 8.0, 0.4).is_err());
+        assert!(ScanGeometry::new(360, 1e6, 0.01, 0.2, 8.0, 0.4).is_err());
+        assert!(ScanGeometry::new(360, PI / 2.0, 0.01, 0.2, 8.0, 0.4).is_ok());
+    }
+
+    #[test]
+    fn wrap_angle_rules() {
+        use std::f64::consts::{PI, TAU};
+        assert_eq!(wrap_angle(0.3), 0.3);
+        assert_eq!(wrap_angle(-PI), -PI);
+        assert_eq!(wrap_angle(PI), -PI);
+        assert!((wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-15);
+        assert!((wrap_angle(-TAU + 0.1) - 0.1).abs() < 1e-15);
+        for k in -50..50 {
+            let a = k as f64 * 0.731;
+            let w = wrap_angle(a);
+            assert!((-PI..PI).contains(&w), "{a} -> {w}");
+            assert!(((a - w) / TAU - ((a - w) / TAU).round()).abs() < 1e-12);
+        }
+        assert!(wrap_angle(f64::NAN).is_nan());
     }
 
     #[test]

@@ -43,6 +43,13 @@ pub enum PeaksError {
         /// Beams of the geometry.
         expected: usize,
     },
+    /// A confidence of `+inf` would become a detection score no evaluator
+    /// accepts; confidences are probabilities (NaN beams are never peaks).
+    #[error("confidence[{index}] is inf; confidences must be probabilities (apply the sigmoid)")]
+    InfiniteConfidence {
+        /// Beam index.
+        index: usize,
+    },
     /// A parameter is NaN, negative where it must not be, or out of range.
     #[error("peak parameter `{name}` = {value} is invalid: {expected}")]
     Parameter {
@@ -364,6 +371,9 @@ pub fn lfe_peaks(
             confidence: confidence.len(),
             ranges: ranges.len(),
         });
+    }
+    if let Some(index) = confidence.iter().position(|&c| c == f32::INFINITY) {
+        return Err(PeaksError::InfiniteConfidence { index });
     }
     let signal: Vec<f64> = confidence.iter().map(|&c| c as f64).collect();
     let candidates: Vec<PeakCentre> = find_peaks(&signal, params)?

@@ -1,7 +1,7 @@
 //! The People Proposal Network's anchor grid (SPEC section 6): anchors,
 //! training-target encoding, decoding of a network output, and distance NMS.
 
-use crate::geometry::{point_to_polar, ScanGeometry};
+use crate::geometry::{point_to_polar, wrap_angle, ScanGeometry};
 use crate::matching::descending_score_key;
 use crate::scans::{Detection, PerScan, Point};
 use rayon::prelude::*;
@@ -42,6 +42,12 @@ pub enum PpnError {
     NonFiniteGroundTruth { index: usize, x: f32, y: f32 },
     #[error("positive overlap {0} must lie in (0, 1]")]
     PositiveOverlap(f64),
+    #[error("score {score} at sector {sector}, anchor {anchor} is not a probability: channel 0 must be the objectness after the sigmoid")]
+    ScoreNotProbability {
+        sector: usize,
+        anchor: usize,
+        score: f32,
+    },
     #[error("NMS distance {0} must be a number >= 0 (metres)")]
     NmsDistance(f64),
     #[error("batch buffer has {found} values for {scans} scans; expected {expected} ({scans} x {grid_len})")]
@@ -184,20 +190,31 @@ impl AnchorGrid {
         if a_lo >= a_hi {
             return;
         }
-        let sectors = if dist <= reach * 1.000_001 {
-            0..self.sectors
-        } else {
-            let half = (reach / dist).asin() + 1e-9;
-            let amp = self.sector_amplitude();
-            let lo = ((angle - half - self.geometry.angle_min) / amp - 0.5)
-                .floor()
-                .max(0.0) as usize;
-            let hi = (((angle + half - self.geometry.angle_min) / amp - 0.5).ceil() + 1.0).max(0.0)
-                as usize;
-            lo.min(self.sectors)..hi.min(self.sectors)
-        };
-        for s in sectors {
-            out.extend((a_lo..a_hi).map(|a| s * self.anchors + a));
+        let a_range = a_lo..a_hi;
+        if dist <= reach * 1.000_001 {
+            for s in 0..self.sectors {
+                out.extend(a_range.clone().map(|a| s * self.anchors + a));
+            }
+            return;
+        }
+        let half = (reach / dist).asin() + 1e-9;
+        let amp = self.sector_amplitude();
+        // The person's angle from the grid's first edge, in [0, 2π); the
+        // window may cross the ±π seam or the grid's ends, so it is also
+        // tried one turn lower and higher (disjoint in angle, since the
+        // window is narrower than π; rounding overlaps are skipped).
+        let rel = (angle - self.geometry.angle_min).rem_euclid(std::f64::consts::TAU);
+        let mut done = 0usize;
+        for turn in [-1.0, 0.0, 1.0] {
+            let centre = rel + turn * std::f64::consts::TAU;
+            let lo = ((centre - half) / amp - 0.5).floor().max(0.0);
+            let hi = (((centre + half) / amp - 0.5).ceil() + 1.0).max(0.0);
+            let lo = (lo.min(self.sectors as f64) as usize).max(done);
+            let hi = hi.min(self.sectors as f64) as usize;
+            for s in lo..hi {
+                out.extend(a_range.clone().map(|a| s * self.anchors + a));
+            }
+            done = done.max(hi);
         }
     }
 
@@ -290,13 +307,21 @@ impl AnchorGrid {
                 out[i * CHANNELS] = 1.0;
                 out[i * CHANNELS + 1] = ((gt_dist - anchor_dist) / self.depth) as f32;
                 out[i * CHANNELS + 2] =
-                    ((gt_angle - self.sector_angle[s]) * anchor_dist / self.depth) as f32;
+                    self.lateral_target(gt_angle, s, anchor_dist);
             }
             best[i] = 0.0;
             positive[i] = false;
         }
         touched.clear();
         forced.clear();
+    }
+
+    /// `Δl`: the arc from sector `s`'s centre to the person, in anchor
+    /// depths. The angle difference is wrapped into `[-π, π)`, so a person
+    /// across the ±π seam (360-degree or rotated scanners) is a small offset,
+    /// not a turn.
+    fn lateral_target(&self, gt_angle: f64, s: usize, anchor_dist: f64) -> f32 {
+        (wrap_angle(gt_angle - self.sector_angle[s]) * anchor_dist / self.depth) as f32
     }
 
     /// Training targets of one scan as a new `S * A * 3` vector.
@@ -418,8 +443,7 @@ impl AnchorGrid {
             let (s, a) = (i / self.anchors, i % self.anchors);
             out[i * CHANNELS] = 1.0;
             out[i * CHANNELS + 1] = ((gt_dist - self.anchor_distance[a]) / self.depth) as f32;
-            out[i * CHANNELS + 2] =
-                ((gt_angle - self.sector_angle[s]) * self.anchor_distance[a] / self.depth) as f32;
+            out[i * CHANNELS + 2] = self.lateral_target(gt_angle, s, self.anchor_distance[a]);
         }
         out
     }
@@ -440,6 +464,9 @@ impl AnchorGrid {
     /// Decodes one scan's network output (`S * A * 3`, channel 0 already a
     /// probability): candidates with score `>= threshold` in descending score
     /// (ties: lower flat index first), then greedy NMS at `2 * person_radius`.
+    /// A NaN score never passes the threshold; a `+inf` one is an error
+    /// ([`PpnError::ScoreNotProbability`]), so every detection returned has
+    /// finite score and position and feeds the evaluator as it is.
     pub fn decode(&self, grid: &[f32], threshold: f32) -> Result<Vec<Detection>, PpnError> {
         self.decode_with(grid, threshold, 2.0 * self.geometry.person_radius)
     }
@@ -466,6 +493,14 @@ impl AnchorGrid {
                 continue;
             }
             let (s, a) = (i / self.anchors, i % self.anchors);
+            // An infinite score would make a detection no evaluator accepts.
+            if score == f32::INFINITY {
+                return Err(PpnError::ScoreNotProbability {
+                    sector: s,
+                    anchor: a,
+                    score,
+                });
+            }
             let anchor_dist = self.anchor_distance[a];
             let dist = anchor_dist + cell[1] as f64 * self.depth;
             let angle = self.sector_angle[s] + cell[2] as f64 * self.depth / anchor_dist;

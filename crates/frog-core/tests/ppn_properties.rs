@@ -97,7 +97,104 @@ proptest! {
         for (i, v) in values.iter().enumerate() {
             full[i * 37 % len] = *v;
         }
-        let _ = grid.decode(&full, 0.01).unwrap();
+        // Decoding fails exactly when a +inf score passes the threshold, and
+        // whatever it returns is finite and in descending score order.
+        let infinite = full.chunks_exact(3).any(|c| c[0] == f32::INFINITY);
+        match grid.decode(&full, 0.01) {
+            Ok(dets) => {
+                prop_assert!(!infinite);
+                prop_assert!(dets.iter().all(|d| d.score.is_finite() && d.score >= 0.01 && d.x.is_finite() && d.y.is_finite()));
+                prop_assert!(dets.windows(2).all(|w| w[0].score >= w[1].score));
+            }
+            Err(e) => prop_assert!(infinite, "unexpected error {}", e),
+        }
+    }
+}
+
+/// Any scanner: beams from any `angle_min`, fields of view up to a full
+/// turn, any range and person radius that give a grid.
+fn any_geometry() -> impl Strategy<Value = ScanGeometry> {
+    use std::f64::consts::{PI, TAU};
+    (
+        prop_oneof![Just(360usize), Just(720), Just(450), 6usize..1500],
+        prop_oneof![Just(-PI), Just(0.0), Just(PI / 2.0), Just(-3.0 * PI / 2.0), -TAU..TAU],
+        prop_oneof![3 => Just(TAU), 2 => Just(PI), 5 => 0.2f64..TAU],
+        0.0f64..0.5,
+        2.0f64..20.0,
+        0.2f64..0.6,
+    )
+        .prop_filter_map("a grid", |(beams, angle_min, fov, near, span, radius)| {
+            let g = ScanGeometry::new(beams, angle_min, fov / beams as f64, near, near + span, radius).ok()?;
+            AnchorGrid::new(g).ok().map(|_| g)
+        })
+}
+
+/// A person anywhere around the sensor (all angles, also beyond far).
+fn person_around(max_range: f64) -> impl Strategy<Value = Point> {
+    (0.05f64..max_range, -std::f64::consts::PI..std::f64::consts::PI)
+        .prop_map(|(d, a)| polar_to_point(d, a))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
+
+    #[test]
+    fn any_geometry_sparse_encoding_equals_literal(
+        geometry in any_geometry(),
+        people in prop::collection::vec(person_around(25.0), 0..5),
+        seam in prop::collection::vec((0.3f64..20.0, -1e-6f64..1e-6), 0..2),
+        threshold in prop_oneof![Just(0.25), 1e-9f64..1.0],
+    ) {
+        // People also exactly on the ±π seam and at the grid's first edge.
+        let mut people = people;
+        for &(d, e) in &seam {
+            people.push(polar_to_point(d, std::f64::consts::PI - e.abs()));
+            people.push(polar_to_point(d, geometry.angle_min + e));
+        }
+        let grid = AnchorGrid::new(geometry).unwrap();
+        let sparse = grid.encode(&people, threshold).unwrap();
+        let literal = grid.encode_literal(&people, threshold);
+        prop_assert_eq!(&sparse, &literal, "{:?}", geometry);
+        // Every positive's lateral target is the arc of a wrapped angle
+        // difference (at most π), never one taken the long way round.
+        for (i, cell) in sparse.chunks_exact(3).enumerate() {
+            if cell[0] == 1.0 {
+                let d = grid.anchor_distance(i % grid.anchors());
+                let angle = cell[2] as f64 * grid.depth() / d;
+                prop_assert!(angle.abs() <= std::f64::consts::PI * (1.0 + 1e-6), "anchor {} lateral angle {}", i, angle);
+            }
+        }
+    }
+
+    #[test]
+    fn any_geometry_round_trip(
+        geometry in any_geometry(),
+        people in prop::collection::vec((0.0f64..1.0, 0.0f64..1.0), 1..5),
+    ) {
+        let grid = AnchorGrid::new(geometry).unwrap();
+        // People inside the field of view and range (away from its edges and
+        // from each other), at angles given relative to the first beam, so
+        // rotated and 360-degree scanners put them on every side of ±π.
+        let g = &geometry;
+        let mut separated: Vec<Point> = Vec::new();
+        for (u, v) in people {
+            let angle = g.angle_min + (0.02 + 0.96 * u) * g.fov();
+            let dist = g.near + 2.5 * g.person_radius + v * (g.far - g.near - 3.0 * g.person_radius).max(0.0);
+            // Reachable: within range, and sector rays close enough at that
+            // distance for some anchor to overlap (coarse grids have gaps).
+            if dist >= g.far - 0.5 * g.person_radius || grid.sector_amplitude() * dist > 2.0 * g.person_radius { continue; }
+            let p = polar_to_point(dist, angle);
+            if separated.iter().all(|q| ((p.x - q.x).powi(2) + (p.y - q.y).powi(2)).sqrt() as f64 > 4.3 * g.person_radius) {
+                separated.push(p);
+            }
+        }
+        let targets = grid.encode(&separated, 0.25).unwrap();
+        let decoded = grid.decode(&targets, 0.5).unwrap();
+        for p in &separated {
+            let best = decoded.iter().map(|d| ((d.x - p.x).powi(2) + (d.y - p.y).powi(2)).sqrt()).fold(f32::INFINITY, f32::min);
+            prop_assert!(best < 1e-3, "{:?} in {:?} decoded {} m away ({:?})", p, geometry, best, decoded);
+        }
+        prop_assert_eq!(decoded.len(), separated.len());
     }
 }
 

@@ -68,20 +68,20 @@ pub struct EvalArgs {
     /// DROW association distances in metres: START:STEP:END or a comma list.
     #[arg(long, default_value = "0.30,0.50")]
     pub drow_distances: String,
-    /// Recall levels of the interpolated AP (101 as in the paper; 11 as the released benchmark.py).
-    #[arg(long, default_value_t = 101, value_parser = clap::value_parser!(u32).range(2..=100_000))]
-    pub ap_points: u32,
+    /// Recall levels of the interpolated AP, 2..=100000 (101 as in the paper; 11 as the released benchmark.py).
+    #[arg(long, default_value_t = 101)]
+    pub ap_points: u64,
     /// Drop detections scoring below this before matching.
     #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
     pub min_score: f32,
     /// Drop detections farther than this (metres) before matching; `inf` keeps all.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     pub max_range: f32,
     /// Which scans to evaluate, by the dataset's `split` array.
     #[arg(long, value_enum, default_value = "all")]
     pub split: SplitChoice,
-    /// Width of the range bins for per-range recall/precision (metres).
-    #[arg(long, default_value_t = 2.0)]
+    /// Width of the range bins for per-range recall/precision (metres, >= 0.01).
+    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
     pub range_bin: f64,
     /// Write all metrics as JSON.
     #[arg(long, value_name = "OUT.json")]
@@ -178,12 +178,15 @@ pub fn parse_distances(text: &str) -> Result<Vec<f64>, UsageError> {
             if end < start {
                 return Err(bad());
             }
-            let count = ((end - start) / step + 1e-9).floor() as usize + 1;
-            if count > 1000 {
+            // Counted in floating point first: a tiny step must not overflow a cast.
+            let count = ((end - start) / step + 1e-9).floor() + 1.0;
+            if !(count <= crate::options::MAX_DISTANCES as f64) {
                 return Err(UsageError(format!(
-                    "distances '{text}' would give {count} values; at most 1000"
+                    "distances '{text}' would give {count:.0} values; at most {}",
+                    crate::options::MAX_DISTANCES
                 )));
             }
+            let count = count as usize;
             (0..count)
                 .map(|i| ((start + i as f64 * step) * 1e6).round() / 1e6)
                 .collect()
@@ -260,17 +263,7 @@ fn options_from(args: &EvalArgs) -> Result<EvalOptions, UsageError> {
             Vec::new()
         },
     };
-    if args.min_score.is_nan() || args.max_range.is_nan() || args.max_range <= 0.0 {
-        return Err(UsageError(
-            "--min-score must be a number and --max-range a positive number (or inf)".into(),
-        ));
-    }
-    if !(args.range_bin.is_finite() && args.range_bin > 0.0) {
-        return Err(UsageError(
-            "--range-bin must be a positive number of metres".into(),
-        ));
-    }
-    Ok(EvalOptions {
+    let options = EvalOptions {
         request,
         filter: DetectionFilter {
             min_score: args.min_score,
@@ -278,7 +271,10 @@ fn options_from(args: &EvalArgs) -> Result<EvalOptions, UsageError> {
         },
         ap_points: args.ap_points as usize,
         range_bin_width: args.range_bin,
-    })
+    };
+    // The library's rules, as `frog_py` applies them.
+    options.validate().map_err(|e| UsageError(e.to_string()))?;
+    Ok(options)
 }
 
 fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {

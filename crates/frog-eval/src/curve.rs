@@ -81,13 +81,78 @@ pub enum EerRule {
 }
 
 impl Metrics {
-    /// Computes every metric of `curve`, with `ap_points` recall levels for `ap`.
+    /// Computes every metric of `curve`, with `ap_points` recall levels for
+    /// `ap`, in one forward pass over the points (after two short scans for
+    /// the first non-zero precision and recall, which the EER rules need up
+    /// front). [`Metrics::of_separately`] is its slow, literal twin.
     pub fn of(curve: &PrCurve, ap_points: usize, eer_rule: EerRule) -> Self {
-        let (peak_f1, peak_f1_threshold) = peak_f1(curve);
-        let monotone = recall_is_monotone(curve);
+        let (p, r, thr) = (&curve.precision, &curve.recall, &curve.threshold);
+        let n = p.len().min(r.len()).min(thr.len());
+        let (first_p, first_r) = (first_nonzero(p), first_nonzero(r));
+        // Where the aligned |P - R| search starts, or None when the rule pairs
+        // P and R at different indices (DROW with p1 != r1): then that one
+        // metric takes its own pass.
+        let eer_start = match eer_rule {
+            EerRule::Frog => Some(first_p.unwrap_or(0).max(first_r.unwrap_or(0))),
+            EerRule::Drow => match (first_p, first_r) {
+                (Some(a), Some(b)) if a == b => Some(a),
+                (Some(_), Some(_)) => None,
+                _ => Some(usize::MAX),
+            },
+        };
+        let mut ap = LevelMaxima::new(ap_points);
+        let mut ap11 = LevelMaxima::new(11);
+        let (lo, hi) = (1e-16f64 as f32, (2.0 + 1e-16f64) as f32);
+        let mut best_f1: Option<(f32, usize)> = None;
+        let mut best_eer: Option<(f32, usize)> = None;
+        let mut area = 0.0f64;
+        let (mut never_up, mut some_down) = (true, false);
+        for i in 0..n {
+            let (pi, ri) = (p[i], r[i]);
+            ap.add(ri, pi);
+            ap11.add(ri, pi);
+            let f1 = 2.0 * pi * ri / (pi + ri).clamp(lo, hi);
+            if !f1.is_nan() && best_f1.is_none_or(|(b, _)| f1 > b) {
+                best_f1 = Some((f1, i));
+            }
+            if eer_start.is_some_and(|q| i >= q) {
+                let diff = (pi - ri).abs();
+                if !diff.is_nan() && best_eer.is_none_or(|(d, _)| diff < d) {
+                    best_eer = Some((diff, i));
+                }
+            }
+            if i > 0 {
+                let (r0, p0) = (r[i - 1], p[i - 1]);
+                area += (ri as f64 - r0 as f64) * (p0 as f64 + pi as f64) / 2.0;
+                never_up &= ri <= r0;
+                some_down |= ri < r0;
+            }
+        }
+        let eer = match eer_start {
+            Some(_) => best_eer.map_or(f64::NAN, |(_, k)| (p[k] as f64 + r[k] as f64) / 2.0),
+            None => eer_drow(curve),
+        };
+        let (peak_f1, peak_f1_threshold) =
+            best_f1.map_or((f64::NAN, f64::NAN), |(f, i)| (f as f64, thr[i] as f64));
         Metrics {
-            ap: interpolated_ap_with(curve, ap_points, monotone),
-            ap11: interpolated_ap_with(curve, 11, monotone),
+            ap: ap.mean(),
+            ap11: ap11.mean(),
+            // scikit-learn flips the sign when recall decreases monotonically.
+            auc: if never_up && some_down { -area } else { area },
+            peak_f1,
+            peak_f1_threshold,
+            eer,
+            points: curve.len(),
+        }
+    }
+
+    /// The same metrics, each computed by its own function from its
+    /// definition: the test oracle of [`Metrics::of`].
+    pub fn of_separately(curve: &PrCurve, ap_points: usize, eer_rule: EerRule) -> Self {
+        let (peak_f1, peak_f1_threshold) = peak_f1(curve);
+        Metrics {
+            ap: interpolated_ap(curve, ap_points),
+            ap11: interpolated_ap(curve, 11),
             auc: trapezoid_auc(curve),
             peak_f1,
             peak_f1_threshold,
@@ -97,6 +162,63 @@ impl Metrics {
             },
             points: curve.len(),
         }
+    }
+}
+
+/// The best precision per recall level, fed one point at a time: a point of
+/// recall `r` reaches the levels `t <= r`, and the level index follows `r`
+/// up and down (amortised O(1) per point when recall is monotone, as on every
+/// curve this crate builds, and correct for any order).
+struct LevelMaxima {
+    levels: Vec<f64>,
+    /// `best[j]`: the highest precision of a point whose highest reached level is `j`.
+    best: Vec<f32>,
+    /// Number of levels `<= ` the last finite, non-negative recall seen.
+    reached: usize,
+}
+
+impl LevelMaxima {
+    fn new(levels: usize) -> Self {
+        Self {
+            best: vec![f32::NEG_INFINITY; levels],
+            levels: recall_levels(levels),
+            reached: 0,
+        }
+    }
+
+    #[inline]
+    fn add(&mut self, recall: f32, precision: f32) {
+        let r = recall as f64;
+        if !(r >= 0.0) {
+            return; // NaN or negative recall reaches no level.
+        }
+        let t = &self.levels;
+        while self.reached < t.len() && t[self.reached] <= r {
+            self.reached += 1;
+        }
+        while self.reached > 0 && t[self.reached - 1] > r {
+            self.reached -= 1;
+        }
+        if self.reached > 0 && precision > self.best[self.reached - 1] {
+            self.best[self.reached - 1] = precision;
+        }
+    }
+
+    /// The interpolated AP: a suffix maximum spreads each best precision to
+    /// the lower levels, averaged over all levels (0 where none reaches).
+    fn mean(&self) -> f64 {
+        if self.levels.is_empty() {
+            return f64::NAN;
+        }
+        let mut running = f32::NEG_INFINITY;
+        let mut sum = 0.0;
+        for &b in self.best.iter().rev() {
+            running = running.max(b);
+            if running > f32::NEG_INFINITY {
+                sum += running as f64;
+            }
+        }
+        sum / self.levels.len() as f64
     }
 }
 

@@ -19,6 +19,8 @@ pub enum EvalError {
     InvalidDistance(f64),
     #[error("{0} detections exceed the supported 4294967295")]
     TooManyDetections(usize),
+    #[error(transparent)]
+    Options(#[from] crate::options::OptionsError),
 }
 
 /// The benchmark's pre-matching filter (SPEC 3): detections with

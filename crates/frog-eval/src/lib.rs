@@ -2,7 +2,8 @@
 //!
 //! It owns everything between files and numbers: readers for datasets and
 //! detections ([`io`]), whole-dataset evaluation on top of `frog-core`'s
-//! per-scan matching ([`mod@evaluate`]), PR curves and their metrics ([`curve`]),
+//! per-scan matching ([`mod@evaluate`]), the options every front end shares
+//! and their validation ([`options`]), PR curves and their metrics ([`curve`]),
 //! per-range statistics ([`range_bins`]), reports ([`report`]), plots
 //! ([`plot`]), synthetic benchmark data ([`synth`]) and the `frog-eval` CLI
 //! ([`cli`]).
@@ -16,6 +17,7 @@ pub mod cli;
 pub mod curve;
 pub mod evaluate;
 pub mod io;
+pub mod options;
 pub mod plot;
 pub mod range_bins;
 pub mod report;
@@ -25,4 +27,5 @@ pub use curve::{Metrics, PrCurve};
 pub use evaluate::{
     evaluate, evaluate_oracle, CurveResult, DetectionFilter, EvalError, EvalRequest,
 };
-pub use report::{evaluate_model, EvalOptions, ModelReport};
+pub use options::{EvalOptions, OptionsError};
+pub use report::{evaluate_model, ModelReport};

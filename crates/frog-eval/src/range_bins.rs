@@ -1,6 +1,7 @@
 //! Recall and precision per range bin (distance from the sensor), at one
 //! association distance and one score threshold, with FROG matching.
 
+use crate::options::MAX_RANGE_BINS;
 use frog_core::matching;
 use frog_core::{Detection, PerScan, Point, Protocol};
 use serde::Serialize;
@@ -28,8 +29,9 @@ fn range(p: Point) -> f64 {
     (p.x as f64).hypot(p.y as f64)
 }
 
-/// Bins of `width` metres covering `[0, max_range)`; things beyond the last
-/// bin are not counted. Detections with `score >= threshold` are admitted per
+/// Bins of `width` metres covering `[0, max_range)`, at most
+/// [`MAX_RANGE_BINS`] of them (a huge `max_range` covers that many widths);
+/// things beyond the last bin are not counted. Detections with `score >= threshold` are admitted per
 /// scan in FROG order and matched at distance `d` (SPEC 4 rule 1).
 pub fn range_bins(
     ground_truth: &PerScan<Point>,
@@ -42,7 +44,8 @@ pub fn range_bins(
     if !(width > 0.0 && max_range > 0.0 && max_range.is_finite()) {
         return Vec::new();
     }
-    let count = (max_range / width).ceil() as usize;
+    let max_range = max_range.min(MAX_RANGE_BINS as f64 * width);
+    let count = ((max_range / width).ceil() as usize).clamp(1, MAX_RANGE_BINS);
     let bin_of = |p: Point| {
         let b = (range(p) / width).floor();
         (b >= 0.0 && (b as usize) < count).then_some(b as usize)

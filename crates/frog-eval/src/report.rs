@@ -2,42 +2,14 @@
 //! it: the paper's table, the JSON document and per-curve CSV files.
 
 use crate::curve::{EerRule, Metrics, PrCurve};
-use crate::evaluate::{evaluate, CurveResult, DetectionFilter, EvalError, EvalRequest};
+use crate::evaluate::{evaluate, CurveResult, EvalError};
 use crate::range_bins::{range_bins, RangeBin};
 use frog_core::{Detection, PerScan, Point, Protocol};
 use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 use std::fmt::Write as _;
 
-/// Everything that shapes an evaluation besides its inputs.
-#[derive(Debug, Clone, PartialEq)]
-pub struct EvalOptions {
-    pub request: EvalRequest,
-    pub filter: DetectionFilter,
-    /// Recall levels of the headline AP (101 by default, 11 for `benchmark.py`).
-    pub ap_points: usize,
-    /// Width of the range bins in metres.
-    pub range_bin_width: f64,
-}
-
-impl Default for EvalOptions {
-    fn default() -> Self {
-        Self {
-            request: EvalRequest {
-                frog: paper_distances(),
-                drow: vec![0.3, 0.5],
-            },
-            filter: DetectionFilter::default(),
-            ap_points: 101,
-            range_bin_width: 2.0,
-        }
-    }
-}
-
-/// The paper's association distances, 0.30:0.05:0.50 m.
-pub fn paper_distances() -> Vec<f64> {
-    vec![0.30, 0.35, 0.40, 0.45, 0.50]
-}
+pub use crate::options::{paper_distances, EvalOptions};
 
 /// One curve with its metrics.
 #[derive(Debug, Clone, PartialEq)]
@@ -53,6 +25,8 @@ pub struct CurveReport {
 pub struct MeanMetrics {
     pub ap: f64,
     pub ap11: f64,
+    /// Mean trapezoidal area: DROW's mAP (DR-SPAAM reports `auc` as AP).
+    pub auc: f64,
     pub peak_f1: f64,
     pub eer: f64,
 }
@@ -95,6 +69,7 @@ impl ModelReport {
         Some(MeanMetrics {
             ap: mean(|m| m.ap),
             ap11: mean(|m| m.ap11),
+            auc: mean(|m| m.auc),
             peak_f1: mean(|m| m.peak_f1),
             eer: mean(|m| m.eer),
         })
@@ -109,6 +84,7 @@ pub fn evaluate_model(
     detections: &PerScan<Detection>,
     options: &EvalOptions,
 ) -> Result<ModelReport, EvalError> {
+    options.validate()?;
     let kept = options.filter.apply(detections);
     let curves: Vec<CurveReport> = evaluate(ground_truth, &kept, &options.request)?
         .into_par_iter()
@@ -209,7 +185,7 @@ pub fn to_json(
                     protocol.name().into(),
                     json!({
                         "distances": distances,
-                        "mean": {"ap": mean.ap, "ap11": mean.ap11, "peak_f1": mean.peak_f1, "eer": mean.eer},
+                        "mean": {"ap": mean.ap, "ap11": mean.ap11, "auc": mean.auc, "peak_f1": mean.peak_f1, "eer": mean.eer},
                     }),
                 );
             }
@@ -239,9 +215,13 @@ fn cell(v: Option<f64>) -> String {
     }
 }
 
-/// The paper's table for one protocol: mAP, mPeak-F1, mEER, then AP, Peak-F1
-/// and EER at 0.5 and at 0.3, one row per model, and each model's Peak-F1
-/// threshold at 0.5.
+/// The paper's table for one protocol: mean AP, Peak-F1 and EER over the
+/// protocol's distances, then AP, Peak-F1 and EER at 0.5 and at 0.3, one row
+/// per model, and each model's Peak-F1 threshold at 0.5.
+///
+/// Each protocol's AP is its own: FROG's interpolated AP at `ap_points`
+/// recall levels; DROW's is the trapezoidal area under the curve (`auc`),
+/// which is what DR-SPAAM's evaluation prints as AP.
 pub fn table(protocol: Protocol, models: &[ModelReport], ap_points: usize) -> String {
     let mut out = String::new();
     let name_width = models
@@ -250,18 +230,36 @@ pub fn table(protocol: Protocol, models: &[ModelReport], ap_points: usize) -> St
         .max()
         .unwrap_or(5)
         .max(5);
+    let (ap_name, title, ap_of, mean_ap): (&str, String, fn(&Metrics) -> f64, fn(&MeanMetrics) -> f64) =
+        match protocol {
+            Protocol::Frog => (
+                "AP",
+                format!("FROG protocol (AP: interpolated over {ap_points} recall levels; means over its distances)"),
+                |m| m.ap,
+                |m| m.ap,
+            ),
+            Protocol::Drow => (
+                "AUC",
+                "DROW protocol (AP = AUC, the trapezoidal area under the PR curve, as DR-SPAAM's evaluation reports it; means over its distances)".to_string(),
+                |m| m.auc,
+                |m| m.auc,
+            ),
+        };
     let headers = [
-        "mAP", "mPeak-F1", "mEER", "AP@0.5", "F1@0.5", "EER@0.5", "AP@0.3", "F1@0.3", "EER@0.3",
-        "thr@0.5",
+        format!("m{ap_name}"),
+        "mPeak-F1".into(),
+        "mEER".into(),
+        format!("{ap_name}@0.5"),
+        "F1@0.5".into(),
+        "EER@0.5".into(),
+        format!("{ap_name}@0.3"),
+        "F1@0.3".into(),
+        "EER@0.3".into(),
+        "thr@0.5".into(),
     ];
-    let _ = writeln!(
-        out,
-        "{} protocol (AP over {} recall levels; means over its distances)",
-        protocol.name().to_uppercase(),
-        ap_points
-    );
+    let _ = writeln!(out, "{title}");
     let _ = write!(out, "{:<name_width$}", "model");
-    for h in headers {
+    for h in &headers {
         let _ = write!(out, " {h:>8}");
     }
     out.push('\n');
@@ -270,13 +268,13 @@ pub fn table(protocol: Protocol, models: &[ModelReport], ap_points: usize) -> St
         let at = |d: f64| m.at(protocol, d).map(|c| c.metrics);
         let (m5, m3) = (at(0.5), at(0.3));
         let cells = [
-            cell(mean.map(|x| x.ap)),
+            cell(mean.as_ref().map(mean_ap)),
             cell(mean.map(|x| x.peak_f1)),
             cell(mean.map(|x| x.eer)),
-            cell(m5.map(|x| x.ap)),
+            cell(m5.as_ref().map(ap_of)),
             cell(m5.map(|x| x.peak_f1)),
             cell(m5.map(|x| x.eer)),
-            cell(m3.map(|x| x.ap)),
+            cell(m3.as_ref().map(ap_of)),
             cell(m3.map(|x| x.peak_f1)),
             cell(m3.map(|x| x.eer)),
             cell(m5.map(|x| x.peak_f1_threshold)),

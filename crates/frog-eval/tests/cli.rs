@@ -32,7 +32,7 @@ fn sample() -> (String, String) {
     let dir = repo().join("data/sample");
     (
         dir.join("dataset.h5").display().to_string(),
-        dir.join("detections.npz").display().to_string(),
+        dir.join("synthetic.npz").display().to_string(),
     )
 }
 
@@ -89,8 +89,9 @@ fn sample_runs_and_writes_every_output() {
     let out = frog_eval(&[
         "--dataset",
         &dataset,
+        // As the README's first command: the model is named after the file.
         "--detections",
-        &format!("lfe={detections}"),
+        &detections,
         "--protocol",
         "both",
         "--json",
@@ -109,14 +110,14 @@ fn sample_runs_and_writes_every_output() {
     assert!(
         stdout.contains("FROG protocol")
             && stdout.contains("DROW protocol")
-            && stdout.contains("lfe"),
+            && stdout.contains("synthetic"),
         "{stdout}"
     );
     let doc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(doc["scans"], 200);
     let model = &doc["models"][0];
-    assert_eq!(model["name"], "lfe");
+    assert_eq!(model["name"], "synthetic");
     for key in ["0.30", "0.35", "0.40", "0.45", "0.50"] {
         let m = &model["frog"]["distances"][key];
         for field in [
@@ -134,7 +135,7 @@ fn sample_runs_and_writes_every_output() {
     assert!(model["frog"]["mean"]["ap"].is_number());
     assert!(model["drow"]["distances"]["0.30"]["ap"].is_number());
     assert_eq!(model["range_bins"].as_array().unwrap().len(), 5);
-    let csv = std::fs::read_to_string(curves.join("lfe.frog.d0.30.csv")).unwrap();
+    let csv = std::fs::read_to_string(curves.join("synthetic.frog.d0.30.csv")).unwrap();
     assert!(csv.starts_with("recall,precision,threshold\n"));
     // One row per point, every value a float32 that parses back.
     let points = model["frog"]["distances"]["0.30"]["points"]
@@ -162,12 +163,65 @@ fn sample_runs_and_writes_every_output() {
     assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
 }
 
+/// The cells of a model's row in the table under `title` (stdout of the CLI).
+fn table_row(stdout: &str, title: &str, model: &str) -> Vec<String> {
+    let mut lines = stdout.lines().skip_while(|l| !l.starts_with(title));
+    let header: Vec<&str> = lines.nth(1).expect("table header").split_whitespace().collect();
+    assert_eq!(header[0], "model");
+    let row = lines
+        .find(|l| l.split_whitespace().next() == Some(model))
+        .unwrap_or_else(|| panic!("no row for {model} under {title}: {stdout}"));
+    let cells: Vec<String> = row.split_whitespace().skip(1).map(String::from).collect();
+    assert_eq!(cells.len(), header.len() - 1, "{row}");
+    cells
+}
+
+#[test]
+fn drow_table_prints_the_auc_as_ap() {
+    let golden = repo().join("tests/golden/crowded");
+    let tmp = tempfile::tempdir().unwrap();
+    let json = tmp.path().join("out.json");
+    let out = frog_eval(&[
+        "--dataset",
+        golden.join("dataset.h5").to_str().unwrap(),
+        "--detections",
+        &format!("m={}", golden.join("detections.npz").display()),
+        "--protocol",
+        "both",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let drow = &doc["models"][0]["drow"];
+    let frog = &doc["models"][0]["frog"];
+    let f4 = |v: &serde_json::Value| format!("{:.4}", v.as_f64().unwrap());
+    let row = table_row(&stdout, "DROW protocol", "m");
+    let auc = |d: &str| &drow["distances"][d]["auc"];
+    // mAUC, AUC@0.5, AUC@0.3 are the JSON auc values; the mean is theirs.
+    assert_eq!(row[0], f4(&drow["mean"]["auc"]), "{stdout}");
+    let mean = (auc("0.30").as_f64().unwrap() + auc("0.50").as_f64().unwrap()) / 2.0;
+    assert!((drow["mean"]["auc"].as_f64().unwrap() - mean).abs() < 1e-15);
+    assert_eq!(row[3], f4(auc("0.50")), "{stdout}");
+    assert_eq!(row[6], f4(auc("0.30")), "{stdout}");
+    // The interpolated AP differs on this case, so the test tells them apart.
+    assert_ne!(f4(auc("0.50")), f4(&drow["distances"]["0.50"]["ap"]));
+    assert!(stdout.contains("AUC@0.5") && stdout.contains("DR-SPAAM"), "{stdout}");
+    // The FROG table keeps the interpolated AP.
+    let row = table_row(&stdout, "FROG protocol", "m");
+    assert_eq!(row[0], f4(&frog["mean"]["ap"]));
+    assert_eq!(row[3], f4(&frog["distances"]["0.50"]["ap"]));
+    assert_eq!(row[6], f4(&frog["distances"]["0.30"]["ap"]));
+}
+
 #[test]
 fn golden_case_via_cli_matches_expected_json() {
-    // Same lookup as the workspace golden tests: FROG_GOLDEN, else ../shared/golden.
+    // Same lookup as the workspace golden tests: FROG_GOLDEN, else tests/golden.
     let golden = std::env::var_os("FROG_GOLDEN")
         .map(PathBuf::from)
-        .unwrap_or_else(|| repo().join("../shared/golden"))
+        .unwrap_or_else(|| repo().join("tests/golden"))
         .join("crowded");
     assert!(
         golden.exists(),

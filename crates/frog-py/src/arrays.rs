@@ -21,12 +21,18 @@ pub struct Input<'py, T: Element> {
 }
 
 impl<'py, T: Element + Copy> Input<'py, T> {
-    /// The elements in C order: borrowed when contiguous, else copied.
+    /// The elements in C (row-major) order: borrowed when the array is
+    /// C-contiguous, else copied in logical order. `as_slice` alone would also
+    /// hand out Fortran-ordered memory, which is the right elements in the
+    /// wrong order.
     pub fn data(&self) -> Cow<'_, [T]> {
-        match self.array.as_slice() {
-            Ok(s) => Cow::Borrowed(s),
-            Err(_) => Cow::Owned(self.array.as_array().iter().copied().collect()),
+        if self.array.is_c_contiguous() {
+            if let Ok(s) = self.array.as_slice() {
+                return Cow::Borrowed(s);
+            }
         }
+        // ndarray iterates in logical (row-major) order whatever the strides.
+        Cow::Owned(self.array.as_array().iter().copied().collect())
     }
 }
 

@@ -3,8 +3,8 @@
 
 use crate::arrays::{self, value_error};
 use frog_core::{Detection, PerScan, Point, Protocol};
-use frog_eval::report::{EvalOptions, ModelReport};
-use frog_eval::{evaluate_model, DetectionFilter, EvalRequest};
+use frog_eval::report::ModelReport;
+use frog_eval::{evaluate_model, DetectionFilter, EvalOptions, EvalRequest};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -40,16 +40,6 @@ impl Setup {
                 "`distances` must name at least one distance (metres)",
             ));
         }
-        if min_score.is_nan() || max_range.is_nan() {
-            return Err(PyValueError::new_err(
-                "`min_score` and `max_range` must be numbers, not NaN",
-            ));
-        }
-        if ap_points < 2 {
-            return Err(PyValueError::new_err(format!(
-                "`ap_points` must be >= 2, got {ap_points}"
-            )));
-        }
         let request = match protocol {
             Protocol::Frog => EvalRequest {
                 frog: distances,
@@ -69,6 +59,8 @@ impl Setup {
             ap_points,
             ..EvalOptions::default()
         };
+        // The library's rules and messages, as the CLI applies them.
+        options.validate().map_err(value_error)?;
         Ok(Setup { protocol, options })
     }
 
@@ -138,6 +130,7 @@ impl Setup {
             let m = PyDict::new(py);
             m.set_item("ap", mean.ap)?;
             m.set_item("ap11", mean.ap11)?;
+            m.set_item("auc", mean.auc)?;
             m.set_item("peak_f1", mean.peak_f1)?;
             m.set_item("eer", mean.eer)?;
             out.set_item("mean", m)?;

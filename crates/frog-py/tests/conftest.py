@@ -13,12 +13,12 @@ GOLDEN_CASES = ["basic", "ties_empty", "crowded"]
 
 @pytest.fixture(scope="session")
 def golden_dir():
-    """`shared/golden` beside the repository (override with FROG_GOLDEN).
+    """The golden cases in `tests/golden` (override with FROG_GOLDEN).
 
     Missing golden files fail the tests rather than skip them: they must not
     pass vacuously.
     """
-    d = pathlib.Path(os.environ.get("FROG_GOLDEN", REPO.parent / "shared" / "golden"))
+    d = pathlib.Path(os.environ.get("FROG_GOLDEN", REPO / "tests" / "golden"))
     assert (d / "basic" / "dataset.h5").exists(), f"golden cases not found at {d} (set FROG_GOLDEN)"
     return d
 

@@ -125,3 +125,39 @@ def test_read_dataset_errors(tmp_path):
     junk.write_bytes(b"not an hdf5 file at all")
     with pytest.raises(ValueError, match="junk.h5"):
         frog_py.read_dataset(junk)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(distances=[-1.0]), "association distance -1"),
+        (dict(distances=[0.3, float("nan")]), "association distance NaN"),
+        (dict(distances=[1e300]), "association distance 1e300"),
+        (dict(distances=[0.3, 0.3]), "same distance to the centimetre"),
+        (dict(distances=[0.301, 0.304]), "same distance to the centimetre"),
+        (dict(distances=[]), "at least one distance"),
+        (dict(min_score=float("nan")), r"min_score \(--min-score\) must be a number"),
+        (dict(max_range=-1.0), r"max_range \(--max-range\) must be a positive number"),
+        (dict(max_range=0.0), r"max_range \(--max-range\)"),
+        (dict(max_range=float("nan")), r"max_range \(--max-range\)"),
+        (dict(ap_points=1), r"ap_points \(--ap-points\) must be an integer in 2..=100000, got 1"),
+        (dict(ap_points=2**40), r"got 1099511627776"),
+        (dict(protocol="hungarian"), "`protocol` must be"),
+    ],
+)
+def test_evaluator_constructor_validates_like_evaluate(kwargs, message):
+    # The constructor rejects what `evaluate` rejects, with the same message,
+    # before any scan is added.
+    with pytest.raises(ValueError, match=message) as constructed:
+        frog_py.Evaluator(**kwargs)
+    with pytest.raises(ValueError, match=message) as batch:
+        evaluate(**kwargs)
+    assert str(constructed.value) == str(batch.value)
+
+
+def test_evaluator_accepts_the_limits():
+    for kwargs in [dict(max_range=float("inf")), dict(min_score=-float("inf")), dict(ap_points=2),
+                   dict(distances=[0.01, 100.0]), dict(protocol="drow", distances=[0.3])]:
+        ev = frog_py.Evaluator(**kwargs)
+        ev.add_scan(GT, DET)
+        assert ev.compute()["scans"] == 1

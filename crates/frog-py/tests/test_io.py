@@ -21,7 +21,7 @@ def test_read_dataset_matches_h5py(sample_dir, golden_dir):
 def test_sample_end_to_end(sample_dir):
     """read_dataset -> evaluate on the bundled sample, as the README shows."""
     data = frog_py.read_dataset(sample_dir / "dataset.h5")
-    z = np.load(sample_dir / "detections.npz")
+    z = np.load(sample_dir / "synthetic.npz")
     out = frog_py.evaluate(data["circles"], data["circle_idx"], data["circle_num"], z["people"].reshape(-1, 3), z["idxs"], z["nums"])
     assert out["scans"] == len(data["circle_idx"])
     assert 0.0 < out["mean"]["ap"] <= 1.0
