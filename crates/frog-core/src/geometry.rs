@@ -225,6 +225,16 @@ impl ScanGeometry {
     }
 }
 
+/// Distance of a point from the sensor: SPEC 3's `hypot(x, y)`, in float64
+/// (the squares of float32 coordinates are exact there, so this is the
+/// correctly rounded hypot up to one float64 rounding). The one range
+/// function of the detection filter, the range bins and the reports.
+#[inline]
+pub fn point_range(p: Point) -> f64 {
+    let (x, y) = (p.x as f64, p.y as f64);
+    (x * x + y * y).sqrt()
+}
+
 /// `(distance, angle)` to a point.
 pub fn polar_to_point(distance: f64, angle: f64) -> Point {
     Point {
@@ -326,9 +336,27 @@ mod tests {
         assert!(ScanGeometry::centred(720, 1e300, 0.2, 10.0, 0.4).is_err());
         assert!(ScanGeometry::centred(360, TAU, 0.2, 10.0, 0.4).is_ok());
         // A float32 increment of a full turn, and a driver repeating the first beam.
-        assert!(ScanGeometry::from_laser_scan(0.0, (TAU / 360.0) as f32, 360, 0.2, 8.0, 0.4).is_ok());
-        assert!(ScanGeometry::from_laser_scan(-PI as f32, (TAU / 359.0) as f32, 360, 0.2, 8.0, 0.4).is_ok());
-        assert!(ScanGeometry::from_laser_scan(-PI as f32, (TAU / 358.0) as f32, 360, 0.2, 8.0, 0.4).is_err());
+        assert!(
+            ScanGeometry::from_laser_scan(0.0, (TAU / 360.0) as f32, 360, 0.2, 8.0, 0.4).is_ok()
+        );
+        assert!(ScanGeometry::from_laser_scan(
+            -PI as f32,
+            (TAU / 359.0) as f32,
+            360,
+            0.2,
+            8.0,
+            0.4
+        )
+        .is_ok());
+        assert!(ScanGeometry::from_laser_scan(
+            -PI as f32,
+            (TAU / 358.0) as f32,
+            360,
+            0.2,
+            8.0,
+            0.4
+        )
+        .is_err());
         assert!(ScanGeometry::new(360, 1e6, 0.01, 0.2, 8.0, 0.4).is_err());
         assert!(ScanGeometry::new(360, PI / 2.0, 0.01, 0.2, 8.0, 0.4).is_ok());
     }

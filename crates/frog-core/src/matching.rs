@@ -82,11 +82,12 @@ pub fn descending_score_key(score: f32) -> u32 {
 pub fn admission_order(protocol: Protocol, dets: &[Detection], order: &mut Vec<usize>) {
     order.clear();
     order.extend(0..dets.len());
+    // Keys are unique (the index breaks every tie), so an unstable sort
+    // gives the one stable order, without a stable sort's buffer.
+    let score = |i: usize| (descending_score_key(dets[i].score) as u64) << 32;
     match protocol {
-        Protocol::Frog => order.sort_by_key(|&i| (descending_score_key(dets[i].score), i)),
-        Protocol::Drow => {
-            order.sort_by_key(|&i| (descending_score_key(dets[i].score), std::cmp::Reverse(i)))
-        }
+        Protocol::Frog => order.sort_unstable_by_key(|&i| score(i) | i as u64),
+        Protocol::Drow => order.sort_unstable_by_key(|&i| score(i) | (u32::MAX as u64 - i as u64)),
     }
 }
 
@@ -144,6 +145,41 @@ pub fn frog_credits_from_nearest(
                 1
             }
             _ => 0,
+        };
+    }
+}
+
+/// Most distances [`frog_credit_masks`] handles in one call.
+pub const MASK_DISTANCES: usize = 64;
+
+/// FROG credits at up to [`MASK_DISTANCES`] distances in one pass: bit `k`
+/// of `masks[j]` is the credit of the `j`-th admitted detection at
+/// `thresholds[k]`, exactly what [`frog_credits_from_nearest`] gives at
+/// that distance alone (each distance has its own set of taken ground
+/// truths, here one bit per distance in `taken[g]`). Thresholds beyond the
+/// first 64 are ignored: call again with the next ones.
+pub fn frog_credit_masks(
+    nearest: &[Option<(usize, f32)>],
+    num_gt: usize,
+    thresholds: &[f32],
+    taken: &mut Vec<u64>,
+    masks: &mut [u64],
+) {
+    let thresholds = &thresholds[..thresholds.len().min(MASK_DISTANCES)];
+    taken.clear();
+    taken.resize(num_gt, 0);
+    for (mask, near) in masks.iter_mut().zip(nearest) {
+        *mask = match *near {
+            Some((g, dist)) => {
+                let within = thresholds
+                    .iter()
+                    .enumerate()
+                    .fold(0u64, |m, (k, &d)| m | (u64::from(dist <= d) << k));
+                let credited = within & !taken[g];
+                taken[g] |= credited;
+                credited
+            }
+            None => 0,
         };
     }
 }

@@ -306,8 +306,7 @@ impl AnchorGrid {
                 let anchor_dist = self.anchor_distance[a];
                 out[i * CHANNELS] = 1.0;
                 out[i * CHANNELS + 1] = ((gt_dist - anchor_dist) / self.depth) as f32;
-                out[i * CHANNELS + 2] =
-                    self.lateral_target(gt_angle, s, anchor_dist);
+                out[i * CHANNELS + 2] = self.lateral_target(gt_angle, s, anchor_dist);
             }
             best[i] = 0.0;
             positive[i] = false;

@@ -103,6 +103,31 @@ impl<T> PerScan<T> {
         out
     }
 
+    /// Appends scans laid out back to back: `counts[i]` items each, taken in
+    /// order from `items` (whose length must be the sum of `counts`).
+    pub fn extend_contiguous(&mut self, items: Vec<T>, counts: &[usize]) -> Result<(), LayoutError> {
+        let total: usize = counts.iter().sum();
+        if total != items.len() {
+            return Err(LayoutError::OutOfBounds {
+                scan: self.num_scans() + counts.len().saturating_sub(1),
+                idx: self.items.len() as u64,
+                num: total as u64,
+                end: (self.items.len() + total) as u64,
+                len: self.items.len() + items.len(),
+            });
+        }
+        let mut first = self.items.len();
+        self.items.extend(items);
+        self.start.reserve(counts.len());
+        self.count.reserve(counts.len());
+        for &n in counts {
+            self.start.push(first);
+            self.count.push(n);
+            first += n;
+        }
+        Ok(())
+    }
+
     /// Appends one scan at the end.
     pub fn push_scan<I: IntoIterator<Item = T>>(&mut self, scan: I) {
         let first = self.items.len();

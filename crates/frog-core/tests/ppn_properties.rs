@@ -117,21 +117,38 @@ fn any_geometry() -> impl Strategy<Value = ScanGeometry> {
     use std::f64::consts::{PI, TAU};
     (
         prop_oneof![Just(360usize), Just(720), Just(450), 6usize..1500],
-        prop_oneof![Just(-PI), Just(0.0), Just(PI / 2.0), Just(-3.0 * PI / 2.0), -TAU..TAU],
+        prop_oneof![
+            Just(-PI),
+            Just(0.0),
+            Just(PI / 2.0),
+            Just(-3.0 * PI / 2.0),
+            -TAU..TAU
+        ],
         prop_oneof![3 => Just(TAU), 2 => Just(PI), 5 => 0.2f64..TAU],
         0.0f64..0.5,
         2.0f64..20.0,
         0.2f64..0.6,
     )
         .prop_filter_map("a grid", |(beams, angle_min, fov, near, span, radius)| {
-            let g = ScanGeometry::new(beams, angle_min, fov / beams as f64, near, near + span, radius).ok()?;
+            let g = ScanGeometry::new(
+                beams,
+                angle_min,
+                fov / beams as f64,
+                near,
+                near + span,
+                radius,
+            )
+            .ok()?;
             AnchorGrid::new(g).ok().map(|_| g)
         })
 }
 
 /// A person anywhere around the sensor (all angles, also beyond far).
 fn person_around(max_range: f64) -> impl Strategy<Value = Point> {
-    (0.05f64..max_range, -std::f64::consts::PI..std::f64::consts::PI)
+    (
+        0.05f64..max_range,
+        -std::f64::consts::PI..std::f64::consts::PI,
+    )
         .prop_map(|(d, a)| polar_to_point(d, a))
 }
 

@@ -55,6 +55,29 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 3000, ..ProptestConfig::default() })]
 
     #[test]
+    fn frog_masks_equal_one_distance_at_a_time(
+        (gt, dets) in scene(),
+        thresholds in prop::collection::vec(distance(), 0..70),
+    ) {
+        let nearest: Vec<_> = dets.iter().map(|&p| matching::nearest_ground_truth(&gt, p)).collect();
+        let thresholds: Vec<f32> = thresholds.iter().map(|&d| d as f32).collect();
+        let mut masks = vec![u64::MAX; dets.len()];
+        matching::frog_credit_masks(&nearest, gt.len(), &thresholds, &mut Vec::new(), &mut masks);
+        for (k, &d) in thresholds.iter().enumerate() {
+            let mut one = vec![0u8; dets.len()];
+            matching::frog_credits_from_nearest(&nearest, gt.len(), d, &mut Vec::new(), &mut one);
+            for (j, &c) in one.iter().enumerate() {
+                let bit = if k < matching::MASK_DISTANCES { (masks[j] >> k) & 1 } else { 0 };
+                let want = if k < matching::MASK_DISTANCES { c as u64 } else { 0 };
+                prop_assert_eq!(bit, want, "detection {} distance {}", j, d);
+            }
+        }
+        for m in &masks {
+            prop_assert_eq!(m.checked_shr(thresholds.len() as u32).unwrap_or(0), 0, "no bit beyond the thresholds");
+        }
+    }
+
+    #[test]
     fn frog_fast_equals_oracle((gt, dets) in scene(), d in distance()) {
         let fast = matching::frog_credits(&gt, &dets, d as f32);
         let slow = oracle::frog_credits(&gt, &dets, d as f32);

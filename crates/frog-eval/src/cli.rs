@@ -11,6 +11,7 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use frog_core::{PerScan, Protocol};
 use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use tracing::info;
@@ -271,6 +272,8 @@ fn options_from(args: &EvalArgs) -> Result<EvalOptions, UsageError> {
         },
         ap_points: args.ap_points as usize,
         range_bin_width: args.range_bin,
+        // Only CSV files and plots need the points; the tables and JSON do not.
+        keep_curves: args.curves.is_some() || args.plot.is_some(),
     };
     // The library's rules, as `frog_py` applies them.
     options.validate().map_err(|e| UsageError(e.to_string()))?;
@@ -289,7 +292,29 @@ fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
     }
     let options = options_from(args)?;
     let started = Instant::now();
-    let dataset = io::read_dataset(dataset_path)?;
+    let mut names: Vec<(String, PathBuf)> = Vec::new();
+    for arg in &args.detections {
+        let (name, path) = parse_model_arg(arg);
+        if names.iter().any(|(n, _)| *n == name) {
+            return Err(UsageError(format!(
+                "two models are named '{name}'; name them with NAME=FILE"
+            ))
+            .into());
+        }
+        names.push((name, path));
+    }
+    // Both cores: the dataset and the detection files are read at once
+    // (errors are still reported dataset first, then in argument order).
+    let (dataset, files) = rayon::join(
+        || io::read_dataset(dataset_path),
+        || {
+            names
+                .par_iter()
+                .map(|(_, path)| io::read_detections(path))
+                .collect::<Vec<_>>()
+        },
+    );
+    let dataset = dataset?;
     let split = match args.split {
         SplitChoice::Train => Split::Train,
         SplitChoice::Val => Split::Validation,
@@ -301,8 +326,9 @@ fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
         selected.iter().for_each(|&i| keep[i] = true);
         keep
     };
+    let dataset_scans = dataset.num_scans();
     let ground_truth = if split == Split::All {
-        dataset.ground_truth.clone()
+        dataset.ground_truth
     } else {
         dataset.ground_truth.select_scans(|i| keep[i])
     };
@@ -313,21 +339,14 @@ fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
         dataset_path.display()
     );
 
-    let bar = progress(!args.quiet, args.detections.len() as u64, "models");
+    let bar = progress(!args.quiet, names.len() as u64, "models");
     let mut models: Vec<ModelReport> = Vec::new();
-    for arg in &args.detections {
-        let (name, path) = parse_model_arg(arg);
-        if models.iter().any(|m| m.name == name) {
-            return Err(UsageError(format!(
-                "two models are named '{name}'; name them with NAME=FILE"
-            ))
-            .into());
-        }
+    for ((name, path), file) in names.into_iter().zip(files) {
         bar.set_message(name.clone());
-        let file = io::read_detections(&path)?;
-        if file.detections.num_scans() != dataset.num_scans() {
+        let file = file?;
+        if file.detections.num_scans() != dataset_scans {
             return Err(anyhow::Error::new(EvalError::ScanCountMismatch {
-                ground_truth: dataset.num_scans(),
+                ground_truth: dataset_scans,
                 detections: file.detections.num_scans(),
             }))
             .with_context(|| {
@@ -490,58 +509,98 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         set.detections.num_items() as f64 / args.scans as f64,
         dir.display()
     );
-    let options = EvalOptions::default();
-    let full_run = || -> anyhow::Result<ModelReport> {
-        let dataset = io::read_dataset(&dataset_path)?;
-        let file = io::read_detections(&detections_path)?;
-        Ok(report::evaluate_model(
+    // What `frog-eval --protocol both --json` does: tables and JSON, no curve files.
+    let options = EvalOptions {
+        keep_curves: false,
+        ..EvalOptions::default()
+    };
+    let full_run = |options: &EvalOptions| -> anyhow::Result<ModelReport> {
+        let (dataset, file) = rayon::join(
+            || io::read_dataset(&dataset_path),
+            || io::read_detections(&detections_path),
+        );
+        let (dataset, file) = (dataset?, file?);
+        let report = report::evaluate_model(
             "bench",
             "",
             &dataset.ground_truth,
             &file.detections,
-            &options,
-        )?)
+            options,
+        )?;
+        let doc = report::to_json(
+            "",
+            dataset.num_scans(),
+            dataset.ground_truth.num_items(),
+            options,
+            std::slice::from_ref(&report),
+        );
+        std::hint::black_box(serde_json::to_string_pretty(&doc)?);
+        Ok(report)
     };
-    let mut best = f64::INFINITY;
-    let mut report = None;
-    for _ in 0..args.repeat.max(1) {
-        let t = Instant::now();
-        report = Some(full_run()?);
-        best = best.min(t.elapsed().as_secs_f64());
-    }
-    let report = report.expect("at least one repetition");
-    // Where the time goes, stage by stage (one more run).
+    let best_of = |options: &EvalOptions| -> anyhow::Result<(f64, ModelReport)> {
+        let mut best = f64::INFINITY;
+        let mut report = None;
+        for _ in 0..args.repeat.max(1) {
+            let t = Instant::now();
+            report = Some(full_run(options)?);
+            best = best.min(t.elapsed().as_secs_f64());
+        }
+        Ok((best, report.expect("at least one repetition")))
+    };
+    let (best, report) = best_of(&options)?;
+    let (best_with_curves, _) = best_of(&EvalOptions::default())?;
+
+    // Where the time goes, stage by stage (one more run, each stage alone).
+    let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3;
     let t = Instant::now();
     let dataset = io::read_dataset(&dataset_path)?;
-    let t_dataset = t.elapsed();
+    let t_dataset = ms(t);
+    let t = Instant::now();
     let file = io::read_detections(&detections_path)?;
-    let t_detections = t.elapsed() - t_dataset;
+    let t_detections = ms(t);
+    let t = Instant::now();
     let kept = options.filter.apply(&file.detections);
-    let t_filter = t.elapsed() - t_dataset - t_detections;
-    let curves = crate::evaluate(&dataset.ground_truth, &kept, &options.request)?;
-    let t_curves = t.elapsed() - t_dataset - t_detections - t_filter;
+    let t_filter = ms(t);
+    let gt = &dataset.ground_truth;
+    let stage = |request: EvalRequest| -> anyhow::Result<f64> {
+        let t = Instant::now();
+        std::hint::black_box(crate::evaluate::evaluate_with_metrics(
+            gt, &kept, &request, 101, false,
+        )?);
+        Ok(ms(t))
+    };
+    let t_frog = stage(EvalRequest {
+        frog: options.request.frog.clone(),
+        drow: Vec::new(),
+    })?;
+    let t_drow = stage(EvalRequest {
+        frog: Vec::new(),
+        drow: options.request.drow.clone(),
+    })?;
+    let t = Instant::now();
+    let both = crate::evaluate::evaluate_with_metrics(gt, &kept, &options.request, 101, false)?;
+    let t_both = ms(t);
+    let threshold = report.range_bins_threshold.unwrap_or(0.5) as f32;
+    let t = Instant::now();
+    std::hint::black_box(both.frog_range_bins(gt, &kept, 0.5, threshold, 2.0, 10.0));
+    let t_bins = ms(t);
+    let t = Instant::now();
+    std::hint::black_box(crate::range_bins::range_bins(
+        gt, &kept, 0.5, threshold, 2.0, 10.0,
+    ));
+    let t_bins_literal = ms(t);
     println!(
-        "  stages: dataset {:.1} ms, detections {:.1} ms, filter {:.1} ms, 7 curves {:.1} ms ({} points), metrics + range bins the rest",
-        t_dataset.as_secs_f64() * 1e3,
-        t_detections.as_secs_f64() * 1e3,
-        t_filter.as_secs_f64() * 1e3,
-        t_curves.as_secs_f64() * 1e3,
-        curves.iter().map(|c| c.curve.len()).sum::<usize>()
+        "  stages (each alone): read dataset {t_dataset:.1} ms, read detections {t_detections:.1} ms, filter {t_filter:.1} ms, \
+         FROG 5 curves + metrics {t_frog:.1} ms, DROW 2 curves + metrics {t_drow:.1} ms, both protocols at once {t_both:.1} ms, \
+         range bins {t_bins:.2} ms (recomputed from scratch: {t_bins_literal:.1} ms)"
     );
     println!(
-        "full run (read HDF5 + npz, FROG at 5 distances, DROW at 0.3 and 0.5, metrics): best of {} = {:.1} ms (target 300 ms: {})",
+        "full run as `frog-eval --protocol both --json` (read HDF5 + npz in parallel, FROG at 5 distances, DROW at 0.3 and 0.5, metrics, range bins, JSON): best of {} = {:.1} ms (target 200 ms: {}); keeping the curves (CSV/plot/Python): {:.1} ms",
         args.repeat.max(1),
         best * 1e3,
-        if best < 0.3 { "met" } else { "MISSED" }
+        if best <= 0.2 { "met" } else { "MISSED" },
+        best_with_curves * 1e3
     );
-    println!(
-        "  mAP {:.4}, AP@0.5 {:.4}",
-        report.mean(Protocol::Frog).map_or(f64::NAN, |m| m.ap),
-        report
-            .at(Protocol::Frog, 0.5)
-            .map_or(f64::NAN, |c| c.metrics.ap)
-    );
-
     // Oracle comparison on a prefix of the same set, both measured here.
     let k = args.oracle_scans.min(args.scans);
     let dataset = io::read_dataset(&dataset_path)?;

@@ -49,12 +49,21 @@ impl PrCurve {
         total_ground_truth: u64,
         score: f32,
     ) {
-        self.precision
-            .push((true_positives as f64 / admitted as f64) as f32);
-        self.recall
-            .push((true_positives as f64 / total_ground_truth as f64) as f32);
+        let (recall, precision) = point_of(true_positives, admitted, total_ground_truth);
+        self.precision.push(precision);
+        self.recall.push(recall);
         self.threshold.push(score);
     }
+}
+
+/// `(recall, precision)` of a point from running counts, computed in float64
+/// and stored as float32 (SPEC 4); recall is NaN without ground truth.
+#[inline]
+pub fn point_of(true_positives: u64, admitted: u64, total_ground_truth: u64) -> (f32, f32) {
+    (
+        (true_positives as f64 / total_ground_truth as f64) as f32,
+        (true_positives as f64 / admitted as f64) as f32,
+    )
 }
 
 /// The summary metrics of one curve.
@@ -82,68 +91,21 @@ pub enum EerRule {
 
 impl Metrics {
     /// Computes every metric of `curve`, with `ap_points` recall levels for
-    /// `ap`, in one forward pass over the points (after two short scans for
-    /// the first non-zero precision and recall, which the EER rules need up
-    /// front). [`Metrics::of_separately`] is its slow, literal twin.
+    /// `ap`, in one forward pass over the points ([`MetricsAccumulator`]).
+    /// [`Metrics::of_separately`] is its slow, literal twin.
     pub fn of(curve: &PrCurve, ap_points: usize, eer_rule: EerRule) -> Self {
-        let (p, r, thr) = (&curve.precision, &curve.recall, &curve.threshold);
-        let n = p.len().min(r.len()).min(thr.len());
-        let (first_p, first_r) = (first_nonzero(p), first_nonzero(r));
-        // Where the aligned |P - R| search starts, or None when the rule pairs
-        // P and R at different indices (DROW with p1 != r1): then that one
-        // metric takes its own pass.
-        let eer_start = match eer_rule {
-            EerRule::Frog => Some(first_p.unwrap_or(0).max(first_r.unwrap_or(0))),
-            EerRule::Drow => match (first_p, first_r) {
-                (Some(a), Some(b)) if a == b => Some(a),
-                (Some(_), Some(_)) => None,
-                _ => Some(usize::MAX),
-            },
-        };
-        let mut ap = LevelMaxima::new(ap_points);
-        let mut ap11 = LevelMaxima::new(11);
-        let (lo, hi) = (1e-16f64 as f32, (2.0 + 1e-16f64) as f32);
-        let mut best_f1: Option<(f32, usize)> = None;
-        let mut best_eer: Option<(f32, usize)> = None;
-        let mut area = 0.0f64;
-        let (mut never_up, mut some_down) = (true, false);
+        let mut acc = MetricsAccumulator::new(ap_points, eer_rule);
+        let n = curve
+            .len()
+            .min(curve.precision.len())
+            .min(curve.threshold.len());
         for i in 0..n {
-            let (pi, ri) = (p[i], r[i]);
-            ap.add(ri, pi);
-            ap11.add(ri, pi);
-            let f1 = 2.0 * pi * ri / (pi + ri).clamp(lo, hi);
-            if !f1.is_nan() && best_f1.is_none_or(|(b, _)| f1 > b) {
-                best_f1 = Some((f1, i));
-            }
-            if eer_start.is_some_and(|q| i >= q) {
-                let diff = (pi - ri).abs();
-                if !diff.is_nan() && best_eer.is_none_or(|(d, _)| diff < d) {
-                    best_eer = Some((diff, i));
-                }
-            }
-            if i > 0 {
-                let (r0, p0) = (r[i - 1], p[i - 1]);
-                area += (ri as f64 - r0 as f64) * (p0 as f64 + pi as f64) / 2.0;
-                never_up &= ri <= r0;
-                some_down |= ri < r0;
-            }
+            acc.push(curve.recall[i], curve.precision[i], curve.threshold[i]);
         }
-        let eer = match eer_start {
-            Some(_) => best_eer.map_or(f64::NAN, |(_, k)| (p[k] as f64 + r[k] as f64) / 2.0),
-            None => eer_drow(curve),
-        };
-        let (peak_f1, peak_f1_threshold) =
-            best_f1.map_or((f64::NAN, f64::NAN), |(f, i)| (f as f64, thr[i] as f64));
-        Metrics {
-            ap: ap.mean(),
-            ap11: ap11.mean(),
-            // scikit-learn flips the sign when recall decreases monotonically.
-            auc: if never_up && some_down { -area } else { area },
-            peak_f1,
-            peak_f1_threshold,
-            eer,
-            points: curve.len(),
-        }
+        acc.finish().unwrap_or_else(|partial| Metrics {
+            eer: eer_drow(curve),
+            ..partial.0
+        })
     }
 
     /// The same metrics, each computed by its own function from its
@@ -165,33 +127,220 @@ impl Metrics {
     }
 }
 
+/// Running first minimum of `|P - R|` (NaN skipped), with the P and R there.
+#[derive(Debug, Clone, Copy, Default)]
+struct ArgminDiff {
+    best: Option<(f32, f32, f32)>,
+}
+
+impl ArgminDiff {
+    #[inline(always)]
+    fn push(&mut self, p: f32, r: f32) {
+        let diff = (p - r).abs();
+        if !diff.is_nan() && self.best.is_none_or(|(d, _, _)| diff < d) {
+            self.best = Some((diff, p, r));
+        }
+    }
+
+    /// `(P + R) / 2` at the minimum.
+    fn eer(self) -> f64 {
+        self.best
+            .map_or(f64::NAN, |(_, p, r)| (p as f64 + r as f64) / 2.0)
+    }
+}
+
+/// The DROW EER pairs precision and recall at different indices on this
+/// curve (first non-zero precision != first non-zero recall), which one
+/// forward pass cannot do; the metrics carry everything else. Curves built
+/// from counts never have it: with ground truth, P and R become non-zero at
+/// the first true positive; without, R is NaN from the start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MisalignedEer(pub Metrics);
+
+/// Every metric of a curve fed one point at a time, in curve order: AP at
+/// two level counts, trapezoidal AUC, Peak-F1 and its threshold, and the EER
+/// of either rule. The evaluator feeds it while walking a curve, so metrics
+/// need no second pass and curves need not be stored to be summarised.
+#[derive(Debug, Clone)]
+pub struct MetricsAccumulator {
+    eer_rule: EerRule,
+    ap: LevelMaxima,
+    ap11: LevelMaxima,
+    points: usize,
+    best_f1: Option<(f32, f32)>,
+    area: f64,
+    never_up: bool,
+    some_down: bool,
+    previous: Option<(f32, f32)>,
+    first_p: Option<usize>,
+    first_r: Option<usize>,
+    /// `|P - R|` argmins from index 0, from the first non-zero P, from the
+    /// first non-zero R and from the later of those two: whichever the EER
+    /// rule picks at the end.
+    from_zero: ArgminDiff,
+    from_p: ArgminDiff,
+    from_r: ArgminDiff,
+    from_both: ArgminDiff,
+}
+
+impl MetricsAccumulator {
+    pub fn new(ap_points: usize, eer_rule: EerRule) -> Self {
+        Self {
+            eer_rule,
+            ap: LevelMaxima::new(ap_points),
+            ap11: LevelMaxima::new(11),
+            points: 0,
+            best_f1: None,
+            area: 0.0,
+            never_up: true,
+            some_down: false,
+            previous: None,
+            first_p: None,
+            first_r: None,
+            from_zero: ArgminDiff::default(),
+            from_p: ArgminDiff::default(),
+            from_r: ArgminDiff::default(),
+            from_both: ArgminDiff::default(),
+        }
+    }
+
+    /// Adds the next point of the curve.
+    #[inline(always)]
+    pub fn push(&mut self, recall: f32, precision: f32, threshold: f32) {
+        let (p, r) = (precision, recall);
+        self.ap.add(r, p);
+        self.ap11.add(r, p);
+        let (lo, hi) = (1e-16f64 as f32, (2.0 + 1e-16f64) as f32);
+        let f1 = 2.0 * p * r / (p + r).clamp(lo, hi);
+        if !f1.is_nan() && self.best_f1.is_none_or(|(b, _)| f1 > b) {
+            self.best_f1 = Some((f1, threshold));
+        }
+        if let Some((r0, p0)) = self.previous {
+            self.area += (r as f64 - r0 as f64) * (p0 as f64 + p as f64) / 2.0;
+            self.never_up &= r <= r0;
+            self.some_down |= r < r0;
+        }
+        self.previous = Some((r, p));
+        if self.first_p.is_some() && self.first_r.is_some() {
+            // Both seen: only the argmin from the later of the two can be
+            // the EER now, whichever the rule.
+            self.from_both.push(p, r);
+        } else {
+            self.push_before_both(p, r);
+        }
+        self.points += 1;
+    }
+
+    /// The EER bookkeeping until both a non-zero P and a non-zero R were seen.
+    #[cold]
+    fn push_before_both(&mut self, p: f32, r: f32) {
+        let i = self.points;
+        if self.first_p.is_none() && p != 0.0 {
+            self.first_p = Some(i);
+        }
+        if self.first_r.is_none() && r != 0.0 {
+            self.first_r = Some(i);
+        }
+        self.from_zero.push(p, r);
+        if self.first_p.is_some() {
+            self.from_p.push(p, r);
+        }
+        if self.first_r.is_some() {
+            self.from_r.push(p, r);
+        }
+        if self.first_p.is_some() && self.first_r.is_some() {
+            self.from_both.push(p, r);
+        }
+    }
+
+    /// The metrics of every point pushed; `Err` only for a DROW curve whose
+    /// first non-zero precision and recall differ ([`MisalignedEer`], whose
+    /// EER is NaN and must be computed from the stored curve).
+    pub fn finish(self) -> Result<Metrics, MisalignedEer> {
+        let eer_of = ArgminDiff::eer;
+        let (eer, misaligned) = match (self.eer_rule, self.first_p, self.first_r) {
+            // FROG: from max(first P != 0, first R != 0), a missing one counting as 0.
+            (EerRule::Frog, Some(_), Some(_)) => (eer_of(self.from_both), false),
+            (EerRule::Frog, Some(_), None) => (eer_of(self.from_p), false),
+            (EerRule::Frog, None, Some(_)) => (eer_of(self.from_r), false),
+            (EerRule::Frog, None, None) => (eer_of(self.from_zero), false),
+            (EerRule::Drow, Some(a), Some(b)) if a == b => (eer_of(self.from_both), false),
+            (EerRule::Drow, Some(_), Some(_)) => (f64::NAN, true),
+            (EerRule::Drow, _, _) => (f64::NAN, false),
+        };
+        let (peak_f1, peak_f1_threshold) = self
+            .best_f1
+            .map_or((f64::NAN, f64::NAN), |(f, t)| (f as f64, t as f64));
+        let metrics = Metrics {
+            ap: self.ap.mean(),
+            ap11: self.ap11.mean(),
+            // scikit-learn flips the sign when recall decreases monotonically.
+            auc: if self.never_up && self.some_down {
+                -self.area
+            } else {
+                self.area
+            },
+            peak_f1,
+            peak_f1_threshold,
+            eer,
+            points: self.points,
+        };
+        if misaligned {
+            Err(MisalignedEer(metrics))
+        } else {
+            Ok(metrics)
+        }
+    }
+}
+
 /// The best precision per recall level, fed one point at a time: a point of
 /// recall `r` reaches the levels `t <= r`, and the level index follows `r`
 /// up and down (amortised O(1) per point when recall is monotone, as on every
 /// curve this crate builds, and correct for any order).
+#[derive(Debug, Clone)]
 struct LevelMaxima {
     levels: Vec<f64>,
     /// `best[j]`: the highest precision of a point whose highest reached level is `j`.
     best: Vec<f32>,
     /// Number of levels `<= ` the last finite, non-negative recall seen.
     reached: usize,
+    /// `levels[reached]` (or +inf) and `levels[reached - 1]` (or -inf): a
+    /// recall in `[down, up)` stays at the same level, the common case.
+    up: f64,
+    down: f64,
 }
 
 impl LevelMaxima {
     fn new(levels: usize) -> Self {
+        let levels = recall_levels(levels);
         Self {
-            best: vec![f32::NEG_INFINITY; levels],
-            levels: recall_levels(levels),
+            best: vec![f32::NEG_INFINITY; levels.len()],
+            up: levels.first().copied().unwrap_or(f64::INFINITY),
+            down: f64::NEG_INFINITY,
+            levels,
             reached: 0,
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn add(&mut self, recall: f32, precision: f32) {
         let r = recall as f64;
         if !(r >= 0.0) {
             return; // NaN or negative recall reaches no level.
         }
+        if !(r < self.up && r >= self.down) {
+            self.move_to(r);
+        }
+        if self.reached > 0 {
+            let best = &mut self.best[self.reached - 1];
+            if precision > *best {
+                *best = precision;
+            }
+        }
+    }
+
+    #[cold]
+    fn move_to(&mut self, r: f64) {
         let t = &self.levels;
         while self.reached < t.len() && t[self.reached] <= r {
             self.reached += 1;
@@ -199,9 +348,12 @@ impl LevelMaxima {
         while self.reached > 0 && t[self.reached - 1] > r {
             self.reached -= 1;
         }
-        if self.reached > 0 && precision > self.best[self.reached - 1] {
-            self.best[self.reached - 1] = precision;
-        }
+        self.up = t.get(self.reached).copied().unwrap_or(f64::INFINITY);
+        self.down = if self.reached > 0 {
+            t[self.reached - 1]
+        } else {
+            f64::NEG_INFINITY
+        };
     }
 
     /// The interpolated AP: a suffix maximum spreads each best precision to

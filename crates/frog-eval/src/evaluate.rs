@@ -1,8 +1,10 @@
 //! Whole-dataset evaluation: filtering, the global score order, per-scan
 //! credits from `frog-core` (in parallel) and the PR curves of SPEC 4 and 5.
 
-use crate::curve::PrCurve;
+use crate::curve::{point_of, EerRule, Metrics, MetricsAccumulator, MisalignedEer, PrCurve};
+use crate::range_bins::{RangeBin, RangeBins};
 use frog_core::matching::{self, descending_score_key, DrowMatcher};
+use frog_core::geometry::point_range;
 use frog_core::{Detection, PerScan, Point, Protocol};
 use rayon::prelude::*;
 use thiserror::Error;
@@ -42,14 +44,35 @@ impl Default for DetectionFilter {
 }
 
 impl DetectionFilter {
-    /// Whether `d` survives the filter. The range is computed in float32.
+    /// Whether `d` survives the filter: `score >= min_score` and
+    /// `hypot(x, y) <= max_range` ([`point_range`], float64; SPEC 3).
     pub fn keeps(&self, d: &Detection) -> bool {
-        d.score >= self.min_score && (d.x * d.x + d.y * d.y).sqrt() <= self.max_range
+        d.score >= self.min_score && point_range(d.point()) <= self.max_range as f64
     }
 
-    /// The detections that survive, per scan, in their original order.
+    /// The detections that survive, per scan, in their original order
+    /// (blocks of scans filtered in parallel, then joined in order).
     pub fn apply(&self, detections: &PerScan<Detection>) -> PerScan<Detection> {
-        detections.filter_items(|d| self.keeps(d))
+        let scans: Vec<usize> = (0..detections.num_scans()).collect();
+        let blocks: Vec<(Vec<Detection>, Vec<usize>)> = scans
+            .par_chunks(4096)
+            .map(|block| {
+                let mut items = Vec::new();
+                let mut counts = Vec::with_capacity(block.len());
+                for &s in block {
+                    let before = items.len();
+                    items.extend(detections.scan(s).iter().filter(|d| self.keeps(d)));
+                    counts.push(items.len() - before);
+                }
+                (items, counts)
+            })
+            .collect();
+        let mut out = PerScan::default();
+        for (items, counts) in blocks {
+            out.extend_contiguous(items, &counts)
+                .expect("counts were taken from these items");
+        }
+        out
     }
 }
 
@@ -128,19 +151,6 @@ impl<'a> Flat<'a> {
         })
     }
 
-    /// Flat positions in FROG global order: descending score, then scan order,
-    /// then file order within the scan (one stable sort).
-    fn frog_order(&self) -> Vec<u32> {
-        let mut keys: Vec<u64> = self
-            .scores
-            .iter()
-            .enumerate()
-            .map(|(i, &s)| (descending_score_key(s) as u64) << 32 | i as u64)
-            .collect();
-        keys.par_sort_unstable();
-        keys.into_iter().map(|k| k as u32).collect()
-    }
-
     /// Groups of consecutive scans with about `target` detections each, the
     /// unit of parallel work.
     fn scan_blocks(&self, target: usize) -> Vec<std::ops::Range<usize>> {
@@ -156,23 +166,65 @@ impl<'a> Flat<'a> {
         blocks
     }
 
-    /// Credits at every distance, laid out `[flat position * distances.len() + k]`.
-    fn credits<F>(&self, distances: usize, per_block: F) -> Vec<u8>
+    /// Credits at every distance as bits ([`CreditBits`]), computed block by
+    /// block in parallel straight into one buffer. `per_block` gets a block
+    /// of scans and its rows (`bytes_per` bytes per detection, zeroed).
+    fn credits<F>(&self, distances: usize, per_block: F) -> CreditBits
     where
         F: Fn(std::ops::Range<usize>, &mut [u8]) + Sync,
     {
+        let bytes_per = distances.div_ceil(8);
         let blocks = self.scan_blocks(16_384);
-        let parts: Vec<Vec<u8>> = blocks
+        let mut data = vec![0u8; self.scores.len() * bytes_per];
+        let mut parts = Vec::with_capacity(blocks.len());
+        let mut rest = data.as_mut_slice();
+        for block in blocks {
+            let len = (self.scan_start[block.end] - self.scan_start[block.start]) * bytes_per;
+            let (part, tail) = rest.split_at_mut(len);
+            parts.push((block, part));
+            rest = tail;
+        }
+        parts
             .into_par_iter()
-            .map(|block| {
-                let len = (self.scan_start[block.end] - self.scan_start[block.start]) * distances;
-                let mut out = vec![0u8; len];
-                per_block(block, &mut out);
-                out
-            })
-            .collect();
-        parts.concat()
+            .for_each(|(block, part)| per_block(block, part));
+        CreditBits { bytes_per, data }
     }
+}
+
+/// 0/1 credits of every detection at every distance, one bit each: bit
+/// `k % 8` of byte `k / 8` of a detection's row of `bytes_per` bytes.
+#[derive(Debug, Clone)]
+struct CreditBits {
+    bytes_per: usize,
+    data: Vec<u8>,
+}
+
+impl CreditBits {
+    #[inline]
+    fn get(&self, position: usize, k: usize) -> u8 {
+        (self.data[position * self.bytes_per + k / 8] >> (k % 8)) & 1
+    }
+}
+
+/// Sets credit bit `k` in a detection's row.
+#[inline]
+fn set_credit(row: &mut [u8], k: usize, credit: u8) {
+    row[k / 8] |= (credit & 1) << (k % 8);
+}
+
+/// The global FROG order of `scores`: descending score, ties by position (a
+/// stable sort). Keys `(descending score key << 32 | position)` are unique,
+/// so a parallel unstable sort gives the one stable order. (An LSD radix
+/// sort was slower here: its scatter passes are bound by memory.) The
+/// comparison sort of [`evaluate_oracle`] checks it.
+fn stable_descending_order(scores: &[f32]) -> Vec<u32> {
+    let mut keys: Vec<u64> = scores
+        .par_iter()
+        .enumerate()
+        .map(|(i, &s)| (descending_score_key(s) as u64) << 32 | i as u64)
+        .collect();
+    keys.par_sort_unstable();
+    keys.into_par_iter().map(|k| k as u32).collect()
 }
 
 /// Computes the requested curves on ground truth and (already filtered)
@@ -182,63 +234,158 @@ pub fn evaluate(
     detections: &PerScan<Detection>,
     request: &EvalRequest,
 ) -> Result<Vec<CurveResult>, EvalError> {
+    let evaluation = evaluate_with_metrics(ground_truth, detections, request, 101, true)?;
+    Ok(evaluation
+        .curves
+        .into_iter()
+        .map(|c| CurveResult {
+            protocol: c.protocol,
+            distance: c.distance,
+            curve: c.curve,
+        })
+        .collect())
+}
+
+/// One evaluated curve: the curve itself (empty unless it was asked to be
+/// kept) and its metrics, computed while the curve was walked.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvaluatedCurve {
+    pub protocol: Protocol,
+    pub distance: f64,
+    pub curve: PrCurve,
+    pub metrics: Metrics,
+}
+
+/// Everything one evaluation computes: the curves with their metrics, and
+/// per detection the FROG credits and nearest ground truth that range
+/// statistics are made from ([`Evaluation::frog_range_bins`]).
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    pub curves: Vec<EvaluatedCurve>,
+    frog: Option<FrogCredits>,
+}
+
+/// FROG credits of every detection (flat scan order) at every FROG distance,
+/// and each detection's nearest ground truth (index within its scan).
+#[derive(Debug, Clone)]
+struct FrogCredits {
+    distances: Vec<f64>,
+    credits: CreditBits,
+    nearest: Vec<u32>,
+}
+
+const NO_GROUND_TRUTH: u32 = u32::MAX;
+
+/// Evaluates every requested curve and its metrics in one go: one global
+/// score order shared by every distance and both protocols, credits of all
+/// distances computed per scan in parallel, and each curve walked once,
+/// feeding its metrics as it goes. Curves are stored only when
+/// `keep_curves` (the table and JSON need only the metrics).
+pub fn evaluate_with_metrics(
+    ground_truth: &PerScan<Point>,
+    detections: &PerScan<Detection>,
+    request: &EvalRequest,
+    ap_points: usize,
+    keep_curves: bool,
+) -> Result<Evaluation, EvalError> {
     request.validate()?;
     let flat = Flat::new(ground_truth, detections)?;
     let total_gt = ground_truth.num_items() as u64;
-    let order = flat.frog_order();
+    let order = stable_descending_order(&flat.scores);
     let sorted_scores: Vec<f32> = order.iter().map(|&p| flat.scores[p as usize]).collect();
-    let mut results = Vec::new();
-
-    if !request.frog.is_empty() {
+    let frog_part = || -> (Vec<EvaluatedCurve>, Option<FrogCredits>) {
+        if request.frog.is_empty() {
+            return (Vec::new(), None);
+        }
         let thresholds: Vec<f32> = request.frog.iter().map(|&d| d as f32).collect();
         let nd = thresholds.len();
-        let credits = flat.credits(nd, |block, out| {
-            let base = flat.scan_start[block.start];
-            let (mut admit, mut nearest, mut taken, mut scan_credits) =
-                (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-            for s in block {
-                let (gt, dets) = (ground_truth.scan(s), detections.scan(s));
-                matching::admission_order(Protocol::Frog, dets, &mut admit);
-                nearest.clear();
-                nearest.extend(
-                    admit
-                        .iter()
-                        .map(|&i| matching::nearest_ground_truth(gt, dets[i].point())),
-                );
-                scan_credits.resize(dets.len(), 0);
-                let offset = flat.scan_start[s] - base;
-                for (k, &d) in thresholds.iter().enumerate() {
-                    matching::frog_credits_from_nearest(
-                        &nearest,
-                        gt.len(),
-                        d,
-                        &mut taken,
-                        &mut scan_credits,
+        // Each detection's nearest ground truth, kept for the range bins.
+        let mut nearest_flat = vec![NO_GROUND_TRUTH; flat.scores.len()];
+        let credits = {
+            let nearest_out = SyncSlice::new(&mut nearest_flat);
+            flat.credits(nd, |block, out| {
+                let base = flat.scan_start[block.start];
+                let bytes_per = nd.div_ceil(8);
+                let (mut admit, mut nearest, mut taken, mut masks) =
+                    (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+                for s in block {
+                    let (gt, dets) = (ground_truth.scan(s), detections.scan(s));
+                    matching::admission_order(Protocol::Frog, dets, &mut admit);
+                    nearest.clear();
+                    nearest.extend(
+                        admit
+                            .iter()
+                            .map(|&i| matching::nearest_ground_truth(gt, dets[i].point())),
                     );
-                    for (&i, &c) in admit.iter().zip(&scan_credits) {
-                        out[(offset + i) * nd + k] = c;
+                    for (&i, near) in admit.iter().zip(&nearest) {
+                        let g = near.map_or(NO_GROUND_TRUTH, |(g, _)| g as u32);
+                        nearest_out.set(flat.scan_start[s] + i, g);
+                    }
+                    masks.resize(dets.len(), 0);
+                    let offset = flat.scan_start[s] - base;
+                    // All distances at once, 64 per pass (one bit each).
+                    for (c, chunk) in thresholds.chunks(matching::MASK_DISTANCES).enumerate() {
+                        matching::frog_credit_masks(
+                            &nearest,
+                            gt.len(),
+                            chunk,
+                            &mut taken,
+                            &mut masks,
+                        );
+                        for (&i, &mask) in admit.iter().zip(&masks) {
+                            let row =
+                                &mut out[(offset + i) * bytes_per..(offset + i + 1) * bytes_per];
+                            let first = c * matching::MASK_DISTANCES;
+                            if bytes_per == 1 {
+                                row[0] |= mask as u8; // up to 8 distances: the mask is the row
+                            } else {
+                                for k in 0..chunk.len() {
+                                    set_credit(row, first + k, ((mask >> k) & 1) as u8);
+                                }
+                            }
+                        }
                     }
                 }
-            }
-        });
-        let curves = walk_curves(&order, &sorted_scores, &credits, nd, total_gt, true);
-        results.extend(
-            request
-                .frog
-                .iter()
-                .zip(curves)
-                .map(|(&distance, curve)| CurveResult {
-                    protocol: Protocol::Frog,
-                    distance,
-                    curve,
-                }),
+            })
+        };
+        let walked = walk_curves(
+            &order,
+            &sorted_scores,
+            &credits,
+            nd,
+            total_gt,
+            true,
+            ap_points,
+            EerRule::Frog,
+            keep_curves,
         );
-    }
+        let curves: Vec<EvaluatedCurve> = request
+            .frog
+            .iter()
+            .zip(walked)
+            .map(|(&distance, (curve, metrics))| EvaluatedCurve {
+                protocol: Protocol::Frog,
+                distance,
+                curve,
+                metrics,
+            })
+            .collect();
+        let frog = FrogCredits {
+            distances: request.frog.clone(),
+            credits,
+            nearest: nearest_flat,
+        };
+        (curves, Some(frog))
+    };
 
-    if !request.drow.is_empty() {
+    let drow_part = || -> Vec<EvaluatedCurve> {
+        if request.drow.is_empty() {
+            return Vec::new();
+        }
         let nd = request.drow.len();
         let credits = flat.credits(nd, |block, out| {
             let base = flat.scan_start[block.start];
+            let bytes_per = nd.div_ceil(8);
             let (mut admit, mut points, mut scan_credits) = (Vec::new(), Vec::new(), Vec::new());
             let mut matcher = DrowMatcher::new();
             for s in block {
@@ -252,61 +399,158 @@ pub fn evaluate(
                 for (k, &d) in request.drow.iter().enumerate() {
                     matcher.credits(d, &mut scan_credits);
                     for (&i, &c) in admit.iter().zip(&scan_credits) {
-                        out[(offset + i) * nd + k] = c;
+                        set_credit(&mut out[(offset + i) * bytes_per..], k, c);
                     }
                 }
             }
         });
         // Reversing runs of equal scores leaves the sorted scores as they are.
         let drow_order = reverse_equal_score_runs(&sorted_scores, order.clone());
-        let curves = walk_curves(&drow_order, &sorted_scores, &credits, nd, total_gt, false);
-        results.extend(
-            request
-                .drow
-                .iter()
-                .zip(curves)
-                .map(|(&distance, curve)| CurveResult {
-                    protocol: Protocol::Drow,
-                    distance,
-                    curve,
-                }),
+        let walked = walk_curves(
+            &drow_order,
+            &sorted_scores,
+            &credits,
+            nd,
+            total_gt,
+            false,
+            ap_points,
+            EerRule::Drow,
+            keep_curves,
         );
+        request
+            .drow
+            .iter()
+            .zip(walked)
+            .map(|(&distance, (curve, metrics))| EvaluatedCurve {
+                protocol: Protocol::Drow,
+                distance,
+                curve,
+                metrics,
+            })
+            .collect()
+    };
+    // Both protocols at once: their per-scan work and curve walks share the cores.
+    let ((mut curves, frog), drow) = rayon::join(frog_part, drow_part);
+    curves.extend(drow);
+    Ok(Evaluation { curves, frog })
+}
+
+/// A slice that parallel workers write at disjoint indices.
+struct SyncSlice<'a, T> {
+    cells: &'a [std::cell::UnsafeCell<T>],
+}
+
+// Workers only write indices no other worker touches (one scan's flat
+// positions belong to one block), so sharing the slice is race-free.
+unsafe impl<T: Send> Sync for SyncSlice<'_, T> {}
+
+impl<'a, T: Copy> SyncSlice<'a, T> {
+    fn new(slice: &'a mut [T]) -> Self {
+        // SAFETY: `UnsafeCell<T>` has the same layout as `T`, and the
+        // exclusive borrow is held for the lifetime of the wrapper.
+        let cells = unsafe { &*(slice as *mut [T] as *const [std::cell::UnsafeCell<T>]) };
+        Self { cells }
     }
-    Ok(results)
+
+    fn set(&self, i: usize, value: T) {
+        // SAFETY: see the `Sync` impl: no two workers write the same index,
+        // and nobody reads until the workers are done.
+        unsafe { *self.cells[i].get() = value }
+    }
+}
+
+impl Evaluation {
+    /// Recall and precision per range bin at FROG distance `distance` (one
+    /// of the evaluated ones) and score threshold `threshold`, from the
+    /// credits already computed: a scan's detections at or above the
+    /// threshold are a prefix of its admission order, and a credit depends
+    /// only on the admissions before it, so they are the credits of
+    /// matching that prefix alone, which is what
+    /// [`crate::range_bins::range_bins`] (the oracle) recomputes.
+    pub fn frog_range_bins(
+        &self,
+        ground_truth: &PerScan<Point>,
+        detections: &PerScan<Detection>,
+        distance: f64,
+        threshold: f32,
+        width: f64,
+        max_range: f64,
+    ) -> Option<Vec<RangeBin>> {
+        let frog = self.frog.as_ref()?;
+        let k = frog.distances.iter().position(|&d| d == distance)?;
+        let empty = RangeBins::new(width, max_range)?;
+        let mut scan_start = Vec::with_capacity(detections.num_scans() + 1);
+        let mut next = 0usize;
+        for scan in detections.iter() {
+            scan_start.push(next);
+            next += scan.len();
+        }
+        scan_start.push(next);
+        // Blocks of scans in parallel, each into its own counters, summed.
+        let scans: Vec<usize> = (0..detections.num_scans()).collect();
+        let bins = scans
+            .par_chunks(4096)
+            .map(|block| {
+                let mut bins = empty.clone();
+                for &s in block {
+                    let (gt, dets) = (ground_truth.scan(s), detections.scan(s));
+                    for &g in gt {
+                        bins.count_ground_truth(g);
+                    }
+                    for (j, d) in dets.iter().enumerate() {
+                        if d.score >= threshold {
+                            let flat = scan_start[s] + j;
+                            let credit = frog.credits.get(flat, k);
+                            let nearest = frog.nearest[flat];
+                            let claimed = (credit == 1 && nearest != NO_GROUND_TRUTH)
+                                .then(|| gt[nearest as usize]);
+                            bins.count_detection(d.point(), credit, claimed);
+                        }
+                    }
+                }
+                bins
+            })
+            .reduce(|| empty.clone(), RangeBins::add);
+        Some(bins.finish())
+    }
 }
 
 /// Builds one curve per distance from a global order: credits are gathered
 /// into order once (`credits[pos * nd + k]`), then each distance is walked
-/// sequentially, in parallel. Points are emitted after every detection, or
-/// (`group_ties`, FROG) only at the last detection of each run of equal
-/// scores. `sorted_scores[i]` is the score at `order[i]`.
+/// sequentially, in parallel, feeding its metrics. Points are emitted after
+/// every detection, or (`group_ties`, FROG) only at the last detection of
+/// each run of equal scores. `sorted_scores[i]` is the score at `order[i]`.
+#[allow(clippy::too_many_arguments)]
 fn walk_curves(
     order: &[u32],
     sorted_scores: &[f32],
-    credits: &[u8],
+    credits: &CreditBits,
     nd: usize,
     total_gt: u64,
     group_ties: bool,
-) -> Vec<PrCurve> {
-    let mut sorted_credits = vec![0u8; order.len() * nd];
+    ap_points: usize,
+    eer_rule: EerRule,
+    keep_curves: bool,
+) -> Vec<(PrCurve, Metrics)> {
+    // Gathered into the global order once for all distances.
+    let bytes_per = credits.bytes_per;
+    let mut sorted_credits = vec![0u8; order.len() * bytes_per];
     sorted_credits
-        .par_chunks_mut(nd.max(1) * 4096)
+        .par_chunks_mut(bytes_per.max(1) * 4096)
         .enumerate()
         .for_each(|(chunk, out)| {
             let first = chunk * 4096;
-            for (j, row) in out.chunks_exact_mut(nd).enumerate() {
+            for (j, row) in out.chunks_exact_mut(bytes_per).enumerate() {
                 let pos = order[first + j] as usize;
-                row.copy_from_slice(&credits[pos * nd..pos * nd + nd]);
+                row.copy_from_slice(&credits.data[pos * bytes_per..(pos + 1) * bytes_per]);
             }
         });
-    let emits = |i: usize| {
-        !group_ties
-            || sorted_scores
-                .get(i + 1)
-                .is_none_or(|&next| next != sorted_scores[i])
-    };
-    let points = if group_ties {
-        (0..order.len()).filter(|&i| emits(i)).count()
+    let points = if !keep_curves {
+        0
+    } else if group_ties {
+        (0..order.len())
+            .filter(|&i| last_of_run(sorted_scores, i))
+            .count()
     } else {
         order.len()
     };
@@ -318,16 +562,43 @@ fn walk_curves(
                 precision: Vec::with_capacity(points),
                 threshold: Vec::with_capacity(points),
             };
+            let mut metrics = MetricsAccumulator::new(ap_points, eer_rule);
+            let (byte, bit) = (k / 8, k % 8);
             let mut cumulative = 0u64;
             for i in 0..order.len() {
-                cumulative += sorted_credits[i * nd + k] as u64;
-                if emits(i) {
-                    curve.push_counts(cumulative, i as u64 + 1, total_gt, sorted_scores[i]);
+                cumulative += ((sorted_credits[i * bytes_per + byte] >> bit) & 1) as u64;
+                if !group_ties || last_of_run(sorted_scores, i) {
+                    let (recall, precision) = point_of(cumulative, i as u64 + 1, total_gt);
+                    metrics.push(recall, precision, sorted_scores[i]);
+                    if keep_curves {
+                        curve.recall.push(recall);
+                        curve.precision.push(precision);
+                        curve.threshold.push(sorted_scores[i]);
+                    }
                 }
             }
-            curve
+            // Curves built from counts have aligned first non-zero P and R
+            // (see `MisalignedEer`), so this never falls back; if it did,
+            // the stored curve (when kept) gives the exact EER.
+            let metrics = match metrics.finish() {
+                Ok(m) => m,
+                Err(_) if keep_curves => Metrics::of(&curve, ap_points, eer_rule),
+                Err(MisalignedEer(m)) => {
+                    debug_assert!(false, "a curve built from counts has aligned P and R");
+                    m
+                }
+            };
+            (curve, metrics)
         })
         .collect()
+}
+
+/// Whether position `i` ends its run of equal scores (FROG emits a point there).
+#[inline(always)]
+fn last_of_run(sorted_scores: &[f32], i: usize) -> bool {
+    sorted_scores
+        .get(i + 1)
+        .is_none_or(|&next| next != sorted_scores[i])
 }
 
 /// DR-SPAAM's order (a stable ascending sort, reversed) is the FROG order

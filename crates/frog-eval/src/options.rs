@@ -48,6 +48,9 @@ pub struct EvalOptions {
     pub ap_points: usize,
     /// Width of the range bins in metres.
     pub range_bin_width: f64,
+    /// Store every curve's points in the report (CSV files, plots, Python).
+    /// Metrics never need them: they are computed while the curves are walked.
+    pub keep_curves: bool,
 }
 
 impl Default for EvalOptions {
@@ -60,6 +63,7 @@ impl Default for EvalOptions {
             filter: DetectionFilter::default(),
             ap_points: 101,
             range_bin_width: 2.0,
+            keep_curves: true,
         }
     }
 }
@@ -148,23 +152,38 @@ mod tests {
         ));
         assert!(matches!(
             with(|o| o.request.drow = vec![0.301, 0.304]),
-            Err(OptionsError::Distances { protocol: "drow", .. })
+            Err(OptionsError::Distances {
+                protocol: "drow",
+                ..
+            })
         ));
         assert!(with(|o| o.request.frog = vec![0.001]).is_err());
         assert!(with(|o| o.request.frog = vec![f64::NAN]).is_err());
         assert!(with(|o| o.request.frog = vec![1e300]).is_err());
         assert!(with(|o| o.request.frog = vec![-1.0]).is_err());
         assert!(with(|o| o.request.frog = (1..=1001).map(|i| i as f64 * 0.01).collect()).is_err());
-        assert_eq!(with(|o| o.filter.min_score = f32::NAN), Err(OptionsError::MinScore));
+        assert_eq!(
+            with(|o| o.filter.min_score = f32::NAN),
+            Err(OptionsError::MinScore)
+        );
         assert_eq!(with(|o| o.filter.min_score = f32::NEG_INFINITY), Ok(()));
         assert_eq!(with(|o| o.filter.max_range = f32::INFINITY), Ok(()));
         for bad in [0.0, -1.0, f32::NAN] {
-            assert!(matches!(with(|o| o.filter.max_range = bad), Err(OptionsError::MaxRange(_))));
+            assert!(matches!(
+                with(|o| o.filter.max_range = bad),
+                Err(OptionsError::MaxRange(_))
+            ));
         }
         assert_eq!(with(|o| o.ap_points = 1), Err(OptionsError::ApPoints(1)));
-        assert_eq!(with(|o| o.ap_points = 1 << 40), Err(OptionsError::ApPoints(1 << 40)));
+        assert_eq!(
+            with(|o| o.ap_points = 1 << 40),
+            Err(OptionsError::ApPoints(1 << 40))
+        );
         for bad in [0.0, 1e-9, f64::INFINITY, f64::NAN] {
-            assert!(matches!(with(|o| o.range_bin_width = bad), Err(OptionsError::RangeBin(_))));
+            assert!(matches!(
+                with(|o| o.range_bin_width = bad),
+                Err(OptionsError::RangeBin(_))
+            ));
         }
     }
 }

@@ -25,14 +25,87 @@ pub struct RangeBin {
     pub precision: f64,
 }
 
-fn range(p: Point) -> f64 {
-    (p.x as f64).hypot(p.y as f64)
+use frog_core::geometry::point_range as range;
+
+/// Bin counters of `width` metres covering `[0, max_range)`, at most
+/// [`MAX_RANGE_BINS`] of them (a huge `max_range` covers that many widths);
+/// things beyond the last bin are not counted.
+#[derive(Debug, Clone)]
+pub(crate) struct RangeBins {
+    width: f64,
+    bins: Vec<RangeBin>,
 }
 
-/// Bins of `width` metres covering `[0, max_range)`, at most
-/// [`MAX_RANGE_BINS`] of them (a huge `max_range` covers that many widths);
-/// things beyond the last bin are not counted. Detections with `score >= threshold` are admitted per
-/// scan in FROG order and matched at distance `d` (SPEC 4 rule 1).
+impl RangeBins {
+    /// `None` for a width or range that gives no bin.
+    pub(crate) fn new(width: f64, max_range: f64) -> Option<Self> {
+        if !(width > 0.0 && max_range > 0.0 && max_range.is_finite()) {
+            return None;
+        }
+        let max_range = max_range.min(MAX_RANGE_BINS as f64 * width);
+        let count = ((max_range / width).ceil() as usize).clamp(1, MAX_RANGE_BINS);
+        let bins = (0..count)
+            .map(|i| RangeBin {
+                min_range: i as f64 * width,
+                max_range: ((i + 1) as f64 * width).min(max_range),
+                ground_truth: 0,
+                detected: 0,
+                detections: 0,
+                true_positives: 0,
+                recall: f64::NAN,
+                precision: f64::NAN,
+            })
+            .collect();
+        Some(Self { width, bins })
+    }
+
+    fn bin_of(&self, p: Point) -> Option<usize> {
+        let b = (range(p) / self.width).floor();
+        (b >= 0.0 && (b as usize) < self.bins.len()).then_some(b as usize)
+    }
+
+    pub(crate) fn count_ground_truth(&mut self, g: Point) {
+        if let Some(b) = self.bin_of(g) {
+            self.bins[b].ground_truth += 1;
+        }
+    }
+
+    /// An admitted detection at `p` with its credit; `claimed` is the ground
+    /// truth it took when credited.
+    pub(crate) fn count_detection(&mut self, p: Point, credit: u8, claimed: Option<Point>) {
+        if let Some(b) = self.bin_of(p) {
+            self.bins[b].detections += 1;
+            self.bins[b].true_positives += credit as u64;
+        }
+        if let Some(b) = claimed.and_then(|g| self.bin_of(g)) {
+            self.bins[b].detected += 1;
+        }
+    }
+
+    /// The counts of both (same width and bins).
+    pub(crate) fn add(mut self, other: Self) -> Self {
+        for (a, b) in self.bins.iter_mut().zip(&other.bins) {
+            a.ground_truth += b.ground_truth;
+            a.detected += b.detected;
+            a.detections += b.detections;
+            a.true_positives += b.true_positives;
+        }
+        self
+    }
+
+    pub(crate) fn finish(mut self) -> Vec<RangeBin> {
+        for b in &mut self.bins {
+            b.recall = b.detected as f64 / b.ground_truth as f64;
+            b.precision = b.true_positives as f64 / b.detections as f64;
+        }
+        self.bins
+    }
+}
+
+/// Bins of `width` metres covering `[0, max_range)` (see [`RangeBins`]).
+/// Detections with `score >= threshold` are admitted per scan in FROG order
+/// and matched at distance `d` (SPEC 4 rule 1), from scratch: the literal
+/// twin of [`crate::evaluate::Evaluation::frog_range_bins`].
 pub fn range_bins(
     ground_truth: &PerScan<Point>,
     detections: &PerScan<Detection>,
@@ -41,27 +114,9 @@ pub fn range_bins(
     width: f64,
     max_range: f64,
 ) -> Vec<RangeBin> {
-    if !(width > 0.0 && max_range > 0.0 && max_range.is_finite()) {
+    let Some(mut bins) = RangeBins::new(width, max_range) else {
         return Vec::new();
-    }
-    let max_range = max_range.min(MAX_RANGE_BINS as f64 * width);
-    let count = ((max_range / width).ceil() as usize).clamp(1, MAX_RANGE_BINS);
-    let bin_of = |p: Point| {
-        let b = (range(p) / width).floor();
-        (b >= 0.0 && (b as usize) < count).then_some(b as usize)
     };
-    let mut bins: Vec<RangeBin> = (0..count)
-        .map(|i| RangeBin {
-            min_range: i as f64 * width,
-            max_range: ((i + 1) as f64 * width).min(max_range),
-            ground_truth: 0,
-            detected: 0,
-            detections: 0,
-            true_positives: 0,
-            recall: f64::NAN,
-            precision: f64::NAN,
-        })
-        .collect();
     let mut admit = Vec::new();
     let mut taken = Vec::new();
     for s in 0..ground_truth.num_scans().min(detections.num_scans()) {
@@ -75,25 +130,15 @@ pub fn range_bins(
         let mut credits = vec![0u8; admit.len()];
         matching::frog_credits_from_nearest(&nearest, gt.len(), d, &mut taken, &mut credits);
         for &g in gt {
-            if let Some(b) = bin_of(g) {
-                bins[b].ground_truth += 1;
-            }
+            bins.count_ground_truth(g);
         }
         for ((&i, &c), near) in admit.iter().zip(&credits).zip(&nearest) {
-            if let Some(b) = bin_of(dets[i].point()) {
-                bins[b].detections += 1;
-                bins[b].true_positives += c as u64;
-            }
-            if let (1, Some((g, _))) = (c, near) {
-                if let Some(b) = bin_of(gt[*g]) {
-                    bins[b].detected += 1;
-                }
-            }
+            let claimed = match (c, near) {
+                (1, Some((g, _))) => Some(gt[*g]),
+                _ => None,
+            };
+            bins.count_detection(dets[i].point(), c, claimed);
         }
     }
-    for b in &mut bins {
-        b.recall = b.detected as f64 / b.ground_truth as f64;
-        b.precision = b.true_positives as f64 / b.detections as f64;
-    }
-    bins
+    bins.finish()
 }

@@ -1,11 +1,10 @@
 //! Evaluation of whole models against a dataset, and the reports made from
 //! it: the paper's table, the JSON document and per-curve CSV files.
 
-use crate::curve::{EerRule, Metrics, PrCurve};
-use crate::evaluate::{evaluate, CurveResult, EvalError};
-use crate::range_bins::{range_bins, RangeBin};
+use crate::curve::{Metrics, PrCurve};
+use crate::evaluate::{evaluate_with_metrics, EvalError};
+use crate::range_bins::RangeBin;
 use frog_core::{Detection, PerScan, Point, Protocol};
-use rayon::prelude::*;
 use serde_json::{json, Map, Value};
 use std::fmt::Write as _;
 
@@ -86,27 +85,22 @@ pub fn evaluate_model(
 ) -> Result<ModelReport, EvalError> {
     options.validate()?;
     let kept = options.filter.apply(detections);
-    let curves: Vec<CurveReport> = evaluate(ground_truth, &kept, &options.request)?
-        .into_par_iter()
-        .map(
-            |CurveResult {
-                 protocol,
-                 distance,
-                 curve,
-             }| {
-                let rule = match protocol {
-                    Protocol::Frog => EerRule::Frog,
-                    Protocol::Drow => EerRule::Drow,
-                };
-                let metrics = Metrics::of(&curve, options.ap_points, rule);
-                CurveReport {
-                    protocol,
-                    distance,
-                    curve,
-                    metrics,
-                }
-            },
-        )
+    let mut evaluation = evaluate_with_metrics(
+        ground_truth,
+        &kept,
+        &options.request,
+        options.ap_points,
+        options.keep_curves,
+    )?;
+    // Moved, not copied: a kept curve can have millions of points.
+    let curves: Vec<CurveReport> = std::mem::take(&mut evaluation.curves)
+        .into_iter()
+        .map(|c| CurveReport {
+            protocol: c.protocol,
+            distance: c.distance,
+            curve: c.curve,
+            metrics: c.metrics,
+        })
         .collect();
     let mut report = ModelReport {
         name: name.into(),
@@ -131,18 +125,20 @@ pub fn evaluate_model(
                 ground_truth
                     .iter()
                     .flatten()
-                    .map(|p| (p.x as f64).hypot(p.y as f64))
+                    .map(|&p| frog_core::geometry::point_range(p))
                     .fold(0.0, f64::max)
                     + 1e-9
             };
-            report.range_bins = range_bins(
-                ground_truth,
-                &kept,
-                d as f32,
-                threshold as f32,
-                options.range_bin_width,
-                max_range,
-            );
+            report.range_bins = evaluation
+                .frog_range_bins(
+                    ground_truth,
+                    &kept,
+                    d,
+                    threshold as f32,
+                    options.range_bin_width,
+                    max_range,
+                )
+                .unwrap_or_default();
             report.range_bins_distance = Some(d);
             report.range_bins_threshold = Some(threshold);
         }

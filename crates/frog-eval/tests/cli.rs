@@ -166,7 +166,11 @@ fn sample_runs_and_writes_every_output() {
 /// The cells of a model's row in the table under `title` (stdout of the CLI).
 fn table_row(stdout: &str, title: &str, model: &str) -> Vec<String> {
     let mut lines = stdout.lines().skip_while(|l| !l.starts_with(title));
-    let header: Vec<&str> = lines.nth(1).expect("table header").split_whitespace().collect();
+    let header: Vec<&str> = lines
+        .nth(1)
+        .expect("table header")
+        .split_whitespace()
+        .collect();
     assert_eq!(header[0], "model");
     let row = lines
         .find(|l| l.split_whitespace().next() == Some(model))
@@ -191,7 +195,11 @@ fn drow_table_prints_the_auc_as_ap() {
         "--json",
         json.to_str().unwrap(),
     ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
     let doc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -208,7 +216,10 @@ fn drow_table_prints_the_auc_as_ap() {
     assert_eq!(row[6], f4(auc("0.30")), "{stdout}");
     // The interpolated AP differs on this case, so the test tells them apart.
     assert_ne!(f4(auc("0.50")), f4(&drow["distances"]["0.50"]["ap"]));
-    assert!(stdout.contains("AUC@0.5") && stdout.contains("DR-SPAAM"), "{stdout}");
+    assert!(
+        stdout.contains("AUC@0.5") && stdout.contains("DR-SPAAM"),
+        "{stdout}"
+    );
     // The FROG table keeps the interpolated AP.
     let row = table_row(&stdout, "FROG protocol", "m");
     assert_eq!(row[0], f4(&frog["mean"]["ap"]));

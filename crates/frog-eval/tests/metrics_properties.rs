@@ -46,7 +46,10 @@ fn check(curve: &PrCurve, levels: usize, rule: EerRule) -> Result<(), TestCaseEr
     let fused = Metrics::of(curve, levels, rule);
     let literal = Metrics::of_separately(curve, levels, rule);
     // AP sums the same per-level maxima in another order: equal to rounding.
-    for (what, a, b) in [("ap", fused.ap, literal.ap), ("ap11", fused.ap11, literal.ap11)] {
+    for (what, a, b) in [
+        ("ap", fused.ap, literal.ap),
+        ("ap11", fused.ap11, literal.ap11),
+    ] {
         prop_assert!(
             (a - b).abs() <= 1e-12 || (a.is_nan() && b.is_nan()),
             "{what}: fused {a} literal {b} on {curve:?}"
@@ -55,7 +58,11 @@ fn check(curve: &PrCurve, levels: usize, rule: EerRule) -> Result<(), TestCaseEr
     for (what, a, b) in [
         ("auc", fused.auc, literal.auc),
         ("peak_f1", fused.peak_f1, literal.peak_f1),
-        ("threshold", fused.peak_f1_threshold, literal.peak_f1_threshold),
+        (
+            "threshold",
+            fused.peak_f1_threshold,
+            literal.peak_f1_threshold,
+        ),
         ("eer", fused.eer, literal.eer),
     ] {
         prop_assert!(same(a, b), "{what}: fused {a} literal {b} on {curve:?}");

@@ -23,8 +23,9 @@ pub fn read_dataset<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, 
     let a = py.detach(|| read_dataset_arrays(&path)).map_err(to_py)?;
     let n = a.circle_idx.len();
     let out = PyDict::new(py);
-    let rows = a.scans.len() / a.num_beams.max(1);
-    out.set_item("scans", arrays::output(py, &[rows, a.num_beams], a.scans)?)?;
+    // The reader checked that `scans` has one row per scan: `n` rows, even
+    // when a row has no beams (a division by the width would lose them).
+    out.set_item("scans", arrays::output(py, &[n, a.num_beams], a.scans)?)?;
     out.set_item(
         "timestamps",
         arrays::output(py, &[a.timestamps.len()], a.timestamps)?,

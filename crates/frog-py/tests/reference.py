@@ -38,12 +38,13 @@ def beam_angles(num_beams=720, fov=math.pi):
 class Grid:
     """The anchor grid of SPEC section 6, float64 throughout."""
 
-    def __init__(self, num_beams=720, fov=math.pi, near=0.2, far=10.0, radius=0.4):
+    def __init__(self, num_beams=720, fov=math.pi, near=0.2, far=10.0, radius=0.4, angle_min=None):
+        angle_min = -fov / 2.0 if angle_min is None else angle_min
         self.S = num_beams // 6
         self.A = int(math.floor((far - near) / (0.8 * radius)))
         self.radius = radius
         self.depth = (far - near) / self.A
-        self.sector_angle = -fov / 2.0 + (np.arange(self.S) + 0.5) * (fov / self.S)
+        self.sector_angle = angle_min + (np.arange(self.S) + 0.5) * (fov / self.S)
         self.anchor_dist = near + (np.arange(self.A) + 0.5) * self.depth
         self.cx = self.anchor_dist[None, :] * np.cos(self.sector_angle[:, None])
         self.cy = self.anchor_dist[None, :] * np.sin(self.sector_angle[:, None])
@@ -68,7 +69,7 @@ class Grid:
         dist = np.hypot(gx, gy)[best_gt]
         angle = np.arctan2(gy, gx)[best_gt]
         dd = (dist - self.anchor_dist[None, :]) / self.depth
-        dl = (angle - self.sector_angle[:, None]) * self.anchor_dist[None, :] / self.depth
+        dl = wrap(angle - self.sector_angle[:, None]) * self.anchor_dist[None, :] / self.depth
         out[..., 0] = positive
         out[..., 1] = np.where(positive, dd, 0.0)
         out[..., 2] = np.where(positive, dl, 0.0)
@@ -87,6 +88,13 @@ class Grid:
         cand = cand[np.lexsort((cand, -score[cand].astype(np.float64)))]
         rows = np.stack([score[cand], x[cand], y[cand]], axis=1)
         return nms(rows, nms_distance)
+
+
+def wrap(a):
+    """Angle differences into [-pi, pi): the short way round (360-degree and
+    rotated scanners put people on both sides of the +-pi seam)."""
+    a = np.asarray(a, dtype=np.float64)
+    return np.where((a >= -math.pi) & (a < math.pi), a, np.mod(a + math.pi, 2 * math.pi) - math.pi)
 
 
 def nms(rows, min_distance):

@@ -100,3 +100,65 @@ def test_round_trip_returns_people():
     assert num[0] == 3
     for p in people:
         assert np.min(np.hypot(det[:, 1] - p[0], det[:, 2] - p[1])) < 1e-4
+
+
+def any_geometry(rng):
+    """A random scanner: any first-beam angle, fields of view up to a full turn."""
+    while True:
+        beams = int(rng.choice([360, 720, 450, int(rng.integers(12, 1500))]))
+        fov = float(rng.choice([2 * math.pi, math.pi, rng.uniform(0.3, 2 * math.pi)]))
+        angle_min = float(rng.choice([-math.pi, 0.0, math.pi / 2, rng.uniform(-2 * math.pi, 2 * math.pi)]))
+        near, far, radius = float(rng.uniform(0, 0.5)), float(rng.uniform(3, 20)), float(rng.uniform(0.25, 0.5))
+        try:
+            g = frog_py.ScanGeometry.from_laser_scan(angle_min, fov / beams, beams, near, far, radius)
+            return g, frog_py.AnchorGrid(g)
+        except ValueError:
+            continue
+
+
+def test_encode_on_any_geometry_matches_numpy():
+    # 360-degree (TurtleBot/RPLidar), rear-facing and rotated scanners, with
+    # people on every side of the sensor and on the +-pi seam.
+    rng = np.random.default_rng(11)
+    for _ in range(25):
+        g, grid = any_geometry(rng)
+        ref = reference.Grid(g.num_beams, g.fov, g.near, g.far, g.person_radius, angle_min=g.angle_min)
+        np.testing.assert_allclose(grid.sector_angles(), ref.sector_angle, rtol=0, atol=1e-12)
+        scenes = [random_scene(rng, int(rng.integers(0, 5)), max_range=g.far + 1, fov=2 * math.pi) for _ in range(6)]
+        scenes.append(np.array([[-3.0, 1e-7], [-3.0, -1e-7], [-1.5, 0.0]], np.float32))  # on the seam
+        targets = grid.encode(scenes)
+        for t, scene in zip(targets, scenes):
+            expected = ref.encode(scene)
+            np.testing.assert_array_equal(t[..., 0], expected[..., 0])
+            np.testing.assert_allclose(t[..., 1:], expected[..., 1:], rtol=0, atol=2e-5)
+
+
+def test_360_scan_round_trip_all_around():
+    # A person behind a 360-degree scanner (negative atan2 angles, the seam)
+    # gets positives and decodes back to where they are.
+    g = frog_py.ScanGeometry.from_laser_scan(0.0, 2 * math.pi / 360, 360, 0.12, 8.0)
+    grid = frog_py.AnchorGrid(g)
+    for angle in [-3.1, -math.pi / 2, -0.05, 0.0, 0.05, math.pi / 2, 3.1, math.pi - 1e-7]:
+        person = np.array([[3.0 * math.cos(angle), 3.0 * math.sin(angle)]], np.float32)
+        t = grid.encode([person])
+        assert t[..., 0].sum() >= 1, angle
+        assert np.abs(t[..., 2]).max() < 3.0, angle  # lateral offsets in anchor depths, never a turn
+        det, _, num = grid.decode(t, threshold=0.5)
+        assert num[0] == 1, angle
+        np.testing.assert_allclose(det[0, 1:], person[0], atol=1e-4)
+
+
+def test_infinite_scores_are_rejected_not_passed_on():
+    grid = frog_py.AnchorGrid()
+    out = np.zeros((120, 30, 3), np.float32)
+    out[3, 4, 0] = np.inf
+    with pytest.raises(ValueError, match="sector 3, anchor 4 is not a probability"):
+        grid.decode(out)
+    out[3, 4, 0] = np.nan  # NaN never passes the threshold
+    det, _, num = grid.decode(out)
+    assert num[0] == 0
+    ranges = np.full(720, 3.0, np.float32)
+    conf = np.zeros(720, np.float32)
+    conf[100] = np.inf
+    with pytest.raises(ValueError, match=r"confidence\[100\] is inf"):
+        frog_py.peaks(ranges, conf)
