@@ -80,8 +80,8 @@ fn peaks(c: &mut Criterion) {
                     (p.x as f64).hypot(p.y as f64),
                     (p.y as f64).atan2(p.x as f64),
                 );
-                let centre = ((a - g.angle_min) / g.angle_increment).round() as i64;
-                let half = ((0.3 / d.max(0.3)).atan() / g.angle_increment) as i64;
+                let centre = ((a - g.angle_min()) / g.angle_increment()).round() as i64;
+                let half = ((0.3 / d.max(0.3)).atan() / g.angle_increment()) as i64;
                 for i in (centre - half).max(0)..=(centre + half).min(719) {
                     ranges[i as usize] = ranges[i as usize].min(d as f32);
                     let z = (i - centre) as f32 / half.max(1) as f32;

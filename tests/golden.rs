@@ -19,11 +19,7 @@ fn expected_curve(case: &str, protocol: &str, d: &str) -> PrCurve {
         Elements::F32(v) => v,
         other => panic!("{k}: {other:?}"),
     };
-    PrCurve {
-        recall: take("R"),
-        precision: take("P"),
-        threshold: take("T"),
-    }
+    PrCurve::from_parts(take("R"), take("P"), take("T")).unwrap()
 }
 
 fn bits(v: &[f32]) -> Vec<u32> {
@@ -76,33 +72,34 @@ fn check_case(case: &str) {
         match result.protocol {
             Protocol::Frog => {
                 assert_eq!(
-                    bits(&got.recall),
-                    bits(&want.recall),
+                    bits(&got.recall()),
+                    bits(&want.recall()),
                     "{label}: recall bits"
                 );
                 assert_eq!(
-                    bits(&got.precision),
-                    bits(&want.precision),
+                    bits(&got.precision()),
+                    bits(&want.precision()),
                     "{label}: precision bits"
                 );
                 assert_eq!(
-                    bits(&got.threshold),
-                    bits(&want.threshold),
+                    bits(&got.threshold()),
+                    bits(&want.threshold()),
                     "{label}: threshold bits"
                 );
             }
             Protocol::Drow => {
                 for i in 0..got.len() {
                     assert!(
-                        (got.recall[i] - want.recall[i]).abs() <= 1e-6,
+                        (got.recall()[i] - want.recall()[i]).abs() <= 1e-6,
                         "{label}: recall[{i}]"
                     );
                     assert!(
-                        (got.precision[i] - want.precision[i]).abs() <= 1e-6,
+                        (got.precision()[i] - want.precision()[i]).abs() <= 1e-6,
                         "{label}: precision[{i}]"
                     );
                     assert_eq!(
-                        got.threshold[i], want.threshold[i],
+                        got.threshold()[i],
+                        want.threshold()[i],
                         "{label}: threshold[{i}]"
                     );
                 }

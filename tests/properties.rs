@@ -76,17 +76,101 @@ proptest! {
         for result in evaluate(&gt, &dets, &request()).unwrap() {
             let c = &result.curve;
             for i in 0..c.len() {
-                prop_assert!((0.0..=1.0).contains(&c.precision[i]));
+                prop_assert!((0.0..=1.0).contains(&c.precision()[i]));
                 if total_gt > 0.0 {
-                    prop_assert!((0.0..=1.0).contains(&c.recall[i]));
+                    prop_assert!((0.0..=1.0).contains(&c.recall()[i]));
                 } else {
-                    prop_assert!(c.recall[i].is_nan());
+                    prop_assert!(c.recall()[i].is_nan());
                 }
                 if i > 0 {
-                    prop_assert!(c.threshold[i] <= c.threshold[i - 1]);
-                    prop_assert!(c.recall[i] >= c.recall[i - 1] || total_gt == 0.0);
+                    prop_assert!(c.threshold()[i] <= c.threshold()[i - 1]);
+                    prop_assert!(c.recall()[i] >= c.recall()[i - 1] || total_gt == 0.0);
                 }
             }
         }
     }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 1000, ..ProptestConfig::default() })]
+
+    /// The metrics fed while walking equal those computed from the stored
+    /// curve by each metric's own definition, kept curves or not; the range
+    /// bins taken from the evaluation's credits equal the ones recomputed
+    /// from scratch at every threshold.
+    #[test]
+    fn walked_metrics_and_range_bins_equal_their_oracles(
+        (gt, dets) in dataset(),
+        threshold in prop_oneof![Just(0.05f32), Just(0.5), Just(0.55), 0.0f32..1.1],
+        width in prop_oneof![Just(0.25f64), Just(2.0), 0.05f64..3.0],
+    ) {
+        use frog_eval::curve::{EerRule, Metrics};
+        use frog_eval::evaluate::evaluate_with_metrics;
+        let kept = evaluate_with_metrics(&gt, &dets, &request(), 101, true).unwrap();
+        let bare = evaluate_with_metrics(&gt, &dets, &request(), 101, false).unwrap();
+        let oracle = evaluate_oracle(&gt, &dets, &request()).unwrap();
+        prop_assert_eq!(kept.curves.len(), oracle.len());
+        for ((k, b), o) in kept.curves.iter().zip(&bare.curves).zip(&oracle) {
+            prop_assert_eq!(&k.curve, &o.curve);
+            prop_assert!(b.curve.is_empty());
+            let rule = match o.protocol { frog_core::Protocol::Frog => EerRule::Frog, frog_core::Protocol::Drow => EerRule::Drow };
+            let literal = Metrics::of_separately(&o.curve, 101, rule);
+            for m in [k.metrics, b.metrics] {
+                prop_assert!((m.ap - literal.ap).abs() <= 1e-12 && (m.ap11 - literal.ap11).abs() <= 1e-12);
+                for (a, l) in [(m.auc, literal.auc), (m.peak_f1, literal.peak_f1), (m.peak_f1_threshold, literal.peak_f1_threshold), (m.eer, literal.eer)] {
+                    prop_assert!(a.to_bits() == l.to_bits() || (a.is_nan() && l.is_nan()), "{:?} vs {:?}", m, literal);
+                }
+                prop_assert_eq!(m.points, o.curve.len());
+            }
+        }
+        for d in [0.3, 0.5] {
+            let fast = bare.frog_range_bins(&gt, &dets, d, threshold, width, 1.5).unwrap();
+            let slow = frog_eval::range_bins::range_bins(&gt, &dets, d as f32, threshold, width, 1.5);
+            prop_assert_eq!(format!("{fast:?}"), format!("{slow:?}"));
+        }
+        // A distance that was not evaluated has no bins.
+        prop_assert!(bare.frog_range_bins(&gt, &dets, 0.42, threshold, width, 1.5).is_none());
+    }
+}
+
+/// SPEC 3's range filter at 10 m, one float32 ulp either side, along the
+/// axes and on a diagonal: `hypot(x, y) <= 10` keeps the detection.
+#[test]
+fn range_filter_at_ten_metres_to_the_ulp() {
+    use frog_eval::DetectionFilter;
+    let filter = DetectionFilter::default();
+    let keeps = |x: f32, y: f32| filter.keeps(&Detection { score: 0.5, x, y });
+    let up = |v: f32| f32::from_bits(v.to_bits() + 1);
+    let down = |v: f32| f32::from_bits(v.to_bits() - 1);
+    assert!(keeps(10.0, 0.0) && keeps(0.0, -10.0) && keeps(-10.0, 0.0));
+    assert!(!keeps(up(10.0), 0.0) && !keeps(0.0, -up(10.0)));
+    assert!(keeps(down(10.0), 0.0));
+    // (6, 8) is exactly 10 m; float32 sqrt(x*x + y*y) rounds some nearby
+    // points to 10 that are beyond it, and hypot does not.
+    assert!(keeps(6.0, 8.0) && keeps(8.0, -6.0));
+    assert!(!keeps(up(6.0), 8.0) && !keeps(6.0, up(8.0)));
+    let mut beyond_but_f32_rounds_in = 0;
+    let mut x = 6.0f32;
+    for _ in 0..2000 {
+        x = up(x);
+        let y = (100.0f64 - (x as f64).powi(2)).sqrt() as f32;
+        let exact = ((x as f64).powi(2) + (y as f64).powi(2)).sqrt();
+        assert_eq!(keeps(x, y), exact <= 10.0, "({x}, {y})");
+        if exact > 10.0 && (x * x + y * y).sqrt() <= 10.0 {
+            beyond_but_f32_rounds_in += 1;
+        }
+    }
+    // The case the old float32 filter got wrong does occur on this arc.
+    assert!(beyond_but_f32_rounds_in > 0);
+    // Scores: `>= min_score` is kept.
+    assert!(filter.keeps(&Detection {
+        score: 0.01,
+        x: 1.0,
+        y: 0.0
+    }));
+    assert!(!filter.keeps(&Detection {
+        score: f32::from_bits(0.01f32.to_bits() - 1),
+        x: 1.0,
+        y: 0.0
+    }));
 }

@@ -203,6 +203,8 @@ class CurveDict(TypedDict):
 class MeanDict(TypedDict):
     ap: float
     ap11: float
+    auc: float
+    """Mean trapezoidal area: DROW's mAP (DR-SPAAM prints it as AP)."""
     peak_f1: float
     eer: float
 
@@ -245,7 +247,13 @@ def evaluate(
     Both in the FROG layout, one entry per scan. Detections with
     ``score < min_score`` or farther than ``max_range`` are dropped first.
     Default distances: FROG 0.30:0.05:0.50 m, DROW 0.3 and 0.5 m. FROG curves
-    equal the benchmark's bit for bit.
+    equal the benchmark's bit for bit. For the DROW protocol, ``auc`` is the
+    AP that DR-SPAAM reports.
+
+    Raises:
+        ValueError: options out of range, with the CLI's message: distances
+            outside 0.01-100 m or equal to the centimetre, ``min_score`` NaN,
+            ``max_range`` not > 0, ``ap_points`` outside 2..=100000.
     """
 
 class Evaluator:
@@ -260,7 +268,8 @@ class Evaluator:
         min_score: float = 0.01,
         max_range: float = 10.0,
         ap_points: int = 101,
-    ) -> None: ...
+    ) -> None:
+        """Validates every option as ``evaluate`` does (same ``ValueError``s)."""
     def add(self, gt: F32, gt_idx: IntArray, gt_num: IntArray, det: F32, det_idx: IntArray, det_num: IntArray) -> None:
         """Adds a batch in the FROG layout (e.g. ``AnchorGrid.decode``'s output). Nothing is added on error."""
     def add_scan(self, gt: F32, det: F32) -> None:

@@ -22,6 +22,6 @@ fuzz_target!(|data: &[u8]| {
     }
     for d in lfe_peaks(&g, &ranges, &confidence, &params).unwrap() {
         assert!(d.x.is_finite() && d.y.is_finite());
-        assert!((d.x as f64).hypot(d.y as f64) <= g.far + 1e-3);
+        assert!((d.x as f64).hypot(d.y as f64) <= g.far() + 1e-3);
     }
 });

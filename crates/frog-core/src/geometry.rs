@@ -38,17 +38,17 @@ pub enum GeometryError {
 }
 
 /// Where the beams of a scan point and which ranges are meaningful.
+///
+/// Fields are private: every value comes through [`ScanGeometry::new`]'s
+/// validation, so code holding a geometry can rely on it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScanGeometry {
-    pub num_beams: usize,
-    /// Angle of beam 0 (radians, counter-clockwise, 0 = forward).
-    pub angle_min: f64,
-    pub angle_increment: f64,
-    /// Ranges are clipped to `[near, far]` metres for the network.
-    pub near: f64,
-    pub far: f64,
-    /// Person radius in metres (anchor spacing and NMS radius).
-    pub person_radius: f64,
+    num_beams: usize,
+    angle_min: f64,
+    angle_increment: f64,
+    near: f64,
+    far: f64,
+    person_radius: f64,
 }
 
 impl ScanGeometry {
@@ -185,6 +185,31 @@ impl ScanGeometry {
         )
     }
 
+    /// Beams per scan.
+    pub fn num_beams(&self) -> usize {
+        self.num_beams
+    }
+    /// Angle of beam 0 (radians, counter-clockwise, 0 = forward).
+    pub fn angle_min(&self) -> f64 {
+        self.angle_min
+    }
+    /// Angle between neighbouring beams (radians, > 0).
+    pub fn angle_increment(&self) -> f64 {
+        self.angle_increment
+    }
+    /// Ranges are clipped to `[near, far]` metres for the network.
+    pub fn near(&self) -> f64 {
+        self.near
+    }
+    /// See [`ScanGeometry::near`].
+    pub fn far(&self) -> f64 {
+        self.far
+    }
+    /// Person radius in metres (anchor spacing and NMS radius).
+    pub fn person_radius(&self) -> f64 {
+        self.person_radius
+    }
+
     /// Field of view in radians.
     pub fn fov(&self) -> f64 {
         self.num_beams as f64 * self.angle_increment
@@ -260,7 +285,10 @@ pub fn normalize_range(r: f32, near: f64, far: f64) -> f32 {
     } else {
         0.0
     };
-    (1.0 - r.clamp(near, far) / far) as f32
+    // `max` then `min` rather than `clamp`, which panics when near > far or
+    // either is NaN: this is public and must not. A geometry's own values
+    // are always valid (`ScanGeometry::new`).
+    (1.0 - r.max(near).min(far) / far) as f32
 }
 
 /// Normalises every range of `ranges` in place-free fashion into `out`.

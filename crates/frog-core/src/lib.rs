@@ -27,4 +27,4 @@ pub use geometry::ScanGeometry;
 pub use matching::Protocol;
 pub use peaks::PeakParams;
 pub use ppn::AnchorGrid;
-pub use scans::{Detection, LayoutError, PerScan, Point};
+pub use scans::{Detection, LayoutError, PerScan, Point, RowError};

@@ -149,6 +149,60 @@ pub fn frog_credits_from_nearest(
     }
 }
 
+/// FROG matching of one scan at up to [`MASK_DISTANCES`] distances, with
+/// reusable scratch space: the one per-scan FROG pipeline (admission order,
+/// nearest ground truths, credits) that every fast path uses.
+#[derive(Debug, Default, Clone)]
+pub struct FrogMatcher {
+    admit: Vec<usize>,
+    nearest: Vec<Option<(usize, f32)>>,
+    taken: Vec<u64>,
+    masks: Vec<u64>,
+}
+
+/// What [`FrogMatcher::run`] found, per admitted detection in admission order.
+pub struct FrogScan<'a> {
+    /// Index into the scan's detections.
+    pub admitted: &'a [usize],
+    /// Nearest ground truth (index into the scan's ground truth) and its
+    /// float32 distance, `None` without ground truth.
+    pub nearest: &'a [Option<(usize, f32)>],
+    /// Bit `k`: the credit at `thresholds[k]`.
+    pub credits: &'a [u64],
+}
+
+impl FrogMatcher {
+    /// Creates a matcher with empty scratch space.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Matches `dets` against `gt` at `thresholds` (the first 64).
+    pub fn run(&mut self, gt: &[Point], dets: &[Detection], thresholds: &[f32]) -> FrogScan<'_> {
+        admission_order(Protocol::Frog, dets, &mut self.admit);
+        self.nearest.clear();
+        self.nearest.extend(
+            self.admit
+                .iter()
+                .map(|&i| nearest_ground_truth(gt, dets[i].point())),
+        );
+        self.masks.clear();
+        self.masks.resize(dets.len(), 0);
+        frog_credit_masks(
+            &self.nearest,
+            gt.len(),
+            thresholds,
+            &mut self.taken,
+            &mut self.masks,
+        );
+        FrogScan {
+            admitted: &self.admit,
+            nearest: &self.nearest,
+            credits: &self.masks,
+        }
+    }
+}
+
 /// Most distances [`frog_credit_masks`] handles in one call.
 pub const MASK_DISTANCES: usize = 64;
 
@@ -211,6 +265,8 @@ pub struct DrowMatcher {
     visit_stamp: Vec<u32>,
     stamp: u32,
     stack: Vec<(u32, u32)>,
+    /// Detections of the loaded scan.
+    loaded: usize,
 }
 
 const NO_OWNER: u32 = u32::MAX;
@@ -234,13 +290,17 @@ impl DrowMatcher {
         self.visit_stamp.clear();
         self.visit_stamp.resize(gt.len(), 0);
         self.stamp = 0;
+        self.loaded = admitted.len();
     }
 
     /// DROW credits of the loaded scan at association distance `d` (a pair
-    /// counts when its float64 distance is `<= d`).
+    /// counts when its float64 distance is `<= d`), one per loaded detection;
+    /// entries of `credits` beyond the loaded detections are set to 0.
     pub fn credits(&mut self, d: f64, credits: &mut [u8]) {
         let num_gt = self.owner.len();
-        let num_det = credits.len();
+        let num_det = credits.len().min(self.loaded);
+        credits[num_det..].fill(0);
+        let credits = &mut credits[..num_det];
         self.adjacency.clear();
         self.adjacency_start.clear();
         for k in 0..num_det {
@@ -318,8 +378,20 @@ pub fn drow_credits(gt: &[Point], admitted: &[Point], d: f64) -> Vec<u8> {
 /// scratch after every admission, exactly as the SPEC words it. Test oracles
 /// only; quadratic to cubic per scan.
 pub mod oracle {
-    use super::{distance_f32, distance_f64};
     use crate::scans::Point;
+
+    // The oracles' own distances, written from SPEC 4 and 5 (not the fast
+    // path's functions), so that a mistake there cannot hide in both.
+    fn distance_f32(a: Point, b: Point) -> f32 {
+        let (dx, dy) = (a.x - b.x, a.y - b.y);
+        let squared: f32 = dx * dx + dy * dy;
+        squared.sqrt()
+    }
+
+    fn distance_f64(a: Point, b: Point) -> f64 {
+        let (dx, dy) = (a.x as f64 - b.x as f64, a.y as f64 - b.y as f64);
+        (dx * dx + dy * dy).sqrt()
+    }
 
     /// `TP(k)` of SPEC 4.1, computed literally.
     pub fn frog_true_positives(gt: &[Point], admitted: &[Point], d: f32) -> usize {

@@ -268,7 +268,7 @@ pub fn peak_centre(geometry: &ScanGeometry, ranges: &[f32], peak: &Peak) -> Opti
     let hi = (peak.right_ip.floor().max(0.0) as usize).min(ranges.len().checked_sub(1)?);
     let valid = |i: usize| {
         let r = ranges[i] as f64;
-        r.is_finite() && r >= geometry.near && r <= geometry.far
+        r.is_finite() && r >= geometry.near() && r <= geometry.far()
     };
     let nearest = (lo..=hi)
         .filter(|&i| valid(i))
@@ -282,7 +282,7 @@ pub fn peak_centre(geometry: &ScanGeometry, ranges: &[f32], peak: &Peak) -> Opti
     for i in (lo..=hi).filter(|&i| valid(i)) {
         let (x, y) = xy(i);
         let (dx, dy) = (x - anchor.0, y - anchor.1);
-        if (dx * dx + dy * dy).sqrt() <= geometry.person_radius {
+        if (dx * dx + dy * dy).sqrt() <= geometry.person_radius() {
             sx += x;
             sy += y;
             n += 1;
@@ -360,10 +360,10 @@ pub fn lfe_peaks(
     confidence: &[f32],
     params: &PeakParams,
 ) -> Result<Vec<Detection>, PeaksError> {
-    if ranges.len() != geometry.num_beams {
+    if ranges.len() != geometry.num_beams() {
         return Err(PeaksError::BeamCount {
             found: ranges.len(),
-            expected: geometry.num_beams,
+            expected: geometry.num_beams(),
         });
     }
     if confidence.len() != ranges.len() {
@@ -387,7 +387,7 @@ pub fn lfe_peaks(
         })
         .collect();
     Ok(
-        merge_peaks(&candidates, MERGE_RADII * geometry.person_radius)
+        merge_peaks(&candidates, MERGE_RADII * geometry.person_radius())
             .into_iter()
             .map(|g| Detection {
                 score: g.score,
@@ -399,7 +399,7 @@ pub fn lfe_peaks(
 }
 
 /// [`lfe_peaks`] on a batch: `ranges` and `confidence` hold `B` scans of
-/// `geometry.num_beams` values each, scan-major. Scans run in parallel; the
+/// `geometry.num_beams()` values each, scan-major. Scans run in parallel; the
 /// result equals running each alone.
 pub fn lfe_peaks_batch(
     geometry: &ScanGeometry,
@@ -407,7 +407,7 @@ pub fn lfe_peaks_batch(
     confidence: &[f32],
     params: &PeakParams,
 ) -> Result<PerScan<Detection>, PeaksError> {
-    let w = geometry.num_beams;
+    let w = geometry.num_beams();
     if confidence.len() != ranges.len() {
         return Err(PeaksError::LengthMismatch {
             confidence: confidence.len(),

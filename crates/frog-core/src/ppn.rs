@@ -89,19 +89,19 @@ pub struct AnchorGrid {
 impl AnchorGrid {
     /// The grid of `geometry`: `S = W / 6` sectors, `A = floor((far - near) / (0.8 r))` anchors.
     pub fn new(geometry: ScanGeometry) -> Result<Self, PpnError> {
-        let sectors = geometry.num_beams / POINTS_PER_SECTOR;
+        let sectors = geometry.num_beams() / POINTS_PER_SECTOR;
         if sectors == 0 {
             return Err(PpnError::TooFewBeams {
-                beams: geometry.num_beams,
+                beams: geometry.num_beams(),
             });
         }
-        let span = geometry.far - geometry.near;
-        let anchors = (span / (0.8 * geometry.person_radius)).floor();
+        let span = geometry.far() - geometry.near();
+        let anchors = (span / (0.8 * geometry.person_radius())).floor();
         if !(anchors >= 1.0) || anchors > 1e6 {
             return Err(PpnError::NoAnchors {
-                near: geometry.near,
-                far: geometry.far,
-                radius: geometry.person_radius,
+                near: geometry.near(),
+                far: geometry.far(),
+                radius: geometry.person_radius(),
             });
         }
         let anchors = anchors as usize;
@@ -111,10 +111,10 @@ impl AnchorGrid {
         let depth = span / anchors as f64;
         let amplitude = geometry.fov() / sectors as f64;
         let sector_angle: Vec<f64> = (0..sectors)
-            .map(|s| geometry.angle_min + (s as f64 + 0.5) * amplitude)
+            .map(|s| geometry.angle_min() + (s as f64 + 0.5) * amplitude)
             .collect();
         let anchor_distance: Vec<f64> = (0..anchors)
-            .map(|a| geometry.near + (a as f64 + 0.5) * depth)
+            .map(|a| geometry.near() + (a as f64 + 0.5) * depth)
             .collect();
         let mut centres = Vec::with_capacity(sectors * anchors);
         for &angle in &sector_angle {
@@ -171,18 +171,18 @@ impl AnchorGrid {
     fn overlap(&self, anchor: usize, gt: (f64, f64)) -> f64 {
         let (ax, ay) = self.centres[anchor];
         let (dx, dy) = (ax - gt.0, ay - gt.1);
-        (1.0 - (dx * dx + dy * dy).sqrt() / (2.0 * self.geometry.person_radius)).max(0.0)
+        (1.0 - (dx * dx + dy * dy).sqrt() / (2.0 * self.geometry.person_radius())).max(0.0)
     }
 
     /// Flat anchors that can overlap a ground truth at `(dist, angle)`: a
     /// conservative polar window (anchors outside it are farther than `2r`).
     fn candidates(&self, dist: f64, angle: f64, out: &mut Vec<usize>) {
         out.clear();
-        let reach = 2.0 * self.geometry.person_radius;
-        let a_lo = ((dist - reach - self.geometry.near) / self.depth - 0.5)
+        let reach = 2.0 * self.geometry.person_radius();
+        let a_lo = ((dist - reach - self.geometry.near()) / self.depth - 0.5)
             .floor()
             .max(0.0) as usize;
-        let a_hi = (((dist + reach - self.geometry.near) / self.depth - 0.5)
+        let a_hi = (((dist + reach - self.geometry.near()) / self.depth - 0.5)
             .ceil()
             .max(-1.0)
             + 1.0) as usize;
@@ -203,7 +203,7 @@ impl AnchorGrid {
         // window may cross the ±π seam or the grid's ends, so it is also
         // tried one turn lower and higher (disjoint in angle, since the
         // window is narrower than π; rounding overlaps are skipped).
-        let rel = (angle - self.geometry.angle_min).rem_euclid(std::f64::consts::TAU);
+        let rel = (angle - self.geometry.angle_min()).rem_euclid(std::f64::consts::TAU);
         let mut done = 0usize;
         for turn in [-1.0, 0.0, 1.0] {
             let centre = rel + turn * std::f64::consts::TAU;
@@ -467,7 +467,7 @@ impl AnchorGrid {
     /// ([`PpnError::ScoreNotProbability`]), so every detection returned has
     /// finite score and position and feeds the evaluator as it is.
     pub fn decode(&self, grid: &[f32], threshold: f32) -> Result<Vec<Detection>, PpnError> {
-        self.decode_with(grid, threshold, 2.0 * self.geometry.person_radius)
+        self.decode_with(grid, threshold, 2.0 * self.geometry.person_radius())
     }
 
     /// [`AnchorGrid::decode`] with an explicit NMS distance (metres; 0 keeps

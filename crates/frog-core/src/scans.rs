@@ -28,11 +28,66 @@ impl Detection {
     }
 }
 
+/// Largest row index or count of an `idx`/`num` layout: the dataset format
+/// stores them as uint32, and every front end accepts the same range.
+pub const MAX_INDEX: u64 = u32::MAX as u64;
+
+/// A row of values that is not a valid ground truth or detection.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum RowError {
+    #[error("row {row} is ({x}, {y}): coordinates must be finite metres")]
+    NonFiniteCentre { row: usize, x: f32, y: f32 },
+    #[error("row {row} is ({score}, {x}, {y}): score, x and y must be finite")]
+    NonFiniteDetection {
+        row: usize,
+        score: f32,
+        x: f32,
+        y: f32,
+    },
+}
+
+/// Ground-truth centres from row-major rows of `columns >= 2` values
+/// (columns 0 and 1 are x and y; a dataset's six `circles` columns work as
+/// they are): every centre finite. The one rule for files and Python.
+pub fn points_from_rows(values: &[f32], columns: usize) -> Result<Vec<Point>, RowError> {
+    let columns = columns.max(2);
+    values
+        .chunks_exact(columns)
+        .enumerate()
+        .map(|(row, r)| {
+            let (x, y) = (r[0], r[1]);
+            if x.is_finite() && y.is_finite() {
+                Ok(Point { x, y })
+            } else {
+                Err(RowError::NonFiniteCentre { row, x, y })
+            }
+        })
+        .collect()
+}
+
+/// Detections from row-major rows `score, x, y`: every value finite.
+pub fn detections_from_rows(values: &[f32]) -> Result<Vec<Detection>, RowError> {
+    values
+        .chunks_exact(3)
+        .enumerate()
+        .map(|(row, r)| {
+            let (score, x, y) = (r[0], r[1], r[2]);
+            if score.is_finite() && x.is_finite() && y.is_finite() {
+                Ok(Detection { score, x, y })
+            } else {
+                Err(RowError::NonFiniteDetection { row, score, x, y })
+            }
+        })
+        .collect()
+}
+
 /// Why an `idx`/`num` layout does not describe a valid set of scans.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum LayoutError {
     #[error("idx has {idx} entries but num has {num}: they must have one entry per scan")]
     LengthMismatch { idx: usize, num: usize },
+    #[error("the scans address {addressed} rows in total but there are {len}: ranges overlap (each row may belong to one scan)")]
+    Overlapping { addressed: u64, len: usize },
     #[error("scan {scan}: idx {idx} + num {num} = {end} exceeds the {len} available rows")]
     OutOfBounds {
         scan: usize,
@@ -46,9 +101,10 @@ pub enum LayoutError {
 /// Items of many scans in one flat array; scan `i` owns
 /// `items[start[i] .. start[i] + count[i]]`.
 ///
-/// Ranges may overlap or leave gaps (the file format allows it); every range is
-/// checked to lie inside `items` at construction, so [`PerScan::scan`] never
-/// panics.
+/// Ranges may leave gaps or overlap as long as they address no more rows
+/// than there are (so no file can make them address N x M items); every
+/// range is checked to lie inside `items` at construction, so
+/// [`PerScan::scan`] never panics.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct PerScan<T> {
     items: Vec<T>,
@@ -83,6 +139,11 @@ impl<T> PerScan<T> {
             start.push(i as usize);
             count.push(n as usize);
         }
+        // Overlapping ranges would let a tiny file address N x M items.
+        let addressed = num.iter().fold(0u64, |a, &n| a.saturating_add(n));
+        if addressed > len as u64 {
+            return Err(LayoutError::Overlapping { addressed, len });
+        }
         Ok(Self {
             items,
             start,
@@ -105,7 +166,11 @@ impl<T> PerScan<T> {
 
     /// Appends scans laid out back to back: `counts[i]` items each, taken in
     /// order from `items` (whose length must be the sum of `counts`).
-    pub fn extend_contiguous(&mut self, items: Vec<T>, counts: &[usize]) -> Result<(), LayoutError> {
+    pub fn extend_contiguous(
+        &mut self,
+        items: Vec<T>,
+        counts: &[usize],
+    ) -> Result<(), LayoutError> {
         let total: usize = counts.iter().sum();
         if total != items.len() {
             return Err(LayoutError::OutOfBounds {

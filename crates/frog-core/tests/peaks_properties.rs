@@ -55,7 +55,7 @@ proptest! {
         let dets = lfe_peaks(&g, &ranges, &confidence, &PeakParams::default()).unwrap();
         for d in &dets {
             prop_assert!(d.x.is_finite() && d.y.is_finite() && d.score >= 0.01);
-            prop_assert!((d.x as f64).hypot(d.y as f64) <= g.far + 1e-3);
+            prop_assert!((d.x as f64).hypot(d.y as f64) <= g.far() + 1e-3);
         }
         for w in dets.windows(2) {
             prop_assert!(w[0].score >= w[1].score);

@@ -166,7 +166,7 @@ proptest! {
         let mut people = people;
         for &(d, e) in &seam {
             people.push(polar_to_point(d, std::f64::consts::PI - e.abs()));
-            people.push(polar_to_point(d, geometry.angle_min + e));
+            people.push(polar_to_point(d, geometry.angle_min() + e));
         }
         let grid = AnchorGrid::new(geometry).unwrap();
         let sparse = grid.encode(&people, threshold).unwrap();
@@ -195,13 +195,13 @@ proptest! {
         let g = &geometry;
         let mut separated: Vec<Point> = Vec::new();
         for (u, v) in people {
-            let angle = g.angle_min + (0.02 + 0.96 * u) * g.fov();
-            let dist = g.near + 2.5 * g.person_radius + v * (g.far - g.near - 3.0 * g.person_radius).max(0.0);
+            let angle = g.angle_min() + (0.02 + 0.96 * u) * g.fov();
+            let dist = g.near() + 2.5 * g.person_radius() + v * (g.far() - g.near() - 3.0 * g.person_radius()).max(0.0);
             // Reachable: within range, and sector rays close enough at that
             // distance for some anchor to overlap (coarse grids have gaps).
-            if dist >= g.far - 0.5 * g.person_radius || grid.sector_amplitude() * dist > 2.0 * g.person_radius { continue; }
+            if dist >= g.far() - 0.5 * g.person_radius() || grid.sector_amplitude() * dist > 2.0 * g.person_radius() { continue; }
             let p = polar_to_point(dist, angle);
-            if separated.iter().all(|q| ((p.x - q.x).powi(2) + (p.y - q.y).powi(2)).sqrt() as f64 > 4.3 * g.person_radius) {
+            if separated.iter().all(|q| ((p.x - q.x).powi(2) + (p.y - q.y).powi(2)).sqrt() as f64 > 4.3 * g.person_radius()) {
                 separated.push(p);
             }
         }

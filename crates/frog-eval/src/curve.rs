@@ -8,14 +8,26 @@ use serde::Serialize;
 
 /// One precision-recall curve: parallel arrays, one entry per emitted point.
 ///
+/// The three arrays always have the same length: outside this crate a curve
+/// is built by [`PrCurve::from_parts`] (which checks it) or
+/// [`PrCurve::push_counts`], and read through its accessors.
 /// Equality is bitwise, so that two curves with `NaN` recall (no ground
 /// truth at all) compare equal when they are the same bits.
 #[derive(Debug, Clone, Default)]
 pub struct PrCurve {
-    pub recall: Vec<f32>,
-    pub precision: Vec<f32>,
+    pub(crate) recall: Vec<f32>,
+    pub(crate) precision: Vec<f32>,
     /// The score of the detection at which the point was emitted.
-    pub threshold: Vec<f32>,
+    pub(crate) threshold: Vec<f32>,
+}
+
+/// Arrays of different lengths given as one curve.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("a curve needs as many recall ({recall}), precision ({precision}) and threshold ({threshold}) values")]
+pub struct CurveLengthError {
+    pub recall: usize,
+    pub precision: usize,
+    pub threshold: usize,
 }
 
 impl PartialEq for PrCurve {
@@ -30,6 +42,42 @@ impl PartialEq for PrCurve {
 }
 
 impl PrCurve {
+    /// A curve from its three arrays, which must have the same length.
+    pub fn from_parts(
+        recall: Vec<f32>,
+        precision: Vec<f32>,
+        threshold: Vec<f32>,
+    ) -> Result<Self, CurveLengthError> {
+        if recall.len() == precision.len() && recall.len() == threshold.len() {
+            Ok(Self {
+                recall,
+                precision,
+                threshold,
+            })
+        } else {
+            Err(CurveLengthError {
+                recall: recall.len(),
+                precision: precision.len(),
+                threshold: threshold.len(),
+            })
+        }
+    }
+
+    /// Recall of every point.
+    pub fn recall(&self) -> &[f32] {
+        &self.recall
+    }
+
+    /// Precision of every point.
+    pub fn precision(&self) -> &[f32] {
+        &self.precision
+    }
+
+    /// The score of the detection at which each point was emitted.
+    pub fn threshold(&self) -> &[f32] {
+        &self.threshold
+    }
+
     /// Number of points.
     pub fn len(&self) -> usize {
         self.recall.len()

@@ -3,8 +3,8 @@
 
 use crate::curve::{point_of, EerRule, Metrics, MetricsAccumulator, MisalignedEer, PrCurve};
 use crate::range_bins::{RangeBin, RangeBins};
-use frog_core::matching::{self, descending_score_key, DrowMatcher};
 use frog_core::geometry::point_range;
+use frog_core::matching::{self, descending_score_key, DrowMatcher};
 use frog_core::{Detection, PerScan, Point, Protocol};
 use rayon::prelude::*;
 use thiserror::Error;
@@ -21,8 +21,39 @@ pub enum EvalError {
     InvalidDistance(f64),
     #[error("{0} detections exceed the supported 4294967295")]
     TooManyDetections(usize),
+    #[error("scan {scan} has {detections} detections and {ground_truth} ground truths: DROW matching holds all {pairs} pairs in memory, at most {MAX_DROW_PAIRS} per scan are supported")]
+    ScanTooLarge {
+        scan: usize,
+        detections: usize,
+        ground_truth: usize,
+        pairs: u64,
+    },
     #[error(transparent)]
     Options(#[from] crate::options::OptionsError),
+}
+
+/// Most detection/ground-truth pairs of one scan under the DROW protocol
+/// (2^24, 128 MiB of distances): real scans have thousands at most, and a
+/// crafted file must not make the matcher allocate without bound.
+pub const MAX_DROW_PAIRS: u64 = 1 << 24;
+
+/// Every scan within [`MAX_DROW_PAIRS`].
+fn check_drow_sizes(
+    ground_truth: &PerScan<Point>,
+    detections: &PerScan<Detection>,
+) -> Result<(), EvalError> {
+    for (scan, (g, d)) in ground_truth.iter().zip(detections.iter()).enumerate() {
+        let pairs = g.len() as u64 * d.len() as u64;
+        if pairs > MAX_DROW_PAIRS {
+            return Err(EvalError::ScanTooLarge {
+                scan,
+                detections: d.len(),
+                ground_truth: g.len(),
+                pairs,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// The benchmark's pre-matching filter (SPEC 3): detections with
@@ -290,6 +321,9 @@ pub fn evaluate_with_metrics(
 ) -> Result<Evaluation, EvalError> {
     request.validate()?;
     let flat = Flat::new(ground_truth, detections)?;
+    if !request.drow.is_empty() {
+        check_drow_sizes(ground_truth, detections)?;
+    }
     let total_gt = ground_truth.num_items() as u64;
     let order = stable_descending_order(&flat.scores);
     let sorted_scores: Vec<f32> = order.iter().map(|&p| flat.scores[p as usize]).collect();
@@ -306,39 +340,26 @@ pub fn evaluate_with_metrics(
             flat.credits(nd, |block, out| {
                 let base = flat.scan_start[block.start];
                 let bytes_per = nd.div_ceil(8);
-                let (mut admit, mut nearest, mut taken, mut masks) =
-                    (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+                let mut matcher = matching::FrogMatcher::new();
                 for s in block {
                     let (gt, dets) = (ground_truth.scan(s), detections.scan(s));
-                    matching::admission_order(Protocol::Frog, dets, &mut admit);
-                    nearest.clear();
-                    nearest.extend(
-                        admit
-                            .iter()
-                            .map(|&i| matching::nearest_ground_truth(gt, dets[i].point())),
-                    );
-                    for (&i, near) in admit.iter().zip(&nearest) {
-                        let g = near.map_or(NO_GROUND_TRUTH, |(g, _)| g as u32);
-                        nearest_out.set(flat.scan_start[s] + i, g);
-                    }
-                    masks.resize(dets.len(), 0);
                     let offset = flat.scan_start[s] - base;
                     // All distances at once, 64 per pass (one bit each).
                     for (c, chunk) in thresholds.chunks(matching::MASK_DISTANCES).enumerate() {
-                        matching::frog_credit_masks(
-                            &nearest,
-                            gt.len(),
-                            chunk,
-                            &mut taken,
-                            &mut masks,
-                        );
-                        for (&i, &mask) in admit.iter().zip(&masks) {
+                        let scan = matcher.run(gt, dets, chunk);
+                        if c == 0 {
+                            for (&i, near) in scan.admitted.iter().zip(scan.nearest) {
+                                let g = near.map_or(NO_GROUND_TRUTH, |(g, _)| g as u32);
+                                nearest_out.set(flat.scan_start[s] + i, g);
+                            }
+                        }
+                        for (&i, &mask) in scan.admitted.iter().zip(scan.credits) {
                             let row =
                                 &mut out[(offset + i) * bytes_per..(offset + i + 1) * bytes_per];
-                            let first = c * matching::MASK_DISTANCES;
                             if bytes_per == 1 {
                                 row[0] |= mask as u8; // up to 8 distances: the mask is the row
                             } else {
+                                let first = c * matching::MASK_DISTANCES;
                                 for k in 0..chunk.len() {
                                     set_credit(row, first + k, ((mask >> k) & 1) as u8);
                                 }
@@ -628,6 +649,9 @@ pub fn evaluate_oracle(
 ) -> Result<Vec<CurveResult>, EvalError> {
     request.validate()?;
     check_scan_counts(ground_truth, detections)?;
+    if !request.drow.is_empty() {
+        check_drow_sizes(ground_truth, detections)?;
+    }
     let total_gt = ground_truth.num_items() as u64;
     let desc = |a: &f32, b: &f32| b.partial_cmp(a).unwrap_or(std::cmp::Ordering::Equal);
     let mut results = Vec::new();
@@ -663,7 +687,14 @@ pub fn evaluate_oracle(
                 }
                 all.extend(dets.iter().map(|d| d.score).zip(by_file_index));
             }
-            let mut curve = PrCurve::default();
+            // The points written out from SPEC 4 (float64, stored as float32),
+            // not through `PrCurve::push_counts`.
+            let (mut recall, mut precision, mut threshold) = (Vec::new(), Vec::new(), Vec::new());
+            let mut emit = |tp: u64, admitted: usize, score: f32| {
+                precision.push((tp as f64 / admitted as f64) as f32);
+                recall.push((tp as f64 / total_gt as f64) as f32);
+                threshold.push(score);
+            };
             let mut tp = 0;
             match protocol {
                 Protocol::Frog => {
@@ -671,7 +702,7 @@ pub fn evaluate_oracle(
                     for i in 0..all.len() {
                         tp += all[i].1 as u64;
                         if i + 1 == all.len() || all[i + 1].0 != all[i].0 {
-                            curve.push_counts(tp, i as u64 + 1, total_gt, all[i].0);
+                            emit(tp, i + 1, all[i].0);
                         }
                     }
                 }
@@ -680,10 +711,15 @@ pub fn evaluate_oracle(
                     all.reverse();
                     for (i, &(score, credit)) in all.iter().enumerate() {
                         tp += credit as u64;
-                        curve.push_counts(tp, i as u64 + 1, total_gt, score);
+                        emit(tp, i + 1, score);
                     }
                 }
             }
+            let curve = PrCurve {
+                recall,
+                precision,
+                threshold,
+            };
             results.push(CurveResult {
                 protocol,
                 distance,

@@ -116,7 +116,7 @@ pub fn check_distances(
     for (i, &d) in distances.iter().enumerate() {
         if !DISTANCE_RANGE.contains(&d) {
             return Err(fail(format!(
-                "association distance {d} is not between 0.01 and 100 metres"
+                "association distance {d:?} is not between 0.01 and 100 metres"
             )));
         }
         if let Some(j) = distances[..i]

@@ -3,7 +3,7 @@
 
 use crate::options::MAX_RANGE_BINS;
 use frog_core::matching;
-use frog_core::{Detection, PerScan, Point, Protocol};
+use frog_core::{Detection, PerScan, Point};
 use serde::Serialize;
 
 /// Counts and rates of one range bin `[min_range, max_range)` metres.
@@ -117,27 +117,32 @@ pub fn range_bins(
     let Some(mut bins) = RangeBins::new(width, max_range) else {
         return Vec::new();
     };
-    let mut admit = Vec::new();
-    let mut taken = Vec::new();
     for s in 0..ground_truth.num_scans().min(detections.num_scans()) {
         let (gt, dets) = (ground_truth.scan(s), detections.scan(s));
-        matching::admission_order(Protocol::Frog, dets, &mut admit);
-        admit.retain(|&i| dets[i].score >= threshold);
-        let nearest: Vec<_> = admit
-            .iter()
-            .map(|&i| matching::nearest_ground_truth(gt, dets[i].point()))
+        // Admitted: score at or above the threshold, by a stable sort on
+        // descending score (SPEC 4), credited by literal recomputation.
+        let mut admitted: Vec<usize> = (0..dets.len())
+            .filter(|&i| dets[i].score >= threshold)
             .collect();
-        let mut credits = vec![0u8; admit.len()];
-        matching::frog_credits_from_nearest(&nearest, gt.len(), d, &mut taken, &mut credits);
+        admitted.sort_by(|&a, &b| {
+            let (sa, sb) = (dets[a].score, dets[b].score);
+            sb.partial_cmp(&sa).unwrap_or(std::cmp::Ordering::Equal)
+        });
+        let points: Vec<Point> = admitted.iter().map(|&i| dets[i].point()).collect();
+        let credits = matching::oracle::frog_credits(gt, &points, d);
         for &g in gt {
             bins.count_ground_truth(g);
         }
-        for ((&i, &c), near) in admit.iter().zip(&credits).zip(&nearest) {
-            let claimed = match (c, near) {
-                (1, Some((g, _))) => Some(gt[*g]),
-                _ => None,
-            };
-            bins.count_detection(dets[i].point(), c, claimed);
+        for (&p, &c) in points.iter().zip(&credits) {
+            // A credited detection took its nearest ground truth (first on ties).
+            let claimed = (c == 1).then(|| {
+                let dist =
+                    |g: &Point| ((p.x - g.x) * (p.x - g.x) + (p.y - g.y) * (p.y - g.y)).sqrt();
+                let nearest =
+                    (1..gt.len()).fold(0, |b, j| if dist(&gt[j]) < dist(&gt[b]) { j } else { b });
+                gt[nearest]
+            });
+            bins.count_detection(p, c, claimed);
         }
     }
     bins.finish()

@@ -3,7 +3,7 @@
 //! detections per scan). Not a simulator: ranges are a room outline with leg
 //! arcs, good enough to look like a scan and to exercise every code path.
 
-use crate::io::{npz, write_atomically};
+use crate::io::{npz, write_atomically, write_atomically_with};
 use frog_core::{Detection, PerScan, Point};
 use std::f64::consts::PI;
 use std::path::Path;
@@ -214,50 +214,56 @@ fn render_scan(people: &[[f32; 6]], rng: &mut Rng) -> Vec<f32> {
 }
 
 /// Writes the dataset part of `set` as a FROG HDF5 file (gzip-compressed), atomically.
-pub fn write_dataset(path: &Path, set: &SynthSet) -> Result<(), String> {
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-    let result = (|| -> hdf5::Result<()> {
-        let file = hdf5::File::create(&tmp)?;
-        let n = set.circle_num.len();
-        let mut idx = Vec::with_capacity(n);
-        let mut next = 0u32;
-        for &num in &set.circle_num {
-            idx.push(next);
-            next += num;
-        }
-        let flat: Vec<f32> = set.circles.iter().flatten().copied().collect();
-        let circles = ndarray::Array2::from_shape_vec((set.circles.len(), 6), flat)
-            .expect("rows have 6 columns");
-        file.new_dataset_builder()
-            .deflate(4)
-            .with_data(&circles)
-            .create("circles")?;
-        file.new_dataset_builder()
-            .with_data(&ndarray::Array1::from(idx))
-            .create("circle_idx")?;
-        file.new_dataset_builder()
-            .with_data(&ndarray::Array1::from(set.circle_num.clone()))
-            .create("circle_num")?;
-        file.new_dataset_builder()
-            .with_data(&ndarray::Array1::from(set.timestamps.clone()))
-            .create("timestamps")?;
-        file.new_dataset_builder()
-            .with_data(&ndarray::Array1::from(set.split.clone()))
-            .create("split")?;
-        if let Some(ranges) = &set.ranges {
-            let scans = ndarray::Array2::from_shape_vec((n, BEAMS), ranges.clone())
-                .expect("rows have 720 beams");
+pub fn write_dataset(path: &Path, set: &SynthSet) -> std::io::Result<()> {
+    let hdf5_error = |e: hdf5::Error| {
+        std::io::Error::other(format!("{}: cannot write HDF5: {e}", path.display()))
+    };
+    write_atomically_with(path, |tmp| -> std::io::Result<()> {
+        let file = hdf5::File::create(tmp).map_err(hdf5_error)?;
+        let write = || -> hdf5::Result<()> {
+            let n = set.circle_num.len();
+            let mut idx = Vec::with_capacity(n);
+            let mut next = 0u32;
+            for &num in &set.circle_num {
+                idx.push(next);
+                next += num;
+            }
+            let flat: Vec<f32> = set.circles.iter().flatten().copied().collect();
+            let circles = ndarray::Array2::from_shape_vec((set.circles.len(), 6), flat)
+                .expect("rows have 6 columns");
             file.new_dataset_builder()
-                .chunk((n.clamp(1, 64), BEAMS))
-                .shuffle()
-                .deflate(6)
-                .with_data(&scans)
-                .create("scans")?;
-        }
-        file.close()
-    })();
-    result.map_err(|e| format!("{}: cannot write HDF5: {e}", path.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+                .deflate(4)
+                .with_data(&circles)
+                .create("circles")?;
+            file.new_dataset_builder()
+                .with_data(&ndarray::Array1::from(idx))
+                .create("circle_idx")?;
+            file.new_dataset_builder()
+                .with_data(&ndarray::Array1::from(set.circle_num.clone()))
+                .create("circle_num")?;
+            file.new_dataset_builder()
+                .with_data(&ndarray::Array1::from(set.timestamps.clone()))
+                .create("timestamps")?;
+            file.new_dataset_builder()
+                .with_data(&ndarray::Array1::from(set.split.clone()))
+                .create("split")?;
+            if let Some(ranges) = &set.ranges {
+                let scans = ndarray::Array2::from_shape_vec((n, BEAMS), ranges.clone())
+                    .expect("rows have 720 beams");
+                file.new_dataset_builder()
+                    .chunk((n.clamp(1, 64), BEAMS))
+                    .shuffle()
+                    .deflate(6)
+                    .with_data(&scans)
+                    .create("scans")?;
+            }
+            Ok(())
+        };
+        let written = write();
+        // Close even after an error, so the temporary file can be removed.
+        let closed = file.close();
+        written.and(closed).map_err(hdf5_error)
+    })
 }
 
 /// Writes detections in the benchmark's `.npz` layout (`people`, `idxs`, `nums`), atomically.

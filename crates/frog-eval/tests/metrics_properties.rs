@@ -17,10 +17,13 @@ fn value() -> impl Strategy<Value = f32> {
 }
 
 fn arbitrary_curve() -> impl Strategy<Value = PrCurve> {
-    prop::collection::vec((value(), value(), value()), 0..60).prop_map(|points| PrCurve {
-        recall: points.iter().map(|p| p.0).collect(),
-        precision: points.iter().map(|p| p.1).collect(),
-        threshold: points.iter().map(|p| p.2).collect(),
+    prop::collection::vec((value(), value(), value()), 0..60).prop_map(|points| {
+        PrCurve::from_parts(
+            points.iter().map(|p| p.0).collect(),
+            points.iter().map(|p| p.1).collect(),
+            points.iter().map(|p| p.2).collect(),
+        )
+        .unwrap()
     })
 }
 
@@ -69,6 +72,12 @@ fn check(curve: &PrCurve, levels: usize, rule: EerRule) -> Result<(), TestCaseEr
     }
     prop_assert_eq!(fused.points, literal.points);
     Ok(())
+}
+
+#[test]
+fn curves_of_unequal_lengths_are_rejected() {
+    assert!(PrCurve::from_parts(vec![0.5], vec![1.0, 0.5], vec![0.9]).is_err());
+    assert!(PrCurve::from_parts(vec![0.5], vec![1.0], vec![0.9]).is_ok());
 }
 
 proptest! {

@@ -122,6 +122,12 @@ macro_rules! try_integer {
                             "`{}[{i}]` = {v}: indices and counts must be >= 0", $name
                         )));
                     }
+                    // The dataset format's uint32 range, as the file readers.
+                    if v as u64 > frog_core::scans::MAX_INDEX {
+                        return Err(PyValueError::new_err(format!(
+                            "`{}[{i}]` = {v}: indices and counts must be <= {}", $name, frog_core::scans::MAX_INDEX
+                        )));
+                    }
                     out.push(v as u64);
                 }
                 return Ok(out);
@@ -157,22 +163,9 @@ pub fn points(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Point>> {
         )));
     }
     let cols = shape[1];
-    let data = input.data();
-    let mut out = Vec::with_capacity(shape[0]);
-    for (i, row) in data.chunks_exact(cols).enumerate() {
-        let p = Point {
-            x: row[0],
-            y: row[1],
-        };
-        if !(p.x.is_finite() && p.y.is_finite()) {
-            return Err(PyValueError::new_err(format!(
-                "`{name}[{i}]` = ({}, {}): coordinates must be finite metres",
-                p.x, p.y
-            )));
-        }
-        out.push(p);
-    }
-    Ok(out)
+    // The file readers' rule (frog-core), with the argument named.
+    frog_core::scans::points_from_rows(&input.data(), cols)
+        .map_err(|e| PyValueError::new_err(format!("`{name}`: {e}")))
 }
 
 /// Detections from a float32 `(N, 3)` array of rows `score, x, y`, all finite.
@@ -188,22 +181,8 @@ pub fn detections(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Detection>
             shape_str(shape)
         )));
     }
-    let data = input.data();
-    let mut out = Vec::with_capacity(shape[0]);
-    for (i, row) in data.chunks_exact(3).enumerate() {
-        if !row.iter().all(|v| v.is_finite()) {
-            return Err(PyValueError::new_err(format!(
-                "`{name}[{i}]` = ({}, {}, {}): score, x and y must be finite",
-                row[0], row[1], row[2]
-            )));
-        }
-        out.push(Detection {
-            score: row[0],
-            x: row[1],
-            y: row[2],
-        });
-    }
-    Ok(out)
+    frog_core::scans::detections_from_rows(&input.data())
+        .map_err(|e| PyValueError::new_err(format!("`{name}`: {e}")))
 }
 
 /// `items` split into scans by the index arrays `{what}_idx` and `{what}_num`.

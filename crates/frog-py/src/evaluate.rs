@@ -113,15 +113,15 @@ impl Setup {
             let len = c.curve.len();
             d.set_item(
                 "recall",
-                arrays::output(py, &[len], c.curve.recall.clone())?,
+                arrays::output(py, &[len], c.curve.recall().to_vec())?,
             )?;
             d.set_item(
                 "precision",
-                arrays::output(py, &[len], c.curve.precision.clone())?,
+                arrays::output(py, &[len], c.curve.precision().to_vec())?,
             )?;
             d.set_item(
                 "threshold",
-                arrays::output(py, &[len], c.curve.threshold.clone())?,
+                arrays::output(py, &[len], c.curve.threshold().to_vec())?,
             )?;
             list.append(d)?;
         }

@@ -53,15 +53,15 @@ impl ScanGeometry {
 
     #[getter]
     fn num_beams(&self) -> usize {
-        self.inner.num_beams
+        self.inner.num_beams()
     }
     #[getter]
     fn angle_min(&self) -> f64 {
-        self.inner.angle_min
+        self.inner.angle_min()
     }
     #[getter]
     fn angle_increment(&self) -> f64 {
-        self.inner.angle_increment
+        self.inner.angle_increment()
     }
     #[getter]
     fn fov(&self) -> f64 {
@@ -69,20 +69,20 @@ impl ScanGeometry {
     }
     #[getter]
     fn near(&self) -> f64 {
-        self.inner.near
+        self.inner.near()
     }
     #[getter]
     fn far(&self) -> f64 {
-        self.inner.far
+        self.inner.far()
     }
     #[getter]
     fn person_radius(&self) -> f64 {
-        self.inner.person_radius
+        self.inner.person_radius()
     }
 
     /// Angle of every beam, float64 `(W,)`.
     fn beam_angles<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        arrays::output(py, &[self.inner.num_beams], self.inner.beam_angles())
+        arrays::output(py, &[self.inner.num_beams()], self.inner.beam_angles())
     }
 
     /// Cartesian points of a scan `(W,)` float32 as `(W, 2)` float32 (NaN where the range is not finite).
@@ -92,7 +92,7 @@ impl ScanGeometry {
         ranges: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
         let input = arrays::float32(ranges, "ranges")?;
-        let w = self.inner.num_beams;
+        let w = self.inner.num_beams();
         if input.shape != [w] {
             return Err(pyo3::exceptions::PyValueError::new_err(format!(
                 "`ranges` must have shape ({w},) for this geometry, got {:?}",
@@ -111,12 +111,12 @@ impl ScanGeometry {
         let g = &self.inner;
         format!(
             "ScanGeometry(num_beams={}, fov={}, near={}, far={}, person_radius={}, angle_min={})",
-            g.num_beams,
+            g.num_beams(),
             g.fov(),
-            g.near,
-            g.far,
-            g.person_radius,
-            g.angle_min
+            g.near(),
+            g.far(),
+            g.person_radius(),
+            g.angle_min()
         )
     }
 }
@@ -126,10 +126,10 @@ impl ScanGeometry {
 pub fn resolve(geometry: Option<&ScanGeometry>, num_beams: usize) -> PyResult<CoreGeometry> {
     match geometry {
         Some(g) => {
-            if g.inner.num_beams != num_beams {
+            if g.inner.num_beams() != num_beams {
                 return Err(pyo3::exceptions::PyValueError::new_err(format!(
                     "the scans have {num_beams} beams but the geometry has {}",
-                    g.inner.num_beams
+                    g.inner.num_beams()
                 )));
             }
             Ok(g.inner)
@@ -152,6 +152,6 @@ pub fn normalize<'py>(
     let g = resolve(geometry, w)?;
     let data = input.data();
     let mut out = vec![0.0f32; data.len()];
-    py.detach(|| normalize_into(&data, g.near, g.far, &mut out));
+    py.detach(|| normalize_into(&data, g.near(), g.far(), &mut out));
     arrays::output(py, &input.shape, out)
 }

@@ -175,7 +175,7 @@ impl AnchorGrid {
                 "`threshold` must be a number, got NaN",
             ));
         }
-        let nms = nms_distance.unwrap_or(2.0 * self.inner.geometry().person_radius);
+        let nms = nms_distance.unwrap_or(2.0 * self.inner.geometry().person_radius());
         let data = input.data();
         let dets = py
             .detach(|| self.inner.decode_batch(&data, threshold, nms))

@@ -1,4 +1,5 @@
 use super::ReadError;
+use frog_core::scans::MAX_INDEX;
 use std::path::Path;
 
 /// The elements of an array as stored, widened to a lossless type.
@@ -69,7 +70,7 @@ impl RawArray {
         let invalid = |i: usize, v: String| ReadError::InvalidValue {
             path: path.into(),
             array: array.into(),
-            detail: format!("entry {i} is {v}, expected an integer in 0..=4294967295"),
+            detail: format!("entry {i} is {v}, expected an integer in 0..={MAX_INDEX}"),
         };
         let values = match self.elements {
             Elements::UInt(v) => v,
@@ -87,11 +88,7 @@ impl RawArray {
                 })
             }
         };
-        if let Some((i, &x)) = values
-            .iter()
-            .enumerate()
-            .find(|(_, &x)| x > u32::MAX as u64)
-        {
+        if let Some((i, &x)) = values.iter().enumerate().find(|(_, &x)| x > MAX_INDEX) {
             return Err(invalid(i, x.to_string()));
         }
         Ok(values)

@@ -167,16 +167,12 @@ fn read_circles(file: &hdf5::File, path: &Path) -> Result<Vec<f32>, ReadError> {
         });
     }
     let values = circles.into_f32(path, "circles")?;
-    if let Some(row) = values
-        .chunks_exact(6)
-        .position(|r| !(r[0].is_finite() && r[1].is_finite()))
-    {
-        return Err(ReadError::InvalidValue {
-            path: path.into(),
-            array: "circles".into(),
-            detail: format!("row {row} has a non-finite centre (x, y); expected finite metres"),
-        });
-    }
+    // The centres must be valid (the same rule as `frog_py`'s ground truth).
+    frog_core::scans::points_from_rows(&values, 6).map_err(|e| ReadError::InvalidValue {
+        path: path.into(),
+        array: "circles".into(),
+        detail: e.to_string(),
+    })?;
     Ok(values)
 }
 

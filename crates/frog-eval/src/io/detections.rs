@@ -104,21 +104,12 @@ pub fn from_arrays(
         });
     }
     let values = people.into_f32(path, &people_name)?;
-    let mut detections = Vec::with_capacity(values.len() / 3);
-    for (row, r) in values.chunks_exact(3).enumerate() {
-        if !r.iter().all(|v| v.is_finite()) {
-            return Err(ReadError::InvalidValue {
-                path: path.into(),
-                array: people_name,
-                detail: format!("row {row} is {r:?}; expected finite score, x, y"),
-            });
-        }
-        detections.push(Detection {
-            score: r[0],
-            x: r[1],
-            y: r[2],
-        });
-    }
+    let detections =
+        frog_core::scans::detections_from_rows(&values).map_err(|e| ReadError::InvalidValue {
+            path: path.into(),
+            array: people_name.clone(),
+            detail: e.to_string(),
+        })?;
     idx.expect_1d(path, &idx_name, None)?;
     num.expect_1d(path, &num_name, Some(idx.shape[0]))?;
     let idx = idx.into_index(path, &idx_name)?;

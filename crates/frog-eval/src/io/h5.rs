@@ -55,6 +55,48 @@ pub fn has(file: &hdf5::File, name: &str) -> bool {
     file.link_exists(name) && file.dataset(name).is_ok()
 }
 
+/// Most bytes one array may declare (16 GiB): a FROG recording's `scans`
+/// array is a few GB.
+pub const MAX_ARRAY_BYTES: u64 = 16 << 30;
+
+/// Declared bytes beyond which the stored bytes must account for them.
+const SMALL_ARRAY_BYTES: u64 = 1 << 20;
+
+/// Deflate cannot compress more than about 1032:1; an array declaring far
+/// more than its stored bytes allow was never written, and reading it would
+/// allocate its whole declared size for fill values.
+const MAX_COMPRESSION_RATIO: u64 = 1100;
+
+/// Rejects, before anything is allocated, an array whose declared size is
+/// absurd or not backed by the bytes stored in the file.
+fn check_declared_size(
+    path: &Path,
+    name: &str,
+    shape: &[usize],
+    element_size: usize,
+    stored: u64,
+) -> Result<(), ReadError> {
+    let declared = shape
+        .iter()
+        .try_fold(element_size as u64, |acc, &d| acc.checked_mul(d as u64));
+    let shape_text = format!("{shape:?}");
+    let fail = |detail: String| ReadError::InvalidValue {
+        path: path.into(),
+        array: name.into(),
+        detail,
+    };
+    match declared {
+        None => Err(fail(format!("shape {shape_text} overflows 64 bits; the file is damaged"))),
+        Some(bytes) if bytes > MAX_ARRAY_BYTES => Err(fail(format!(
+            "shape {shape_text} declares {bytes} bytes; at most {MAX_ARRAY_BYTES} (16 GiB) per array are read"
+        ))),
+        Some(bytes) if bytes > SMALL_ARRAY_BYTES && bytes / MAX_COMPRESSION_RATIO > stored => Err(fail(format!(
+            "shape {shape_text} declares {bytes} bytes but the file stores only {stored} bytes of it: the data were never written (the file is damaged or truncated)"
+        ))),
+        Some(_) => Ok(()),
+    }
+}
+
 /// Reads the root dataset `name`; `expected` describes it for the error when absent.
 pub fn read(
     file: &hdf5::File,
@@ -77,6 +119,7 @@ pub fn read(
     let ds = file.dataset(name).map_err(h5err)?;
     let descriptor = ds.dtype().and_then(|t| t.to_descriptor()).map_err(h5err)?;
     let shape = ds.shape();
+    check_declared_size(path, name, &shape, descriptor.size(), ds.storage_size())?;
     let reader = || ds.as_reader().no_convert();
     macro_rules! ints {
         ($t:ty, $variant:ident, $wide:ty) => {

@@ -159,29 +159,52 @@ fn dtype_name(d: Descr) -> String {
     }
 }
 
-/// Parses a whole `.npy` file.
-pub fn parse(bytes: &[u8]) -> Result<RawArray, NpyError> {
-    if bytes.len() < 10 || &bytes[..6] != MAGIC {
+/// Longest `.npy` header accepted (NumPy writes well under 1 KiB).
+pub const MAX_HEADER_BYTES: usize = 1 << 20;
+
+/// Where the data of a `.npy` file starts, from its first 12 bytes (fewer
+/// for a version 1 file): magic, version and header length.
+pub fn header_end(prefix: &[u8]) -> Result<usize, NpyError> {
+    if prefix.len() < 10 || &prefix[..6] != MAGIC {
         return err("not a .npy array (bad magic)");
     }
-    let major = bytes[6];
-    let (header_len, header_start) = match major {
-        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10usize),
+    let (header_len, header_start) = match prefix[6] {
+        1 => (u16::from_le_bytes([prefix[8], prefix[9]]) as usize, 10usize),
         2 | 3 => {
-            if bytes.len() < 12 {
+            if prefix.len() < 12 {
                 return err("truncated .npy header");
             }
             (
-                u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+                u32::from_le_bytes([prefix[8], prefix[9], prefix[10], prefix[11]]) as usize,
                 12,
             )
         }
         v => return err(format!("unsupported .npy version {v}")),
     };
-    let data_start = header_start
-        .checked_add(header_len)
-        .filter(|&e| e <= bytes.len())
-        .ok_or_else(|| NpyError("truncated .npy header".into()))?;
+    if header_len > MAX_HEADER_BYTES {
+        return err(format!(
+            "header of {header_len} bytes; at most {MAX_HEADER_BYTES}"
+        ));
+    }
+    Ok(header_start + header_len)
+}
+
+/// What a `.npy` header declares.
+struct Meta {
+    descr: Descr,
+    fortran: bool,
+    shape: Vec<usize>,
+    data_start: usize,
+    /// Bytes of data the shape and dtype imply.
+    data_len: usize,
+}
+
+fn parse_meta(bytes: &[u8]) -> Result<Meta, NpyError> {
+    let data_start = header_end(bytes)?;
+    let header_start = if bytes[6] == 1 { 10 } else { 12 };
+    if data_start > bytes.len() {
+        return err("truncated .npy header");
+    }
     let header = std::str::from_utf8(&bytes[header_start..data_start])
         .map_err(|_| NpyError("header is not UTF-8".into()))?;
     let mut descr = None;
@@ -201,14 +224,35 @@ pub fn parse(bytes: &[u8]) -> Result<RawArray, NpyError> {
         .into_iter()
         .map(|d| usize::try_from(d).map_err(|_| NpyError("shape too large".into())))
         .collect::<Result<_, _>>()?;
-    let count = shape
+    let data_len = shape
         .iter()
-        .try_fold(1usize, |acc, &d| acc.checked_mul(d))
+        .try_fold(descr.size, |acc, &d| acc.checked_mul(d))
         .ok_or_else(|| NpyError("shape too large".into()))?;
+    Ok(Meta {
+        descr,
+        fortran,
+        shape,
+        data_start,
+        data_len,
+    })
+}
+
+/// The number of data bytes a `.npy` header (all of it, see
+/// [`header_end`]) declares: what a reader may inflate, and no more.
+pub fn declared_data_len(header: &[u8]) -> Result<usize, NpyError> {
+    parse_meta(header).map(|m| m.data_len)
+}
+
+/// Parses a whole `.npy` file.
+pub fn parse(bytes: &[u8]) -> Result<RawArray, NpyError> {
+    let Meta {
+        descr,
+        fortran,
+        shape,
+        data_start,
+        data_len: expected,
+    } = parse_meta(bytes)?;
     let data = &bytes[data_start..];
-    let expected = count
-        .checked_mul(descr.size)
-        .ok_or_else(|| NpyError("shape too large".into()))?;
     if data.len() != expected {
         return err(format!(
             "data has {} bytes, expected {expected} for shape {shape:?} of {} (truncated or corrupt)",

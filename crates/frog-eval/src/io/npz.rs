@@ -31,16 +31,41 @@ pub fn read(
         if !wanted.contains(&name.as_str()) {
             continue;
         }
-        // Never trust the declared size for an allocation: cap the reserve.
-        let mut data = Vec::with_capacity((member.size() as usize).min(1 << 28));
-        member
-            .read_to_end(&mut data)
-            .map_err(|e| format(format!("member `{name}`: {e}")))?;
-        let array = npy::parse(&data).map_err(|e| ReadError::InvalidValue {
+        let invalid = |detail: String| ReadError::InvalidValue {
             path: path.into(),
             array: name.clone(),
-            detail: e.0,
-        })?;
+            detail,
+        };
+        let read_err = |e: std::io::Error| format(format!("member `{name}`: {e}"));
+        // Inflate only what the npy header implies (a zip bomb stops there):
+        // the header first, then its declared data plus one byte, whose
+        // presence means the member is longer than its header says.
+        let compressed = member.compressed_size();
+        let mut data = Vec::new();
+        (&mut member)
+            .take(12)
+            .read_to_end(&mut data)
+            .map_err(read_err)?;
+        let header_end = npy::header_end(&data).map_err(|e| invalid(e.0))?;
+        (&mut member)
+            .take(header_end.saturating_sub(data.len()) as u64)
+            .read_to_end(&mut data)
+            .map_err(read_err)?;
+        let expected = npy::declared_data_len(&data).map_err(|e| invalid(e.0))?;
+        // Deflate compresses at most about 1032:1; a shape beyond that
+        // cannot be in the archive, so nothing is allocated for it.
+        let possible = compressed.saturating_mul(1100).saturating_add(1 << 16);
+        if expected as u64 > possible {
+            return Err(invalid(format!(
+                "header declares {expected} bytes of data but the member has {compressed} compressed bytes; the archive is damaged"
+            )));
+        }
+        data.reserve(expected + 1);
+        (&mut member)
+            .take(expected as u64 + 1)
+            .read_to_end(&mut data)
+            .map_err(read_err)?;
+        let array = npy::parse(&data).map_err(|e| invalid(e.0))?;
         out.insert(name, array);
     }
     Ok(out)
