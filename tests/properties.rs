@@ -114,9 +114,15 @@ proptest! {
             prop_assert_eq!(&k.curve, &o.curve);
             prop_assert!(b.curve.is_empty());
             let rule = match o.protocol { frog_core::Protocol::Frog => EerRule::Frog, frog_core::Protocol::Drow => EerRule::Drow };
-            let literal = Metrics::of_separately(&o.curve, 101, rule);
+            let mut literal = Metrics::of_separately(&o.curve, 101, rule);
+            if gt.num_items() == 0 {
+                // No ground truth: recall, and with it AP and AUC, undefined.
+                prop_assert!(literal.ap.is_nan() || o.curve.is_empty());
+                (literal.ap, literal.ap11, literal.auc) = (f64::NAN, f64::NAN, f64::NAN);
+            }
             for m in [k.metrics, b.metrics] {
-                prop_assert!((m.ap - literal.ap).abs() <= 1e-12 && (m.ap11 - literal.ap11).abs() <= 1e-12);
+                let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 || (a.is_nan() && b.is_nan());
+                prop_assert!(close(m.ap, literal.ap) && close(m.ap11, literal.ap11), "{:?} vs {:?}", m, literal);
                 for (a, l) in [(m.auc, literal.auc), (m.peak_f1, literal.peak_f1), (m.peak_f1_threshold, literal.peak_f1_threshold), (m.eer, literal.eer)] {
                     prop_assert!(a.to_bits() == l.to_bits() || (a.is_nan() && l.is_nan()), "{:?} vs {:?}", m, literal);
                 }
@@ -173,4 +179,42 @@ fn range_filter_at_ten_metres_to_the_ulp() {
         x: 1.0,
         y: 0.0
     }));
+}
+
+/// A scan too big for the dense DROW matcher is a clear error, not an
+/// allocation of |D| x |G| distances; FROG handles it.
+#[test]
+fn oversized_drow_scan_is_an_error() {
+    let gt = PerScan::from_scans([vec![Point { x: 0.0, y: 0.0 }; 5000]]);
+    let dets = PerScan::from_scans([vec![
+        Detection {
+            score: 0.5,
+            x: 0.1,
+            y: 0.0
+        };
+        4000
+    ]]);
+    let drow = EvalRequest {
+        frog: vec![],
+        drow: vec![0.5],
+    };
+    let err = evaluate(&gt, &dets, &drow).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            frog_eval::EvalError::ScanTooLarge {
+                scan: 0,
+                detections: 4000,
+                ground_truth: 5000,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    assert!(evaluate_oracle(&gt, &dets, &drow).is_err());
+    let frog = EvalRequest {
+        frog: vec![0.5],
+        drow: vec![],
+    };
+    assert_eq!(evaluate(&gt, &dets, &frog).unwrap()[0].curve.len(), 1);
 }

@@ -208,14 +208,26 @@ class MeanDict(TypedDict):
     peak_f1: float
     eer: float
 
+class RangeBinDict(TypedDict):
+    min_range: float
+    max_range: float
+    ground_truth: int
+    detected: int
+    detections: int
+    true_positives: int
+    recall: float
+    precision: float
+
 class EvalResult(TypedDict):
     """Metrics per distance as float64 ``(D,)`` arrays, curves, and means."""
 
     protocol: Literal["frog", "drow"]
     scans: int
     ground_truth: int
+    kept_detections: int
+    """Detections left after the score/range filter (as in the CLI's JSON)."""
     detections: int
-    """Detections left after the score/range filter."""
+    """The same count as ``kept_detections`` (its first name)."""
     distances: F64
     ap: F64
     """Interpolated AP at ``ap_points`` recall levels (101 by default)."""
@@ -227,6 +239,12 @@ class EvalResult(TypedDict):
     eer: F64
     curves: list[CurveDict]
     mean: MeanDict
+    range_bins: list[RangeBinDict]
+    """Recall and precision per 2 m of range (FROG protocol only; empty for
+    DROW), matched at ``range_bins_distance`` with detections scoring at
+    least ``range_bins_threshold`` (the Peak-F1 threshold there)."""
+    range_bins_distance: float | None
+    range_bins_threshold: float | None
 
 def evaluate(
     gt: F32,

@@ -390,6 +390,15 @@ mod tests {
     }
 
     #[test]
+    fn normalize_range_never_panics() {
+        // near > far, NaN limits: a value (maybe NaN), never a panic.
+        assert_eq!(normalize_range(5.0, 10.0, 2.0), 0.0);
+        assert!(normalize_range(5.0, f64::NAN, f64::NAN).is_nan());
+        assert!(normalize_range(5.0, 0.2, f64::NAN).is_nan());
+        assert_eq!(normalize_range(5.0, f64::NAN, 10.0), 0.5);
+    }
+
+    #[test]
     fn wrap_angle_rules() {
         use std::f64::consts::{PI, TAU};
         assert_eq!(wrap_angle(0.3), 0.3);

@@ -540,6 +540,19 @@ mod tests {
     }
 
     #[test]
+    fn drow_credits_ignore_slots_beyond_the_loaded_scan() {
+        let gt = [Point { x: 0.0, y: 0.0 }];
+        let dets = [Point { x: 0.1, y: 0.0 }];
+        let mut matcher = DrowMatcher::new();
+        matcher.load(&gt, &dets);
+        let mut credits = [7u8; 4];
+        matcher.credits(0.5, &mut credits);
+        assert_eq!(credits, [1, 0, 0, 0]);
+        let mut short: [u8; 0] = [];
+        matcher.credits(0.5, &mut short);
+    }
+
+    #[test]
     fn admission_orders() {
         let dets = [
             Detection {
@@ -567,12 +580,39 @@ mod tests {
 
     #[test]
     fn descending_key_orders_all_floats() {
-        let xs = [f32::INFINITY, 1.0, 0.5, 0.0, -0.0, -1.0, f32::NEG_INFINITY];
+        let xs = [
+            f32::INFINITY,
+            f32::MAX,
+            1.0,
+            0.5,
+            f32::MIN_POSITIVE,
+            1e-45,
+            0.0,
+            -0.0,
+            -1e-45,
+            -1.0,
+            f32::MIN,
+            f32::NEG_INFINITY,
+        ];
         for w in xs.windows(2) {
-            assert!(
-                descending_score_key(w[0]) <= descending_score_key(w[1]),
-                "{w:?}"
-            );
+            let (a, b) = (descending_score_key(w[0]), descending_score_key(w[1]));
+            // Larger scores sort strictly first; only 0 and -0 share a key.
+            if w[0] == w[1] {
+                assert_eq!(a, b, "{w:?}");
+            } else {
+                assert!(a < b, "{w:?}");
+            }
+        }
+        // Every pair of a spread of floats orders as the floats do.
+        let spread: Vec<f32> = (0..2000u32)
+            .map(|i| f32::from_bits(i.wrapping_mul(2_654_435_761)))
+            .filter(|f| !f.is_nan())
+            .collect();
+        for &a in &spread {
+            for &b in spread.iter().take(50) {
+                let (ka, kb) = (descending_score_key(a), descending_score_key(b));
+                assert_eq!(ka.cmp(&kb), b.partial_cmp(&a).unwrap(), "{a} vs {b}");
+            }
         }
         assert_eq!(descending_score_key(f32::NAN), u32::MAX);
         assert_eq!(descending_score_key(0.0), descending_score_key(-0.0));

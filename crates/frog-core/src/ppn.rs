@@ -97,14 +97,15 @@ impl AnchorGrid {
         }
         let span = geometry.far() - geometry.near();
         let anchors = (span / (0.8 * geometry.person_radius())).floor();
-        if !(anchors >= 1.0) || anchors > 1e6 {
+        if !(anchors >= 1.0) {
             return Err(PpnError::NoAnchors {
                 near: geometry.near(),
                 far: geometry.far(),
                 radius: geometry.person_radius(),
             });
         }
-        let anchors = anchors as usize;
+        // Saturating: a tiny radius asks for too many anchors, not none.
+        let anchors = anchors.min(usize::MAX as f64) as usize;
         if sectors.saturating_mul(anchors) > MAX_ANCHORS {
             return Err(PpnError::TooManyAnchors { sectors, anchors });
         }
@@ -761,6 +762,20 @@ mod tests {
             &g.encode(good.scan(0), 0.25).unwrap()[..]
         );
         assert!(out[g.grid_len()..].iter().all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn tiny_radius_is_too_many_anchors_not_none() {
+        let g = ScanGeometry::centred(720, 3.0, 0.1, 1000.0, 1e-9).unwrap();
+        assert!(matches!(
+            AnchorGrid::new(g),
+            Err(PpnError::TooManyAnchors { .. })
+        ));
+        let g = ScanGeometry::centred(720, 3.0, 0.1, 0.2, 5.0).unwrap();
+        assert!(matches!(
+            AnchorGrid::new(g),
+            Err(PpnError::NoAnchors { .. })
+        ));
     }
 
     #[test]

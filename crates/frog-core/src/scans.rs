@@ -254,3 +254,49 @@ impl<T> PerScan<T> {
         out
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overlapping_layouts_are_bounded() {
+        // Three scans each claiming both rows: six items from two.
+        let err = PerScan::from_idx_num(vec![1, 2], &[0, 0, 0], &[2, 2, 2]).unwrap_err();
+        assert_eq!(
+            err,
+            LayoutError::Overlapping {
+                addressed: 6,
+                len: 2
+            }
+        );
+        // Gaps and a partial overlap within the row count are fine.
+        let ok = PerScan::from_idx_num(vec![1, 2, 3], &[0, 0], &[1, 2]).unwrap();
+        assert_eq!(ok.scan(1), &[1, 2]);
+        let mut joined = PerScan::default();
+        joined.extend_contiguous(vec![1, 2, 3], &[2, 0, 1]).unwrap();
+        assert_eq!(
+            (joined.scan(0), joined.scan(1), joined.scan(2)),
+            (&[1, 2][..], &[][..], &[3][..])
+        );
+        assert!(joined.extend_contiguous(vec![1], &[2]).is_err());
+    }
+
+    #[test]
+    fn row_rules() {
+        assert_eq!(
+            points_from_rows(&[1.0, 2.0, 9.0, 3.0, 4.0, 9.0], 3)
+                .unwrap()
+                .len(),
+            2
+        );
+        assert!(matches!(
+            points_from_rows(&[1.0, f32::NAN], 2),
+            Err(RowError::NonFiniteCentre { row: 0, .. })
+        ));
+        assert!(matches!(
+            detections_from_rows(&[0.5, 1.0, 0.0, f32::INFINITY, 0.0, 0.0]),
+            Err(RowError::NonFiniteDetection { row: 1, .. })
+        ));
+    }
+}

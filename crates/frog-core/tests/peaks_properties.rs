@@ -47,6 +47,15 @@ proptest! {
     }
 
     #[test]
+    fn infinite_confidence_is_an_error(index in 0usize..720) {
+        let g = ScanGeometry::frog();
+        let mut confidence = vec![0.0f32; 720];
+        confidence[index] = f32::INFINITY;
+        let got = lfe_peaks(&g, &vec![3.0; 720], &confidence, &PeakParams::default());
+        prop_assert_eq!(got, Err(frog_core::peaks::PeaksError::InfiniteConfidence { index }));
+    }
+
+    #[test]
     fn lfe_peaks_never_panics(
         ranges in prop::collection::vec(prop_oneof![Just(f32::NAN), Just(f32::INFINITY), Just(f32::NEG_INFINITY), -1.0f32..20.0], 720),
         confidence in prop::collection::vec(prop_oneof![Just(f32::NAN), 0.0f32..1.0], 720),
@@ -72,7 +81,31 @@ proptest! {
         prop_assert_eq!(merged.iter().map(|g| g.points).sum::<usize>(), candidates.iter().map(|c| c.points).sum::<usize>());
         let best = candidates.iter().map(|c| c.score).fold(f32::NEG_INFINITY, f32::max);
         if let Some(first) = merged.first() { prop_assert_eq!(first.score, best); }
-        // Seeds are pairwise at least `radius` apart, so groups never exceed the candidates.
-        prop_assert!(merged.len() <= candidates.len());
+        // The seeds, written out from the rule: by descending score (ties in
+        // input order), a candidate seeds a group unless it lies strictly
+        // closer than `radius` to an earlier seed.
+        let mut order: Vec<usize> = (0..candidates.len()).collect();
+        order.sort_by(|&a, &b| candidates[b].score.partial_cmp(&candidates[a].score).unwrap().then(a.cmp(&b)));
+        let dist = |a: Point, b: Point| ((a.x as f64 - b.x as f64).powi(2) + (a.y as f64 - b.y as f64).powi(2)).sqrt();
+        let mut seeds: Vec<PeakCentre> = Vec::new();
+        for &k in &order {
+            if seeds.iter().all(|s| dist(s.centre, candidates[k].centre) >= radius) {
+                seeds.push(candidates[k]);
+            }
+        }
+        prop_assert_eq!(merged.len(), seeds.len());
+        for (g, s) in merged.iter().zip(&seeds) {
+            prop_assert_eq!(g.score, s.score, "groups come out in seed order with the seed's score");
+        }
+        // Seeds pairwise at least `radius` apart; every candidate within
+        // `radius` of a seed at least as strong.
+        for (i, a) in seeds.iter().enumerate() {
+            for b in &seeds[i + 1..] {
+                prop_assert!(dist(a.centre, b.centre) >= radius);
+            }
+        }
+        for c in &candidates {
+            prop_assert!(seeds.iter().any(|s| s.score >= c.score && (dist(s.centre, c.centre) < radius || s == c)));
+        }
     }
 }

@@ -277,6 +277,19 @@ fn options_from(args: &EvalArgs) -> Result<EvalOptions, UsageError> {
     };
     // The library's rules, as `frog_py` applies them.
     options.validate().map_err(|e| UsageError(e.to_string()))?;
+    // Checked before any work, so a typo costs no evaluation.
+    if let Some(plot) = &args.plot {
+        let extension = plot
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase);
+        if !matches!(extension.as_deref(), Some("png" | "svg")) {
+            return Err(UsageError(format!(
+                "--plot {}: the file name must end in .png or .svg",
+                plot.display()
+            )));
+        }
+    }
     Ok(options)
 }
 
@@ -369,7 +382,7 @@ fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
             &detections,
             &options,
         )?;
-        info!(model = %name, detections = report.detections, "evaluated");
+        info!(model = %name, kept_detections = report.kept_detections, "evaluated");
         models.push(report);
         bar.inc(1);
     }

@@ -229,6 +229,8 @@ pub struct MetricsAccumulator {
     from_p: ArgminDiff,
     from_r: ArgminDiff,
     from_both: ArgminDiff,
+    /// Whether some point had a recall that is not NaN.
+    recall_defined: bool,
 }
 
 impl MetricsAccumulator {
@@ -249,6 +251,7 @@ impl MetricsAccumulator {
             from_p: ArgminDiff::default(),
             from_r: ArgminDiff::default(),
             from_both: ArgminDiff::default(),
+            recall_defined: false,
         }
     }
 
@@ -256,6 +259,7 @@ impl MetricsAccumulator {
     #[inline(always)]
     pub fn push(&mut self, recall: f32, precision: f32, threshold: f32) {
         let (p, r) = (precision, recall);
+        self.recall_defined |= !r.is_nan();
         self.ap.add(r, p);
         self.ap11.add(r, p);
         let (lo, hi) = (1e-16f64 as f32, (2.0 + 1e-16f64) as f32);
@@ -319,9 +323,16 @@ impl MetricsAccumulator {
         let (peak_f1, peak_f1_threshold) = self
             .best_f1
             .map_or((f64::NAN, f64::NAN), |(f, t)| (f as f64, t as f64));
+        // Recall NaN everywhere (no ground truth at all): AP is undefined,
+        // like Peak-F1 and EER, not 0.
+        let undefined = self.points > 0 && !self.recall_defined;
         let metrics = Metrics {
-            ap: self.ap.mean(),
-            ap11: self.ap11.mean(),
+            ap: if undefined { f64::NAN } else { self.ap.mean() },
+            ap11: if undefined {
+                f64::NAN
+            } else {
+                self.ap11.mean()
+            },
             // scikit-learn flips the sign when recall decreases monotonically.
             auc: if self.never_up && self.some_down {
                 -self.area
@@ -442,6 +453,9 @@ pub fn recall_levels(n: usize) -> Vec<f64> {
 /// Linear in the number of points (one backward pass when recall never
 /// decreases, as on every curve this crate builds).
 pub fn interpolated_ap(curve: &PrCurve, levels: usize) -> f64 {
+    if !curve.is_empty() && curve.recall.iter().all(|r| r.is_nan()) {
+        return f64::NAN; // no ground truth: undefined, not 0
+    }
     interpolated_ap_with(curve, levels, recall_is_monotone(curve))
 }
 

@@ -601,7 +601,7 @@ fn walk_curves(
             // Curves built from counts have aligned first non-zero P and R
             // (see `MisalignedEer`), so this never falls back; if it did,
             // the stored curve (when kept) gives the exact EER.
-            let metrics = match metrics.finish() {
+            let mut metrics = match metrics.finish() {
                 Ok(m) => m,
                 Err(_) if keep_curves => Metrics::of(&curve, ap_points, eer_rule),
                 Err(MisalignedEer(m)) => {
@@ -609,6 +609,13 @@ fn walk_curves(
                     m
                 }
             };
+            if total_gt == 0 {
+                // Without ground truth recall is undefined, so is every metric
+                // (also with no detection at all, where the curve is empty).
+                metrics.ap = f64::NAN;
+                metrics.ap11 = f64::NAN;
+                metrics.auc = f64::NAN;
+            }
             (curve, metrics)
         })
         .collect()

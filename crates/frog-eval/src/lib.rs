@@ -13,11 +13,13 @@
 //! (the CLI does) and never panics on file contents: bad input is a typed
 //! [`io::ReadError`] or [`evaluate::EvalError`].
 
+#[cfg(feature = "cli")]
 pub mod cli;
 pub mod curve;
 pub mod evaluate;
 pub mod io;
 pub mod options;
+#[cfg(feature = "plot")]
 pub mod plot;
 pub mod range_bins;
 pub mod report;

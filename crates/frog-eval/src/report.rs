@@ -35,8 +35,8 @@ pub struct MeanMetrics {
 pub struct ModelReport {
     pub name: String,
     pub detections_path: String,
-    /// Detections left after the filter.
-    pub detections: usize,
+    /// Detections left after the filter (`kept_detections` in the JSON).
+    pub kept_detections: usize,
     pub curves: Vec<CurveReport>,
     /// Per-range recall/precision at the FROG Peak-F1 threshold (d = 0.5 m
     /// when evaluated, else the largest FROG distance); empty without FROG.
@@ -105,7 +105,7 @@ pub fn evaluate_model(
     let mut report = ModelReport {
         name: name.into(),
         detections_path: detections_path.into(),
-        detections: kept.num_items(),
+        kept_detections: kept.num_items(),
         curves,
         range_bins: Vec::new(),
         range_bins_distance: None,
@@ -172,7 +172,7 @@ pub fn to_json(
             let mut entry = Map::new();
             entry.insert("name".into(), json!(model.name));
             entry.insert("detections".into(), json!(model.detections_path));
-            entry.insert("kept_detections".into(), json!(model.detections));
+            entry.insert("kept_detections".into(), json!(model.kept_detections));
             for protocol in [Protocol::Frog, Protocol::Drow] {
                 let Some(mean) = model.mean(protocol) else { continue };
                 let distances: Map<String, Value> =

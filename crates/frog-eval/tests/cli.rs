@@ -333,8 +333,9 @@ fn missing_array() {
         ]),
     )
     .unwrap();
-    let out = run_pair(path.to_str().unwrap(), npz_path.to_str().unwrap());
-    assert_bad_input(&out, &["no_num.h5"]);
+    // Against a valid dataset, so that the detections' own error is the one shown.
+    let out = run_pair(&sample().0, npz_path.to_str().unwrap());
+    assert_bad_input(&out, &["no_nums.npz", "nums"]);
 }
 
 #[test]
@@ -481,11 +482,9 @@ fn bad_arguments() {
         "--plot",
         "/tmp/x.gif",
     ]);
-    assert_eq!(
-        out.status.code(),
-        Some(1),
-        "an unsupported output is not bad input"
-    );
+    // Rejected before the evaluation, as a bad argument.
+    assert_bad_input(&out, &["--plot /tmp/x.gif", ".png or .svg"]);
+    assert!(out.stdout.is_empty(), "nothing was evaluated");
     let out = frog_eval(&[
         "--dataset",
         &dataset,
@@ -566,4 +565,321 @@ fn kitti_directory_and_h5_detections_agree_with_npz() {
     std::fs::rename(kitti.join("000001.txt"), kitti.join("000002.txt")).unwrap();
     let out = run_pair(dataset.to_str().unwrap(), kitti.to_str().unwrap());
     assert_bad_input(&out, &["scan 1 has no file"]);
+}
+
+/// `frog-eval` on the sample with extra arguments.
+fn sample_with(extra: &[&str]) -> Output {
+    let (dataset, detections) = sample();
+    let mut args = vec!["--dataset", &dataset, "--detections", &detections];
+    args.extend_from_slice(extra);
+    frog_eval(&args)
+}
+
+#[test]
+fn absurd_options_are_bad_input_with_the_librarys_message() {
+    // The messages are `frog_eval::options`' own, which frog_py shows too.
+    for (extra, needle) in [
+        (
+            &["--max-range", "-1"][..],
+            "max_range (--max-range) must be a positive number of metres or inf, got -1",
+        ),
+        (&["--max-range", "0"][..], "max_range (--max-range)"),
+        (&["--max-range", "nan"][..], "max_range (--max-range)"),
+        (
+            &["--min-score", "nan"][..],
+            "min_score (--min-score) must be a number",
+        ),
+        (
+            &["--range-bin", "1e-9"][..],
+            "range_bin (--range-bin) must be a finite width of at least 0.01 m",
+        ),
+        (&["--range-bin", "1e-300"][..], "range_bin (--range-bin)"),
+        (&["--range-bin", "-2"][..], "range_bin (--range-bin)"),
+        (
+            &["--ap-points", "1"][..],
+            "ap_points (--ap-points) must be an integer in 2..=100000, got 1",
+        ),
+        (&["--ap-points", "1099511627776"][..], "got 1099511627776"),
+        (&["--distances", "0.3:1e-300:0.5"][..], "would give"),
+        (
+            &["--distances", "0.3,0.3"][..],
+            "same distance to the centimetre",
+        ),
+        (
+            &["--distances", "0.30:0.001:0.31"][..],
+            "same distance to the centimetre",
+        ),
+        (
+            &["--protocol", "drow", "--drow-distances", "0.5,0.501"][..],
+            "drow distances (--drow-distances)",
+        ),
+        (
+            &["--distances", "1e300"][..],
+            "not between 0.01 and 100 metres",
+        ),
+    ] {
+        let out = sample_with(extra);
+        assert_bad_input(&out, &[needle]);
+    }
+}
+
+#[test]
+fn huge_ranges_and_bins_do_not_allocate_per_metre() {
+    // Range bins cover at most 10,000 widths, whatever --max-range says; the
+    // far ground truth of the last case sets the range under `inf`.
+    let tmp = tempfile::tempdir().unwrap();
+    let far = tmp.path().join("far.h5");
+    let far_person = [1e30f32, 0.0, 0.3, 1e30, 0.0, 0.0];
+    write_h5(&far, |f| {
+        valid_layout(f, &[ONE_PERSON, far_person].concat(), &[0, 1], &[1, 1])
+    });
+    let dets = tmp.path().join("dets.npz");
+    write_npz(&dets, &[0.9, 1.0, 0.0, 0.8, 1e30, 0.0], &[0, 1], &[1, 1]);
+    for max_range in ["1e9", "1e30", "inf"] {
+        let json = tmp.path().join(format!("{max_range}.json"));
+        let out = frog_eval(&[
+            "--dataset",
+            far.to_str().unwrap(),
+            "--detections",
+            dets.to_str().unwrap(),
+            "--max-range",
+            max_range,
+            "--json",
+            json.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{max_range}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let doc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let bins = doc["models"][0]["range_bins"].as_array().unwrap();
+        assert!(
+            !bins.is_empty() && bins.len() <= 10_000,
+            "{max_range}: {} bins",
+            bins.len()
+        );
+        assert_eq!(bins[0]["ground_truth"], 1);
+    }
+}
+
+#[test]
+fn unwritten_huge_hdf5_arrays_are_rejected_before_allocating() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A few KB on disk declaring 2^31 x 6 float32 (51 GB) never written.
+    let path = tmp.path().join("huge_circles.h5");
+    write_h5(&path, |f| {
+        f.new_dataset::<f32>()
+            .chunk((1024, 6))
+            .shape((1usize << 31, 6))
+            .create("circles")?;
+        f.new_dataset_builder()
+            .with_data(&ndarray::arr1(&[0u32]))
+            .create("circle_idx")?;
+        f.new_dataset_builder()
+            .with_data(&ndarray::arr1(&[0u32]))
+            .create("circle_num")?;
+        Ok(())
+    });
+    assert!(std::fs::metadata(&path).unwrap().len() < 1 << 20);
+    let out = run_pair(path.to_str().unwrap(), &sample().1);
+    assert_bad_input(
+        &out,
+        &["huge_circles.h5", "`circles`", "at most 17179869184"],
+    );
+    // Within the cap but not backed by stored bytes: 2^26 rows.
+    let path = tmp.path().join("unwritten.h5");
+    write_h5(&path, |f| {
+        f.new_dataset::<f32>()
+            .chunk((1024, 6))
+            .shape((1usize << 26, 6))
+            .create("circles")?;
+        f.new_dataset_builder()
+            .with_data(&ndarray::arr1(&[0u32]))
+            .create("circle_idx")?;
+        f.new_dataset_builder()
+            .with_data(&ndarray::arr1(&[0u32]))
+            .create("circle_num")?;
+        Ok(())
+    });
+    let out = run_pair(path.to_str().unwrap(), &sample().1);
+    assert_bad_input(&out, &["unwritten.h5", "`circles`", "never written"]);
+    // A 2^33-entry index array.
+    let path = tmp.path().join("huge_idx.h5");
+    write_h5(&path, |f| {
+        let c = ndarray::Array2::from_shape_vec((1, 6), ONE_PERSON.to_vec()).unwrap();
+        f.new_dataset_builder().with_data(&c).create("circles")?;
+        f.new_dataset::<u32>()
+            .chunk(4096)
+            .shape(1usize << 33)
+            .create("circle_idx")?;
+        f.new_dataset_builder()
+            .with_data(&ndarray::arr1(&[1u32]))
+            .create("circle_num")?;
+        Ok(())
+    });
+    let out = run_pair(path.to_str().unwrap(), &sample().1);
+    assert_bad_input(&out, &["huge_idx.h5", "`circle_idx`", "declares"]);
+}
+
+/// An `.npz` with one deflated member (numpy's `savez_compressed`).
+fn deflated_npz(members: &[(&str, Vec<u8>)]) -> Vec<u8> {
+    use std::io::Write;
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let options = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated)
+        .large_file(true);
+    for (name, bytes) in members {
+        zip.start_file(format!("{name}.npy"), options).unwrap();
+        zip.write_all(bytes).unwrap();
+    }
+    zip.finish().unwrap().into_inner()
+}
+
+#[test]
+fn npz_members_inflate_only_what_their_header_implies() {
+    let tmp = tempfile::tempdir().unwrap();
+    let npy = |descr: &str, shape: &str, data_len: usize| {
+        let header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
+        let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+        bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+        bytes.extend_from_slice(header.as_bytes());
+        bytes.resize(bytes.len() + data_len, 0);
+        bytes
+    };
+    // A bomb: a one-row header followed by 200 MB of zeros (200 KB deflated).
+    let bomb = tmp.path().join("bomb.npz");
+    std::fs::write(
+        &bomb,
+        deflated_npz(&[
+            ("people", npy("<f4", "(1, 3)", 200 << 20)),
+            ("idxs", npy("<u4", "(1,)", 4)),
+            ("nums", npy("<u4", "(1,)", 4)),
+        ]),
+    )
+    .unwrap();
+    assert!(std::fs::metadata(&bomb).unwrap().len() < 2 << 20);
+    let out = run_pair(&sample().0, bomb.to_str().unwrap());
+    assert_bad_input(&out, &["bomb.npz", "`people`", "expected 12"]);
+    // A header declaring far more than the member could hold.
+    let liar = tmp.path().join("liar.npz");
+    std::fs::write(
+        &liar,
+        deflated_npz(&[
+            ("people", npy("<f4", "(1000000000000, 3)", 0)),
+            ("idxs", npy("<u4", "(1,)", 4)),
+            ("nums", npy("<u4", "(1,)", 4)),
+        ]),
+    )
+    .unwrap();
+    let out = run_pair(&sample().0, liar.to_str().unwrap());
+    assert_bad_input(&out, &["liar.npz", "`people`", "compressed bytes"]);
+}
+
+#[test]
+fn overlapping_layouts_are_rejected() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Every scan claims all rows: N x M items from M rows.
+    let path = tmp.path().join("overlap.h5");
+    let rows = [ONE_PERSON, ONE_PERSON, ONE_PERSON].concat();
+    write_h5(&path, |f| valid_layout(f, &rows, &[0, 0, 0], &[3, 3, 3]));
+    let out = run_pair(path.to_str().unwrap(), &sample().1);
+    assert_bad_input(
+        &out,
+        &[
+            "overlap.h5",
+            "circle_idx/circle_num",
+            "address 9 rows",
+            "there are 3",
+        ],
+    );
+    let good = tmp.path().join("good.h5");
+    write_h5(&good, |f| valid_layout(f, &ONE_PERSON, &[0], &[1]));
+    let dets = tmp.path().join("dets.npz");
+    write_npz(&dets, &[0.9, 1.0, 0.0, 0.8, 1.0, 0.0], &[0], &[2]);
+    assert!(run_pair(good.to_str().unwrap(), dets.to_str().unwrap())
+        .status
+        .success());
+}
+
+#[test]
+fn io_errors_say_the_reason_once() {
+    let out = run_pair(&sample().0, "/nonexistent/dets.npz");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "a missing input is bad input: {stderr}"
+    );
+    assert_eq!(
+        stderr.matches("No such file or directory").count(),
+        1,
+        "{stderr}"
+    );
+}
+
+#[test]
+fn no_ground_truth_gives_null_metrics() {
+    // SPEC 4 rule 3: nothing is credited; recall, AP, Peak-F1 and EER are
+    // undefined, all `null` in the JSON (not AP 0 beside NaN F1).
+    let tmp = tempfile::tempdir().unwrap();
+    let empty = tmp.path().join("nobody.h5");
+    write_h5(&empty, |f| valid_layout(f, &[], &[0, 0], &[0, 0]));
+    let dets = tmp.path().join("dets.npz");
+    write_npz(&dets, &[0.9, 1.0, 0.0], &[0, 1], &[1, 0]);
+    let json = tmp.path().join("out.json");
+    let out = frog_eval(&[
+        "--dataset",
+        empty.to_str().unwrap(),
+        "--detections",
+        dets.to_str().unwrap(),
+        "--protocol",
+        "both",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    for protocol in ["frog", "drow"] {
+        let m = &doc["models"][0][protocol]["distances"]["0.30"];
+        for key in ["ap", "ap11", "auc", "peak_f1", "eer"] {
+            assert!(m[key].is_null(), "{protocol} {key}: {m}");
+        }
+        assert!(doc["models"][0][protocol]["mean"]["ap"].is_null());
+    }
+}
+
+#[test]
+fn synth_leaves_nothing_behind_when_it_cannot_write() {
+    let tmp = tempfile::tempdir().unwrap();
+    // The output path is a directory: the rename fails after the file was written.
+    let blocked = tmp.path().join("blocked.h5");
+    std::fs::create_dir(&blocked).unwrap();
+    let npz_out = tmp.path().join("d.npz");
+    let out = frog_eval(&[
+        "synth",
+        "--scans",
+        "5",
+        "--dataset",
+        blocked.to_str().unwrap(),
+        "--detections",
+        npz_out.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
+    let left: Vec<_> = std::fs::read_dir(tmp.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        left,
+        vec![std::ffi::OsString::from("blocked.h5")],
+        "no temporary file left"
+    );
 }

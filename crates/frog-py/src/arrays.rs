@@ -59,6 +59,25 @@ fn dtype_name(arr: &Bound<'_, PyUntypedArray>) -> String {
         .unwrap_or_else(|_| "?".into())
 }
 
+/// Fails for data stored in the other byte order than this machine's:
+/// numpy calls such a dtype by the same name (`float32`), so without this
+/// check the message would read "cannot convert float32 to float32".
+fn check_byte_order(arr: &Bound<'_, PyUntypedArray>, name: &str) -> PyResult<()> {
+    let foreign = if cfg!(target_endian = "little") {
+        b'>'
+    } else {
+        b'<'
+    };
+    if arr.dtype().byteorder() == foreign {
+        return Err(PyTypeError::new_err(format!(
+            "`{name}` has dtype {} in {} byte order; convert with `{name}.astype({name}.dtype.newbyteorder('='))`",
+            dtype_name(arr),
+            if foreign == b'>' { "big-endian" } else { "little-endian" }
+        )));
+    }
+    Ok(())
+}
+
 /// `obj` as an array of exactly dtype `T` (named `dtype` in messages).
 pub fn typed<'py, T: Element>(
     obj: &Bound<'py, PyAny>,
@@ -66,6 +85,7 @@ pub fn typed<'py, T: Element>(
     dtype: &str,
 ) -> PyResult<Input<'py, T>> {
     let arr = untyped(obj, name)?;
+    check_byte_order(arr, name)?;
     if !arr.dtype().is_equiv_to(&numpy::dtype::<T>(obj.py())) {
         return Err(PyTypeError::new_err(format!(
             "`{name}` must have dtype {dtype}, got {}; convert with `{name}.astype(np.{dtype})`",
@@ -140,6 +160,7 @@ macro_rules! try_integer {
 pub fn indices(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<u64>> {
     let arr = untyped(obj, name)?;
     expect_ndim(name, arr.shape(), &[1], "(N,) of integers")?;
+    check_byte_order(arr, name)?;
     try_integer!(obj, name, i64, i32, u64, u32, i16, u16, i8, u8);
     Err(PyTypeError::new_err(format!(
         "`{name}` must have an integer dtype (int64, uint32, ...), got {}",
@@ -153,8 +174,9 @@ pub fn points(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Point>> {
     let input = float32(obj, name)?;
     let shape = &input.shape;
     if !(shape.len() == 2 && shape[1] >= 2) {
-        // `np.array([])` and other empty arrays mean "no points".
-        if shape.iter().product::<usize>() == 0 {
+        // `np.array([])` and `(0, k)` mean "no points"; `(2, 0)` is two
+        // rows without coordinates, an error.
+        if shape == &[0] || (shape.len() == 2 && shape[0] == 0) {
             return Ok(Vec::new());
         }
         return Err(PyValueError::new_err(format!(
@@ -173,7 +195,7 @@ pub fn detections(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Detection>
     let input = float32(obj, name)?;
     let shape = &input.shape;
     if !(shape.len() == 2 && shape[1] == 3) {
-        if shape.iter().product::<usize>() == 0 {
+        if shape == &[0] || (shape.len() == 2 && shape[0] == 0) {
             return Ok(Vec::new());
         }
         return Err(PyValueError::new_err(format!(

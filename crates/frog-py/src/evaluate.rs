@@ -88,7 +88,26 @@ impl Setup {
         out.set_item("protocol", self.protocol.name())?;
         out.set_item("scans", gt.num_scans())?;
         out.set_item("ground_truth", gt.num_items())?;
-        out.set_item("detections", report.detections)?;
+        // `kept_detections` as in the CLI's JSON; `detections` is the same
+        // count under its first name, kept for existing callers.
+        out.set_item("kept_detections", report.kept_detections)?;
+        out.set_item("detections", report.kept_detections)?;
+        let bins = PyList::empty(py);
+        for b in &report.range_bins {
+            let d = PyDict::new(py);
+            d.set_item("min_range", b.min_range)?;
+            d.set_item("max_range", b.max_range)?;
+            d.set_item("ground_truth", b.ground_truth)?;
+            d.set_item("detected", b.detected)?;
+            d.set_item("detections", b.detections)?;
+            d.set_item("true_positives", b.true_positives)?;
+            d.set_item("recall", b.recall)?;
+            d.set_item("precision", b.precision)?;
+            bins.append(d)?;
+        }
+        out.set_item("range_bins", bins)?;
+        out.set_item("range_bins_distance", report.range_bins_distance)?;
+        out.set_item("range_bins_threshold", report.range_bins_threshold)?;
         out.set_item(
             "distances",
             arrays::output(py, &[n], curves.iter().map(|c| c.distance).collect())?,

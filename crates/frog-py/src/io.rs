@@ -9,7 +9,7 @@ use std::path::PathBuf;
 
 fn to_py(e: ReadError) -> PyErr {
     match &e {
-        ReadError::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+        ReadError::Io { error, .. } if error.kind() == std::io::ErrorKind::NotFound => {
             PyFileNotFoundError::new_err(e.to_string())
         }
         ReadError::Io { .. } => PyOSError::new_err(e.to_string()),

@@ -22,16 +22,16 @@ const NUMS: [&str; 2] = ["nums", "circle_num"];
 
 /// Reads detections from a `.npz` file, an HDF5 file or a KITTI directory.
 pub fn read_detections(path: &Path) -> Result<DetectionsFile, ReadError> {
-    let meta = std::fs::metadata(path).map_err(|source| ReadError::Io {
+    let meta = std::fs::metadata(path).map_err(|error| ReadError::Io {
         path: path.into(),
-        source,
+        error,
     })?;
     let detections = if meta.is_dir() {
         kitti::read_dir(path)?
     } else {
-        let bytes = std::fs::read(path).map_err(|source| ReadError::Io {
+        let bytes = std::fs::read(path).map_err(|error| ReadError::Io {
             path: path.into(),
-            source,
+            error,
         })?;
         let arrays = if bytes.starts_with(b"PK") {
             let wanted: Vec<&str> = PEOPLE.iter().chain(&IDXS).chain(&NUMS).copied().collect();

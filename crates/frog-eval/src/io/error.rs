@@ -5,10 +5,12 @@ use thiserror::Error;
 /// one array name the array and say what was expected.
 #[derive(Debug, Error)]
 pub enum ReadError {
-    #[error("{}: cannot read: {source}", path.display())]
+    #[error("{}: cannot read: {error}", path.display())]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        // Not `source`: the message already carries it, and a chained
+        // source would print it twice.
+        error: std::io::Error,
     },
     #[error("{}: not {expected} ({detail})", path.display())]
     Format {

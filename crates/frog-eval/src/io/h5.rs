@@ -10,9 +10,9 @@ pub const SIGNATURE: &[u8] = b"\x89HDF\r\n\x1a\n";
 
 /// Opens an HDF5 file for reading.
 pub fn open(path: &Path) -> Result<hdf5::File, ReadError> {
-    let metadata = std::fs::metadata(path).map_err(|source| ReadError::Io {
+    let metadata = std::fs::metadata(path).map_err(|error| ReadError::Io {
         path: path.into(),
-        source,
+        error,
     })?;
     if metadata.is_dir() {
         return Err(ReadError::Format {
@@ -41,9 +41,9 @@ fn has_signature(path: &Path) -> Result<bool, ReadError> {
     let mut head = Vec::with_capacity(2048 + SIGNATURE.len());
     std::fs::File::open(path)
         .and_then(|f| f.take(2048 + SIGNATURE.len() as u64).read_to_end(&mut head))
-        .map_err(|source| ReadError::Io {
+        .map_err(|error| ReadError::Io {
             path: path.into(),
-            source,
+            error,
         })?;
     Ok([0usize, 512, 1024, 2048]
         .iter()

@@ -11,9 +11,9 @@ use std::path::Path;
 /// Reads a directory of per-scan KITTI files. Every scan `0..N-1` must have
 /// its file (an empty file is a scan without detections).
 pub fn read_dir(dir: &Path) -> Result<PerScan<Detection>, ReadError> {
-    let io = |source| ReadError::Io {
+    let io = |error| ReadError::Io {
         path: dir.into(),
-        source,
+        error,
     };
     let mut files = Vec::new();
     for entry in std::fs::read_dir(dir).map_err(io)? {
@@ -52,9 +52,9 @@ pub fn read_dir(dir: &Path) -> Result<PerScan<Detection>, ReadError> {
                 ),
             });
         }
-        let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| ReadError::Io {
             path: path.clone(),
-            source,
+            error,
         })?;
         detections.push_scan(parse_file(path, &text)?);
     }
