@@ -6,5 +6,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 # frog-py is a Python extension: maturin builds it, pytest tests it.
 cargo test --workspace --all-targets --locked --exclude frog-py
+# The extension links the evaluator library only: no CLI, plot or log crates.
+if cargo tree --locked -p frog-py -e normal --prefix none | grep -E '^(clap|indicatif|plotters|tracing-subscriber) v'; then
+    echo "scripts/test.sh: frog-py depends on frog-eval's CLI crates (enable only its library)" >&2
+    exit 1
+fi
 bash scripts/python-env.sh
 "${FROG_VENV:-$PWD/.venv}/bin/python" -m pytest -q -p no:cacheprovider crates/frog-py/tests

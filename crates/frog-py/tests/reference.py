@@ -159,12 +159,12 @@ def split(items, idx, num):
 
 
 def filter_detections(det, idx, num, min_score=0.01, max_range=10.0):
-    """SPEC 3: drop score < min_score or range > max_range (float32), per scan."""
+    """SPEC 3: drop score < min_score or hypot(x, y) > max_range, per scan."""
     idx, num = np.asarray(idx, np.int64), np.asarray(num, np.int64)
     scan = np.repeat(np.arange(len(num)), num)
     rows = np.repeat(idx - (np.cumsum(num) - num), num) + np.arange(int(num.sum()))
     det = det[rows]
-    keep = (det[:, 0] >= min_score) & (np.sqrt(det[:, 1] * det[:, 1] + det[:, 2] * det[:, 2]) <= np.float32(max_range))
+    keep = (det[:, 0] >= min_score) & (np.hypot(det[:, 1].astype(np.float64), det[:, 2].astype(np.float64)) <= float(np.float32(max_range)))
     kept_num = np.bincount(scan[keep], minlength=len(num)).astype(np.int64)
     return det[keep], np.cumsum(kept_num) - kept_num, kept_num
 

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 import frog_py
 
@@ -24,4 +25,19 @@ def test_sample_end_to_end(sample_dir):
     z = np.load(sample_dir / "synthetic.npz")
     out = frog_py.evaluate(data["circles"], data["circle_idx"], data["circle_num"], z["people"].reshape(-1, 3), z["idxs"], z["nums"])
     assert out["scans"] == len(data["circle_idx"])
-    assert 0.0 < out["mean"]["ap"] <= 1.0
+    # The numbers themselves, against the numpy version of SPEC 3 and 4
+    # (filter, curve, metrics) written from the text.
+    import reference
+
+    gt = data["circles"][:, :2].copy()
+    det, di, dn = reference.filter_detections(z["people"].reshape(-1, 3), z["idxs"], z["nums"])
+    distances = [0.30, 0.35, 0.40, 0.45, 0.50]
+    curves = reference.frog_curve_numpy(gt, data["circle_idx"], data["circle_num"], det, di, dn, distances)
+    for k, (r, p, t) in enumerate(curves):
+        np.testing.assert_array_equal(out["curves"][k]["recall"], r)
+        np.testing.assert_array_equal(out["curves"][k]["precision"], p)
+        m = reference.metrics(r, p, t)
+        assert out["ap"][k] == pytest.approx(m["ap"], abs=1e-9)
+        assert out["peak_f1"][k] == pytest.approx(m["peak_f1"], abs=1e-9)
+    assert out["kept_detections"] == len(det)
+    assert out["mean"]["ap"] == pytest.approx(np.mean(out["ap"]), abs=1e-12)

@@ -7,7 +7,7 @@ import frog_py
 from conftest import HERE
 
 STUB = HERE.parent / "frog_py.pyi"
-TYPING_ONLY = {"F32", "F64", "I64", "IntArray", "Ragged", "PeakProperties", "CurveDict", "MeanDict", "EvalResult", "Dataset"}
+TYPING_ONLY = {"F32", "F64", "I64", "IntArray", "Ragged", "PeakProperties", "CurveDict", "MeanDict", "EvalResult", "RangeBinDict", "Dataset"}
 
 
 def params(node):
