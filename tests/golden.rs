@@ -58,8 +58,18 @@ fn check_case(case: &str) {
     let fast = evaluate(&dataset.ground_truth, &filtered, &request).unwrap();
     let oracle = evaluate_oracle(&dataset.ground_truth, &filtered, &request).unwrap();
     assert_eq!(fast, oracle, "{case}: fast and oracle differ");
+    // The metrics the evaluator reports (fed while walking, curves not kept),
+    // not recomputed here from the curve.
+    let walked = frog_eval::evaluate::evaluate_with_metrics(
+        &dataset.ground_truth,
+        &filtered,
+        &request,
+        101,
+        false,
+    )
+    .unwrap();
     let mut frog_metrics = Vec::new();
-    for result in &fast {
+    for (result, reported) in fast.iter().zip(&walked.curves) {
         let (name, rule) = match result.protocol {
             Protocol::Frog => ("frog", EerRule::Frog),
             Protocol::Drow => ("drow", EerRule::Drow),
@@ -105,7 +115,13 @@ fn check_case(case: &str) {
                 }
             }
         }
-        let m = Metrics::of(got, 101, rule);
+        assert!(reported.curve.is_empty() && reported.distance == result.distance);
+        let m = reported.metrics;
+        let from_curve = Metrics::of(got, 101, rule);
+        assert!(
+            (m.ap - from_curve.ap).abs() < 1e-12 && m.eer == from_curve.eer,
+            "{label}"
+        );
         let e = &expected[name][&d];
         assert_close(&label, "ap101", m.ap, &e["ap101"]);
         assert_close(&label, "ap11", m.ap11, &e["ap11"]);

@@ -130,12 +130,26 @@ proptest! {
             }
         }
         for d in [0.3, 0.5] {
-            let fast = bare.frog_range_bins(&gt, &dets, d, threshold, width, 1.5).unwrap();
+            let fast = bare.frog_range_bins(d, threshold, width, 1.5).unwrap();
             let slow = frog_eval::range_bins::range_bins(&gt, &dets, d as f32, threshold, width, 1.5);
             prop_assert_eq!(format!("{fast:?}"), format!("{slow:?}"));
         }
         // A distance that was not evaluated has no bins.
-        prop_assert!(bare.frog_range_bins(&gt, &dets, 0.42, threshold, width, 1.5).is_none());
+        prop_assert!(bare.frog_range_bins(0.42, threshold, width, 1.5).is_none());
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 60, ..ProptestConfig::default() })]
+
+    /// More distances than one byte (9) and than one mask word (70) of
+    /// credits: the multi-byte rows and the 64-distance chunks equal the
+    /// oracle, distance by distance.
+    #[test]
+    fn many_distances_equal_the_oracle((gt, dets) in dataset(), many in prop_oneof![Just(9usize), Just(70)]) {
+        let distances: Vec<f64> = (0..many).map(|i| 0.05 + i as f64 * 0.013).collect();
+        let request = EvalRequest { frog: distances.clone(), drow: distances[..many.min(12)].to_vec() };
+        prop_assert_eq!(evaluate(&gt, &dets, &request).unwrap(), evaluate_oracle(&gt, &dets, &request).unwrap());
     }
 }
 

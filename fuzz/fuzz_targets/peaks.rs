@@ -20,8 +20,14 @@ fuzz_target!(|data: &[u8]| {
     for (i, v) in floats.iter().enumerate() {
         if i % 2 == 0 { ranges[(i / 2) % 720] = *v } else { confidence[(i / 2) % 720] = *v }
     }
-    for d in lfe_peaks(&g, &ranges, &confidence, &params).unwrap() {
-        assert!(d.x.is_finite() && d.y.is_finite());
+    let result = lfe_peaks(&g, &ranges, &confidence, &params);
+    // +inf confidence is the one input error: it would become a score.
+    if let Some(index) = confidence.iter().position(|&c| c == f32::INFINITY) {
+        assert_eq!(result, Err(frog_core::peaks::PeaksError::InfiniteConfidence { index }));
+        return;
+    }
+    for d in result.unwrap() {
+        assert!(d.x.is_finite() && d.y.is_finite() && d.score.is_finite());
         assert!((d.x as f64).hypot(d.y as f64) <= g.far() + 1e-3);
     }
 });

@@ -8,6 +8,13 @@ use thiserror::Error;
 /// Most beams a scan may have (2^24; real sensors have thousands).
 pub const MAX_BEAMS: usize = 1 << 24;
 
+/// Shortest length a geometry may have (1 mm): person radius, `far - near`.
+pub const MIN_LENGTH: f64 = 1e-3;
+/// Longest length a geometry may have (1,000 km): `far`, person radius.
+pub const MAX_LENGTH: f64 = 1e6;
+/// Smallest angle between beams (1 nanoradian).
+pub const MIN_INCREMENT: f64 = 1e-9;
+
 /// Relative slack on "at most one turn", for increments rounded to float32
 /// in a `LaserScan`.
 const TURN_SLACK: f64 = 1e-6;
@@ -100,6 +107,19 @@ impl ScanGeometry {
         {
             return Err(GeometryError::Invalid(format!(
                 "{g:?}: need 0 < beams <= {MAX_BEAMS}, increment > 0, 0 <= near < far and radius > 0, all finite"
+            )));
+        }
+        // Physical scales: millimetres to a thousand kilometres, and beams at
+        // least a nanoradian apart. Beyond them arithmetic meets subnormal
+        // floats (anchor depths of 1e-320 m) and nothing sensible remains.
+        if !(person_radius >= MIN_LENGTH
+            && far - near >= MIN_LENGTH
+            && far <= MAX_LENGTH
+            && person_radius <= MAX_LENGTH
+            && angle_increment >= MIN_INCREMENT)
+        {
+            return Err(GeometryError::Invalid(format!(
+                "{g:?}: need person radius and far - near of at least {MIN_LENGTH} m, far and radius at most {MAX_LENGTH} m, and beams at least {MIN_INCREMENT} rad apart"
             )));
         }
         let turn = std::f64::consts::TAU * (1.0 + TURN_SLACK);
@@ -396,6 +416,14 @@ mod tests {
         assert!(normalize_range(5.0, f64::NAN, f64::NAN).is_nan());
         assert!(normalize_range(5.0, 0.2, f64::NAN).is_nan());
         assert_eq!(normalize_range(5.0, f64::NAN, 10.0), 0.5);
+    }
+
+    #[test]
+    fn physical_scales_only() {
+        assert!(ScanGeometry::new(432, 1e-309, 7.9e-310, 2e-322, 1.2e-317, 5.3e-320).is_err());
+        assert!(ScanGeometry::centred(720, 3.0, 0.1, 10.0, 1e-4).is_err());
+        assert!(ScanGeometry::centred(720, 3.0, 0.1, 1e7, 0.4).is_err());
+        assert!(ScanGeometry::centred(720, 3.0, 0.1, 1e6, 1e-3).is_ok());
     }
 
     #[test]

@@ -766,7 +766,7 @@ mod tests {
 
     #[test]
     fn tiny_radius_is_too_many_anchors_not_none() {
-        let g = ScanGeometry::centred(720, 3.0, 0.1, 1000.0, 1e-9).unwrap();
+        let g = ScanGeometry::centred(720, 3.0, 0.1, 1000.0, 1e-3).unwrap();
         assert!(matches!(
             AnchorGrid::new(g),
             Err(PpnError::TooManyAnchors { .. })

@@ -61,19 +61,29 @@ proptest! {
     ) {
         let nearest: Vec<_> = dets.iter().map(|&p| matching::nearest_ground_truth(&gt, p)).collect();
         let thresholds: Vec<f32> = thresholds.iter().map(|&d| d as f32).collect();
-        let mut masks = vec![u64::MAX; dets.len()];
-        matching::frog_credit_masks(&nearest, gt.len(), &thresholds, &mut Vec::new(), &mut masks);
+        // As the evaluator calls it: 64 distances per call, one bit each.
+        let mut masks: Vec<Vec<u64>> = Vec::new();
+        for chunk in thresholds.chunks(matching::MASK_DISTANCES) {
+            let mut m = vec![u64::MAX; dets.len()];
+            matching::frog_credit_masks(&nearest, gt.len(), chunk, &mut Vec::new(), &mut m);
+            for v in &m {
+                prop_assert_eq!(v.checked_shr(chunk.len() as u32).unwrap_or(0), 0, "no bit beyond the chunk's thresholds");
+            }
+            masks.push(m);
+        }
         for (k, &d) in thresholds.iter().enumerate() {
             let mut one = vec![0u8; dets.len()];
             matching::frog_credits_from_nearest(&nearest, gt.len(), d, &mut Vec::new(), &mut one);
+            let (chunk, bit) = (k / matching::MASK_DISTANCES, k % matching::MASK_DISTANCES);
             for (j, &c) in one.iter().enumerate() {
-                let bit = if k < matching::MASK_DISTANCES { (masks[j] >> k) & 1 } else { 0 };
-                let want = if k < matching::MASK_DISTANCES { c as u64 } else { 0 };
-                prop_assert_eq!(bit, want, "detection {} distance {}", j, d);
+                prop_assert_eq!((masks[chunk][j] >> bit) & 1, c as u64, "detection {} distance {}", j, d);
             }
         }
-        for m in &masks {
-            prop_assert_eq!(m.checked_shr(thresholds.len() as u32).unwrap_or(0), 0, "no bit beyond the thresholds");
+        // A 65th threshold is ignored, not wrapped into bit 0.
+        if thresholds.len() > matching::MASK_DISTANCES {
+            let mut m = vec![0u64; dets.len()];
+            matching::frog_credit_masks(&nearest, gt.len(), &thresholds, &mut Vec::new(), &mut m);
+            prop_assert_eq!(&m, &masks[0]);
         }
     }
 

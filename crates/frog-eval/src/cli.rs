@@ -64,10 +64,10 @@ pub struct EvalArgs {
     #[arg(long, value_enum, default_value = "frog")]
     pub protocol: ProtocolChoice,
     /// FROG association distances in metres: START:STEP:END or a comma list.
-    #[arg(long, default_value = "0.30:0.05:0.50")]
+    #[arg(long, default_value = "0.30:0.05:0.50", allow_hyphen_values = true)]
     pub distances: String,
     /// DROW association distances in metres: START:STEP:END or a comma list.
-    #[arg(long, default_value = "0.30,0.50")]
+    #[arg(long, default_value = "0.30,0.50", allow_hyphen_values = true)]
     pub drow_distances: String,
     /// Recall levels of the interpolated AP, 2..=100000 (101 as in the paper; 11 as the released benchmark.py).
     #[arg(long, default_value_t = 101)]
@@ -192,7 +192,12 @@ pub fn parse_distances(text: &str) -> Result<Vec<f64>, UsageError> {
                 .map(|i| ((start + i as f64 * step) * 1e6).round() / 1e6)
                 .collect()
         }
-        [_] => text.split(',').map(number).collect::<Result<Vec<_>, _>>()?,
+        // Any number: the range rules (and their messages) are the
+        // library's, checked with the other options.
+        [_] => text
+            .split(',')
+            .map(|s| s.trim().parse::<f64>().map_err(|_| bad()))
+            .collect::<Result<Vec<_>, _>>()?,
         _ => return Err(bad()),
     };
     if values.is_empty() {
@@ -452,7 +457,11 @@ fn write_outputs(
                     .iter()
                     .filter_map(|m| {
                         m.at(protocol, d).map(|c| PlotSeries {
-                            label: format!("{} (AP {:.3})", m.name, c.metrics.ap),
+                            // Each protocol's own AP, as in its table.
+                            label: match protocol {
+                                Protocol::Frog => format!("{} (AP {:.3})", m.name, c.metrics.ap),
+                                Protocol::Drow => format!("{} (AUC {:.3})", m.name, c.metrics.auc),
+                            },
                             curve: &c.curve,
                         })
                     })
@@ -595,7 +604,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     let t_both = ms(t);
     let threshold = report.range_bins_threshold.unwrap_or(0.5) as f32;
     let t = Instant::now();
-    std::hint::black_box(both.frog_range_bins(gt, &kept, 0.5, threshold, 2.0, 10.0));
+    std::hint::black_box(both.frog_range_bins(0.5, threshold, 2.0, 10.0));
     let t_bins = ms(t);
     let t = Instant::now();
     std::hint::black_box(crate::range_bins::range_bins(

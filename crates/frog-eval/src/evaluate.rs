@@ -291,9 +291,12 @@ pub struct EvaluatedCurve {
 /// per detection the FROG credits and nearest ground truth that range
 /// statistics are made from ([`Evaluation::frog_range_bins`]).
 #[derive(Debug, Clone)]
-pub struct Evaluation {
+pub struct Evaluation<'a> {
     pub curves: Vec<EvaluatedCurve>,
     frog: Option<FrogCredits>,
+    /// The inputs the credits belong to (so range bins cannot be asked of others).
+    ground_truth: &'a PerScan<Point>,
+    detections: &'a PerScan<Detection>,
 }
 
 /// FROG credits of every detection (flat scan order) at every FROG distance,
@@ -312,13 +315,13 @@ const NO_GROUND_TRUTH: u32 = u32::MAX;
 /// distances computed per scan in parallel, and each curve walked once,
 /// feeding its metrics as it goes. Curves are stored only when
 /// `keep_curves` (the table and JSON need only the metrics).
-pub fn evaluate_with_metrics(
-    ground_truth: &PerScan<Point>,
-    detections: &PerScan<Detection>,
+pub fn evaluate_with_metrics<'a>(
+    ground_truth: &'a PerScan<Point>,
+    detections: &'a PerScan<Detection>,
     request: &EvalRequest,
     ap_points: usize,
     keep_curves: bool,
-) -> Result<Evaluation, EvalError> {
+) -> Result<Evaluation<'a>, EvalError> {
     request.validate()?;
     let flat = Flat::new(ground_truth, detections)?;
     if !request.drow.is_empty() {
@@ -453,7 +456,12 @@ pub fn evaluate_with_metrics(
     // Both protocols at once: their per-scan work and curve walks share the cores.
     let ((mut curves, frog), drow) = rayon::join(frog_part, drow_part);
     curves.extend(drow);
-    Ok(Evaluation { curves, frog })
+    Ok(Evaluation {
+        curves,
+        frog,
+        ground_truth,
+        detections,
+    })
 }
 
 /// A slice that parallel workers write at disjoint indices.
@@ -480,23 +488,23 @@ impl<'a, T: Copy> SyncSlice<'a, T> {
     }
 }
 
-impl Evaluation {
+impl Evaluation<'_> {
     /// Recall and precision per range bin at FROG distance `distance` (one
-    /// of the evaluated ones) and score threshold `threshold`, from the
-    /// credits already computed: a scan's detections at or above the
+    /// of the evaluated ones; `None` otherwise) and score threshold
+    /// `threshold`, from the credits already computed for the evaluated
+    /// ground truth and detections: a scan's detections at or above the
     /// threshold are a prefix of its admission order, and a credit depends
     /// only on the admissions before it, so they are the credits of
     /// matching that prefix alone, which is what
     /// [`crate::range_bins::range_bins`] (the oracle) recomputes.
     pub fn frog_range_bins(
         &self,
-        ground_truth: &PerScan<Point>,
-        detections: &PerScan<Detection>,
         distance: f64,
         threshold: f32,
         width: f64,
         max_range: f64,
     ) -> Option<Vec<RangeBin>> {
+        let (ground_truth, detections) = (self.ground_truth, self.detections);
         let frog = self.frog.as_ref()?;
         let k = frog.distances.iter().position(|&d| d == distance)?;
         let empty = RangeBins::new(width, max_range)?;

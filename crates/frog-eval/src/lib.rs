@@ -8,6 +8,10 @@
 //! ([`plot`]), synthetic benchmark data ([`synth`]) and the `frog-eval` CLI
 //! ([`cli`]).
 //!
+//! Features: `cli` (default; the `frog-eval` binary with clap, progress
+//! bars and log output, and [`plot`]) and `plot` (PR-curve plots). Without
+//! them the crate is the evaluator library alone, as `frog_py` uses it.
+//!
 //! Architecture invariant: matching semantics live in `frog-core` only; this
 //! crate orders, aggregates and presents. It never prints from library code
 //! (the CLI does) and never panics on file contents: bad input is a typed

@@ -6,7 +6,8 @@ use frog_core::matching;
 use frog_core::{Detection, PerScan, Point};
 use serde::Serialize;
 
-/// Counts and rates of one range bin `[min_range, max_range)` metres.
+/// Counts and rates of one range bin `[min_range, max_range)` metres (the
+/// last bin `[min_range, max_range]`, as the detection filter keeps its limit).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RangeBin {
     pub min_range: f64,
@@ -33,6 +34,9 @@ use frog_core::geometry::point_range as range;
 #[derive(Debug, Clone)]
 pub(crate) struct RangeBins {
     width: f64,
+    /// The end of the last bin, which is closed: the filter keeps
+    /// `range <= max_range`, so a detection exactly there is counted.
+    max_range: f64,
     bins: Vec<RangeBin>,
 }
 
@@ -56,12 +60,25 @@ impl RangeBins {
                 precision: f64::NAN,
             })
             .collect();
-        Some(Self { width, bins })
+        Some(Self {
+            width,
+            max_range,
+            bins,
+        })
     }
 
     fn bin_of(&self, p: Point) -> Option<usize> {
-        let b = (range(p) / self.width).floor();
-        (b >= 0.0 && (b as usize) < self.bins.len()).then_some(b as usize)
+        let r = range(p);
+        let b = (r / self.width).floor();
+        if !(b >= 0.0) {
+            return None;
+        }
+        if (b as usize) < self.bins.len() {
+            Some(b as usize)
+        } else {
+            // `[.., max_range]`: the last bin includes its end.
+            (r <= self.max_range).then_some(self.bins.len() - 1)
+        }
     }
 
     pub(crate) fn count_ground_truth(&mut self, g: Point) {

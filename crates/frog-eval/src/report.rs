@@ -130,14 +130,7 @@ pub fn evaluate_model(
                     + 1e-9
             };
             report.range_bins = evaluation
-                .frog_range_bins(
-                    ground_truth,
-                    &kept,
-                    d,
-                    threshold as f32,
-                    options.range_bin_width,
-                    max_range,
-                )
+                .frog_range_bins(d, threshold as f32, options.range_bin_width, max_range)
                 .unwrap_or_default();
             report.range_bins_distance = Some(d);
             report.range_bins_threshold = Some(threshold);

@@ -664,15 +664,12 @@ fn huge_ranges_and_bins_do_not_allocate_per_metre() {
     }
 }
 
-#[test]
-fn unwritten_huge_hdf5_arrays_are_rejected_before_allocating() {
-    let tmp = tempfile::tempdir().unwrap();
-    // A few KB on disk declaring 2^31 x 6 float32 (51 GB) never written.
-    let path = tmp.path().join("huge_circles.h5");
-    write_h5(&path, |f| {
+/// A dataset whose `circles` declares `rows` x 6 float32 in chunks, never written.
+fn write_unwritten_circles(path: &Path, rows: usize) {
+    write_h5(path, |f| {
         f.new_dataset::<f32>()
             .chunk((1024, 6))
-            .shape((1usize << 31, 6))
+            .shape((rows, 6))
             .create("circles")?;
         f.new_dataset_builder()
             .with_data(&ndarray::arr1(&[0u32]))
@@ -682,6 +679,14 @@ fn unwritten_huge_hdf5_arrays_are_rejected_before_allocating() {
             .create("circle_num")?;
         Ok(())
     });
+}
+
+#[test]
+fn unwritten_huge_hdf5_arrays_are_rejected_before_allocating() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A few KB on disk declaring 2^31 x 6 float32 (51 GB) never written.
+    let path = tmp.path().join("huge_circles.h5");
+    write_unwritten_circles(&path, 1 << 31);
     assert!(std::fs::metadata(&path).unwrap().len() < 1 << 20);
     let out = run_pair(path.to_str().unwrap(), &sample().1);
     assert_bad_input(
@@ -690,19 +695,7 @@ fn unwritten_huge_hdf5_arrays_are_rejected_before_allocating() {
     );
     // Within the cap but not backed by stored bytes: 2^26 rows.
     let path = tmp.path().join("unwritten.h5");
-    write_h5(&path, |f| {
-        f.new_dataset::<f32>()
-            .chunk((1024, 6))
-            .shape((1usize << 26, 6))
-            .create("circles")?;
-        f.new_dataset_builder()
-            .with_data(&ndarray::arr1(&[0u32]))
-            .create("circle_idx")?;
-        f.new_dataset_builder()
-            .with_data(&ndarray::arr1(&[0u32]))
-            .create("circle_num")?;
-        Ok(())
-    });
+    write_unwritten_circles(&path, 1 << 26);
     let out = run_pair(path.to_str().unwrap(), &sample().1);
     assert_bad_input(&out, &["unwritten.h5", "`circles`", "never written"]);
     // A 2^33-entry index array.
@@ -761,7 +754,11 @@ fn npz_members_inflate_only_what_their_header_implies() {
     .unwrap();
     assert!(std::fs::metadata(&bomb).unwrap().len() < 2 << 20);
     let out = run_pair(&sample().0, bomb.to_str().unwrap());
-    assert_bad_input(&out, &["bomb.npz", "`people`", "expected 12"]);
+    // Inflation stopped one byte past the 12 the header implies.
+    assert_bad_input(
+        &out,
+        &["bomb.npz", "`people`", "data has 13 bytes, expected 12"],
+    );
     // A header declaring far more than the member could hold.
     let liar = tmp.path().join("liar.npz");
     std::fs::write(
@@ -882,4 +879,34 @@ fn synth_leaves_nothing_behind_when_it_cannot_write() {
         vec![std::ffi::OsString::from("blocked.h5")],
         "no temporary file left"
     );
+}
+
+#[test]
+fn npz_directory_lying_about_sizes_cannot_force_an_allocation() {
+    use std::io::Write;
+    // A deflated member whose header declares 3e11 rows, in an archive whose
+    // directory claims 4 GB of compressed data for it.
+    let header = "{'descr': '<f4', 'fortran_order': False, 'shape': (300000000000, 3), }";
+    let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+    npy.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    npy.extend_from_slice(header.as_bytes());
+    npy.resize(npy.len() + 4096, 0);
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let options = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated)
+        .large_file(false);
+    zip.start_file("people.npy", options).unwrap();
+    zip.write_all(&npy).unwrap();
+    let mut bytes = zip.finish().unwrap().into_inner();
+    // Patch the compressed size in the local (offset 18) and central (offset
+    // 20) headers.
+    for (signature, offset) in [(b"PK\x03\x04", 18), (b"PK\x01\x02", 20)] {
+        let at = bytes.windows(4).position(|w| w == signature).unwrap() + offset;
+        bytes[at..at + 4].copy_from_slice(&0xFFFF_FFFEu32.to_le_bytes());
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("liar_directory.npz");
+    std::fs::write(&path, &bytes).unwrap();
+    let out = run_pair(&sample().0, path.to_str().unwrap());
+    assert_bad_input(&out, &["liar_directory.npz"]);
 }

@@ -10,16 +10,7 @@ import pytest
 
 import frog_py
 
-F32 = np.float32
-GT = np.array([[1.0, 0.0], [2.0, 1.0]], F32)
-DET = np.array([[0.9, 1.0, 0.0], [0.5, 2.0, 1.0]], F32)
-IDX, NUM = np.array([0]), np.array([2])
-
-
-def evaluate(**overrides):
-    args = dict(gt=GT, gt_idx=IDX, gt_num=NUM, det=DET, det_idx=IDX, det_num=NUM)
-    args.update(overrides)
-    return frog_py.evaluate(**args)
+from test_bad_input import DET, F32, GT, IDX, NUM, evaluate  # the same small case
 
 
 @pytest.mark.parametrize("max_range", [1e9, 1e30, float("inf")])
@@ -72,9 +63,18 @@ def test_indices_are_bounded_like_the_file_readers():
 
 
 def test_tiny_person_radius_is_too_many_anchors():
-    g = frog_py.ScanGeometry(720, fov=3.0, near=0.1, far=1000.0, person_radius=1e-9)
+    g = frog_py.ScanGeometry(720, fov=3.0, near=0.1, far=1000.0, person_radius=1e-3)
     with pytest.raises(ValueError, match="exceed the supported 16777216 anchors"):
         frog_py.AnchorGrid(g)
+
+
+def test_geometry_scales_are_physical():
+    # Subnormal lengths (the fuzzer's far = 1e-317 m) and sub-nanoradian beams.
+    for kwargs in [dict(person_radius=1e-9), dict(near=0.0, far=1e-317), dict(far=1e7)]:
+        with pytest.raises(ValueError, match="at least 0.001 m"):
+            frog_py.ScanGeometry(720, **kwargs)
+    with pytest.raises(ValueError, match="at least 1e-9 rad apart"):
+        frog_py.ScanGeometry.from_laser_scan(0.0, 1e-12, 720, 0.1, 10.0)
 
 
 def test_oversized_drow_scan_is_an_error():
@@ -107,3 +107,36 @@ def test_options_message_is_the_clis():
     with pytest.raises(ValueError) as e:
         evaluate(max_range=-1.0)
     assert str(e.value) == "max_range (--max-range) must be a positive number of metres or inf, got -1"
+
+
+def test_external_storage_and_wrong_shapes_are_rejected_before_reading(tmp_path):
+    # Data in another file (here /dev/zero): its size is not this file's.
+    path = tmp_path / "external.h5"
+    with h5py.File(path, "w") as f:
+        f.create_dataset("circles", shape=(2**26, 6), dtype="f4", external=[("/dev/zero", 0, h5py.h5f.UNLIMITED)])
+        f["circle_idx"] = np.zeros(1, np.uint32)
+        f["circle_num"] = np.zeros(1, np.uint32)
+    with pytest.raises(ValueError, match="external.h5: array `circles`: its data live in other files"):
+        frog_py.read_dataset(path)
+    # A wrong shape is refused from the header: a 2^28 `split` for one scan
+    # is never read (reading would take gigabytes once widened).
+    path = tmp_path / "long_split.h5"
+    with h5py.File(path, "w") as f:
+        f["circles"] = np.zeros((0, 6), np.float32)
+        f["circle_idx"] = np.zeros(1, np.uint32)
+        f["circle_num"] = np.zeros(1, np.uint32)
+        f.create_dataset("split", shape=(2**28,), dtype="u1", chunks=(2**16,), compression="gzip", fillvalue=0)
+        f["split"][:2**16] = 0  # stored bytes, so only the shape is wrong
+    with pytest.raises(ValueError, match=r"`split` has shape \[268435456\], expected \(1,\)"):
+        frog_py.read_dataset(path)
+
+
+def test_range_bins_include_the_filter_limit():
+    # A ground truth and a detection exactly at 10 m: kept by the filter,
+    # so counted in the last bin.
+    gt = np.array([[6.0, 8.0]], F32)
+    det = np.array([[0.9, 6.0, 8.0]], F32)
+    out = frog_py.evaluate(gt, IDX, np.array([1]), det, IDX, np.array([1]))
+    last = out["range_bins"][-1]
+    assert (last["ground_truth"], last["detections"], last["detected"]) == (1, 1, 1)
+    assert sum(b["detections"] for b in out["range_bins"]) == out["kept_detections"] == 1

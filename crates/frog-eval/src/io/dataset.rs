@@ -125,22 +125,23 @@ pub fn read_dataset_arrays(path: &Path) -> Result<DatasetArrays, ReadError> {
         num,
     } = read_annotations(&file, path)?;
     let n = dataset.num_scans();
-    let scans = h5::read(&file, path, "scans", "float32 (N, W) ranges in metres")?;
-    if scans.shape.len() != 2 || scans.shape[0] != n {
-        return Err(ReadError::WrongShape {
-            path: path.into(),
-            array: "scans".into(),
-            found: scans.shape.clone(),
-            expected: format!("({n}, W): one row of ranges per scan"),
-        });
-    }
+    let scans = h5::read_shaped(
+        &file,
+        path,
+        "scans",
+        "float32 (N, W) ranges in metres",
+        &format!("({n}, W): one row of ranges per scan"),
+        |s| s.len() == 2 && s[0] == n,
+    )?;
     let num_beams = scans.shape[1];
     let scans = scans.into_f32(path, "scans")?;
-    let timestamps = h5::read(
+    let timestamps = h5::read_shaped(
         &file,
         path,
         "timestamps",
         "float64 (N,) seconds since the Unix epoch",
+        &format!("({n},): one entry per scan"),
+        |s| s == [n],
     )?;
     timestamps.expect_1d(path, "timestamps", Some(n))?;
     let timestamps = timestamps.into_f64(path, "timestamps")?;
@@ -156,7 +157,9 @@ pub fn read_dataset_arrays(path: &Path) -> Result<DatasetArrays, ReadError> {
 }
 
 fn read_circles(file: &hdf5::File, path: &Path) -> Result<Vec<f32>, ReadError> {
-    let circles = h5::read(file, path, "circles", CIRCLES)?;
+    let circles = h5::read_shaped(file, path, "circles", CIRCLES, "(M, 6)", |s| {
+        (s.len() == 2 && s[1] == 6) || s == [0]
+    })?;
     let empty = circles.is_empty() && circles.shape.len() == 1;
     if !(empty || circles.shape.len() == 2 && circles.shape[1] == 6) {
         return Err(ReadError::WrongShape {
@@ -177,7 +180,14 @@ fn read_circles(file: &hdf5::File, path: &Path) -> Result<Vec<f32>, ReadError> {
 }
 
 fn read_layout(file: &hdf5::File, path: &Path) -> Result<(Vec<u64>, Vec<u64>), ReadError> {
-    let idx = h5::read(file, path, "circle_idx", INDEX)?;
+    let idx = h5::read_shaped(
+        file,
+        path,
+        "circle_idx",
+        INDEX,
+        "a one-dimensional array",
+        |s| s.len() == 1,
+    )?;
     idx.expect_1d(path, "circle_idx", None)?;
     let n = idx.shape[0];
     if n == 0 {
@@ -187,7 +197,14 @@ fn read_layout(file: &hdf5::File, path: &Path) -> Result<(Vec<u64>, Vec<u64>), R
             detail: "the dataset has no scans; expected at least one".into(),
         });
     }
-    let num = h5::read(file, path, "circle_num", COUNT)?;
+    let num = h5::read_shaped(
+        file,
+        path,
+        "circle_num",
+        COUNT,
+        &format!("({n},): one entry per scan"),
+        |s| s == [n],
+    )?;
     num.expect_1d(path, "circle_num", Some(n))?;
     Ok((
         idx.into_index(path, "circle_idx")?,
@@ -199,7 +216,14 @@ fn read_split(file: &hdf5::File, path: &Path, n: usize) -> Result<Option<Vec<u8>
     if !h5::has(file, "split") {
         return Ok(None);
     }
-    let split: RawArray = h5::read(file, path, "split", "uint8 (N,)")?;
+    let split: RawArray = h5::read_shaped(
+        file,
+        path,
+        "split",
+        "uint8 (N,)",
+        &format!("({n},): one entry per scan"),
+        |s| s == [n],
+    )?;
     split.expect_1d(path, "split", Some(n))?;
     let values = split.into_index(path, "split")?;
     if let Some(i) = values.iter().position(|&v| v > 1) {

@@ -104,6 +104,20 @@ pub fn read(
     name: &str,
     expected: &str,
 ) -> Result<RawArray, ReadError> {
+    read_shaped(file, path, name, expected, "", |_| true)
+}
+
+/// [`read`], rejecting before anything is read a shape for which `shape_ok`
+/// is false (`expected_shape` says what was wanted): a wrong shape never
+/// costs the allocation of a whole array.
+pub fn read_shaped(
+    file: &hdf5::File,
+    path: &Path,
+    name: &str,
+    expected: &str,
+    expected_shape: &str,
+    shape_ok: impl Fn(&[usize]) -> bool,
+) -> Result<RawArray, ReadError> {
     if !has(file, name) {
         return Err(ReadError::MissingArray {
             path: path.into(),
@@ -119,7 +133,33 @@ pub fn read(
     let ds = file.dataset(name).map_err(h5err)?;
     let descriptor = ds.dtype().and_then(|t| t.to_descriptor()).map_err(h5err)?;
     let shape = ds.shape();
+    if !shape_ok(&shape) {
+        return Err(ReadError::WrongShape {
+            path: path.into(),
+            array: name.into(),
+            found: shape,
+            expected: expected_shape.into(),
+        });
+    }
+    // Data kept in other files (external storage, virtual datasets) is not
+    // this file's: its size says nothing about what a read would pull in.
+    let plist = ds.dcpl().map_err(h5err)?;
+    if !plist.external().is_empty()
+        || plist.layout() == hdf5::plist::dataset_create::Layout::Virtual
+    {
+        return Err(ReadError::InvalidValue {
+            path: path.into(),
+            array: name.into(),
+            detail: "its data live in other files (external storage or a virtual dataset), which are not read; store the array in the file itself".into(),
+        });
+    }
+    // Integers are widened to 64 bits in memory: count what that costs too.
+    let in_memory = match descriptor {
+        TypeDescriptor::Integer(_) | TypeDescriptor::Unsigned(_) => 8,
+        _ => descriptor.size(),
+    };
     check_declared_size(path, name, &shape, descriptor.size(), ds.storage_size())?;
+    check_declared_size(path, name, &shape, in_memory, u64::MAX)?;
     let reader = || ds.as_reader().no_convert();
     macro_rules! ints {
         ($t:ty, $variant:ident, $wide:ty) => {

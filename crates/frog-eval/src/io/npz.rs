@@ -40,7 +40,9 @@ pub fn read(
         // Inflate only what the npy header implies (a zip bomb stops there):
         // the header first, then its declared data plus one byte, whose
         // presence means the member is longer than its header says.
-        let compressed = member.compressed_size();
+        // The directory's compressed size is the file's word, not a fact: no
+        // member holds more bytes than the archive.
+        let compressed = member.compressed_size().min(bytes.len() as u64);
         let mut data = Vec::new();
         (&mut member)
             .take(12)
@@ -60,7 +62,7 @@ pub fn read(
                 "header declares {expected} bytes of data but the member has {compressed} compressed bytes; the archive is damaged"
             )));
         }
-        data.reserve(expected + 1);
+        data.reserve((expected + 1).min(possible as usize));
         (&mut member)
             .take(expected as u64 + 1)
             .read_to_end(&mut data)
