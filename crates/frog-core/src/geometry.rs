@@ -119,7 +119,7 @@ impl ScanGeometry {
             && angle_increment >= MIN_INCREMENT)
         {
             return Err(GeometryError::Invalid(format!(
-                "{g:?}: need person radius and far - near of at least {MIN_LENGTH} m, far and radius at most {MAX_LENGTH} m, and beams at least {MIN_INCREMENT} rad apart"
+                "{g:?}: need person radius and far - near of at least {MIN_LENGTH} m, far and radius at most {MAX_LENGTH} m, and beams at least {MIN_INCREMENT:e} rad apart"
             )));
         }
         let turn = std::f64::consts::TAU * (1.0 + TURN_SLACK);
