@@ -4,6 +4,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use frog_benches::frog_like;
 use frog_eval::curve::{EerRule, Metrics};
+use frog_eval::evaluate::evaluate_with_metrics;
 use frog_eval::{evaluate, evaluate_oracle, EvalRequest};
 use std::hint::black_box;
 
@@ -55,11 +56,43 @@ fn metrics(c: &mut Criterion) {
     let mut group = c.benchmark_group("metrics");
     group.throughput(Throughput::Elements(curve.len() as u64));
     group.sample_size(20);
+    // The fused single pass against each metric computed by its own pass.
     group.bench_function("frog_curve_all_metrics", |b| {
         b.iter(|| Metrics::of(black_box(&curve), 101, EerRule::Frog))
+    });
+    group.bench_function("frog_curve_metrics_one_by_one", |b| {
+        b.iter(|| Metrics::of_separately(black_box(&curve), 101, EerRule::Frog))
     });
     group.finish();
 }
 
-criterion_group!(benches, protocols, metrics);
+/// What the CLI does per model: both protocols at once with their metrics,
+/// curves not stored, against curves first and metrics after.
+fn whole_evaluation(c: &mut Criterion) {
+    let (gt, dets) = frog_like(2_000);
+    let request = EvalRequest {
+        frog: vec![0.3, 0.35, 0.4, 0.45, 0.5],
+        drow: vec![0.3, 0.5],
+    };
+    let mut group = c.benchmark_group("evaluate_2000_scans_with_metrics");
+    group.throughput(Throughput::Elements(dets.num_items() as u64));
+    group.sample_size(10);
+    group.bench_function("both_protocols_walked_metrics", |b| {
+        b.iter(|| {
+            evaluate_with_metrics(black_box(&gt), black_box(&dets), &request, 101, false).unwrap()
+        })
+    });
+    group.bench_function("both_protocols_curves_then_metrics", |b| {
+        b.iter(|| {
+            evaluate(black_box(&gt), black_box(&dets), &request)
+                .unwrap()
+                .iter()
+                .map(|c| Metrics::of_separately(&c.curve, 101, EerRule::Frog).ap)
+                .sum::<f64>()
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, protocols, metrics, whole_evaluation);
 criterion_main!(benches);

@@ -276,7 +276,11 @@ def evaluate(
 
 class Evaluator:
     """Streaming evaluation for validation loops: add scans batch by batch,
-    then ``compute()``, which equals ``evaluate`` on all scans at once."""
+    then ``compute()``, which equals ``evaluate`` on all scans at once.
+
+    Not shareable between threads while in use: a call made while another
+    thread's ``compute()`` runs raises ``RuntimeError`` (Already borrowed);
+    give each thread its own ``Evaluator``."""
 
     def __init__(
         self,

@@ -86,8 +86,14 @@ pub fn detections_from_rows(values: &[f32]) -> Result<Vec<Detection>, RowError> 
 pub enum LayoutError {
     #[error("idx has {idx} entries but num has {num}: they must have one entry per scan")]
     LengthMismatch { idx: usize, num: usize },
-    #[error("the scans address {addressed} rows in total but there are {len}: ranges overlap (each row may belong to one scan)")]
-    Overlapping { addressed: u64, len: usize },
+    #[error(
+        "scans {first} and {second} share rows (from row {row}): each row may belong to one scan"
+    )]
+    Overlapping {
+        first: usize,
+        second: usize,
+        row: u64,
+    },
     #[error("scan {scan}: idx {idx} + num {num} = {end} exceeds the {len} available rows")]
     OutOfBounds {
         scan: usize,
@@ -101,10 +107,10 @@ pub enum LayoutError {
 /// Items of many scans in one flat array; scan `i` owns
 /// `items[start[i] .. start[i] + count[i]]`.
 ///
-/// Ranges may leave gaps or overlap as long as they address no more rows
-/// than there are (so no file can make them address N x M items); every
-/// range is checked to lie inside `items` at construction, so
-/// [`PerScan::scan`] never panics.
+/// Ranges may leave gaps but not overlap (each row belongs to at most one
+/// scan, so no file can make them address N x M items); every range is
+/// checked to lie inside `items` at construction, so [`PerScan::scan`]
+/// never panics.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct PerScan<T> {
     items: Vec<T>,
@@ -139,10 +145,23 @@ impl<T> PerScan<T> {
             start.push(i as usize);
             count.push(n as usize);
         }
-        // Overlapping ranges would let a tiny file address N x M items.
-        let addressed = num.iter().fold(0u64, |a, &n| a.saturating_add(n));
-        if addressed > len as u64 {
-            return Err(LayoutError::Overlapping { addressed, len });
+        // Disjoint ranges (gaps allowed): an overlap double-counts rows, and
+        // would let a tiny file address N x M items. Files list scans in
+        // row order, so one pass usually does; otherwise sort by start.
+        let mut ranges: Vec<usize> = (0..idx.len()).filter(|&s| num[s] > 0).collect();
+        if !ranges.windows(2).all(|w| idx[w[0]] <= idx[w[1]]) {
+            ranges.sort_by_key(|&s| (idx[s], s));
+        }
+        for w in ranges.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            if idx[b] < idx[a] + num[a] {
+                let (first, second) = (a.min(b), a.max(b));
+                return Err(LayoutError::Overlapping {
+                    first,
+                    second,
+                    row: idx[b],
+                });
+            }
         }
         Ok(Self {
             items,
@@ -266,13 +285,27 @@ mod tests {
         assert_eq!(
             err,
             LayoutError::Overlapping {
-                addressed: 6,
-                len: 2
+                first: 0,
+                second: 1,
+                row: 0
             }
         );
-        // Gaps and a partial overlap within the row count are fine.
-        let ok = PerScan::from_idx_num(vec![1, 2, 3], &[0, 0], &[1, 2]).unwrap();
-        assert_eq!(ok.scan(1), &[1, 2]);
+        // A partial overlap within the row count, out of order too.
+        let err = PerScan::from_idx_num(vec![1, 2, 3, 4], &[2, 0], &[2, 3]).unwrap_err();
+        assert_eq!(
+            err,
+            LayoutError::Overlapping {
+                first: 0,
+                second: 1,
+                row: 2
+            }
+        );
+        // Gaps, empty scans anywhere and scans listed out of row order are fine.
+        let ok = PerScan::from_idx_num(vec![1, 2, 3, 4], &[3, 0, 0, 1], &[1, 1, 0, 1]).unwrap();
+        assert_eq!(
+            (ok.scan(0), ok.scan(1), ok.scan(3)),
+            (&[4][..], &[1][..], &[2][..])
+        );
         let mut joined = PerScan::default();
         joined.extend_contiguous(vec![1, 2, 3], &[2, 0, 1]).unwrap();
         assert_eq!(

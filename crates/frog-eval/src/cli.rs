@@ -60,8 +60,8 @@ pub struct EvalArgs {
     /// Detections of one model: [NAME=]FILE_OR_DIR (.npz, HDF5, or a DR-SPAAM directory). Repeatable.
     #[arg(long, value_name = "[NAME=]FILE_OR_DIR")]
     pub detections: Vec<String>,
-    /// Evaluation protocol.
-    #[arg(long, value_enum, default_value = "frog")]
+    /// Evaluation protocol (any case, as frog_py accepts it).
+    #[arg(long, value_enum, default_value = "frog", ignore_case = true)]
     pub protocol: ProtocolChoice,
     /// FROG association distances in metres: START:STEP:END or a comma list.
     #[arg(long, default_value = "0.30:0.05:0.50", allow_hyphen_values = true)]
@@ -77,7 +77,7 @@ pub struct EvalArgs {
     pub min_score: f32,
     /// Drop detections farther than this (metres) before matching; `inf` keeps all.
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
-    pub max_range: f32,
+    pub max_range: f64,
     /// Which scans to evaluate, by the dataset's `split` array.
     #[arg(long, value_enum, default_value = "all")]
     pub split: SplitChoice,
@@ -93,9 +93,9 @@ pub struct EvalArgs {
     /// Plot the PR curves at 0.5 and 0.3 m (PNG or SVG by extension).
     #[arg(long, value_name = "OUT.png|OUT.svg")]
     pub plot: Option<PathBuf>,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
+    /// Worker threads, 1..=1024 (default: all cores).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
+    pub threads: Option<u16>,
     /// Print nothing but errors.
     #[arg(short, long)]
     pub quiet: bool,
@@ -183,7 +183,7 @@ pub fn parse_distances(text: &str) -> Result<Vec<f64>, UsageError> {
             let count = ((end - start) / step + 1e-9).floor() + 1.0;
             if !(count <= crate::options::MAX_DISTANCES as f64) {
                 return Err(UsageError(format!(
-                    "distances '{text}' would give {count:.0} values; at most {}",
+                    "distances '{text}' would give {count:e} values; at most {}",
                     crate::options::MAX_DISTANCES
                 )));
             }
@@ -241,7 +241,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     if let Some(threads) = cli.eval.threads {
         // Only fails if a pool already exists, which is harmless.
         let _ = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads.max(1))
+            .num_threads(threads as usize)
             .build_global();
     }
     match cli.command {
@@ -273,7 +273,8 @@ fn options_from(args: &EvalArgs) -> Result<EvalOptions, UsageError> {
         request,
         filter: DetectionFilter {
             min_score: args.min_score,
-            max_range: args.max_range,
+            max_range: crate::options::max_range_f32(args.max_range)
+                .map_err(|e| UsageError(e.to_string()))?,
         },
         ap_points: args.ap_points as usize,
         range_bin_width: args.range_bin,
@@ -479,7 +480,28 @@ fn write_outputs(
     Ok(())
 }
 
+/// Most scans `synth` and `bench` generate (ten million: several GB).
+const MAX_SYNTH_SCANS: usize = 10_000_000;
+
+fn check_scan_count(scans: usize) -> Result<(), UsageError> {
+    if (1..=MAX_SYNTH_SCANS).contains(&scans) {
+        Ok(())
+    } else {
+        Err(UsageError(format!(
+            "--scans {scans}: expected 1 to {MAX_SYNTH_SCANS}"
+        )))
+    }
+}
+
 fn synth_command(args: &SynthArgs) -> anyhow::Result<()> {
+    check_scan_count(args.scans)?;
+    if !(0.0..=1.0).contains(&args.validation_fraction) {
+        return Err(UsageError(format!(
+            "--validation-fraction {}: expected a fraction in [0, 1]",
+            args.validation_fraction
+        ))
+        .into());
+    }
     let config = synth::SynthConfig {
         scans: args.scans,
         seed: args.seed,
@@ -504,6 +526,7 @@ fn synth_command(args: &SynthArgs) -> anyhow::Result<()> {
 
 /// `frog-eval bench`: see [`BenchArgs`].
 pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
+    check_scan_count(args.scans)?;
     let tmp;
     let dir = match &args.workdir {
         Some(d) => {

@@ -31,8 +31,8 @@ pub enum OptionsError {
     },
     #[error("min_score (--min-score) must be a number, got NaN")]
     MinScore,
-    #[error("max_range (--max-range) must be a positive number of metres or inf, got {0}")]
-    MaxRange(f32),
+    #[error("max_range (--max-range) must be a positive number of metres or inf, got {0:?}")]
+    MaxRange(f64),
     #[error("ap_points (--ap-points) must be an integer in 2..=100000, got {0}")]
     ApPoints(usize),
     #[error("range_bin (--range-bin) must be a finite width of at least 0.01 m, got {0}")]
@@ -82,7 +82,7 @@ impl EvalOptions {
             return Err(OptionsError::MinScore);
         }
         if !(self.filter.max_range > 0.0) {
-            return Err(OptionsError::MaxRange(self.filter.max_range));
+            return Err(OptionsError::MaxRange(self.filter.max_range as f64));
         }
         if !AP_POINTS.contains(&self.ap_points) {
             return Err(OptionsError::ApPoints(self.ap_points));
@@ -91,6 +91,18 @@ impl EvalOptions {
             return Err(OptionsError::RangeBin(self.range_bin_width));
         }
         Ok(())
+    }
+}
+
+/// The filter's range limit from a user's float64: the filter compares in
+/// float32 (as the reference's float32 arrays do), so a positive value that
+/// rounds to 0 is refused with its own value in the message.
+pub fn max_range_f32(value: f64) -> Result<f32, OptionsError> {
+    let limit = value as f32;
+    if value > 0.0 && limit > 0.0 {
+        Ok(limit)
+    } else {
+        Err(OptionsError::MaxRange(value))
     }
 }
 

@@ -581,7 +581,7 @@ fn absurd_options_are_bad_input_with_the_librarys_message() {
     for (extra, needle) in [
         (
             &["--max-range", "-1"][..],
-            "max_range (--max-range) must be a positive number of metres or inf, got -1",
+            "max_range (--max-range) must be a positive number of metres or inf, got -1.0",
         ),
         (&["--max-range", "0"][..], "max_range (--max-range)"),
         (&["--max-range", "nan"][..], "max_range (--max-range)"),
@@ -787,8 +787,7 @@ fn overlapping_layouts_are_rejected() {
         &[
             "overlap.h5",
             "circle_idx/circle_num",
-            "address 9 rows",
-            "there are 3",
+            "scans 0 and 1 share rows",
         ],
     );
     let good = tmp.path().join("good.h5");
@@ -909,4 +908,124 @@ fn npz_directory_lying_about_sizes_cannot_force_an_allocation() {
     std::fs::write(&path, &bytes).unwrap();
     let out = run_pair(&sample().0, path.to_str().unwrap());
     assert_bad_input(&out, &["liar_directory.npz"]);
+}
+
+#[test]
+fn absurd_counts_and_special_inputs_are_bad_input() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (h5, npz) = (tmp.path().join("s.h5"), tmp.path().join("s.npz"));
+    let synth = |extra: &[&str]| {
+        let mut args = vec![
+            "synth",
+            "--dataset",
+            h5.to_str().unwrap(),
+            "--detections",
+            npz.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        frog_eval(&args)
+    };
+    assert_bad_input(
+        &synth(&["--scans", "18446744073709551615"]),
+        &["--scans", "expected 1 to 10000000"],
+    );
+    assert_bad_input(&synth(&["--scans", "0"]), &["expected 1 to"]);
+    for fraction in ["nan", "2", "inf"] {
+        assert_bad_input(
+            &synth(&["--validation-fraction", fraction]),
+            &["--validation-fraction", "[0, 1]"],
+        );
+    }
+    assert!(!h5.exists() && !npz.exists(), "nothing written");
+    assert_eq!(sample_with(&["--threads", "10000"]).status.code(), Some(2));
+    assert!(sample_with(&["--threads", "2", "-q"]).status.success());
+    // Not regular files: never read to the end.
+    let out = run_pair(&sample().0, "/dev/zero");
+    assert_bad_input(&out, &["/dev/zero", "not a regular file"]);
+    // A large file of another kind is identified from its first bytes.
+    let junk = tmp.path().join("junk.bin");
+    std::fs::write(&junk, vec![b'x'; 1 << 20]).unwrap();
+    assert_bad_input(
+        &run_pair(&sample().0, junk.to_str().unwrap()),
+        &["junk.bin", "unrecognised file signature"],
+    );
+    // A KITTI scan file that is a link to /dev/zero.
+    let dir = tmp.path().join("kitti");
+    std::fs::create_dir(&dir).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", dir.join("000000.txt")).unwrap();
+    assert_bad_input(
+        &run_pair(&sample().0, dir.to_str().unwrap()),
+        &["000000.txt", "not a regular file"],
+    );
+    // Both spellings of an array with different contents.
+    let both = tmp.path().join("both.npz");
+    std::fs::write(
+        &both,
+        npz::write(&[
+            ("people", NpzMember::F32(&[1, 3], &[0.9, 1.0, 0.0])),
+            ("circles", NpzMember::F32(&[1, 3], &[0.5, 2.0, 0.0])),
+            ("idxs", NpzMember::U32(&[1], &[0])),
+            ("nums", NpzMember::U32(&[1], &[1])),
+        ]),
+    )
+    .unwrap();
+    assert_bad_input(
+        &run_pair(&sample().0, both.to_str().unwrap()),
+        &["both.npz", "both `people` and `circles`"],
+    );
+    // Any case, as frog_py accepts it.
+    assert!(sample_with(&["--protocol", "DROW", "-q"]).status.success());
+}
+
+#[test]
+fn outputs_are_written_through_links_and_into_special_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let real = tmp.path().join("real.json");
+    std::fs::write(&real, "old").unwrap();
+    let link = tmp.path().join("link.json");
+    std::os::unix::fs::symlink("real.json", &link).unwrap();
+    let out = sample_with(&["-q", "--json", link.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink(),
+        "the link stays a link"
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&real).unwrap()).unwrap();
+    assert_eq!(doc["scans"], 200);
+    // /dev/stdout (a link to the process's output) receives the JSON.
+    let out = sample_with(&["-q", "--json", "/dev/stdout"]);
+    assert!(out.status.success());
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(doc["scans"], 200);
+    // A device that fails writes is an error, exit 1.
+    let out = sample_with(&["-q", "--json", "/dev/full"]);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(std::fs::metadata("/dev/full")
+        .unwrap()
+        .file_type()
+        .is_char_device_like());
+}
+
+trait CharDevice {
+    fn is_char_device_like(&self) -> bool;
+}
+
+impl CharDevice for std::fs::FileType {
+    fn is_char_device_like(&self) -> bool {
+        use std::os::unix::fs::FileTypeExt;
+        self.is_char_device()
+    }
 }

@@ -21,9 +21,17 @@ impl Setup {
         protocol: &str,
         distances: Option<Vec<f64>>,
         min_score: f32,
-        max_range: f32,
-        ap_points: usize,
+        max_range: f64,
+        ap_points: i128,
     ) -> PyResult<Self> {
+        // Python ints of any size and sign get the library's message, not
+        // an OverflowError from the conversion.
+        let ap_points = usize::try_from(ap_points).map_err(|_| {
+            PyValueError::new_err(format!(
+                "ap_points (--ap-points) must be an integer in 2..=100000, got {ap_points}"
+            ))
+        })?;
+        let max_range = frog_eval::options::max_range_f32(max_range).map_err(value_error)?;
         let protocol = Protocol::from_name(protocol).ok_or_else(|| {
             PyValueError::new_err(format!(
                 "`protocol` must be \"frog\" or \"drow\", got {protocol:?}"
@@ -173,8 +181,8 @@ pub fn evaluate<'py>(
     protocol: &str,
     distances: Option<Vec<f64>>,
     min_score: f32,
-    max_range: f32,
-    ap_points: usize,
+    max_range: f64,
+    ap_points: i128,
 ) -> PyResult<Bound<'py, PyDict>> {
     let setup = Setup::new(protocol, distances, min_score, max_range, ap_points)?;
     let truth = arrays::per_scan(arrays::points(gt, "gt")?, gt_idx, gt_num, "gt")?;
@@ -198,8 +206,8 @@ impl Evaluator {
         protocol: &str,
         distances: Option<Vec<f64>>,
         min_score: f32,
-        max_range: f32,
-        ap_points: usize,
+        max_range: f64,
+        ap_points: i128,
     ) -> PyResult<Self> {
         Ok(Evaluator {
             setup: Setup::new(protocol, distances, min_score, max_range, ap_points)?,

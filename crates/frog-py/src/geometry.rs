@@ -17,12 +17,13 @@ impl ScanGeometry {
     #[new]
     #[pyo3(signature = (num_beams=720, *, fov=None, near=None, far=None, person_radius=None))]
     fn new(
-        num_beams: usize,
+        num_beams: i128,
         fov: Option<f64>,
         near: Option<f64>,
         far: Option<f64>,
         person_radius: Option<f64>,
     ) -> PyResult<Self> {
+        let num_beams = beam_count(num_beams, "num_beams")?;
         CoreGeometry::with_overrides(num_beams, fov, near, far, person_radius)
             .map(|inner| ScanGeometry { inner })
             .map_err(value_error)
@@ -34,11 +35,12 @@ impl ScanGeometry {
     fn from_laser_scan(
         angle_min: f32,
         angle_increment: f32,
-        count: usize,
+        count: i128,
         range_min: f64,
         range_max: f64,
         person_radius: f64,
     ) -> PyResult<Self> {
+        let count = beam_count(count, "count")?;
         CoreGeometry::from_laser_scan(
             angle_min,
             angle_increment,
@@ -118,6 +120,18 @@ impl ScanGeometry {
             g.person_radius(),
             g.angle_min()
         )
+    }
+}
+
+/// A beam count from any Python int: a `ValueError` naming the argument
+/// for zero, negative or absurd values, not an `OverflowError`.
+fn beam_count(value: i128, name: &str) -> PyResult<usize> {
+    match usize::try_from(value) {
+        Ok(n) if (1..=frog_core::geometry::MAX_BEAMS).contains(&n) => Ok(n),
+        _ => Err(pyo3::exceptions::PyValueError::new_err(format!(
+            "`{name}` = {value}: expected 1 to {} beams",
+            frog_core::geometry::MAX_BEAMS
+        ))),
     }
 }
 

@@ -28,7 +28,7 @@ def evaluate(**overrides):
         (dict(gt_idx=np.array([0.0])), TypeError, "`gt_idx` must have an integer dtype"),
         (dict(gt_idx=np.array([[0]])), ValueError, r"`gt_idx` must have shape \(N,\)"),
         (dict(gt_num=np.array([3])), ValueError, "gt_idx/gt_num"),
-        (dict(det_idx=np.array([0, 0]), det_num=np.array([1, 1])), ValueError, "detections cover 2 scans but the dataset has 1"),
+        (dict(det_idx=np.array([0, 1]), det_num=np.array([1, 1])), ValueError, "detections cover 2 scans but the dataset has 1"),
         (dict(det=np.array([[np.nan, 1, 0], [0.5, 2, 1]], F32)), ValueError, r"`det`: row 0 is \(NaN, 1, 0\): score, x and y must be finite"),
         (dict(gt=np.array([[np.inf, 0], [2, 1]], F32)), ValueError, r"`gt`: row 0 is \(inf, 0\): coordinates must be finite metres"),
         (dict(protocol="hungarian"), ValueError, "`protocol` must be"),
@@ -76,7 +76,7 @@ def test_grid_rejects():
     with pytest.raises(TypeError, match="ScanGeometry"):
         frog_py.AnchorGrid("frog")
     # Geometries asking for absurd memory are refused, not allocated.
-    with pytest.raises(ValueError, match="beams <= 16777216"):
+    with pytest.raises(ValueError, match="expected 1 to 16777216 beams"):
         frog_py.ScanGeometry(10**9, fov=3.0, near=0.1, far=10.0, person_radius=0.4)
     huge = frog_py.ScanGeometry(6_000_000, fov=3.0, near=0.1, far=1000.0, person_radius=0.01)
     with pytest.raises(ValueError, match="exceed the supported 16777216 anchors"):

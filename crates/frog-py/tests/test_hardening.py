@@ -58,7 +58,7 @@ def test_indices_are_bounded_like_the_file_readers():
     with pytest.raises(ValueError, match=r"`gt_idx\[0\]` = 4294967296: indices and counts must be <= 4294967295"):
         evaluate(gt_idx=np.array([2**32]))
     # Overlapping ranges that address more rows than exist.
-    with pytest.raises(ValueError, match="address 4 rows in total but there are 2"):
+    with pytest.raises(ValueError, match="scans 0 and 1 share rows"):
         evaluate(det_idx=np.array([0, 0]), det_num=np.array([2, 2]), gt_idx=np.array([0, 0]), gt_num=np.array([1, 1]))
 
 
@@ -106,7 +106,7 @@ def test_options_message_is_the_clis():
     # Word for word what `frog-eval --max-range -1` prints (crates/frog-eval/tests/cli.rs).
     with pytest.raises(ValueError) as e:
         evaluate(max_range=-1.0)
-    assert str(e.value) == "max_range (--max-range) must be a positive number of metres or inf, got -1"
+    assert str(e.value) == "max_range (--max-range) must be a positive number of metres or inf, got -1.0"
 
 
 def test_external_storage_and_wrong_shapes_are_rejected_before_reading(tmp_path):
@@ -140,3 +140,42 @@ def test_range_bins_include_the_filter_limit():
     last = out["range_bins"][-1]
     assert (last["ground_truth"], last["detections"], last["detected"]) == (1, 1, 1)
     assert sum(b["detections"] for b in out["range_bins"]) == out["kept_detections"] == 1
+
+
+@pytest.mark.parametrize("ap_points", [-1, 2**70, 1, 0])
+def test_out_of_range_integers_are_value_errors(ap_points):
+    with pytest.raises(ValueError, match=rf"ap_points \(--ap-points\) must be an integer in 2..=100000, got {ap_points}"):
+        evaluate(ap_points=ap_points)
+    with pytest.raises(ValueError, match="ap_points"):
+        frog_py.Evaluator(ap_points=ap_points)
+
+
+def test_beam_counts_and_tiny_ranges_are_value_errors():
+    for n in [-1, 0, 2**70]:
+        with pytest.raises(ValueError, match=rf"`num_beams` = {n}: expected 1 to 16777216 beams"):
+            frog_py.ScanGeometry(n, fov=3.0, near=0.1, far=10.0, person_radius=0.4)
+        with pytest.raises(ValueError, match=rf"`count` = {n}"):
+            frog_py.ScanGeometry.from_laser_scan(0.0, 0.01, n, 0.1, 10.0)
+    # A positive limit that float32 (the filter's precision) rounds to 0.
+    with pytest.raises(ValueError, match=r"max_range \(--max-range\) must be a positive number of metres or inf, got 1e-300"):
+        evaluate(max_range=1e-300)
+
+
+def test_protocol_names_any_case_everywhere():
+    assert evaluate(protocol="FROG")["protocol"] == "frog"
+    assert frog_py.Evaluator("Drow").compute()["protocol"] == "drow"
+
+
+def test_big_endian_hdf5_files_read_as_they_are(tmp_path):
+    path = tmp_path / "big_endian.h5"
+    circles = np.array([[1.0, 0.5, 0.3, 1.1, 0.4, 0.2]], ">f4")
+    with h5py.File(path, "w") as f:
+        f["circles"] = circles
+        f["circle_idx"] = np.array([0], ">u4")
+        f["circle_num"] = np.array([1], ">u4")
+        f["split"] = np.array([1], "u1")
+        f["scans"] = np.full((1, 720), 2.5, ">f4")
+        f["timestamps"] = np.array([1.5], ">f8")
+    data = frog_py.read_dataset(path)
+    np.testing.assert_array_equal(data["circles"], circles.astype("<f4"))
+    assert data["circle_num"].tolist() == [1] and data["scans"][0, 0] == 2.5 and data["timestamps"][0] == 1.5

@@ -29,6 +29,35 @@ pub fn read_detections(path: &Path) -> Result<DetectionsFile, ReadError> {
     let detections = if meta.is_dir() {
         kitti::read_dir(path)?
     } else {
+        // Only regular files: `/dev/zero` or a FIFO would be read forever.
+        if !meta.is_file() {
+            return Err(ReadError::Format {
+                path: path.into(),
+                expected: "a detections file (.npz, HDF5) or a DR-SPAAM directory".into(),
+                detail: "it is not a regular file".into(),
+            });
+        }
+        // The signature first, so a large file of another kind is not loaded.
+        let mut head = [0u8; 8];
+        let head_len = {
+            use std::io::Read;
+            let mut f = std::fs::File::open(path).map_err(|error| ReadError::Io {
+                path: path.into(),
+                error,
+            })?;
+            f.read(&mut head).map_err(|error| ReadError::Io {
+                path: path.into(),
+                error,
+            })?
+        };
+        let head = &head[..head_len];
+        if !(head.starts_with(b"PK") || head.starts_with(h5::SIGNATURE)) {
+            return Err(ReadError::Format {
+                path: path.into(),
+                expected: "a detections file (.npz, HDF5) or a DR-SPAAM directory".into(),
+                detail: "unrecognised file signature".into(),
+            });
+        }
         let bytes = std::fs::read(path).map_err(|error| ReadError::Io {
             path: path.into(),
             error,
@@ -70,6 +99,21 @@ fn take(
     names: [&str; 2],
     expected: &str,
 ) -> Result<(String, RawArray), ReadError> {
+    let present: Vec<&str> = names
+        .iter()
+        .copied()
+        .filter(|n| arrays.contains_key(*n))
+        .collect();
+    if present.len() > 1 {
+        return Err(ReadError::Format {
+            path: path.into(),
+            expected: format!("one of `{}`", names.join("` or `")),
+            detail: format!(
+                "it holds both `{}` and `{}`; keep one spelling",
+                present[0], present[1]
+            ),
+        });
+    }
     for name in names {
         if let Some(a) = arrays.remove(name) {
             return Ok((name.to_string(), a));

@@ -131,7 +131,15 @@ pub fn read_shaped(
         detail: e.to_string(),
     };
     let ds = file.dataset(name).map_err(h5err)?;
-    let descriptor = ds.dtype().and_then(|t| t.to_descriptor()).map_err(h5err)?;
+    let descriptor =
+        ds.dtype()
+            .and_then(|t| t.to_descriptor())
+            .map_err(|e| ReadError::WrongDtype {
+                path: path.into(),
+                array: name.into(),
+                found: format!("a type this reader does not know ({e})"),
+                expected: format!("a numeric array ({expected})"),
+            })?;
     let shape = ds.shape();
     if !shape_ok(&shape) {
         return Err(ReadError::WrongShape {
@@ -160,7 +168,10 @@ pub fn read_shaped(
     };
     check_declared_size(path, name, &shape, descriptor.size(), ds.storage_size())?;
     check_declared_size(path, name, &shape, in_memory, u64::MAX)?;
-    let reader = || ds.as_reader().no_convert();
+    // Read as exactly the stored class and size (chosen from the
+    // descriptor below), so HDF5's conversion can only swap bytes: files
+    // written big-endian read as what they hold, and nothing is narrowed.
+    let reader = || ds.as_reader();
     macro_rules! ints {
         ($t:ty, $variant:ident, $wide:ty) => {
             Elements::$variant(

@@ -5,6 +5,9 @@
 //! fourth from the end and the score last, which is how they are read.
 
 use super::ReadError;
+
+/// Largest per-scan text file read (64 MiB: a million detections).
+pub const MAX_FILE_BYTES: u64 = 64 << 20;
 use frog_core::{Detection, PerScan};
 use std::path::Path;
 
@@ -50,6 +53,23 @@ pub fn read_dir(dir: &Path) -> Result<PerScan<Detection>, ReadError> {
                     "scan {expected} has no file (next file is {})",
                     path.display()
                 ),
+            });
+        }
+        // Regular files of a sane size only (a link to /dev/zero or a FIFO
+        // would be read forever).
+        let meta = std::fs::metadata(path).map_err(|error| ReadError::Io {
+            path: path.clone(),
+            error,
+        })?;
+        if !meta.is_file() || meta.len() > MAX_FILE_BYTES {
+            return Err(ReadError::Format {
+                path: path.clone(),
+                expected: format!("a KITTI text file of at most {MAX_FILE_BYTES} bytes"),
+                detail: if meta.is_file() {
+                    format!("it has {} bytes", meta.len())
+                } else {
+                    "it is not a regular file".into()
+                },
             });
         }
         let text = std::fs::read_to_string(path).map_err(|error| ReadError::Io {

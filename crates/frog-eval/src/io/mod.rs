@@ -30,10 +30,19 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 /// Writes `path` by letting `write` fill a temporary file beside it, then
 /// renaming it into place: readers never see a half-written file, and on
 /// any error the temporary file is removed and `path` is left as it was.
+///
+/// A symbolic link is written through (its target is replaced, not the
+/// link); an existing special file (`/dev/stdout`, a FIFO, a device) cannot
+/// be replaced atomically, so it is written directly and its errors (say
+/// `/dev/full`) are reported; a directory is an error.
 pub fn write_atomically_with<E: From<std::io::Error>>(
     path: &Path,
     write: impl FnOnce(&Path) -> Result<(), E>,
 ) -> Result<(), E> {
+    let path = &match output_target(path)? {
+        OutputTarget::Regular(resolved) => resolved,
+        OutputTarget::Special => return write(path),
+    };
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -45,4 +54,46 @@ pub fn write_atomically_with<E: From<std::io::Error>>(
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// Where an output goes: a regular file (or none yet) that can be
+/// replaced atomically, or something that must be written in place.
+enum OutputTarget {
+    Regular(std::path::PathBuf),
+    Special,
+}
+
+/// Follows symbolic links (at most 40, as the kernel) to what `path` names.
+/// Pipes, devices and anything under `/proc` or `/dev` (such as
+/// `/dev/stdout`, whose link names a file descriptor, not a file to
+/// replace) are written in place; a directory is an error.
+fn output_target(path: &Path) -> std::io::Result<OutputTarget> {
+    let mut path = path.to_path_buf();
+    for _ in 0..40 {
+        if path.starts_with("/proc") || path.starts_with("/dev") {
+            return Ok(OutputTarget::Special);
+        }
+        match std::fs::symlink_metadata(&path) {
+            Ok(meta) if meta.file_type().is_symlink() => {
+                let target = std::fs::read_link(&path)?;
+                path = match path.parent() {
+                    Some(dir) if target.is_relative() => dir.join(target),
+                    _ => target,
+                };
+            }
+            Ok(meta) if meta.is_dir() => {
+                return Err(std::io::Error::new(
+                    std::io::ErrorKind::IsADirectory,
+                    "is a directory",
+                ))
+            }
+            Ok(meta) if !meta.is_file() => return Ok(OutputTarget::Special),
+            Ok(_) => return Ok(OutputTarget::Regular(path)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Ok(OutputTarget::Regular(path))
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    Err(std::io::Error::other("too many levels of symbolic links"))
 }
