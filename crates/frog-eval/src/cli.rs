@@ -183,7 +183,12 @@ pub fn parse_distances(text: &str) -> Result<Vec<f64>, UsageError> {
             let count = ((end - start) / step + 1e-9).floor() + 1.0;
             if !(count <= crate::options::MAX_DISTANCES as f64) {
                 return Err(UsageError(format!(
-                    "distances '{text}' would give {count:e} values; at most {}",
+                    "distances '{text}' would give {} values; at most {}",
+                    if count < 1e15 {
+                        format!("{count:.0}")
+                    } else {
+                        format!("{count:e}")
+                    },
                     crate::options::MAX_DISTANCES
                 )));
             }

@@ -69,16 +69,11 @@ impl RangeBins {
 
     fn bin_of(&self, p: Point) -> Option<usize> {
         let r = range(p);
-        let b = (r / self.width).floor();
-        if !(b >= 0.0) {
+        // `[0, max_range]`: beyond is not counted; the last bin includes its end.
+        if !(r >= 0.0 && r <= self.max_range) {
             return None;
         }
-        if (b as usize) < self.bins.len() {
-            Some(b as usize)
-        } else {
-            // `[.., max_range]`: the last bin includes its end.
-            (r <= self.max_range).then_some(self.bins.len() - 1)
-        }
+        Some(((r / self.width).floor() as usize).min(self.bins.len() - 1))
     }
 
     pub(crate) fn count_ground_truth(&mut self, g: Point) {

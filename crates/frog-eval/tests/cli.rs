@@ -957,21 +957,43 @@ fn absurd_counts_and_special_inputs_are_bad_input() {
         &run_pair(&sample().0, dir.to_str().unwrap()),
         &["000000.txt", "not a regular file"],
     );
-    // Both spellings of an array with different contents.
+    // Both spellings (SPEC 3 accepts either): the benchmark's names win.
     let both = tmp.path().join("both.npz");
     std::fs::write(
         &both,
         npz::write(&[
             ("people", NpzMember::F32(&[1, 3], &[0.9, 1.0, 0.0])),
-            ("circles", NpzMember::F32(&[1, 3], &[0.5, 2.0, 0.0])),
+            (
+                "circles",
+                NpzMember::F32(&[2, 3], &[0.5, 2.0, 0.0, 0.4, 3.0, 0.0]),
+            ),
             ("idxs", NpzMember::U32(&[1], &[0])),
             ("nums", NpzMember::U32(&[1], &[1])),
         ]),
     )
     .unwrap();
-    assert_bad_input(
-        &run_pair(&sample().0, both.to_str().unwrap()),
-        &["both.npz", "both `people` and `circles`"],
+    let good = tmp.path().join("good.h5");
+    write_h5(&good, |f| valid_layout(f, &ONE_PERSON, &[0], &[1]));
+    let json = tmp.path().join("both.json");
+    let out = frog_eval(&[
+        "--dataset",
+        good.to_str().unwrap(),
+        "--detections",
+        both.to_str().unwrap(),
+        "-q",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(
+        doc["models"][0]["kept_detections"], 1,
+        "`people` (one row) was read, not `circles`"
     );
     // Any case, as frog_py accepts it.
     assert!(sample_with(&["--protocol", "DROW", "-q"]).status.success());
@@ -1005,27 +1027,56 @@ fn outputs_are_written_through_links_and_into_special_files() {
     assert!(out.status.success());
     let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(doc["scans"], 200);
-    // A device that fails writes is an error, exit 1.
-    let out = sample_with(&["-q", "--json", "/dev/full"]);
-    assert_eq!(
-        out.status.code(),
-        Some(1),
+    // Standard output redirected into a file with content (`>> log`): the
+    // JSON is appended, the file is neither truncated nor replaced.
+    let log = tmp.path().join("log.txt");
+    std::fs::write(&log, "PRE\n").unwrap();
+    let file = std::fs::OpenOptions::new().append(true).open(&log).unwrap();
+    let (dataset, detections) = sample();
+    let status = {
+        let _guard = HDF5_AND_CHILDREN.lock().unwrap_or_else(|e| e.into_inner());
+        Command::new(env!("CARGO_BIN_EXE_frog-eval"))
+            .args([
+                "--dataset",
+                &dataset,
+                "--detections",
+                &detections,
+                "-q",
+                "--json",
+                "/dev/stdout",
+            ])
+            .stdout(file)
+            .status()
+            .unwrap()
+    };
+    assert!(status.success());
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(text.starts_with("PRE\n{"), "{text}");
+    // A FIFO is written into (a reader thread takes the JSON).
+    let fifo = tmp.path().join("fifo.json");
+    assert!(Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success());
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read_to_string(fifo).unwrap())
+    };
+    let out = sample_with(&["-q", "--json", fifo.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(std::fs::metadata("/dev/full")
-        .unwrap()
-        .file_type()
-        .is_char_device_like());
-}
-
-trait CharDevice {
-    fn is_char_device_like(&self) -> bool;
-}
-
-impl CharDevice for std::fs::FileType {
-    fn is_char_device_like(&self) -> bool {
-        use std::os::unix::fs::FileTypeExt;
-        self.is_char_device()
-    }
+    let doc: serde_json::Value = serde_json::from_str(&reader.join().unwrap()).unwrap();
+    assert_eq!(doc["scans"], 200);
+    use std::os::unix::fs::FileTypeExt;
+    assert!(
+        std::fs::symlink_metadata(&fifo)
+            .unwrap()
+            .file_type()
+            .is_fifo(),
+        "still a FIFO"
+    );
 }

@@ -24,8 +24,8 @@ impl Setup {
         max_range: f64,
         ap_points: i128,
     ) -> PyResult<Self> {
-        // Python ints of any size and sign get the library's message, not
-        // an OverflowError from the conversion.
+        // Python ints of either sign up to 2^127 get the library's message,
+        // not an OverflowError from the conversion.
         let ap_points = usize::try_from(ap_points).map_err(|_| {
             PyValueError::new_err(format!(
                 "ap_points (--ap-points) must be an integer in 2..=100000, got {ap_points}"

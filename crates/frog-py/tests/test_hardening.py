@@ -179,3 +179,30 @@ def test_big_endian_hdf5_files_read_as_they_are(tmp_path):
     data = frog_py.read_dataset(path)
     np.testing.assert_array_equal(data["circles"], circles.astype("<f4"))
     assert data["circle_num"].tolist() == [1] and data["scans"][0, 0] == 2.5 and data["timestamps"][0] == 1.5
+
+
+def test_custom_float_layouts_are_refused_not_rounded(tmp_path):
+    # A 4-byte float with a non-IEEE layout: HDF5 only has a lossy "soft"
+    # conversion to float32 (1e-60 would become 0), so the array is refused.
+    custom = h5py.h5t.IEEE_F32LE.copy()
+    custom.set_fields(31, 20, 11, 0, 20)
+    custom.set_ebias(1023)
+    path = tmp_path / "custom_float.h5"
+    with h5py.File(path, "w") as f:
+        space = h5py.h5s.create_simple((1, 6))
+        h5py.h5d.create(f.id, b"circles", custom, space)
+        f["circle_idx"] = np.zeros(1, np.uint32)
+        f["circle_num"] = np.ones(1, np.uint32)
+    with pytest.raises(ValueError, match="non-standard layout"):
+        frog_py.read_dataset(path)
+
+
+def test_range_bins_stop_at_max_range():
+    # max_range 9 with 2 m bins: the last bin is [8, 9]; a ground truth at
+    # 9.5 m is beyond every bin, as the detection there is beyond the filter.
+    gt = np.array([[9.5, 0.0], [1.0, 0.0]], F32)
+    det = np.array([[0.9, 9.5, 0.0], [0.8, 1.0, 0.0]], F32)
+    out = frog_py.evaluate(gt, IDX, np.array([2]), det, IDX, np.array([2]), max_range=9.0)
+    bins = out["range_bins"]
+    assert bins[-1]["max_range"] == 9.0
+    assert sum(b["ground_truth"] for b in bins) == 1 and sum(b["detections"] for b in bins) == 1

@@ -58,14 +58,14 @@ pub fn read_detections(path: &Path) -> Result<DetectionsFile, ReadError> {
                 detail: "unrecognised file signature".into(),
             });
         }
-        let bytes = std::fs::read(path).map_err(|error| ReadError::Io {
-            path: path.into(),
-            error,
-        })?;
-        let arrays = if bytes.starts_with(b"PK") {
+        let arrays = if head.starts_with(b"PK") {
+            let bytes = std::fs::read(path).map_err(|error| ReadError::Io {
+                path: path.into(),
+                error,
+            })?;
             let wanted: Vec<&str> = PEOPLE.iter().chain(&IDXS).chain(&NUMS).copied().collect();
             npz::read(path, &bytes, &wanted)?
-        } else if bytes.starts_with(h5::SIGNATURE) {
+        } else if head.starts_with(h5::SIGNATURE) {
             read_h5_arrays(path)?
         } else {
             return Err(ReadError::Format {
@@ -99,21 +99,8 @@ fn take(
     names: [&str; 2],
     expected: &str,
 ) -> Result<(String, RawArray), ReadError> {
-    let present: Vec<&str> = names
-        .iter()
-        .copied()
-        .filter(|n| arrays.contains_key(*n))
-        .collect();
-    if present.len() > 1 {
-        return Err(ReadError::Format {
-            path: path.into(),
-            expected: format!("one of `{}`", names.join("` or `")),
-            detail: format!(
-                "it holds both `{}` and `{}`; keep one spelling",
-                present[0], present[1]
-            ),
-        });
-    }
+    // Both spellings are accepted (SPEC 3); when a file has both (say a
+    // dataset file that also holds detections), the benchmark's names win.
     for name in names {
         if let Some(a) = arrays.remove(name) {
             return Ok((name.to_string(), a));

@@ -168,12 +168,33 @@ pub fn read_shaped(
     };
     check_declared_size(path, name, &shape, descriptor.size(), ds.storage_size())?;
     check_declared_size(path, name, &shape, in_memory, u64::MAX)?;
-    // Read as exactly the stored class and size (chosen from the
-    // descriptor below), so HDF5's conversion can only swap bytes: files
-    // written big-endian read as what they hold, and nothing is narrowed.
+    // Read as the stored class and size (chosen from the descriptor below),
+    // converting only what is exact: nothing ("no-op"), a hard-coded path,
+    // or a byte swap (HDF5 routes big-endian IEEE through its "soft"
+    // converter). A soft conversion of a same-order type means a custom bit
+    // layout (1e-60 would become 0), so such a type is refused.
+    let stored = ds.dtype().map_err(h5err)?;
+    let exact = |native: hdf5::Result<hdf5::Datatype>| -> Result<(), ReadError> {
+        let native = native.map_err(h5err)?;
+        let byte_swap = stored.byte_order() != native.byte_order()
+            && stored.byte_order() == hdf5::datatype::ByteOrder::BigEndian;
+        match stored.conv_path(&native) {
+            Some(hdf5::Conversion::NoOp) | Some(hdf5::Conversion::Hard) => Ok(()),
+            Some(hdf5::Conversion::Soft) if byte_swap => Ok(()),
+            _ => Err(ReadError::WrongDtype {
+                path: path.into(),
+                array: name.into(),
+                found: format!(
+                    "{descriptor} with a non-standard layout (only a soft conversion exists)"
+                ),
+                expected: format!("a standard IEEE float or two's-complement integer ({expected})"),
+            }),
+        }
+    };
     let reader = || ds.as_reader();
     macro_rules! ints {
-        ($t:ty, $variant:ident, $wide:ty) => {
+        ($t:ty, $variant:ident, $wide:ty) => {{
+            exact(hdf5::Datatype::from_type::<$t>())?;
             Elements::$variant(
                 reader()
                     .read_raw::<$t>()
@@ -182,17 +203,23 @@ pub fn read_shaped(
                     .map(<$wide>::from)
                     .collect(),
             )
-        };
+        }};
     }
     let (dtype, elements) = match &descriptor {
-        TypeDescriptor::Float(FloatSize::U4) => (
-            "float32",
-            Elements::F32(reader().read_raw::<f32>().map_err(h5err)?),
-        ),
-        TypeDescriptor::Float(FloatSize::U8) => (
-            "float64",
-            Elements::F64(reader().read_raw::<f64>().map_err(h5err)?),
-        ),
+        TypeDescriptor::Float(FloatSize::U4) => {
+            exact(hdf5::Datatype::from_type::<f32>())?;
+            (
+                "float32",
+                Elements::F32(reader().read_raw::<f32>().map_err(h5err)?),
+            )
+        }
+        TypeDescriptor::Float(FloatSize::U8) => {
+            exact(hdf5::Datatype::from_type::<f64>())?;
+            (
+                "float64",
+                Elements::F64(reader().read_raw::<f64>().map_err(h5err)?),
+            )
+        }
         TypeDescriptor::Integer(IntSize::U1) => ("int8", ints!(i8, Int, i64)),
         TypeDescriptor::Integer(IntSize::U2) => ("int16", ints!(i16, Int, i64)),
         TypeDescriptor::Integer(IntSize::U4) => ("int32", ints!(i32, Int, i64)),

@@ -64,7 +64,11 @@ pub fn read_dir(dir: &Path) -> Result<PerScan<Detection>, ReadError> {
         if !meta.is_file() || meta.len() > MAX_FILE_BYTES {
             return Err(ReadError::Format {
                 path: path.clone(),
-                expected: format!("a KITTI text file of at most {MAX_FILE_BYTES} bytes"),
+                expected: if meta.is_file() {
+                    format!("a KITTI text file of at most {MAX_FILE_BYTES} bytes")
+                } else {
+                    "a KITTI text file".into()
+                },
                 detail: if meta.is_file() {
                     format!("it has {} bytes", meta.len())
                 } else {

@@ -24,6 +24,13 @@ use std::path::Path;
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder,
 /// then a rename, so that readers never see a half-written file.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    if let OutputTarget::Special = output_target(path)? {
+        // `/dev/stdout`, a pipe, a device: written in place, appending, so
+        // a shell redirection (`>> log`) keeps what the file already holds.
+        use std::io::Write;
+        let mut file = std::fs::OpenOptions::new().append(true).open(path)?;
+        return file.write_all(bytes).and_then(|()| file.flush());
+    }
     write_atomically_with(path, |tmp| std::fs::write(tmp, bytes))
 }
 
@@ -64,13 +71,13 @@ enum OutputTarget {
 }
 
 /// Follows symbolic links (at most 40, as the kernel) to what `path` names.
-/// Pipes, devices and anything under `/proc` or `/dev` (such as
-/// `/dev/stdout`, whose link names a file descriptor, not a file to
-/// replace) are written in place; a directory is an error.
+/// Pipes, devices, sockets and anything under `/proc` (`/dev/stdout` links
+/// there, to a file descriptor, not to a file that may be replaced) are
+/// special; a directory is an error.
 fn output_target(path: &Path) -> std::io::Result<OutputTarget> {
     let mut path = path.to_path_buf();
     for _ in 0..40 {
-        if path.starts_with("/proc") || path.starts_with("/dev") {
+        if path.starts_with("/proc") {
             return Ok(OutputTarget::Special);
         }
         match std::fs::symlink_metadata(&path) {
