@@ -82,18 +82,18 @@ fn check_case(case: &str) {
         match result.protocol {
             Protocol::Frog => {
                 assert_eq!(
-                    bits(&got.recall()),
-                    bits(&want.recall()),
+                    bits(got.recall()),
+                    bits(want.recall()),
                     "{label}: recall bits"
                 );
                 assert_eq!(
-                    bits(&got.precision()),
-                    bits(&want.precision()),
+                    bits(got.precision()),
+                    bits(want.precision()),
                     "{label}: precision bits"
                 );
                 assert_eq!(
-                    bits(&got.threshold()),
-                    bits(&want.threshold()),
+                    bits(got.threshold()),
+                    bits(want.threshold()),
                     "{label}: threshold bits"
                 );
             }
@@ -145,7 +145,8 @@ fn check_case(case: &str) {
     }
     let n = frog_metrics.len() as f64;
     let mean = &expected["frog_mean"];
-    let means: [(&str, fn(&Metrics) -> f64); 4] = [
+    type MeanKey = (&'static str, fn(&Metrics) -> f64);
+    let means: [MeanKey; 4] = [
         ("ap101", |m| m.ap),
         ("ap11", |m| m.ap11),
         ("peak_f1", |m| m.peak_f1),

@@ -114,7 +114,7 @@ impl RangeBins {
     }
 }
 
-/// Bins of `width` metres covering `[0, max_range)` (see [`RangeBins`]).
+/// Bins of `width` metres covering `[0, max_range]`, at most 10,000 of them.
 /// Detections with `score >= threshold` are admitted per scan in FROG order
 /// and matched at distance `d` (SPEC 4 rule 1), from scratch: the literal
 /// twin of [`crate::evaluate::Evaluation::frog_range_bins`].

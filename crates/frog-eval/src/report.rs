@@ -219,7 +219,14 @@ pub fn table(protocol: Protocol, models: &[ModelReport], ap_points: usize) -> St
         .max()
         .unwrap_or(5)
         .max(5);
-    let (ap_name, title, ap_of, mean_ap): (&str, String, fn(&Metrics) -> f64, fn(&MeanMetrics) -> f64) =
+    /// A protocol's AP: column name, table title, per-curve and mean value.
+    type ApColumn = (
+        &'static str,
+        String,
+        fn(&Metrics) -> f64,
+        fn(&MeanMetrics) -> f64,
+    );
+    let (ap_name, title, ap_of, mean_ap): ApColumn =
         match protocol {
             Protocol::Frog => (
                 "AP",

@@ -77,6 +77,29 @@ fn write_npz(path: &Path, people: &[f32], idxs: &[u32], nums: &[u32]) {
     std::fs::write(path, bytes).unwrap();
 }
 
+/// Runs an evaluation writing `--json` into a temporary file; asserts it
+/// succeeded and returns the document.
+fn evaluate_json(dataset: &Path, detections: &Path, extra: &[&str]) -> serde_json::Value {
+    let tmp = tempfile::tempdir().unwrap();
+    let json = tmp.path().join("out.json");
+    let mut args = vec![
+        "--dataset",
+        dataset.to_str().unwrap(),
+        "--detections",
+        detections.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let out = frog_eval(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+}
+
 const ONE_PERSON: [f32; 6] = [1.0, 0.0, 0.3, 1.0, 0.0, 0.29];
 
 #[test]
@@ -824,24 +847,7 @@ fn no_ground_truth_gives_null_metrics() {
     write_h5(&empty, |f| valid_layout(f, &[], &[0, 0], &[0, 0]));
     let dets = tmp.path().join("dets.npz");
     write_npz(&dets, &[0.9, 1.0, 0.0], &[0, 1], &[1, 0]);
-    let json = tmp.path().join("out.json");
-    let out = frog_eval(&[
-        "--dataset",
-        empty.to_str().unwrap(),
-        "--detections",
-        dets.to_str().unwrap(),
-        "--protocol",
-        "both",
-        "--json",
-        json.to_str().unwrap(),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let doc: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let doc = evaluate_json(&empty, &dets, &["--protocol", "both"]);
     for protocol in ["frog", "drow"] {
         let m = &doc["models"][0][protocol]["distances"]["0.30"];
         for key in ["ap", "ap11", "auc", "peak_f1", "eer"] {
@@ -974,23 +980,7 @@ fn absurd_counts_and_special_inputs_are_bad_input() {
     .unwrap();
     let good = tmp.path().join("good.h5");
     write_h5(&good, |f| valid_layout(f, &ONE_PERSON, &[0], &[1]));
-    let json = tmp.path().join("both.json");
-    let out = frog_eval(&[
-        "--dataset",
-        good.to_str().unwrap(),
-        "--detections",
-        both.to_str().unwrap(),
-        "-q",
-        "--json",
-        json.to_str().unwrap(),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let doc: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let doc = evaluate_json(&good, &both, &["-q"]);
     assert_eq!(
         doc["models"][0]["kept_detections"], 1,
         "`people` (one row) was read, not `circles`"
