@@ -5,7 +5,8 @@
 //! oracles ([`matching`]), and the detector geometry shared by training,
 //! offline detection and the ROS node: scan geometry and normalisation
 //! ([`geometry`]), the PPN anchor grid, targets, decoding and NMS ([`ppn`]),
-//! and LFE-Peaks post-processing ([`peaks`]).
+//! and LFE-Peaks post-processing ([`peaks`]), and 2D ray casting against
+//! segments and circles for rendering simulated scans ([`raycast`]).
 //!
 //! Architecture invariant: this crate never does I/O (no files, no network,
 //! no environment, no logging sinks) and never panics on data it is given:
@@ -21,6 +22,7 @@ pub mod geometry;
 pub mod matching;
 pub mod peaks;
 pub mod ppn;
+pub mod raycast;
 pub mod scans;
 
 pub use geometry::ScanGeometry;
