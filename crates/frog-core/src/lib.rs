@@ -5,8 +5,9 @@
 //! oracles ([`matching`]), and the detector geometry shared by training,
 //! offline detection and the ROS node: scan geometry and normalisation
 //! ([`geometry`]), the PPN anchor grid, targets, decoding and NMS ([`ppn`]),
-//! and LFE-Peaks post-processing ([`peaks`]), and 2D ray casting against
-//! segments and circles for rendering simulated scans ([`raycast`]).
+//! and LFE-Peaks post-processing ([`peaks`]), 2D ray casting against
+//! segments and circles ([`raycast`]) and the scene simulator built on it
+//! ([`sim`]).
 //!
 //! Architecture invariant: this crate never does I/O (no files, no network,
 //! no environment, no logging sinks) and never panics on data it is given:
@@ -24,6 +25,7 @@ pub mod peaks;
 pub mod ppn;
 pub mod raycast;
 pub mod scans;
+pub mod sim;
 
 pub use geometry::ScanGeometry;
 pub use matching::Protocol;

@@ -72,7 +72,7 @@ pub fn is_renderable(shape: &Shape) -> bool {
 }
 
 /// Distance along the unit direction `dir` from `origin` to `shape`, if the
-/// ray meets it at a range above [`MIN_RANGE`] (the first crossing); never
+/// ray meets it at a range above 1e-9 m (the first crossing); never
 /// for a shape that is not [renderable](is_renderable).
 pub fn ray_hit(shape: &Shape, origin: Vec2, dir: Vec2) -> Option<f64> {
     if !is_renderable(shape) {

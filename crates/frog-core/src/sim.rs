@@ -1,0 +1,424 @@
+//! Scene simulator: seeded, deterministic 2D LiDAR scans of rooms,
+//! corridors and open areas with furniture and walking people, annotated
+//! as FROG annotates (one circle per person, SPEC section 2).
+//!
+//! A [`SimConfig`] fixes the sensor ([`ScanGeometry`]) and the ranges every
+//! scene parameter is drawn from (domain randomisation); [`simulate`] draws
+//! `scans` scans in sequences of `scene_length` (one world and its people,
+//! moving at the sensor's rate), renders them with [`crate::raycast`] and a
+//! sensor model (range noise constant plus proportional, mixed pixels at
+//! depth edges, dropouts as `+inf`, NaN beams, returns beyond `far` kept as
+//! measured) and annotates every person whose centre lies in `[near, far)`
+//! and in the field of view and whose legs end at least
+//! [`SimConfig::min_beams`] beams.
+//!
+//! Pure computation: same seed and config, same bits, on every platform
+//! (SplitMix64 and IEEE arithmetic only).
+
+use crate::geometry::{wrap_angle, ScanGeometry};
+use crate::raycast::{cast_scan, Shape, Vec2};
+use std::f64::consts::{PI, TAU};
+
+/// SplitMix64: tiny and reproducible everywhere.
+#[derive(Debug, Clone)]
+pub struct SimRng(u64);
+
+impl SimRng {
+    pub fn new(seed: u64) -> Self {
+        Self(seed)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in `[0, 1)`.
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    /// Uniform in `[lo, hi)`.
+    pub fn range(&mut self, (lo, hi): (f64, f64)) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+    /// Standard normal (Box-Muller).
+    pub fn normal(&mut self) -> f64 {
+        let u = self.uniform().max(1e-300);
+        (-2.0 * u.ln()).sqrt() * (TAU * self.uniform()).cos()
+    }
+    /// `true` with probability `p`.
+    pub fn chance(&mut self, p: f64) -> bool {
+        self.uniform() < p
+    }
+    /// An integer in `lo..=hi`.
+    pub fn int(&mut self, lo: usize, hi: usize) -> usize {
+        lo + (self.next_u64() % (hi - lo + 1) as u64) as usize
+    }
+}
+
+/// The ranges scenes are drawn from. Every `(lo, hi)` pair is uniform.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimConfig {
+    pub geometry: ScanGeometry,
+    /// Seconds between scans (the sensor's rate).
+    pub scan_period: f64,
+    /// People per scene.
+    pub people: (usize, usize),
+    /// Leg radius (m), stance width between leg centres (m), walking speed
+    /// (m/s), gait frequency (steps/s) and swing amplitude (m).
+    pub leg_radius: (f64, f64),
+    pub stance: (f64, f64),
+    pub speed: (f64, f64),
+    pub gait_frequency: (f64, f64),
+    pub swing: (f64, f64),
+    /// Share of people standing still.
+    pub standing: f64,
+    /// Room or corridor extent around the sensor (m).
+    pub room_size: (f64, f64),
+    /// Furniture pieces (4 thin legs each), pillars and plants per scene.
+    pub furniture: (usize, usize),
+    pub pillars: (usize, usize),
+    pub plants: (usize, usize),
+    /// Share of wall segments that return nothing (glass, black surfaces).
+    pub absorbing_walls: f64,
+    /// Range noise: standard deviation `constant + proportional * range` (m).
+    pub noise_constant: (f64, f64),
+    pub noise_proportional: (f64, f64),
+    /// Probabilities per beam: no return (`+inf`), invalid (`NaN`), and a
+    /// mixed pixel (a range between both sides) at a depth edge.
+    pub dropout: (f64, f64),
+    pub nan_beams: (f64, f64),
+    pub mixed_pixel: (f64, f64),
+    /// Fewest beams that must end on a person's legs for an annotation.
+    pub min_beams: usize,
+    /// Scans per scene (one world, people moving through it).
+    pub scene_length: usize,
+    /// Share of scenes labelled validation (`split = 1`).
+    pub validation_fraction: f64,
+}
+
+impl SimConfig {
+    /// Wide randomisation around FROG-like indoor scenes, for `geometry`.
+    pub fn new(geometry: ScanGeometry) -> Self {
+        Self {
+            geometry,
+            scan_period: 1.0 / 15.0,
+            people: (0, 8),
+            leg_radius: (0.04, 0.09),
+            stance: (0.15, 0.35),
+            speed: (0.3, 1.8),
+            gait_frequency: (0.7, 1.2),
+            swing: (0.05, 0.3),
+            standing: 0.25,
+            room_size: (4.0, 25.0),
+            furniture: (0, 6),
+            pillars: (0, 4),
+            plants: (0, 3),
+            absorbing_walls: 0.1,
+            noise_constant: (0.0, 0.02),
+            noise_proportional: (0.0, 0.01),
+            dropout: (0.0, 0.03),
+            nan_beams: (0.0, 0.01),
+            mixed_pixel: (0.0, 0.5),
+            min_beams: 3,
+            scene_length: 50,
+            validation_fraction: 0.2,
+        }
+    }
+}
+
+/// One simulated person: centre, heading and gait state.
+#[derive(Debug, Clone)]
+struct Person {
+    centre: Vec2,
+    heading: f64,
+    speed: f64,
+    leg_radius: f64,
+    stance: f64,
+    swing: f64,
+    frequency: f64,
+    phase: f64,
+}
+
+impl Person {
+    /// Both leg centres at time `t` (s): side by side across the heading,
+    /// swinging in opposition along it.
+    fn legs(&self, t: f64) -> [Vec2; 2] {
+        let (s, c) = self.heading.sin_cos();
+        let swing = if self.speed > 0.0 {
+            self.swing * (TAU * self.frequency * t + self.phase).sin()
+        } else {
+            0.0
+        };
+        let side = (-s * self.stance / 2.0, c * self.stance / 2.0);
+        let fore = (c * swing, s * swing);
+        let at = |k: f64| {
+            Vec2::new(
+                self.centre.x + k * (side.0 + fore.0),
+                self.centre.y + k * (side.1 + fore.1),
+            )
+        };
+        [at(1.0), at(-1.0)]
+    }
+
+    fn position(&self, t: f64) -> Person {
+        let mut p = self.clone();
+        let (s, c) = self.heading.sin_cos();
+        p.centre = Vec2::new(
+            self.centre.x + c * self.speed * t,
+            self.centre.y + s * self.speed * t,
+        );
+        p
+    }
+}
+
+/// The static part of a scene: shapes and which of them return nothing.
+struct World {
+    shapes: Vec<Shape>,
+    absorbing: Vec<bool>,
+}
+
+fn world(config: &SimConfig, rng: &mut SimRng) -> World {
+    let mut shapes = Vec::new();
+    let mut absorbing = Vec::new();
+    let mut push = |s: Shape, a: bool, shapes: &mut Vec<Shape>| {
+        shapes.push(s);
+        absorbing.push(a);
+    };
+    // Walls: a room or a corridor (long, narrow) around the sensor, each
+    // side split into pieces with doorway gaps; sometimes an open area.
+    let size = rng.range(config.room_size);
+    let corridor = rng.chance(0.3);
+    let (w, h) = if corridor {
+        (size, rng.range((2.0, 4.0)))
+    } else {
+        (size, rng.range((0.5 * size, size)))
+    };
+    let (x0, y0) = (-rng.range((0.2, 0.5)) * w, -rng.range((0.3, 0.7)) * h);
+    let corners = [(x0, y0), (x0 + w, y0), (x0 + w, y0 + h), (x0, y0 + h)];
+    let open = rng.chance(0.15);
+    for side in 0..4 {
+        if open && side != 0 {
+            continue; // an open area: one wall in view, or none
+        }
+        let (a, b) = (corners[side], corners[(side + 1) % 4]);
+        let pieces = rng.int(1, 4);
+        for k in 0..pieces {
+            let t0 = k as f64 / pieces as f64;
+            let gap = if rng.chance(0.4) {
+                rng.range((0.8, 1.6)) / w.max(h)
+            } else {
+                0.0
+            };
+            let t1 = ((k + 1) as f64 / pieces as f64 - gap).max(t0);
+            let p = |t: f64| Vec2::new(a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t);
+            push(
+                Shape::Segment { a: p(t0), b: p(t1) },
+                rng.chance(config.absorbing_walls),
+                &mut shapes,
+            );
+        }
+    }
+    let inside = |rng: &mut SimRng| Vec2::new(x0 + rng.uniform() * w, y0 + rng.uniform() * h);
+    // Tables and chairs: four thin legs (the classic false positives).
+    for _ in 0..rng.int(config.furniture.0, config.furniture.1) {
+        let c = inside(rng);
+        let (fw, fd, r) = (
+            rng.range((0.35, 1.4)),
+            rng.range((0.35, 0.9)),
+            rng.range((0.01, 0.04)),
+        );
+        let turn = rng.range((0.0, PI));
+        let (s, co) = turn.sin_cos();
+        for (dx, dy) in [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)] {
+            let (px, py) = (dx * fw, dy * fd);
+            let centre = Vec2::new(c.x + co * px - s * py, c.y + s * px + co * py);
+            push(Shape::Circle { centre, radius: r }, false, &mut shapes);
+        }
+    }
+    for _ in 0..rng.int(config.pillars.0, config.pillars.1) {
+        push(
+            Shape::Circle {
+                centre: inside(rng),
+                radius: rng.range((0.1, 0.4)),
+            },
+            false,
+            &mut shapes,
+        );
+    }
+    // Plants and bushes: clusters of small circles.
+    for _ in 0..rng.int(config.plants.0, config.plants.1) {
+        let c = inside(rng);
+        for _ in 0..rng.int(4, 12) {
+            let (d, a) = (rng.range((0.0, 0.35)), rng.range((0.0, TAU)));
+            let centre = Vec2::new(c.x + d * a.cos(), c.y + d * a.sin());
+            push(
+                Shape::Circle {
+                    centre,
+                    radius: rng.range((0.01, 0.06)),
+                },
+                false,
+                &mut shapes,
+            );
+        }
+    }
+    World { shapes, absorbing }
+}
+
+fn people(config: &SimConfig, rng: &mut SimRng) -> Vec<Person> {
+    let far = config.geometry.far();
+    (0..rng.int(config.people.0, config.people.1))
+        .map(|_| {
+            // Anywhere around the sensor, inside and beyond [near, far).
+            let (d, a) = (rng.range((0.1, far * 1.2)), rng.range((-PI, PI)));
+            let standing = rng.chance(config.standing);
+            Person {
+                centre: Vec2::new(d * a.cos(), d * a.sin()),
+                heading: rng.range((-PI, PI)),
+                speed: if standing {
+                    0.0
+                } else {
+                    rng.range(config.speed)
+                },
+                leg_radius: rng.range(config.leg_radius),
+                stance: rng.range(config.stance),
+                swing: rng.range(config.swing),
+                frequency: rng.range(config.gait_frequency),
+                phase: rng.range((0.0, TAU)),
+            }
+        })
+        .collect()
+}
+
+/// A FROG-format simulated set: the arrays of SPEC section 2.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimData {
+    /// `(N, W)` ranges, row-major.
+    pub scans: Vec<f32>,
+    pub num_beams: usize,
+    pub timestamps: Vec<f64>,
+    /// `(M, 6)` rows: x, y, radius, distance, angle, half-angle.
+    pub circles: Vec<[f32; 6]>,
+    pub circle_idx: Vec<u32>,
+    pub circle_num: Vec<u32>,
+    pub split: Vec<u8>,
+}
+
+/// Draws `scans` scans from `config` with `seed`.
+pub fn simulate(config: &SimConfig, scans: usize, seed: u64) -> SimData {
+    let g = &config.geometry;
+    let mut rng = SimRng::new(seed);
+    let mut data = SimData {
+        scans: Vec::with_capacity(scans * g.num_beams()),
+        num_beams: g.num_beams(),
+        timestamps: Vec::with_capacity(scans),
+        circles: Vec::new(),
+        circle_idx: Vec::with_capacity(scans),
+        circle_num: Vec::with_capacity(scans),
+        split: Vec::with_capacity(scans),
+    };
+    let start_time = 1_700_000_000.0;
+    let mut done = 0;
+    while done < scans {
+        let world = world(config, &mut rng);
+        let crowd = people(config, &mut rng);
+        let split = u8::from(rng.chance(config.validation_fraction));
+        let noise = (
+            rng.range(config.noise_constant),
+            rng.range(config.noise_proportional),
+        );
+        let (dropout, nan, mixed) = (
+            rng.range(config.dropout),
+            rng.range(config.nan_beams),
+            rng.range(config.mixed_pixel),
+        );
+        for step in 0..config.scene_length.max(1).min(scans - done) {
+            let t = step as f64 * config.scan_period;
+            let now: Vec<Person> = crowd.iter().map(|p| p.position(t)).collect();
+            let mut shapes = world.shapes.clone();
+            let first_leg = shapes.len();
+            for p in &now {
+                for leg in p.legs(t) {
+                    shapes.push(Shape::Circle {
+                        centre: leg,
+                        radius: p.leg_radius,
+                    });
+                }
+            }
+            let hits = cast_scan(g, &shapes);
+            // Ranges as a sensor measures them.
+            let truth: Vec<f64> = hits
+                .iter()
+                .map(|h| match h {
+                    Some(h) if h.shape < first_leg && world.absorbing[h.shape] => f64::INFINITY,
+                    Some(h) => h.range,
+                    None => f64::INFINITY,
+                })
+                .collect();
+            // Beams whose range is a mixed pixel do not end on what they hit.
+            let mut mixed_beam = vec![false; truth.len()];
+            for (i, &r) in truth.iter().enumerate() {
+                let value = if rng.chance(nan) {
+                    f64::NAN
+                } else if rng.chance(dropout) || !r.is_finite() {
+                    f64::INFINITY
+                } else {
+                    let edge = [i.wrapping_sub(1), i + 1]
+                        .into_iter()
+                        .filter_map(|j| truth.get(j))
+                        .find(|&&n| n.is_finite() && (n - r).abs() > 0.3);
+                    let base = match edge {
+                        Some(&n) if rng.chance(mixed) => {
+                            mixed_beam[i] = true;
+                            r + rng.uniform() * (n - r)
+                        }
+                        _ => r,
+                    };
+                    (base + rng.normal() * (noise.0 + noise.1 * base)).max(0.0)
+                };
+                data.scans.push(value as f32);
+            }
+            // Annotations, in the order people were drawn.
+            data.circle_idx.push(data.circles.len() as u32);
+            let mut count = 0;
+            for (k, p) in now.iter().enumerate() {
+                let legs = p.legs(t);
+                let centre =
+                    Vec2::new((legs[0].x + legs[1].x) / 2.0, (legs[0].y + legs[1].y) / 2.0);
+                let half_gap = ((legs[0].x - legs[1].x).hypot(legs[0].y - legs[1].y)) / 2.0;
+                let radius = half_gap + p.leg_radius;
+                let dist = centre.x.hypot(centre.y);
+                let angle = centre.y.atan2(centre.x);
+                let rel = wrap_angle(angle - g.angle_min()).rem_euclid(TAU);
+                let in_view = rel < g.fov();
+                let own = [first_leg + 2 * k, first_leg + 2 * k + 1];
+                let measured = &data.scans[data.scans.len() - g.num_beams()..];
+                let beams = (0..hits.len())
+                    .filter(|&i| {
+                        measured[i].is_finite()
+                            && !mixed_beam[i]
+                            && hits[i].is_some_and(|h| own.contains(&h.shape))
+                    })
+                    .count();
+                if dist >= g.near() && dist < g.far() && in_view && beams >= config.min_beams {
+                    data.circles.push([
+                        centre.x as f32,
+                        centre.y as f32,
+                        radius as f32,
+                        dist as f32,
+                        angle as f32,
+                        radius.atan2(dist) as f32,
+                    ]);
+                    count += 1;
+                }
+            }
+            data.circle_num.push(count);
+            data.timestamps
+                .push(start_time + (done as f64) * config.scan_period);
+            data.split.push(split);
+            done += 1;
+        }
+    }
+    data
+}

@@ -1,0 +1,153 @@
+//! The scene simulator: deterministic per seed, FROG-format layout, every
+//! annotation satisfies its rule, range noise has the configured spread,
+//! and any scanner geometry works (FROG, DROW, 360-degree, rotated).
+
+use frog_core::sim::{simulate, SimConfig};
+use frog_core::ScanGeometry;
+use std::f64::consts::{PI, TAU};
+
+fn geometries() -> Vec<ScanGeometry> {
+    vec![
+        ScanGeometry::frog(),
+        ScanGeometry::drow(),
+        ScanGeometry::from_laser_scan(0.0, (TAU / 360.0) as f32, 360, 0.12, 8.0, 0.4).unwrap(),
+        ScanGeometry::new(270 * 4, PI / 2.0, 0.25f64.to_radians(), 0.05, 25.0, 0.4).unwrap(),
+    ]
+}
+
+#[test]
+fn same_seed_same_bits_other_seed_other_scans() {
+    let config = SimConfig::new(ScanGeometry::frog());
+    let a = simulate(&config, 120, 7);
+    let b = simulate(&config, 120, 7);
+    let bits =
+        |d: &frog_core::sim::SimData| d.scans.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&a), bits(&b));
+    assert_eq!(format!("{:?}", a.circles), format!("{:?}", b.circles));
+    assert_ne!(bits(&a), bits(&simulate(&config, 120, 8)));
+}
+
+#[test]
+fn layout_and_annotation_rules_hold_on_every_geometry() {
+    for (k, g) in geometries().into_iter().enumerate() {
+        let config = SimConfig::new(g);
+        let n = 300;
+        let d = simulate(&config, n, 100 + k as u64);
+        let w = g.num_beams();
+        assert_eq!((d.scans.len(), d.num_beams), (n * w, w));
+        assert_eq!(
+            (
+                d.timestamps.len(),
+                d.circle_idx.len(),
+                d.circle_num.len(),
+                d.split.len()
+            ),
+            (n, n, n, n)
+        );
+        assert!(d.timestamps.windows(2).all(|t| t[1] > t[0]));
+        assert!(d.split.iter().all(|&s| s <= 1));
+        let mut next = 0u32;
+        for s in 0..n {
+            assert_eq!(d.circle_idx[s], next, "rows in scan order");
+            next += d.circle_num[s];
+        }
+        assert_eq!(next as usize, d.circles.len());
+        assert!(
+            d.circles.len() > n / 4,
+            "{g:?}: only {} people annotated",
+            d.circles.len()
+        );
+        for s in 0..n {
+            let ranges = &d.scans[s * w..(s + 1) * w];
+            let rows =
+                &d.circles[d.circle_idx[s] as usize..(d.circle_idx[s] + d.circle_num[s]) as usize];
+            for c in rows {
+                let [x, y, r, dist, angle, half] = c.map(|v| v as f64);
+                assert!((x.hypot(y) - dist).abs() < 1e-4 && (y.atan2(x) - angle).abs() < 1e-5);
+                assert!((r.atan2(dist) - half).abs() < 1e-6);
+                assert!(
+                    dist >= g.near() && dist < g.far() + 1e-4,
+                    "centre at {dist} m"
+                );
+                let rel = (angle - g.angle_min()).rem_euclid(TAU);
+                assert!(
+                    rel < g.fov() + 1e-6 || g.fov() >= TAU - 1e-6,
+                    "outside the field of view"
+                );
+                assert!((0.05..0.6).contains(&r), "radius {r}");
+                // Enough beams end on the legs, which lie inside the circle.
+                let on = ranges
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, v)| v.is_finite())
+                    .filter(|&(i, &v)| {
+                        let a = g.beam_angle(i);
+                        let (px, py) = (v as f64 * a.cos(), v as f64 * a.sin());
+                        // Within the circle up to four noise deviations.
+                        let sigma = config.noise_constant.1 + config.noise_proportional.1 * dist;
+                        (px - x).hypot(py - y) <= r + 4.0 * sigma + 1e-3
+                    })
+                    .count();
+                assert!(on >= config.min_beams, "{on} beams on an annotated person");
+            }
+        }
+    }
+}
+
+#[test]
+fn range_noise_has_the_configured_spread() {
+    let g = ScanGeometry::frog();
+    let quiet = SimConfig {
+        noise_constant: (0.0, 0.0),
+        noise_proportional: (0.0, 0.0),
+        dropout: (0.0, 0.0),
+        nan_beams: (0.0, 0.0),
+        mixed_pixel: (0.0, 0.0),
+        ..SimConfig::new(g)
+    };
+    let sigma = 0.03;
+    let noisy = SimConfig {
+        noise_constant: (sigma, sigma),
+        ..quiet.clone()
+    };
+    let (a, b) = (simulate(&quiet, 60, 3), simulate(&noisy, 60, 3));
+    // Same draws, only the noise term differs: the residual is the noise.
+    let residual: Vec<f64> = a
+        .scans
+        .iter()
+        .zip(&b.scans)
+        .filter(|(x, _)| x.is_finite() && **x > 0.5)
+        .map(|(x, y)| *y as f64 - *x as f64)
+        .collect();
+    assert!(residual.len() > 10_000);
+    let mean = residual.iter().sum::<f64>() / residual.len() as f64;
+    let std =
+        (residual.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / residual.len() as f64).sqrt();
+    assert!(mean.abs() < 0.002, "mean {mean}");
+    assert!(
+        (std - sigma).abs() < 0.05 * sigma,
+        "std {std} for sigma {sigma}"
+    );
+    // Without dropouts and NaN beams, no NaN; +inf only where nothing is hit.
+    assert!(a.scans.iter().all(|v| !v.is_nan()));
+    // Dropouts and NaN beams appear at about their rates.
+    let holes = SimConfig {
+        dropout: (0.05, 0.05),
+        nan_beams: (0.02, 0.02),
+        ..quiet
+    };
+    let h = simulate(&holes, 60, 3);
+    let nan = h.scans.iter().filter(|v| v.is_nan()).count() as f64 / h.scans.len() as f64;
+    assert!((nan - 0.02).abs() < 0.004, "NaN share {nan}");
+    let extra_inf = h
+        .scans
+        .iter()
+        .zip(&a.scans)
+        .filter(|(x, y)| x.is_infinite() && y.is_finite())
+        .count() as f64
+        / a.scans.iter().filter(|v| v.is_finite()).count() as f64;
+    assert!(
+        (extra_inf - 0.05 * 0.98).abs() < 0.01,
+        "dropout share {extra_inf}"
+    );
+}
