@@ -305,10 +305,133 @@ pub struct SimData {
     pub split: Vec<u8>,
 }
 
-/// Draws `scans` scans from `config` with `seed`.
-pub fn simulate(config: &SimConfig, scans: usize, seed: u64) -> SimData {
+/// One scene's scans: the arrays of SPEC section 2 for `len` scans
+/// (timestamps relative to the scene's start).
+fn scene(config: &SimConfig, len: usize, rng: &mut SimRng) -> SimData {
     let g = &config.geometry;
-    let mut rng = SimRng::new(seed);
+    let mut data = SimData {
+        scans: Vec::with_capacity(len * g.num_beams()),
+        num_beams: g.num_beams(),
+        timestamps: Vec::with_capacity(len),
+        circles: Vec::new(),
+        circle_idx: Vec::with_capacity(len),
+        circle_num: Vec::with_capacity(len),
+        split: Vec::with_capacity(len),
+    };
+    let world = world(config, rng);
+    let crowd = people(config, rng);
+    let split = u8::from(rng.chance(config.validation_fraction));
+    let noise = (
+        rng.range(config.noise_constant),
+        rng.range(config.noise_proportional),
+    );
+    let (dropout, nan, mixed) = (
+        rng.range(config.dropout),
+        rng.range(config.nan_beams),
+        rng.range(config.mixed_pixel),
+    );
+    for step in 0..len {
+        let t = step as f64 * config.scan_period;
+        let now: Vec<Person> = crowd.iter().map(|p| p.position(t)).collect();
+        let mut shapes = world.shapes.clone();
+        let first_leg = shapes.len();
+        for p in &now {
+            for leg in p.legs(t) {
+                shapes.push(Shape::Circle {
+                    centre: leg,
+                    radius: p.leg_radius,
+                });
+            }
+        }
+        let hits = cast_scan(g, &shapes);
+        // Ranges as a sensor measures them.
+        let truth: Vec<f64> = hits
+            .iter()
+            .map(|h| match h {
+                Some(h) if h.shape < first_leg && world.absorbing[h.shape] => f64::INFINITY,
+                Some(h) => h.range,
+                None => f64::INFINITY,
+            })
+            .collect();
+        // Beams whose range is a mixed pixel do not end on what they hit.
+        let mut mixed_beam = vec![false; truth.len()];
+        for (i, &r) in truth.iter().enumerate() {
+            let value = if rng.chance(nan) {
+                f64::NAN
+            } else if rng.chance(dropout) || !r.is_finite() {
+                f64::INFINITY
+            } else {
+                let edge = [i.wrapping_sub(1), i + 1]
+                    .into_iter()
+                    .filter_map(|j| truth.get(j))
+                    .find(|&&n| n.is_finite() && (n - r).abs() > 0.3);
+                let base = match edge {
+                    Some(&n) if rng.chance(mixed) => {
+                        mixed_beam[i] = true;
+                        r + rng.uniform() * (n - r)
+                    }
+                    _ => r,
+                };
+                (base + rng.normal() * (noise.0 + noise.1 * base)).max(0.0)
+            };
+            data.scans.push(value as f32);
+        }
+        // Annotations, in the order people were drawn.
+        data.circle_idx.push(data.circles.len() as u32);
+        let mut count = 0;
+        for (k, p) in now.iter().enumerate() {
+            let legs = p.legs(t);
+            let centre = Vec2::new((legs[0].x + legs[1].x) / 2.0, (legs[0].y + legs[1].y) / 2.0);
+            let half_gap = ((legs[0].x - legs[1].x).hypot(legs[0].y - legs[1].y)) / 2.0;
+            let radius = half_gap + p.leg_radius;
+            let dist = centre.x.hypot(centre.y);
+            let angle = centre.y.atan2(centre.x);
+            let rel = wrap_angle(angle - g.angle_min()).rem_euclid(TAU);
+            let in_view = rel < g.fov();
+            let own = [first_leg + 2 * k, first_leg + 2 * k + 1];
+            let measured = &data.scans[data.scans.len() - g.num_beams()..];
+            let beams = (0..hits.len())
+                .filter(|&i| {
+                    measured[i].is_finite()
+                        && !mixed_beam[i]
+                        && hits[i].is_some_and(|h| own.contains(&h.shape))
+                })
+                .count();
+            if dist >= g.near() && dist < g.far() && in_view && beams >= config.min_beams {
+                data.circles.push([
+                    centre.x as f32,
+                    centre.y as f32,
+                    radius as f32,
+                    dist as f32,
+                    angle as f32,
+                    radius.atan2(dist) as f32,
+                ]);
+                count += 1;
+            }
+        }
+        data.circle_num.push(count);
+        data.timestamps.push(t);
+        data.split.push(split);
+    }
+    data
+}
+
+/// Draws `scans` scans from `config` with `seed`, in scenes of
+/// `config.scene_length` scans. Each scene has its own generator seeded
+/// from `(seed, scene)`, so scenes are drawn in parallel and the result does
+/// not depend on the number of threads. Timestamps run at the sensor's rate
+/// from 1,700,000,000 s (2023-11-14), scene after scene.
+pub fn simulate(config: &SimConfig, scans: usize, seed: u64) -> SimData {
+    use rayon::prelude::*;
+    let len = config.scene_length.max(1);
+    let scenes: Vec<SimData> = (0..scans.div_ceil(len))
+        .into_par_iter()
+        .map(|k| {
+            let mut rng = SimRng::new(seed ^ (k as u64 + 1).wrapping_mul(0xD1B5_4A32_D192_ED03));
+            scene(config, len.min(scans - k * len), &mut rng)
+        })
+        .collect();
+    let g = &config.geometry;
     let mut data = SimData {
         scans: Vec::with_capacity(scans * g.num_beams()),
         num_beams: g.num_beams(),
@@ -318,107 +441,17 @@ pub fn simulate(config: &SimConfig, scans: usize, seed: u64) -> SimData {
         circle_num: Vec::with_capacity(scans),
         split: Vec::with_capacity(scans),
     };
-    let start_time = 1_700_000_000.0;
-    let mut done = 0;
-    while done < scans {
-        let world = world(config, &mut rng);
-        let crowd = people(config, &mut rng);
-        let split = u8::from(rng.chance(config.validation_fraction));
-        let noise = (
-            rng.range(config.noise_constant),
-            rng.range(config.noise_proportional),
-        );
-        let (dropout, nan, mixed) = (
-            rng.range(config.dropout),
-            rng.range(config.nan_beams),
-            rng.range(config.mixed_pixel),
-        );
-        for step in 0..config.scene_length.max(1).min(scans - done) {
-            let t = step as f64 * config.scan_period;
-            let now: Vec<Person> = crowd.iter().map(|p| p.position(t)).collect();
-            let mut shapes = world.shapes.clone();
-            let first_leg = shapes.len();
-            for p in &now {
-                for leg in p.legs(t) {
-                    shapes.push(Shape::Circle {
-                        centre: leg,
-                        radius: p.leg_radius,
-                    });
-                }
-            }
-            let hits = cast_scan(g, &shapes);
-            // Ranges as a sensor measures them.
-            let truth: Vec<f64> = hits
-                .iter()
-                .map(|h| match h {
-                    Some(h) if h.shape < first_leg && world.absorbing[h.shape] => f64::INFINITY,
-                    Some(h) => h.range,
-                    None => f64::INFINITY,
-                })
-                .collect();
-            // Beams whose range is a mixed pixel do not end on what they hit.
-            let mut mixed_beam = vec![false; truth.len()];
-            for (i, &r) in truth.iter().enumerate() {
-                let value = if rng.chance(nan) {
-                    f64::NAN
-                } else if rng.chance(dropout) || !r.is_finite() {
-                    f64::INFINITY
-                } else {
-                    let edge = [i.wrapping_sub(1), i + 1]
-                        .into_iter()
-                        .filter_map(|j| truth.get(j))
-                        .find(|&&n| n.is_finite() && (n - r).abs() > 0.3);
-                    let base = match edge {
-                        Some(&n) if rng.chance(mixed) => {
-                            mixed_beam[i] = true;
-                            r + rng.uniform() * (n - r)
-                        }
-                        _ => r,
-                    };
-                    (base + rng.normal() * (noise.0 + noise.1 * base)).max(0.0)
-                };
-                data.scans.push(value as f32);
-            }
-            // Annotations, in the order people were drawn.
-            data.circle_idx.push(data.circles.len() as u32);
-            let mut count = 0;
-            for (k, p) in now.iter().enumerate() {
-                let legs = p.legs(t);
-                let centre =
-                    Vec2::new((legs[0].x + legs[1].x) / 2.0, (legs[0].y + legs[1].y) / 2.0);
-                let half_gap = ((legs[0].x - legs[1].x).hypot(legs[0].y - legs[1].y)) / 2.0;
-                let radius = half_gap + p.leg_radius;
-                let dist = centre.x.hypot(centre.y);
-                let angle = centre.y.atan2(centre.x);
-                let rel = wrap_angle(angle - g.angle_min()).rem_euclid(TAU);
-                let in_view = rel < g.fov();
-                let own = [first_leg + 2 * k, first_leg + 2 * k + 1];
-                let measured = &data.scans[data.scans.len() - g.num_beams()..];
-                let beams = (0..hits.len())
-                    .filter(|&i| {
-                        measured[i].is_finite()
-                            && !mixed_beam[i]
-                            && hits[i].is_some_and(|h| own.contains(&h.shape))
-                    })
-                    .count();
-                if dist >= g.near() && dist < g.far() && in_view && beams >= config.min_beams {
-                    data.circles.push([
-                        centre.x as f32,
-                        centre.y as f32,
-                        radius as f32,
-                        dist as f32,
-                        angle as f32,
-                        radius.atan2(dist) as f32,
-                    ]);
-                    count += 1;
-                }
-            }
-            data.circle_num.push(count);
-            data.timestamps
-                .push(start_time + (done as f64) * config.scan_period);
-            data.split.push(split);
-            done += 1;
-        }
+    for part in scenes {
+        let offset = data.circles.len() as u32;
+        data.scans.extend(part.scans);
+        data.circle_idx
+            .extend(part.circle_idx.iter().map(|i| i + offset));
+        data.circle_num.extend(part.circle_num);
+        data.circles.extend(part.circles);
+        data.split.extend(part.split);
     }
+    data.timestamps = (0..scans)
+        .map(|i| 1_700_000_000.0 + i as f64 * config.scan_period)
+        .collect();
     data
 }
