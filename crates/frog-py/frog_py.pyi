@@ -319,3 +319,34 @@ def read_dataset(path: str | PathLike[str]) -> Dataset:
         ValueError: not HDF5, a missing array, a wrong dtype or shape, or an
             inconsistent ``circle_idx``/``circle_num`` (the message names it).
     """
+
+def simulate(
+    n: int,
+    *,
+    seed: int = 0,
+    geometry: ScanGeometry | None = None,
+    scene_length: int = 50,
+    val_fraction: float = 0.2,
+) -> Dataset:
+    """``n`` simulated scans (ray-cast scenes with walking people) as the
+    same dict ``read_dataset`` returns: ``scans`` (N, W) float32,
+    ``timestamps``, ``circles`` (M, 6), ``circle_idx``, ``circle_num`` and
+    ``split``. Deterministic for a seed (whatever the thread count); the
+    GIL is released. Default geometry: FROG's sensor.
+
+    Raises:
+        ValueError: ``n`` outside 1..=10_000_000, ``scene_length`` outside
+            1..=100_000, ``val_fraction`` outside [0, 1].
+    """
+
+def segmentation_labels(
+    scans: F32,
+    circles: F32,
+    circle_idx: IntArray,
+    circle_num: IntArray,
+    geometry: ScanGeometry | None = None,
+) -> npt.NDArray[np.uint8]:
+    """Per-beam person labels ``(N, W)`` uint8, the FROG labelling rule: a
+    beam is 1 when its point (a finite range) lies inside one of its scan's
+    annotated circles (columns 0-2 of ``circles``: x, y, radius). Works on
+    real FROG files and simulated ones alike (LFE-Peaks training targets)."""

@@ -416,21 +416,17 @@ fn scene(config: &SimConfig, len: usize, rng: &mut SimRng) -> SimData {
     data
 }
 
-/// Draws `scans` scans from `config` with `seed`, in scenes of
-/// `config.scene_length` scans. Each scene has its own generator seeded
-/// from `(seed, scene)`, so scenes are drawn in parallel and the result does
-/// not depend on the number of threads. Timestamps run at the sensor's rate
-/// from 1,700,000,000 s (2023-11-14), scene after scene.
-pub fn simulate(config: &SimConfig, scans: usize, seed: u64) -> SimData {
-    use rayon::prelude::*;
-    let len = config.scene_length.max(1);
-    let scenes: Vec<SimData> = (0..scans.div_ceil(len))
-        .into_par_iter()
-        .map(|k| {
-            let mut rng = SimRng::new(seed ^ (k as u64 + 1).wrapping_mul(0xD1B5_4A32_D192_ED03));
-            scene(config, len.min(scans - k * len), &mut rng)
-        })
-        .collect();
+/// Scene `k` (0-based) of a simulation with `seed`: `len` scans, drawn from
+/// its own generator, so scenes can be drawn in any order or in parallel.
+pub fn simulate_scene(config: &SimConfig, seed: u64, k: usize, len: usize) -> SimData {
+    let mut rng = SimRng::new(seed ^ (k as u64 + 1).wrapping_mul(0xD1B5_4A32_D192_ED03));
+    scene(config, len, &mut rng)
+}
+
+/// Scenes in order as one data set: rows re-indexed, timestamps at the
+/// sensor's rate from 1,700,000,000 s (2023-11-14), scan after scan.
+pub fn join_scenes(config: &SimConfig, scenes: Vec<SimData>) -> SimData {
+    let scans: usize = scenes.iter().map(|s| s.circle_idx.len()).sum();
     let g = &config.geometry;
     let mut data = SimData {
         scans: Vec::with_capacity(scans * g.num_beams()),
@@ -454,4 +450,43 @@ pub fn simulate(config: &SimConfig, scans: usize, seed: u64) -> SimData {
         .map(|i| 1_700_000_000.0 + i as f64 * config.scan_period)
         .collect();
     data
+}
+
+/// Draws `scans` scans from `config` with `seed`, in scenes of
+/// `config.scene_length` scans ([`simulate_scene`], drawn in parallel; the
+/// result does not depend on the number of threads), joined
+/// ([`join_scenes`]).
+pub fn simulate(config: &SimConfig, scans: usize, seed: u64) -> SimData {
+    use rayon::prelude::*;
+    let len = config.scene_length.max(1);
+    let scenes: Vec<SimData> = (0..scans.div_ceil(len))
+        .into_par_iter()
+        .map(|k| simulate_scene(config, seed, k, len.min(scans - k * len)))
+        .collect();
+    join_scenes(config, scenes)
+}
+
+/// Per-beam person labels of one scan, the FROG labelling tool's rule: a
+/// beam is a person beam (1) when its point (a finite range) lies inside an
+/// annotated circle, `(x, y, radius)`. The same rule serves real FROG files
+/// and simulated ones (LFE-Peaks training targets).
+pub fn segmentation_labels(
+    geometry: &ScanGeometry,
+    ranges: &[f32],
+    circles: &[(f32, f32, f32)],
+) -> Vec<u8> {
+    ranges
+        .iter()
+        .enumerate()
+        .map(|(i, &r)| {
+            if !r.is_finite() {
+                return 0;
+            }
+            let p = crate::geometry::polar_to_point(r as f64, geometry.beam_angle(i));
+            u8::from(circles.iter().any(|&(x, y, radius)| {
+                let (dx, dy) = (p.x as f64 - x as f64, p.y as f64 - y as f64);
+                dx * dx + dy * dy <= radius as f64 * radius as f64
+            }))
+        })
+        .collect()
 }

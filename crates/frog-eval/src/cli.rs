@@ -36,6 +36,8 @@ pub enum Command {
     Bench(BenchArgs),
     /// Write a synthetic FROG-format dataset and detections (the bundled sample is made this way).
     Synth(SynthArgs),
+    /// Simulate 2D LiDAR scenes with walking people as a FROG-format dataset (ray-cast scans, annotations, split).
+    Sim(SimArgs),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -133,6 +135,159 @@ pub struct SynthArgs {
     pub dataset: PathBuf,
     #[arg(long, value_name = "OUT.npz")]
     pub detections: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// Scans to simulate (1 to 10,000,000).
+    #[arg(long)]
+    pub scans: usize,
+    /// Output FROG-format HDF5 file (written atomically).
+    #[arg(long, value_name = "D.h5")]
+    pub out: PathBuf,
+    /// Sensor: frog (720 beams, 180 deg, 0.2-10 m), drow (450, 225 deg, 0.2-15 m),
+    /// 360 (360 beams, full turn, 0.15-12 m) or W,FOV_DEG,NEAR,FAR.
+    #[arg(long, default_value = "frog")]
+    pub geometry: String,
+    /// Seed: the same seed and settings give the same file.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Share of scenes labelled validation (`split` = 1), in [0, 1].
+    #[arg(long, default_value_t = 0.2)]
+    pub val_fraction: f64,
+    /// Scans per scene (one world and its people, moving at the sensor's rate).
+    #[arg(long, default_value_t = 50)]
+    pub scene_length: usize,
+    /// Print nothing but errors (no progress bar).
+    #[arg(short, long)]
+    pub quiet: bool,
+}
+
+/// The `--geometry` of `sim`: a known sensor or `W,FOV_DEG,NEAR,FAR`.
+pub fn parse_geometry(text: &str) -> Result<frog_core::ScanGeometry, UsageError> {
+    use frog_core::ScanGeometry;
+    let invalid =
+        |e: frog_core::geometry::GeometryError| UsageError(format!("--geometry {text}: {e}"));
+    match text.trim().to_ascii_lowercase().as_str() {
+        "frog" => Ok(ScanGeometry::frog()),
+        "drow" => Ok(ScanGeometry::drow()),
+        "360" => ScanGeometry::from_laser_scan(
+            -std::f32::consts::PI,
+            (std::f64::consts::TAU / 360.0) as f32,
+            360,
+            0.15,
+            12.0,
+            0.4,
+        )
+        .map_err(invalid),
+        custom => {
+            let parts: Vec<&str> = custom.split(',').map(str::trim).collect();
+            let bad = || {
+                UsageError(format!(
+                    "--geometry {text}: expected frog, drow, 360 or W,FOV_DEG,NEAR,FAR (e.g. 1080,270,0.05,25)"
+                ))
+            };
+            let [w, fov, near, far] = parts.as_slice() else {
+                return Err(bad());
+            };
+            let w: usize = w.parse().map_err(|_| bad())?;
+            let num = |v: &str| v.parse::<f64>().map_err(|_| bad());
+            ScanGeometry::centred(w, num(fov)?.to_radians(), num(near)?, num(far)?, 0.4)
+                .map_err(invalid)
+        }
+    }
+}
+
+/// The settings of a simulation as the JSON recorded in the file.
+fn sim_settings(config: &frog_core::sim::SimConfig, args: &SimArgs) -> serde_json::Value {
+    let g = &config.geometry;
+    let pair = |p: (f64, f64)| serde_json::json!([p.0, p.1]);
+    let count = |p: (usize, usize)| serde_json::json!([p.0, p.1]);
+    serde_json::json!({
+        "generator": format!("frog-eval sim {}", env!("CARGO_PKG_VERSION")),
+        "scans": args.scans, "seed": args.seed, "scene_length": config.scene_length,
+        "validation_fraction": config.validation_fraction,
+        "geometry": {"num_beams": g.num_beams(), "angle_min": g.angle_min(), "angle_increment": g.angle_increment(),
+                     "near": g.near(), "far": g.far(), "person_radius": g.person_radius()},
+        "scan_period": config.scan_period, "people": count(config.people),
+        "leg_radius": pair(config.leg_radius), "stance": pair(config.stance), "speed": pair(config.speed),
+        "gait_frequency": pair(config.gait_frequency), "swing": pair(config.swing), "standing": config.standing,
+        "room_size": pair(config.room_size), "furniture": count(config.furniture), "pillars": count(config.pillars),
+        "plants": count(config.plants), "absorbing_walls": config.absorbing_walls,
+        "noise_constant": pair(config.noise_constant), "noise_proportional": pair(config.noise_proportional),
+        "dropout": pair(config.dropout), "nan_beams": pair(config.nan_beams), "mixed_pixel": pair(config.mixed_pixel),
+        "min_beams": config.min_beams,
+    })
+}
+
+fn sim_command(args: &SimArgs) -> anyhow::Result<()> {
+    let quiet = args.quiet;
+    use frog_core::sim::{join_scenes, simulate_scene, SimConfig};
+    check_scan_count(args.scans)?;
+    if !(0.0..=1.0).contains(&args.val_fraction) {
+        return Err(UsageError(format!(
+            "--val-fraction {}: expected a fraction in [0, 1]",
+            args.val_fraction
+        ))
+        .into());
+    }
+    if !(1..=100_000).contains(&args.scene_length) {
+        return Err(UsageError(format!(
+            "--scene-length {}: expected 1 to 100000 scans per scene",
+            args.scene_length
+        ))
+        .into());
+    }
+    let config = SimConfig {
+        scene_length: args.scene_length,
+        validation_fraction: args.val_fraction,
+        ..SimConfig::new(parse_geometry(&args.geometry)?)
+    };
+    let started = Instant::now();
+    let len = config.scene_length;
+    let scenes = args.scans.div_ceil(len);
+    let bar = progress(!quiet, args.scans as u64, "scans");
+    let mut parts = Vec::with_capacity(scenes);
+    // Batches of scenes in parallel, so the bar moves; the result does not
+    // depend on the batching (each scene has its own seed).
+    for batch in (0..scenes).collect::<Vec<_>>().chunks(32) {
+        let drawn: Vec<_> = batch
+            .par_iter()
+            .map(|&k| simulate_scene(&config, args.seed, k, len.min(args.scans - k * len)))
+            .collect();
+        bar.inc(drawn.iter().map(|d| d.circle_idx.len() as u64).sum());
+        parts.extend(drawn);
+    }
+    let data = join_scenes(&config, parts);
+    bar.set_message("writing");
+    let arrays = io::DatasetArrays {
+        scans: data.scans,
+        num_beams: data.num_beams,
+        timestamps: data.timestamps,
+        circles: data.circles.iter().flatten().copied().collect(),
+        circle_idx: data.circle_idx,
+        circle_num: data.circle_num,
+        split: Some(data.split),
+    };
+    let settings = serde_json::to_string(&sim_settings(&config, args))?;
+    io::dataset::write_dataset(&args.out, &arrays, Some(&settings))
+        .with_context(|| format!("{}: cannot write the dataset", args.out.display()))?;
+    bar.finish_and_clear();
+    if !quiet {
+        println!(
+            "wrote {}: {} scans of {} beams, {} people annotated, {} validation scans, in {:.2} s",
+            args.out.display(),
+            args.scans,
+            arrays.num_beams,
+            arrays.circles.len() / 6,
+            arrays
+                .split
+                .as_ref()
+                .map_or(0, |s| s.iter().filter(|&&v| v == 1).count()),
+            started.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
 }
 
 /// An error with the exit code it maps to.
@@ -252,6 +407,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Some(Command::Bench(args)) => crate::cli::bench(&args).map_err(CliError::from),
         Some(Command::Synth(args)) => synth_command(&args).map_err(CliError::from),
+        Some(Command::Sim(args)) => sim_command(&args).map_err(CliError::from),
         None => evaluate_command(&cli.eval).map_err(CliError::from),
     }
 }

@@ -1070,3 +1070,109 @@ fn outputs_are_written_through_links_and_into_special_files() {
         "still a FIFO"
     );
 }
+
+#[test]
+fn sim_writes_deterministic_frog_datasets() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sim = |name: &str, extra: &[&str]| {
+        let out_path = tmp.path().join(name);
+        let mut args = vec![
+            "sim",
+            "--scans",
+            "120",
+            "--out",
+            out_path.to_str().unwrap(),
+            "-q",
+        ];
+        args.extend_from_slice(extra);
+        let out = frog_eval(&args);
+        (out, out_path)
+    };
+    let (out, a) = sim("a.h5", &["--seed", "5"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (_, b) = sim("b.h5", &["--seed", "5"]);
+    let (_, c) = sim("c.h5", &["--seed", "6"]);
+    let read = |p: &Path| frog_eval::io::dataset::read_dataset_arrays(p).unwrap();
+    let (ra, rb, rc) = (read(&a), read(&b), read(&c));
+    assert_eq!(
+        ra.scans.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        rb.scans.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+    );
+    assert_eq!(
+        (ra.circles.clone(), ra.circle_num.clone(), ra.split.clone()),
+        (rb.circles, rb.circle_num, rb.split)
+    );
+    assert_ne!(ra.circles, rc.circles);
+    assert_eq!((ra.num_beams, ra.circle_idx.len()), (720, 120));
+    // The evaluator reads it (the annotations as detections score AP 1).
+    let dets = tmp.path().join("self.npz");
+    let people: Vec<f32> = ra
+        .circles
+        .chunks_exact(6)
+        .flat_map(|c| [1.0, c[0], c[1]])
+        .collect();
+    write_npz(&dets, &people, &ra.circle_idx, &ra.circle_num);
+    let doc = evaluate_json(&a, &dets, &["--max-range", "inf", "-q"]);
+    assert_eq!(doc["models"][0]["frog"]["distances"]["0.50"]["ap"], 1.0);
+    // Other sensors.
+    for geometry in ["drow", "360", "1080,270,0.05,25"] {
+        let (out, path) = sim(
+            &format!("{geometry}.h5").replace(',', "_"),
+            &["--geometry", geometry],
+        );
+        assert!(
+            out.status.success(),
+            "{geometry}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let beams = read(&path).num_beams;
+        assert_eq!(
+            beams,
+            match geometry {
+                "drow" => 450,
+                "360" => 360,
+                _ => 1080,
+            }
+        );
+    }
+    // Bad input: exit 2, nothing written.
+    for (extra, needle) in [
+        (
+            &["--geometry", "7,7"][..],
+            "expected frog, drow, 360 or W,FOV_DEG,NEAR,FAR",
+        ),
+        (&["--geometry", "720,400,0.2,10"][..], "more than one turn"),
+        (&["--val-fraction", "1.5"][..], "--val-fraction"),
+        (&["--scene-length", "0"][..], "--scene-length"),
+    ] {
+        let (out, path) = sim("bad.h5", extra);
+        assert_bad_input(&out, &[needle]);
+        assert!(!path.exists());
+    }
+    let out = frog_eval(&[
+        "sim",
+        "--scans",
+        "0",
+        "--out",
+        tmp.path().join("zero.h5").to_str().unwrap(),
+    ]);
+    assert_bad_input(&out, &["--scans 0"]);
+    let out = frog_eval(&[
+        "sim",
+        "--scans",
+        "10",
+        "--out",
+        "/nonexistent/dir/x.h5",
+        "-q",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "an unwritable output: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

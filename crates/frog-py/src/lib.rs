@@ -19,6 +19,7 @@ mod geometry;
 mod io;
 mod peaks;
 mod ppn;
+mod sim;
 
 use pyo3::prelude::*;
 
@@ -42,5 +43,7 @@ fn frog_py(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(peaks::find_peaks, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate::evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(io::read_dataset, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::segmentation_labels, m)?)?;
     Ok(())
 }

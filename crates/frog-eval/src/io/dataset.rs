@@ -238,3 +238,70 @@ fn read_split(file: &hdf5::File, path: &Path, n: usize) -> Result<Option<Vec<u8>
     }
     Ok(Some(values.into_iter().map(|v| v as u8).collect()))
 }
+
+/// Writes a FROG-format dataset (SPEC section 2) atomically: `scans`
+/// chunked by scan rows with shuffle + gzip as FROG's files are, `circles`
+/// gzip-compressed, the per-scan arrays plain, and `settings` (a JSON
+/// record of how the data were made) as the root attribute `settings`.
+pub fn write_dataset(
+    path: &Path,
+    arrays: &DatasetArrays,
+    settings: Option<&str>,
+) -> std::io::Result<()> {
+    let hdf5_error = |e: hdf5::Error| {
+        std::io::Error::other(format!("{}: cannot write HDF5: {e}", path.display()))
+    };
+    super::write_atomically_with(path, |tmp| -> std::io::Result<()> {
+        let file = hdf5::File::create(tmp).map_err(hdf5_error)?;
+        let n = arrays.circle_idx.len();
+        let w = arrays.num_beams;
+        let write = || -> hdf5::Result<()> {
+            let scans = ndarray::ArrayView2::from_shape((n, w), &arrays.scans)
+                .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
+            let builder = file.new_dataset_builder();
+            let builder = if n > 0 && w > 0 {
+                builder.chunk((n.clamp(1, 256), w)).shuffle().deflate(4)
+            } else {
+                builder
+            };
+            builder.with_data(&scans).create("scans")?;
+            let m = arrays.circles.len() / 6;
+            let circles = ndarray::ArrayView2::from_shape((m, 6), &arrays.circles)
+                .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
+            let builder = file.new_dataset_builder();
+            let builder = if m > 0 {
+                builder.chunk((m.clamp(1, 4096), 6)).deflate(4)
+            } else {
+                builder
+            };
+            builder.with_data(&circles).create("circles")?;
+            file.new_dataset_builder()
+                .with_data(&ndarray::ArrayView1::from(&arrays.circle_idx))
+                .create("circle_idx")?;
+            file.new_dataset_builder()
+                .with_data(&ndarray::ArrayView1::from(&arrays.circle_num))
+                .create("circle_num")?;
+            file.new_dataset_builder()
+                .with_data(&ndarray::ArrayView1::from(&arrays.timestamps))
+                .create("timestamps")?;
+            if let Some(split) = &arrays.split {
+                file.new_dataset_builder()
+                    .with_data(&ndarray::ArrayView1::from(split))
+                    .create("split")?;
+            }
+            if let Some(text) = settings {
+                let value: hdf5::types::VarLenUnicode =
+                    text.parse().map_err(|e: hdf5::types::StringError| {
+                        hdf5::Error::from(e.to_string().as_str())
+                    })?;
+                file.new_attr::<hdf5::types::VarLenUnicode>()
+                    .create("settings")?
+                    .write_scalar(&value)?;
+            }
+            Ok(())
+        };
+        let written = write();
+        let closed = file.close();
+        written.and(closed).map_err(hdf5_error)
+    })
+}

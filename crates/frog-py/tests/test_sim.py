@@ -1,0 +1,77 @@
+"""frog_py.simulate and frog_py.segmentation_labels: the same arrays as a
+file, deterministic, annotations that evaluate perfectly against
+themselves, labels equal to a numpy version of the rule."""
+
+import math
+
+import numpy as np
+import pytest
+
+import frog_py
+
+
+def labels_numpy(scans, circles, idx, num, num_beams, fov):
+    """A beam is a person beam when its point lies inside one of its scan's circles."""
+    angles = -fov / 2 + np.arange(num_beams) * (fov / num_beams)
+    out = np.zeros(scans.shape, np.uint8)
+    for s in range(len(scans)):
+        r = scans[s].astype(np.float64)
+        with np.errstate(invalid="ignore"):
+            px = (r * np.cos(angles)).astype(np.float32).astype(np.float64)
+            py = (r * np.sin(angles)).astype(np.float32).astype(np.float64)
+        for c in circles[int(idx[s]) : int(idx[s]) + int(num[s])]:
+            x, y, rad = (float(v) for v in c[:3])
+            inside = (px - x) ** 2 + (py - y) ** 2 <= rad * rad
+            out[s] |= (np.isfinite(r) & inside).astype(np.uint8)
+    return out
+
+
+def test_simulate_matches_the_file_layout_and_is_deterministic():
+    a = frog_py.simulate(300, seed=4)
+    assert set(a) == {"scans", "timestamps", "circles", "circle_idx", "circle_num", "split"}
+    assert a["scans"].shape == (300, 720) and a["scans"].dtype == np.float32
+    assert a["circles"].shape[1] == 6 and a["circles"].dtype == np.float32
+    assert a["circle_idx"].dtype == a["circle_num"].dtype == np.uint32 and a["split"].dtype == np.uint8
+    assert int(a["circle_num"].sum()) == len(a["circles"]) > 100
+    assert np.all(np.diff(a["timestamps"]) > 0)
+    b = frog_py.simulate(300, seed=4)
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+    assert not np.array_equal(a["scans"], frog_py.simulate(300, seed=5)["scans"])
+
+
+@pytest.mark.parametrize("geometry", [frog_py.ScanGeometry(450), frog_py.ScanGeometry.from_laser_scan(0.0, 2 * math.pi / 360, 360, 0.15, 12.0)])
+def test_any_geometry_end_to_end(geometry):
+    d = frog_py.simulate(200, seed=1, geometry=geometry)
+    assert d["scans"].shape == (200, geometry.num_beams)
+    # The annotations as perfect detections: AP 1 under both protocols.
+    det = np.concatenate([np.ones((len(d["circles"]), 1), np.float32), d["circles"][:, :2]], axis=1)
+    for protocol in ["frog", "drow"]:
+        out = frog_py.evaluate(d["circles"], d["circle_idx"], d["circle_num"], det, d["circle_idx"], d["circle_num"],
+                               protocol=protocol, max_range=float("inf"))
+        assert out["ap"][-1] == pytest.approx(1.0)
+    # The grid encodes them.
+    grid = frog_py.AnchorGrid(geometry)
+    targets = grid.encode(d["circles"], d["circle_idx"], d["circle_num"])
+    assert targets[..., 0].sum() >= len(d["circles"])
+
+
+def test_segmentation_labels_follow_the_rule():
+    d = frog_py.simulate(100, seed=9)
+    labels = frog_py.segmentation_labels(d["scans"], d["circles"], d["circle_idx"], d["circle_num"])
+    assert labels.shape == d["scans"].shape and labels.dtype == np.uint8
+    want = labels_numpy(d["scans"], d["circles"], d["circle_idx"], d["circle_num"], 720, math.pi)
+    np.testing.assert_array_equal(labels, want)
+    assert labels.sum() >= 3 * len(d["circles"]) * 0.5
+
+
+def test_simulate_and_labels_reject_bad_arguments():
+    with pytest.raises(ValueError, match="expected 1 to 10000000 scans"):
+        frog_py.simulate(0)
+    with pytest.raises(ValueError, match="val_fraction"):
+        frog_py.simulate(10, val_fraction=2.0)
+    with pytest.raises(ValueError, match="scene_length"):
+        frog_py.simulate(10, scene_length=0)
+    d = frog_py.simulate(5)
+    with pytest.raises(ValueError, match="describe 5 scans but `scans` has 4"):
+        frog_py.segmentation_labels(d["scans"][:4], d["circles"], d["circle_idx"], d["circle_num"])
