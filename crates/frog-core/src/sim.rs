@@ -96,6 +96,11 @@ pub struct SimConfig {
     pub scene_length: usize,
     /// Share of scenes labelled validation (`split = 1`).
     pub validation_fraction: f64,
+    /// Share of scenes in which the sensor drives (a robot) rather than
+    /// stands; its speed (m/s) and turn rate (rad/s) when it does.
+    pub moving_sensor: f64,
+    pub sensor_speed: (f64, f64),
+    pub sensor_turn_rate: (f64, f64),
 }
 
 impl SimConfig {
@@ -124,6 +129,9 @@ impl SimConfig {
             min_beams: 3,
             scene_length: 50,
             validation_fraction: 0.2,
+            moving_sensor: 0.5,
+            sensor_speed: (0.2, 1.2),
+            sensor_turn_rate: (-0.4, 0.4),
         }
     }
 }
@@ -170,6 +178,35 @@ impl Person {
             self.centre.y + s * self.speed * t,
         );
         p
+    }
+}
+
+/// Where the sensor is in the world frame at one scan.
+struct SensorPose {
+    x: f64,
+    y: f64,
+    yaw: f64,
+}
+
+impl SensorPose {
+    /// A world point in the sensor's frame.
+    fn point(&self, p: Vec2) -> Vec2 {
+        let (s, c) = self.yaw.sin_cos();
+        let (dx, dy) = (p.x - self.x, p.y - self.y);
+        Vec2::new(c * dx + s * dy, -s * dx + c * dy)
+    }
+
+    fn shape(&self, shape: &Shape) -> Shape {
+        match *shape {
+            Shape::Segment { a, b } => Shape::Segment {
+                a: self.point(a),
+                b: self.point(b),
+            },
+            Shape::Circle { centre, radius } => Shape::Circle {
+                centre: self.point(centre),
+                radius,
+            },
+        }
     }
 }
 
@@ -330,13 +367,33 @@ fn scene(config: &SimConfig, len: usize, rng: &mut SimRng) -> SimData {
         rng.range(config.nan_beams),
         rng.range(config.mixed_pixel),
     );
+    // A driving sensor: straight at `speed` along `heading`, turning at
+    // `turn` rad/s; the world is seen from its pose at each scan.
+    let (speed, heading, turn) = if rng.chance(config.moving_sensor) {
+        (
+            rng.range(config.sensor_speed),
+            rng.range((-PI, PI)),
+            rng.range(config.sensor_turn_rate),
+        )
+    } else {
+        (0.0, 0.0, 0.0)
+    };
     for step in 0..len {
         let t = step as f64 * config.scan_period;
+        let pose = SensorPose {
+            x: heading.cos() * speed * t,
+            y: heading.sin() * speed * t,
+            yaw: turn * t,
+        };
         let now: Vec<Person> = crowd.iter().map(|p| p.position(t)).collect();
-        let mut shapes = world.shapes.clone();
+        let mut shapes: Vec<Shape> = world.shapes.iter().map(|s| pose.shape(s)).collect();
         let first_leg = shapes.len();
-        for p in &now {
-            for leg in p.legs(t) {
+        let now_legs: Vec<[Vec2; 2]> = now
+            .iter()
+            .map(|p| p.legs(t).map(|l| pose.point(l)))
+            .collect();
+        for (p, legs) in now.iter().zip(&now_legs) {
+            for &leg in legs {
                 shapes.push(Shape::Circle {
                     centre: leg,
                     radius: p.leg_radius,
@@ -380,7 +437,7 @@ fn scene(config: &SimConfig, len: usize, rng: &mut SimRng) -> SimData {
         data.circle_idx.push(data.circles.len() as u32);
         let mut count = 0;
         for (k, p) in now.iter().enumerate() {
-            let legs = p.legs(t);
+            let legs = now_legs[k];
             let centre = Vec2::new((legs[0].x + legs[1].x) / 2.0, (legs[0].y + legs[1].y) / 2.0);
             let half_gap = ((legs[0].x - legs[1].x).hypot(legs[0].y - legs[1].y)) / 2.0;
             let radius = half_gap + p.leg_radius;

@@ -151,3 +151,44 @@ fn range_noise_has_the_configured_spread() {
         "dropout share {extra_inf}"
     );
 }
+
+#[test]
+fn a_standing_sensor_sees_a_still_world_a_driving_one_does_not() {
+    let still = SimConfig {
+        people: (0, 0),
+        noise_constant: (0.0, 0.0),
+        noise_proportional: (0.0, 0.0),
+        dropout: (0.0, 0.0),
+        nan_beams: (0.0, 0.0),
+        mixed_pixel: (0.0, 0.0),
+        moving_sensor: 0.0,
+        scene_length: 10,
+        ..SimConfig::new(ScanGeometry::frog())
+    };
+    let w = 720;
+    let d = simulate(&still, 10, 2);
+    let bits = |s: usize| {
+        d.scans[s * w..(s + 1) * w]
+            .iter()
+            .map(|v| v.to_bits())
+            .collect::<Vec<_>>()
+    };
+    assert!(
+        (1..10).all(|s| bits(s) == bits(0)),
+        "a still world from a standing sensor"
+    );
+    let driving = SimConfig {
+        moving_sensor: 1.0,
+        sensor_speed: (1.0, 1.0),
+        ..still
+    };
+    let d = simulate(&driving, 10, 2);
+    let first: Vec<f32> = d.scans[..w].to_vec();
+    let last: Vec<f32> = d.scans[9 * w..].to_vec();
+    let moved = first
+        .iter()
+        .zip(&last)
+        .filter(|(a, b)| a.is_finite() && b.is_finite() && (*a - *b).abs() > 0.05)
+        .count();
+    assert!(moved > 50, "only {moved} beams changed while driving 0.6 m");
+}

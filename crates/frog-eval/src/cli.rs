@@ -216,7 +216,8 @@ fn sim_settings(config: &frog_core::sim::SimConfig, args: &SimArgs) -> serde_jso
         "plants": count(config.plants), "absorbing_walls": config.absorbing_walls,
         "noise_constant": pair(config.noise_constant), "noise_proportional": pair(config.noise_proportional),
         "dropout": pair(config.dropout), "nan_beams": pair(config.nan_beams), "mixed_pixel": pair(config.mixed_pixel),
-        "min_beams": config.min_beams,
+        "min_beams": config.min_beams, "moving_sensor": config.moving_sensor,
+        "sensor_speed": pair(config.sensor_speed), "sensor_turn_rate": pair(config.sensor_turn_rate),
     })
 }
 
