@@ -38,6 +38,8 @@ pub enum Command {
     Synth(SynthArgs),
     /// Simulate 2D LiDAR scenes with walking people as a FROG-format dataset (ray-cast scans, annotations, split).
     Sim(SimArgs),
+    /// Draw one scan from above: points, annotated people, field of view and, optionally, scored detections.
+    Show(ShowArgs),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -161,6 +163,131 @@ pub struct SimArgs {
     /// Print nothing but errors (no progress bar).
     #[arg(short, long)]
     pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ShowArgs {
+    /// FROG-format dataset with a `scans` array.
+    #[arg(value_name = "D.h5")]
+    pub dataset: PathBuf,
+    /// Index of the scan to draw.
+    #[arg(long)]
+    pub scan: usize,
+    /// Detections to draw (coloured by score; filled when matched at 0.5 m, FROG protocol).
+    #[arg(long, value_name = "dets.npz")]
+    pub detections: Option<PathBuf>,
+    /// The picture (.png or .svg).
+    #[arg(long, value_name = "scan.png")]
+    pub out: PathBuf,
+    /// Sensor of the file when its width is not FROG's or DROW's: as `sim --geometry`.
+    #[arg(long)]
+    pub geometry: Option<String>,
+}
+
+fn show_command(args: &ShowArgs) -> anyhow::Result<()> {
+    let extension = args
+        .out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    if !matches!(extension.as_deref(), Some("png" | "svg")) {
+        return Err(UsageError(format!(
+            "--out {}: the file name must end in .png or .svg",
+            args.out.display()
+        ))
+        .into());
+    }
+    let data = io::dataset::read_dataset_arrays(&args.dataset)?;
+    let n = data.circle_idx.len();
+    if args.scan >= n {
+        return Err(UsageError(format!(
+            "--scan {}: {} has {n} scans (0 to {})",
+            args.scan,
+            args.dataset.display(),
+            n - 1
+        ))
+        .into());
+    }
+    let w = data.num_beams;
+    let geometry = match &args.geometry {
+        Some(text) => parse_geometry(text)?,
+        None => frog_core::ScanGeometry::from_width(w).map_err(|e| {
+            UsageError(format!(
+                "{}: {e} (give --geometry W,FOV_DEG,NEAR,FAR)",
+                args.dataset.display()
+            ))
+        })?,
+    };
+    if geometry.num_beams() != w {
+        return Err(UsageError(format!(
+            "--geometry has {} beams but the scans have {w}",
+            geometry.num_beams()
+        ))
+        .into());
+    }
+    let ranges = &data.scans[args.scan * w..(args.scan + 1) * w];
+    let points: Vec<(f32, f32)> = geometry
+        .to_points(ranges)
+        .into_iter()
+        .filter(|p| p.x.is_finite() && p.y.is_finite())
+        .map(|p| (p.x, p.y))
+        .collect();
+    let (first, count) = (
+        data.circle_idx[args.scan] as usize,
+        data.circle_num[args.scan] as usize,
+    );
+    let rows = &data.circles[first * 6..(first + count) * 6];
+    let circles: Vec<(f32, f32, f32)> = rows.chunks_exact(6).map(|c| (c[0], c[1], c[2])).collect();
+    let mut detections = Vec::new();
+    if let Some(path) = &args.detections {
+        let file = io::read_detections(path)?;
+        if file.detections.num_scans() != n {
+            return Err(anyhow::Error::new(EvalError::ScanCountMismatch {
+                ground_truth: n,
+                detections: file.detections.num_scans(),
+            }))
+            .with_context(|| {
+                format!(
+                    "{} does not match {}",
+                    path.display(),
+                    args.dataset.display()
+                )
+            });
+        }
+        let dets = file.detections.scan(args.scan);
+        let mut order = Vec::new();
+        frog_core::matching::admission_order(Protocol::Frog, dets, &mut order);
+        let gt: Vec<frog_core::Point> = circles
+            .iter()
+            .map(|&(x, y, _)| frog_core::Point { x, y })
+            .collect();
+        let admitted: Vec<frog_core::Point> = order.iter().map(|&i| dets[i].point()).collect();
+        let credits = frog_core::matching::frog_credits(&gt, &admitted, 0.5);
+        detections = order
+            .iter()
+            .zip(credits)
+            .map(|(&i, c)| (dets[i].score, dets[i].x, dets[i].y, c == 1))
+            .collect();
+    }
+    let picture = plot::ScanPicture {
+        title: format!(
+            "{} scan {} ({} people, {} detections)",
+            args.dataset
+                .file_name()
+                .and_then(|f| f.to_str())
+                .unwrap_or(""),
+            args.scan,
+            circles.len(),
+            detections.len()
+        ),
+        fov_edges: (geometry.angle_min(), geometry.angle_min() + geometry.fov()),
+        extent: geometry.far(),
+        points,
+        circles,
+        detections,
+    };
+    plot::write_scan_picture(&args.out, &picture)?;
+    Ok(())
 }
 
 /// The `--geometry` of `sim`: a known sensor or `W,FOV_DEG,NEAR,FAR`.
@@ -409,6 +536,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Some(Command::Bench(args)) => crate::cli::bench(&args).map_err(CliError::from),
         Some(Command::Synth(args)) => synth_command(&args).map_err(CliError::from),
         Some(Command::Sim(args)) => sim_command(&args).map_err(CliError::from),
+        Some(Command::Show(args)) => show_command(&args).map_err(CliError::from),
         None => evaluate_command(&cli.eval).map_err(CliError::from),
     }
 }

@@ -143,3 +143,138 @@ fn encode_png(rgb: &[u8], (w, h): (u32, u32)) -> Result<Vec<u8>, String> {
     writer.finish().map_err(|e| e.to_string())?;
     Ok(out)
 }
+
+/// One scan seen from above, for `frog-eval show`.
+pub struct ScanPicture {
+    pub title: String,
+    /// Field of view edges (radians) and the range drawn (metres).
+    pub fov_edges: (f64, f64),
+    pub extent: f64,
+    /// Finite scan points.
+    pub points: Vec<(f32, f32)>,
+    /// Annotations: centre and radius.
+    pub circles: Vec<(f32, f32, f32)>,
+    /// Detections: score, x, y, and whether it matched a person at 0.5 m.
+    pub detections: Vec<(f32, f32, f32, bool)>,
+}
+
+/// Draws a scan picture as PNG (or SVG by extension), atomically.
+pub fn write_scan_picture(path: &Path, picture: &ScanPicture) -> Result<(), PlotError> {
+    let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    let size = (720u32, 720u32);
+    let draw_err = |msg: String| PlotError::Draw(path.into(), msg);
+    let extension = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match extension.as_deref() {
+        Some("svg") => {
+            let mut svg = String::new();
+            draw_scan(
+                SVGBackend::with_string(&mut svg, size).into_drawing_area(),
+                picture,
+            )
+            .map_err(draw_err)?;
+            crate::io::write_atomically(path, svg.as_bytes())
+                .map_err(|err| PlotError::Io(path.into(), err))
+        }
+        Some("png") => {
+            let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+            draw_scan(
+                BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area(),
+                picture,
+            )
+            .map_err(draw_err)?;
+            let png = encode_png(&rgb, size).map_err(draw_err)?;
+            crate::io::write_atomically(path, &png).map_err(|err| PlotError::Io(path.into(), err))
+        }
+        _ => Err(PlotError::UnsupportedFormat(path.into())),
+    }
+}
+
+fn draw_scan<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    p: &ScanPicture,
+) -> Result<(), String> {
+    let e = |err: DrawingAreaErrorKind<DB::ErrorType>| err.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    // The part of the plane the field of view covers (a square around it),
+    // so a forward-facing scanner does not waste the picture's lower half.
+    let r = p.extent;
+    let (mut x0, mut x1, mut y0, mut y1) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for k in 0..=64 {
+        let a = p.fov_edges.0 + (p.fov_edges.1 - p.fov_edges.0) * k as f64 / 64.0;
+        x0 = x0.min(r * a.cos());
+        x1 = x1.max(r * a.cos());
+        y0 = y0.min(r * a.sin());
+        y1 = y1.max(r * a.sin());
+    }
+    let side = (x1 - x0).max(y1 - y0) + 1.0;
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let (xs, ys) = ((cx - side / 2.0) as f32, (cy - side / 2.0) as f32);
+    let side = side as f32;
+    let scale = 640.0 / side;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(&p.title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(44)
+        // Robot convention: X forward (up in the picture), Y left (left).
+        .build_cartesian_2d((ys + side)..ys, xs..(xs + side))
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("y (m, left)")
+        .y_desc("x (m, forward)")
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(e)?;
+    let grey = RGBColor(150, 150, 150);
+    for a in [p.fov_edges.0, p.fov_edges.1] {
+        let end = ((a.sin() * p.extent) as f32, (a.cos() * p.extent) as f32);
+        chart
+            .draw_series(LineSeries::new([(0.0, 0.0), end], grey.stroke_width(1)))
+            .map_err(e)?;
+    }
+    chart
+        .draw_series(
+            p.points
+                .iter()
+                .map(|&(x, y)| Circle::new((y, x), 1, BLUE.filled())),
+        )
+        .map_err(e)?
+        .label("scan points")
+        .legend(|(x, y)| Circle::new((x, y), 3, BLUE.filled()));
+    let green = RGBColor(0, 150, 60);
+    chart
+        .draw_series(p.circles.iter().map(|&(x, y, radius)| {
+            // Radius in pixels from the chart's scale.
+            let px = scale * radius;
+            Circle::new((y, x), px.max(2.0) as i32, green.stroke_width(2))
+        }))
+        .map_err(e)?
+        .label("annotated people")
+        .legend(move |(x, y)| Circle::new((x, y), 5, green.stroke_width(2)));
+    let shade = |s: f32| RGBColor(200, (200.0 * (1.0 - s.clamp(0.0, 1.0))) as u8, 0);
+    chart
+        .draw_series(p.detections.iter().map(|&(s, x, y, matched)| {
+            let style = if matched {
+                shade(s).filled()
+            } else {
+                shade(s).stroke_width(2)
+            };
+            TriangleMarker::new((y, x), 7, style)
+        }))
+        .map_err(e)?
+        .label("detections (filled: matched at 0.5 m; red: high score)")
+        .legend(|(x, y)| TriangleMarker::new((x, y), 6, RED.filled()));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerLeft)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .draw()
+        .map_err(e)?;
+    root.present().map_err(e)
+}

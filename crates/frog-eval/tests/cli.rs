@@ -1176,3 +1176,117 @@ fn sim_writes_deterministic_frog_datasets() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+#[test]
+fn show_draws_a_scan_and_rejects_bad_requests() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("sim.h5");
+    assert!(frog_eval(&[
+        "sim",
+        "--scans",
+        "30",
+        "--out",
+        data.to_str().unwrap(),
+        "-q",
+        "--seed",
+        "2"
+    ])
+    .status
+    .success());
+    let arrays = frog_eval::io::dataset::read_dataset_arrays(&data).unwrap();
+    let dets = tmp.path().join("d.npz");
+    let people: Vec<f32> = arrays
+        .circles
+        .chunks_exact(6)
+        .flat_map(|c| [0.8, c[0], c[1]])
+        .collect();
+    write_npz(&dets, &people, &arrays.circle_idx, &arrays.circle_num);
+    let png = tmp.path().join("scan.png");
+    let out = frog_eval(&[
+        "show",
+        data.to_str().unwrap(),
+        "--scan",
+        "12",
+        "--detections",
+        dets.to_str().unwrap(),
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+    let svg = tmp.path().join("scan.svg");
+    assert!(frog_eval(&[
+        "show",
+        data.to_str().unwrap(),
+        "--scan",
+        "0",
+        "--out",
+        svg.to_str().unwrap()
+    ])
+    .status
+    .success());
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
+    assert_bad_input(
+        &frog_eval(&[
+            "show",
+            data.to_str().unwrap(),
+            "--scan",
+            "30",
+            "--out",
+            png.to_str().unwrap(),
+        ]),
+        &["--scan 30", "has 30 scans"],
+    );
+    assert_bad_input(
+        &frog_eval(&[
+            "show",
+            data.to_str().unwrap(),
+            "--scan",
+            "0",
+            "--out",
+            "x.gif",
+        ]),
+        &[".png or .svg"],
+    );
+    // A width no known sensor has needs --geometry.
+    let odd = tmp.path().join("odd.h5");
+    assert!(frog_eval(&[
+        "sim",
+        "--scans",
+        "5",
+        "--out",
+        odd.to_str().unwrap(),
+        "-q",
+        "--geometry",
+        "600,200,0.1,8"
+    ])
+    .status
+    .success());
+    assert_bad_input(
+        &frog_eval(&[
+            "show",
+            odd.to_str().unwrap(),
+            "--scan",
+            "0",
+            "--out",
+            png.to_str().unwrap(),
+        ]),
+        &["no known sensor has 600 beams", "--geometry"],
+    );
+    assert!(frog_eval(&[
+        "show",
+        odd.to_str().unwrap(),
+        "--scan",
+        "0",
+        "--out",
+        png.to_str().unwrap(),
+        "--geometry",
+        "600,200,0.1,8"
+    ])
+    .status
+    .success());
+}
