@@ -12,4 +12,6 @@ if cargo tree --locked -p frog-py -e normal --prefix none | grep -E '^(clap|indi
     exit 1
 fi
 bash scripts/python-env.sh
+# The CLI the tests above built, for the pytest cases that read its files.
+export FROG_EVAL="${CARGO_TARGET_DIR:-$PWD/target}/debug/frog-eval"
 "${FROG_VENV:-$PWD/.venv}/bin/python" -m pytest -q -p no:cacheprovider crates/frog-py/tests

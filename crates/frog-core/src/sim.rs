@@ -74,12 +74,17 @@ pub struct SimConfig {
     pub swing: (f64, f64),
     /// Share of people standing still.
     pub standing: f64,
+    /// Share of people who walk with 1-3 companions (a group).
+    pub groups: f64,
     /// Room or corridor extent around the sensor (m).
     pub room_size: (f64, f64),
-    /// Furniture pieces (4 thin legs each), pillars and plants per scene.
+    /// Furniture pieces (4 thin legs each), pillars, plants, benches (a
+    /// seat edge on two legs) and fences (a row of posts) per scene.
     pub furniture: (usize, usize),
     pub pillars: (usize, usize),
     pub plants: (usize, usize),
+    pub benches: (usize, usize),
+    pub fences: (usize, usize),
     /// Share of wall segments that return nothing (glass, black surfaces).
     pub absorbing_walls: f64,
     /// Range noise: standard deviation `constant + proportional * range` (m).
@@ -116,10 +121,13 @@ impl SimConfig {
             gait_frequency: (0.7, 1.2),
             swing: (0.05, 0.3),
             standing: 0.25,
+            groups: 0.25,
             room_size: (4.0, 25.0),
             furniture: (0, 6),
             pillars: (0, 4),
             plants: (0, 3),
+            benches: (0, 2),
+            fences: (0, 2),
             absorbing_walls: 0.1,
             noise_constant: (0.0, 0.02),
             noise_proportional: (0.0, 0.01),
@@ -300,32 +308,91 @@ fn world(config: &SimConfig, rng: &mut SimRng) -> World {
             );
         }
     }
+    // Benches: a seat edge (a segment) over two thick legs.
+    for _ in 0..rng.int(config.benches.0, config.benches.1) {
+        let (c, turn, len) = (inside(rng), rng.range((0.0, PI)), rng.range((1.0, 2.5)));
+        let (dx, dy) = (turn.cos() * len / 2.0, turn.sin() * len / 2.0);
+        let (a, b) = (Vec2::new(c.x - dx, c.y - dy), Vec2::new(c.x + dx, c.y + dy));
+        push(Shape::Segment { a, b }, false, &mut shapes);
+        for end in [a, b] {
+            push(
+                Shape::Circle {
+                    centre: end,
+                    radius: rng.range((0.03, 0.06)),
+                },
+                false,
+                &mut shapes,
+            );
+        }
+    }
+    // Fences: a row of thin posts, regularly spaced.
+    for _ in 0..rng.int(config.fences.0, config.fences.1) {
+        let (c, turn) = (inside(rng), rng.range((0.0, PI)));
+        let (posts, gap, r) = (
+            rng.int(4, 16),
+            rng.range((0.1, 0.4)),
+            rng.range((0.01, 0.03)),
+        );
+        for k in 0..posts {
+            let t = (k as f64 - posts as f64 / 2.0) * gap;
+            let centre = Vec2::new(c.x + turn.cos() * t, c.y + turn.sin() * t);
+            push(Shape::Circle { centre, radius: r }, false, &mut shapes);
+        }
+    }
     World { shapes, absorbing }
 }
 
 fn people(config: &SimConfig, rng: &mut SimRng) -> Vec<Person> {
     let far = config.geometry.far();
-    (0..rng.int(config.people.0, config.people.1))
-        .map(|_| {
-            // Anywhere around the sensor, inside and beyond [near, far).
-            let (d, a) = (rng.range((0.1, far * 1.2)), rng.range((-PI, PI)));
-            let standing = rng.chance(config.standing);
-            Person {
-                centre: Vec2::new(d * a.cos(), d * a.sin()),
-                heading: rng.range((-PI, PI)),
-                speed: if standing {
-                    0.0
-                } else {
-                    rng.range(config.speed)
-                },
+    let total = rng.int(config.people.0, config.people.1);
+    let mut out: Vec<Person> = Vec::with_capacity(total);
+    while out.len() < total {
+        // Anywhere around the sensor, inside and beyond [near, far).
+        let (d, a) = (rng.range((0.1, far * 1.2)), rng.range((-PI, PI)));
+        let standing = rng.chance(config.standing);
+        let leader = Person {
+            centre: Vec2::new(d * a.cos(), d * a.sin()),
+            heading: rng.range((-PI, PI)),
+            speed: if standing {
+                0.0
+            } else {
+                rng.range(config.speed)
+            },
+            leg_radius: rng.range(config.leg_radius),
+            stance: rng.range(config.stance),
+            swing: rng.range(config.swing),
+            frequency: rng.range(config.gait_frequency),
+            phase: rng.range((0.0, TAU)),
+        };
+        // Sometimes a group: companions side by side or behind, at the
+        // leader's speed and heading, with their own legs and gait.
+        let group = if rng.chance(config.groups) {
+            rng.int(1, 3)
+        } else {
+            0
+        };
+        let (s, c) = leader.heading.sin_cos();
+        for k in 0..group.min(total - out.len() - 1) {
+            let (side, back) = (
+                rng.range((0.5, 0.9)) * if k % 2 == 0 { 1.0 } else { -1.0 },
+                rng.range((-0.6, 0.6)),
+            );
+            out.push(Person {
+                centre: Vec2::new(
+                    leader.centre.x - s * side * (1 + k / 2) as f64 - c * back,
+                    leader.centre.y + c * side * (1 + k / 2) as f64 - s * back,
+                ),
                 leg_radius: rng.range(config.leg_radius),
                 stance: rng.range(config.stance),
                 swing: rng.range(config.swing),
                 frequency: rng.range(config.gait_frequency),
                 phase: rng.range((0.0, TAU)),
-            }
-        })
-        .collect()
+                ..leader.clone()
+            });
+        }
+        out.push(leader);
+    }
+    out
 }
 
 /// A FROG-format simulated set: the arrays of SPEC section 2.

@@ -75,3 +75,26 @@ def test_simulate_and_labels_reject_bad_arguments():
     d = frog_py.simulate(5)
     with pytest.raises(ValueError, match="describe 5 scans but `scans` has 4"):
         frog_py.segmentation_labels(d["scans"][:4], d["circles"], d["circle_idx"], d["circle_num"])
+
+
+def test_frog_eval_sim_files_read_in_h5py_and_frog_py(tmp_path):
+    """The CLI's files (scripts/test.sh points FROG_EVAL at the binary it built)."""
+    import os
+    import subprocess
+
+    import h5py
+
+    binary = os.environ.get("FROG_EVAL")
+    if not binary:
+        pytest.skip("FROG_EVAL is set by scripts/test.sh")
+    out = tmp_path / "sim.h5"
+    subprocess.run([binary, "sim", "--scans", "150", "--out", str(out), "--seed", "3", "-q"], check=True)
+    with h5py.File(out, "r") as f:
+        assert f["scans"].shape == (150, 720) and f["scans"].compression == "gzip"
+        assert f["circles"].shape[1] == 6 and f["split"].dtype == np.uint8
+        settings = __import__("json").loads(f.attrs["settings"])
+        assert settings["seed"] == 3 and settings["geometry"]["num_beams"] == 720
+        h5 = {k: f[k][()] for k in ["scans", "circles", "circle_idx", "circle_num", "timestamps", "split"]}
+    data = frog_py.read_dataset(out)
+    for k, v in h5.items():
+        np.testing.assert_array_equal(data[k], v)
