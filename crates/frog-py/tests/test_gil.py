@@ -61,3 +61,12 @@ def test_decode_releases_the_gil():
     grid = frog_py.AnchorGrid()
     outputs = np.random.default_rng(1).uniform(0, 1, (256, 120, 30, 3)).astype(np.float32)
     assert ticks_during(lambda: grid.decode(outputs, 0.01)) > RELEASED
+
+
+def test_simulate_releases_the_gil():
+    assert ticks_during(lambda: frog_py.simulate(3000, seed=1)) > RELEASED
+
+
+def test_segmentation_labels_release_the_gil():
+    d = frog_py.simulate(3000, seed=2)
+    assert ticks_during(lambda: frog_py.segmentation_labels(d["scans"], d["circles"], d["circle_idx"], d["circle_num"])) > RELEASED
