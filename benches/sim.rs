@@ -21,8 +21,12 @@ fn sim(c: &mut Criterion) {
     let mut group = c.benchmark_group("simulate_500_frog_scans");
     group.throughput(Throughput::Elements(500));
     group.sample_size(10);
-    group.bench_function("default_scenes", |b| b.iter(|| simulate(black_box(&full), 500, 1)));
-    group.bench_function("walls_only", |b| b.iter(|| simulate(black_box(&bare), 500, 1)));
+    group.bench_function("default_scenes", |b| {
+        b.iter(|| simulate(black_box(&full), 500, 1))
+    });
+    group.bench_function("walls_only", |b| {
+        b.iter(|| simulate(black_box(&bare), 500, 1))
+    });
     group.finish();
 }
 

@@ -12,8 +12,8 @@
 //! and in the field of view and whose legs end at least
 //! [`SimConfig::min_beams`] beams.
 //!
-//! Pure computation: same seed and config, same bits, on every platform
-//! (SplitMix64 and IEEE arithmetic only).
+//! Pure computation: same seed and config, same bits, whatever the number
+//! of threads (a platform's libm `sin`/`atan2` may differ in the last bit).
 
 use crate::geometry::{wrap_angle, ScanGeometry};
 use crate::raycast::{cast_scan, Shape, Vec2};
@@ -265,7 +265,14 @@ fn world(config: &SimConfig, rng: &mut SimRng) -> World {
             );
         }
     }
-    let inside = |rng: &mut SimRng| Vec2::new(x0 + rng.uniform() * w, y0 + rng.uniform() * h);
+    // Somewhere in the room, but not on top of the sensor (a pillar around
+    // it would blind every beam).
+    let inside = |rng: &mut SimRng| loop {
+        let p = Vec2::new(x0 + rng.uniform() * w, y0 + rng.uniform() * h);
+        if p.x.hypot(p.y) > 1.0 {
+            break p;
+        }
+    };
     // Tables and chairs: four thin legs (the classic false positives).
     for _ in 0..rng.int(config.furniture.0, config.furniture.1) {
         let c = inside(rng);
@@ -347,8 +354,9 @@ fn people(config: &SimConfig, rng: &mut SimRng) -> Vec<Person> {
     let total = rng.int(config.people.0, config.people.1);
     let mut out: Vec<Person> = Vec::with_capacity(total);
     while out.len() < total {
-        // Anywhere around the sensor, inside and beyond [near, far).
-        let (d, a) = (rng.range((0.1, far * 1.2)), rng.range((-PI, PI)));
+        // Anywhere around the sensor, inside and beyond [near, far), but
+        // not on it.
+        let (d, a) = (rng.range((0.6, far * 1.2)), rng.range((-PI, PI)));
         let standing = rng.chance(config.standing);
         let leader = Person {
             centre: Vec2::new(d * a.cos(), d * a.sin()),
@@ -543,9 +551,17 @@ fn scene(config: &SimConfig, len: usize, rng: &mut SimRng) -> SimData {
 /// Scene `k` (0-based) of a simulation with `seed`: `len` scans, drawn from
 /// its own generator, so scenes can be drawn in any order or in parallel.
 pub fn simulate_scene(config: &SimConfig, seed: u64, k: usize, len: usize) -> SimData {
-    let mut rng = SimRng::new(seed ^ (k as u64 + 1).wrapping_mul(0xD1B5_4A32_D192_ED03));
+    // Both halves pass through SplitMix64's mixer, so (seed, scene) pairs
+    // do not map onto each other by simple arithmetic (a plain
+    // `seed ^ f(k)` let scene k of one seed be scene j of another).
+    let base = SimRng::new(seed).next_u64();
+    let mut rng = SimRng::new(SimRng::new(base.wrapping_add(k as u64)).next_u64());
     scene(config, len, &mut rng)
 }
+
+/// Most range values one simulation may hold (2^30 float32, 4 GiB): the
+/// front ends refuse larger requests before allocating.
+pub const MAX_VALUES: usize = 1 << 30;
 
 /// Scenes in order as one data set: rows re-indexed, timestamps at the
 /// sensor's rate from 1,700,000,000 s (2023-11-14), scan after scan.

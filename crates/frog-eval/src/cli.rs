@@ -372,6 +372,30 @@ fn sim_command(args: &SimArgs) -> anyhow::Result<()> {
         validation_fraction: args.val_fraction,
         ..SimConfig::new(parse_geometry(&args.geometry)?)
     };
+    let values = args.scans.saturating_mul(config.geometry.num_beams());
+    if values > frog_core::sim::MAX_VALUES {
+        return Err(UsageError(format!(
+            "--scans {} of {} beams is {values} ranges; at most {} (4 GiB) per file: write several files",
+            args.scans,
+            config.geometry.num_beams(),
+            frog_core::sim::MAX_VALUES
+        ))
+        .into());
+    }
+    // The output must be writable before minutes of simulation are spent.
+    let dir = args
+        .out
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if !dir.is_dir() {
+        return Err(UsageError(format!(
+            "--out {}: the folder {} does not exist",
+            args.out.display(),
+            dir.display()
+        ))
+        .into());
+    }
     let started = Instant::now();
     let len = config.scene_length;
     let scenes = args.scans.div_ceil(len);

@@ -1169,12 +1169,22 @@ fn sim_writes_deterministic_frog_datasets() {
         "/nonexistent/dir/x.h5",
         "-q",
     ]);
-    assert_eq!(
-        out.status.code(),
-        Some(1),
-        "an unwritable output: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    // Checked before simulating: exit 2, nothing written.
+    assert_bad_input(&out, &["/nonexistent/dir", "does not exist"]);
+    let huge = tmp.path().join("huge.h5");
+    let out = frog_eval(&[
+        "sim",
+        "--scans",
+        "100000",
+        "--scene-length",
+        "100000",
+        "--geometry",
+        "16777216,360,0.1,10",
+        "--out",
+        huge.to_str().unwrap(),
+    ]);
+    assert_bad_input(&out, &["at most 1073741824"]);
+    assert!(!huge.exists());
 }
 
 #[test]

@@ -43,6 +43,13 @@ pub fn simulate<'py>(
         validation_fraction: val_fraction,
         ..SimConfig::new(geometry)
     };
+    if n.saturating_mul(geometry.num_beams()) > frog_core::sim::MAX_VALUES {
+        return Err(PyValueError::new_err(format!(
+            "`n` = {n} scans of {} beams exceed {} ranges (4 GiB); draw them in several calls",
+            geometry.num_beams(),
+            frog_core::sim::MAX_VALUES
+        )));
+    }
     let d = py.detach(|| simulate_core(&config, n, seed));
     let out = PyDict::new(py);
     out.set_item("scans", arrays::output(py, &[n, d.num_beams], d.scans)?)?;

@@ -38,6 +38,9 @@ def test_simulate_matches_the_file_layout_and_is_deterministic():
     for k in a:
         np.testing.assert_array_equal(a[k], b[k])
     assert not np.array_equal(a["scans"], frog_py.simulate(300, seed=5)["scans"])
+    # No scene of one seed is a scene of another (the reviewer's collision).
+    c = frog_py.simulate(50, seed=8277579107298391813)
+    assert not np.array_equal(frog_py.simulate(100, seed=0)["scans"][50:], c["scans"])
 
 
 @pytest.mark.parametrize("geometry", [frog_py.ScanGeometry(450), frog_py.ScanGeometry.from_laser_scan(0.0, 2 * math.pi / 360, 360, 0.15, 12.0)])
@@ -72,6 +75,9 @@ def test_simulate_and_labels_reject_bad_arguments():
         frog_py.simulate(10, val_fraction=2.0)
     with pytest.raises(ValueError, match="scene_length"):
         frog_py.simulate(10, scene_length=0)
+    huge = frog_py.ScanGeometry(16_777_216, fov=2 * math.pi, near=0.1, far=10.0, person_radius=0.4)
+    with pytest.raises(ValueError, match="exceed 1073741824 ranges"):
+        frog_py.simulate(100_000, geometry=huge)
     d = frog_py.simulate(5)
     with pytest.raises(ValueError, match="describe 5 scans but `scans` has 4"):
         frog_py.segmentation_labels(d["scans"][:4], d["circles"], d["circle_idx"], d["circle_num"])

@@ -260,7 +260,7 @@ pub fn write_dataset(
                 .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
             let builder = file.new_dataset_builder();
             let builder = if n > 0 && w > 0 {
-                builder.chunk((n.clamp(1, 256), w)).shuffle().deflate(4)
+                builder.chunk((n.clamp(1, 256), w)).shuffle().deflate(1)
             } else {
                 builder
             };
