@@ -197,6 +197,27 @@ struct SensorPose {
 }
 
 impl SensorPose {
+    /// After `t` seconds of driving forward at `speed` (m/s) along its own
+    /// heading, turning at `turn` rad/s, from the origin facing `heading`.
+    fn driving(speed: f64, heading: f64, turn: f64, t: f64) -> Self {
+        // The arc in the start frame (a line when not turning), then
+        // rotated by the start heading.
+        let (fx, fy) = if turn.abs() < 1e-9 {
+            (speed * t, 0.0)
+        } else {
+            (
+                speed / turn * (turn * t).sin(),
+                speed / turn * (1.0 - (turn * t).cos()),
+            )
+        };
+        let (hs, hc) = heading.sin_cos();
+        SensorPose {
+            x: hc * fx - hs * fy,
+            y: hs * fx + hc * fy,
+            yaw: heading + turn * t,
+        }
+    }
+
     /// A world point in the sensor's frame.
     fn point(&self, p: Vec2) -> Vec2 {
         let (s, c) = self.yaw.sin_cos();
@@ -442,8 +463,9 @@ fn scene(config: &SimConfig, len: usize, rng: &mut SimRng) -> SimData {
         rng.range(config.nan_beams),
         rng.range(config.mixed_pixel),
     );
-    // A driving sensor: straight at `speed` along `heading`, turning at
-    // `turn` rad/s; the world is seen from its pose at each scan.
+    // A driving sensor, as a robot drives: forward along its own heading at
+    // `speed`, turning at `turn` rad/s (an arc; a line when `turn` is 0),
+    // starting at the origin facing `heading`.
     let (speed, heading, turn) = if rng.chance(config.moving_sensor) {
         (
             rng.range(config.sensor_speed),
@@ -455,11 +477,7 @@ fn scene(config: &SimConfig, len: usize, rng: &mut SimRng) -> SimData {
     };
     for step in 0..len {
         let t = step as f64 * config.scan_period;
-        let pose = SensorPose {
-            x: heading.cos() * speed * t,
-            y: heading.sin() * speed * t,
-            yaw: turn * t,
-        };
+        let pose = SensorPose::driving(speed, heading, turn, t);
         let now: Vec<Person> = crowd.iter().map(|p| p.position(t)).collect();
         let mut shapes: Vec<Shape> = world.shapes.iter().map(|s| pose.shape(s)).collect();
         let first_leg = shapes.len();
@@ -629,4 +647,38 @@ pub fn segmentation_labels(
             }))
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_driving_sensor_moves_along_its_heading() {
+        // Straight: along the heading, facing it.
+        let p = SensorPose::driving(1.0, 0.5, 0.0, 2.0);
+        assert!(
+            (p.x - 2.0 * 0.5f64.cos()).abs() < 1e-12 && (p.y - 2.0 * 0.5f64.sin()).abs() < 1e-12
+        );
+        assert_eq!(p.yaw, 0.5);
+        // Turning: at every moment the velocity points along the yaw.
+        let (v, h, w) = (0.8, -1.0, 0.3);
+        for k in 0..20 {
+            let t = k as f64 * 0.37;
+            let (a, b) = (
+                SensorPose::driving(v, h, w, t),
+                SensorPose::driving(v, h, w, t + 1e-6),
+            );
+            let dir = (b.y - a.y).atan2(b.x - a.x);
+            assert!(wrap_angle(dir - a.yaw).abs() < 1e-4, "t = {t}");
+            let speed = (b.x - a.x).hypot(b.y - a.y) / 1e-6;
+            assert!((speed - v).abs() < 1e-4);
+        }
+        // A point ahead of the sensor is seen ahead.
+        let seen = p.point(Vec2::new(
+            p.x + 3.0 * 0.5f64.cos(),
+            p.y + 3.0 * 0.5f64.sin(),
+        ));
+        assert!((seen.x - 3.0).abs() < 1e-9 && seen.y.abs() < 1e-9);
+    }
 }

@@ -179,7 +179,8 @@ pub struct ShowArgs {
     /// The picture (.png or .svg).
     #[arg(long, value_name = "scan.png")]
     pub out: PathBuf,
-    /// Sensor of the file when its width is not FROG's or DROW's: as `sim --geometry`.
+    /// Sensor of the file, as `sim --geometry` (default: the one recorded in
+    /// the file's `settings`, else the known sensor of its width).
     #[arg(long)]
     pub geometry: Option<String>,
 }
@@ -209,9 +210,27 @@ fn show_command(args: &ShowArgs) -> anyhow::Result<()> {
         .into());
     }
     let w = data.num_beams;
-    let geometry = match &args.geometry {
-        Some(text) => parse_geometry(text)?,
-        None => frog_core::ScanGeometry::from_width(w).map_err(|e| {
+    // The file's own record of its sensor (`sim` writes one) comes before a
+    // guess from the width.
+    let recorded = io::dataset::read_settings(&args.dataset)?
+        .and_then(|text| serde_json::from_str::<serde_json::Value>(&text).ok())
+        .and_then(|v| {
+            let g = &v["geometry"];
+            let f = |k: &str| g[k].as_f64();
+            frog_core::ScanGeometry::new(
+                g["num_beams"].as_u64()? as usize,
+                f("angle_min")?,
+                f("angle_increment")?,
+                f("near")?,
+                f("far")?,
+                f("person_radius")?,
+            )
+            .ok()
+        });
+    let geometry = match (&args.geometry, recorded) {
+        (Some(text), _) => parse_geometry(text)?,
+        (None, Some(g)) => g,
+        (None, None) => frog_core::ScanGeometry::from_width(w).map_err(|e| {
             UsageError(format!(
                 "{}: {e} (give --geometry W,FOV_DEG,NEAR,FAR)",
                 args.dataset.display()

@@ -1262,20 +1262,60 @@ fn show_draws_a_scan_and_rejects_bad_requests() {
         ]),
         &[".png or .svg"],
     );
-    // A width no known sensor has needs --geometry.
-    let odd = tmp.path().join("odd.h5");
+    // A simulated file's recorded sensor is used: a 720-beam full turn is
+    // not drawn as FROG's half turn (the picture spans both sides).
+    let wide = tmp.path().join("wide.h5");
     assert!(frog_eval(&[
         "sim",
         "--scans",
         "5",
         "--out",
-        odd.to_str().unwrap(),
+        wide.to_str().unwrap(),
         "-q",
         "--geometry",
-        "600,200,0.1,8"
+        "720,360,0.1,8"
     ])
     .status
     .success());
+    let wide_svg = tmp.path().join("wide.svg");
+    assert!(frog_eval(&[
+        "show",
+        wide.to_str().unwrap(),
+        "--scan",
+        "0",
+        "--out",
+        wide_svg.to_str().unwrap()
+    ])
+    .status
+    .success());
+    let narrow_svg = tmp.path().join("narrow.svg");
+    assert!(frog_eval(&[
+        "show",
+        wide.to_str().unwrap(),
+        "--scan",
+        "0",
+        "--out",
+        narrow_svg.to_str().unwrap(),
+        "--geometry",
+        "frog"
+    ])
+    .status
+    .success());
+    assert_ne!(
+        std::fs::read(&wide_svg).unwrap(),
+        std::fs::read(&narrow_svg).unwrap()
+    );
+    // A width no known sensor has, in a file without settings, needs --geometry.
+    let odd = tmp.path().join("odd.h5");
+    write_h5(&odd, |f| {
+        valid_layout(f, &ONE_PERSON, &[0], &[1])?;
+        let scans = ndarray::Array2::from_elem((1, 600), 3.0f32);
+        f.new_dataset_builder().with_data(&scans).create("scans")?;
+        f.new_dataset_builder()
+            .with_data(&ndarray::arr1(&[1.0f64]))
+            .create("timestamps")?;
+        Ok(())
+    });
     assert_bad_input(
         &frog_eval(&[
             "show",

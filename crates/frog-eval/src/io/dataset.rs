@@ -305,3 +305,25 @@ pub fn write_dataset(
         written.and(closed).map_err(hdf5_error)
     })
 }
+
+/// The `settings` attribute of a dataset file (the JSON record `frog-eval
+/// sim` writes), when it has one.
+pub fn read_settings(path: &Path) -> Result<Option<String>, ReadError> {
+    let file = h5::open(path)?;
+    if !file
+        .attr_names()
+        .map(|n| n.iter().any(|a| a == "settings"))
+        .unwrap_or(false)
+    {
+        return Ok(None);
+    }
+    let value: hdf5::types::VarLenUnicode = file
+        .attr("settings")
+        .and_then(|a| a.read_scalar())
+        .map_err(|e| ReadError::Hdf5 {
+            path: path.into(),
+            array: "settings (attribute)".into(),
+            detail: e.to_string(),
+        })?;
+    Ok(Some(value.as_str().to_string()))
+}
