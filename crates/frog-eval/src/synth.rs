@@ -61,45 +61,20 @@ impl SynthSet {
     }
 }
 
-/// SplitMix64: tiny, fast and reproducible everywhere.
-#[derive(Debug, Clone)]
-pub struct Rng(u64);
+/// The simulator's SplitMix64 generator (the same bits as before it moved).
+pub use frog_core::sim::SimRng as Rng;
 
-impl Rng {
-    pub fn new(seed: u64) -> Self {
-        Self(seed)
-    }
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in `[0, 1)`.
-    pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.uniform()
-    }
-    /// Standard normal (Box-Muller).
-    pub fn normal(&mut self) -> f64 {
-        let u = self.uniform().max(1e-300);
-        (-2.0 * u.ln()).sqrt() * (2.0 * PI * self.uniform()).cos()
-    }
-    /// Poisson by inversion (small means only).
-    pub fn poisson(&mut self, mean: f64) -> usize {
-        let (mut k, mut p, mut cdf) = (0usize, (-mean).exp(), 0.0);
-        let u = self.uniform();
-        loop {
-            cdf += p;
-            if u <= cdf || k > 1000 {
-                return k;
-            }
-            k += 1;
-            p *= mean / k as f64;
+/// Poisson by inversion (small means only).
+fn poisson(rng: &mut Rng, mean: f64) -> usize {
+    let (mut k, mut p, mut cdf) = (0usize, (-mean).exp(), 0.0);
+    let u = rng.uniform();
+    loop {
+        cdf += p;
+        if u <= cdf || k > 1000 {
+            return k;
         }
+        k += 1;
+        p *= mean / k as f64;
     }
 }
 
@@ -117,12 +92,12 @@ pub fn generate(config: &SynthConfig) -> SynthSet {
     let mut split = Vec::with_capacity(n);
     let timestamps: Vec<f64> = (0..n).map(|i| 1_650_000_000.0 + i as f64 / 40.0).collect();
     for _ in 0..n {
-        let people = rng.poisson(config.mean_people);
+        let people = poisson(&mut rng, config.mean_people);
         let first = circles.len();
         for _ in 0..people {
-            let distance = rng.range(0.6, 9.5);
-            let angle = rng.range(-FOV / 2.0 + 0.05, FOV / 2.0 - 0.05);
-            let radius = rng.range(0.2, 0.4);
+            let distance = rng.range((0.6, 9.5));
+            let angle = rng.range((-FOV / 2.0 + 0.05, FOV / 2.0 - 0.05));
+            let radius = rng.range((0.2, 0.4));
             circles.push([
                 (distance * angle.cos()) as f32,
                 (distance * angle.sin()) as f32,
@@ -147,11 +122,13 @@ pub fn generate(config: &SynthConfig) -> SynthSet {
                 });
             }
         }
-        let false_alarms =
-            rng.poisson((config.mean_detections - 1.4 * config.mean_people).max(0.0));
+        let false_alarms = poisson(
+            &mut rng,
+            (config.mean_detections - 1.4 * config.mean_people).max(0.0),
+        );
         for _ in 0..false_alarms {
-            let distance = rng.range(0.3, 10.5);
-            let angle = rng.range(-FOV / 2.0, FOV / 2.0);
+            let distance = rng.range((0.3, 10.5));
+            let angle = rng.range((-FOV / 2.0, FOV / 2.0));
             scan_dets.push(Detection {
                 score: (0.01 + 0.85 * rng.uniform().powi(3)) as f32,
                 x: (distance * angle.cos()) as f32,
