@@ -260,19 +260,7 @@ fn show_command(args: &ShowArgs) -> anyhow::Result<()> {
     let mut detections = Vec::new();
     if let Some(path) = &args.detections {
         let file = io::read_detections(path)?;
-        if file.detections.num_scans() != n {
-            return Err(anyhow::Error::new(EvalError::ScanCountMismatch {
-                ground_truth: n,
-                detections: file.detections.num_scans(),
-            }))
-            .with_context(|| {
-                format!(
-                    "{} does not match {}",
-                    path.display(),
-                    args.dataset.display()
-                )
-            });
-        }
+        check_scan_count_matches(&file, n, &args.dataset)?;
         let dets = file.detections.scan(args.scan);
         let mut order = Vec::new();
         frog_core::matching::admission_order(Protocol::Frog, dets, &mut order);
@@ -307,6 +295,28 @@ fn show_command(args: &ShowArgs) -> anyhow::Result<()> {
     };
     plot::write_scan_picture(&args.out, &picture)?;
     Ok(())
+}
+
+/// Detections must have one entry per scan of the dataset they go with.
+fn check_scan_count_matches(
+    file: &io::DetectionsFile,
+    scans: usize,
+    dataset: &Path,
+) -> anyhow::Result<()> {
+    if file.detections.num_scans() == scans {
+        return Ok(());
+    }
+    Err(anyhow::Error::new(EvalError::ScanCountMismatch {
+        ground_truth: scans,
+        detections: file.detections.num_scans(),
+    }))
+    .with_context(|| {
+        format!(
+            "{} does not match {}",
+            file.path.display(),
+            dataset.display()
+        )
+    })
 }
 
 /// The `--geometry` of `sim`: a known sensor or `W,FOV_DEG,NEAR,FAR`.
@@ -697,19 +707,7 @@ fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
     for ((name, path), file) in names.into_iter().zip(files) {
         bar.set_message(name.clone());
         let file = file?;
-        if file.detections.num_scans() != dataset_scans {
-            return Err(anyhow::Error::new(EvalError::ScanCountMismatch {
-                ground_truth: dataset_scans,
-                detections: file.detections.num_scans(),
-            }))
-            .with_context(|| {
-                format!(
-                    "{} does not match {}",
-                    path.display(),
-                    dataset_path.display()
-                )
-            });
-        }
+        check_scan_count_matches(&file, dataset_scans, dataset_path)?;
         let detections: PerScan<_> = if split == Split::All {
             file.detections
         } else {

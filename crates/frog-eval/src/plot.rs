@@ -98,11 +98,18 @@ fn draw<DB: DrawingBackend>(
     root.present().map_err(e)
 }
 
-/// Draws `panels` side by side into `path` (`.png` or `.svg`), atomically.
-pub fn write_plot(path: &Path, panels: &[PlotPanel]) -> Result<(), PlotError> {
+/// Something drawn into a picture of `size()` pixels, on any backend.
+trait Drawing {
+    fn size(&self) -> (u32, u32);
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String>;
+}
+
+/// Renders `drawing` into `path` as PNG or SVG (by extension), atomically:
+/// the one place both pictures are encoded and written.
+fn write_drawing(path: &Path, drawing: &impl Drawing) -> Result<(), PlotError> {
     // Registering twice is harmless; the font is valid by construction.
     let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
-    let size = (560 * panels.len().max(1) as u32, 520);
+    let size = drawing.size();
     let extension = path
         .extension()
         .and_then(|e| e.to_str())
@@ -111,26 +118,39 @@ pub fn write_plot(path: &Path, panels: &[PlotPanel]) -> Result<(), PlotError> {
     match extension.as_deref() {
         Some("svg") => {
             let mut svg = String::new();
-            draw(
-                SVGBackend::with_string(&mut svg, size).into_drawing_area(),
-                panels,
-            )
-            .map_err(draw_err)?;
+            drawing
+                .draw(SVGBackend::with_string(&mut svg, size).into_drawing_area())
+                .map_err(draw_err)?;
             crate::io::write_atomically(path, svg.as_bytes())
                 .map_err(|err| PlotError::Io(path.into(), err))
         }
         Some("png") => {
             let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
-            draw(
-                BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area(),
-                panels,
-            )
-            .map_err(draw_err)?;
+            drawing
+                .draw(BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area())
+                .map_err(draw_err)?;
             let png = encode_png(&rgb, size).map_err(draw_err)?;
             crate::io::write_atomically(path, &png).map_err(|err| PlotError::Io(path.into(), err))
         }
         _ => Err(PlotError::UnsupportedFormat(path.into())),
     }
+}
+
+/// PR-curve panels side by side.
+struct Panels<'a, 'b>(&'a [PlotPanel<'b>]);
+
+impl Drawing for Panels<'_, '_> {
+    fn size(&self) -> (u32, u32) {
+        (560 * self.0.len().max(1) as u32, 520)
+    }
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String> {
+        draw(root, self.0)
+    }
+}
+
+/// Draws `panels` side by side into `path` (`.png` or `.svg`), atomically.
+pub fn write_plot(path: &Path, panels: &[PlotPanel]) -> Result<(), PlotError> {
+    write_drawing(path, &Panels(panels))
 }
 
 fn encode_png(rgb: &[u8], (w, h): (u32, u32)) -> Result<Vec<u8>, String> {
@@ -158,38 +178,18 @@ pub struct ScanPicture {
     pub detections: Vec<(f32, f32, f32, bool)>,
 }
 
+impl Drawing for ScanPicture {
+    fn size(&self) -> (u32, u32) {
+        (720, 720)
+    }
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String> {
+        draw_scan(root, self)
+    }
+}
+
 /// Draws a scan picture as PNG (or SVG by extension), atomically.
 pub fn write_scan_picture(path: &Path, picture: &ScanPicture) -> Result<(), PlotError> {
-    let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
-    let size = (720u32, 720u32);
-    let draw_err = |msg: String| PlotError::Draw(path.into(), msg);
-    let extension = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase);
-    match extension.as_deref() {
-        Some("svg") => {
-            let mut svg = String::new();
-            draw_scan(
-                SVGBackend::with_string(&mut svg, size).into_drawing_area(),
-                picture,
-            )
-            .map_err(draw_err)?;
-            crate::io::write_atomically(path, svg.as_bytes())
-                .map_err(|err| PlotError::Io(path.into(), err))
-        }
-        Some("png") => {
-            let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
-            draw_scan(
-                BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area(),
-                picture,
-            )
-            .map_err(draw_err)?;
-            let png = encode_png(&rgb, size).map_err(draw_err)?;
-            crate::io::write_atomically(path, &png).map_err(|err| PlotError::Io(path.into(), err))
-        }
-        _ => Err(PlotError::UnsupportedFormat(path.into())),
-    }
+    write_drawing(path, picture)
 }
 
 fn draw_scan<DB: DrawingBackend>(
