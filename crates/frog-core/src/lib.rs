@@ -5,7 +5,8 @@
 //! oracles ([`matching`]), and the detector geometry shared by training,
 //! offline detection and the ROS node: scan geometry and normalisation
 //! ([`geometry`]), the PPN anchor grid, targets, decoding and NMS ([`ppn`]),
-//! LFE-Peaks post-processing ([`peaks`]), a classical leg-pair detector
+//! LFE-Peaks post-processing ([`peaks`]), fitting scans from any scanner
+//! to a model's beams ([`resample`]), a classical leg-pair detector
 //! as the baseline ([`legs`]), 2D ray casting against
 //! segments and circles ([`raycast`]) and the scene simulator built on it
 //! ([`sim`]).
@@ -26,6 +27,7 @@ pub mod matching;
 pub mod peaks;
 pub mod ppn;
 pub mod raycast;
+pub mod resample;
 pub mod scans;
 pub mod sim;
 

@@ -287,7 +287,12 @@ impl Detector {
     pub fn path(&self) -> &Path {
         &self.path
     }
-    /// The score below which detections are dropped.
+    /// LFE-PPN's NMS distance (metres), also used to merge windows.
+    pub fn nms_distance(&self) -> f64 {
+        self.nms_distance
+    }
+
+    /// Detections below this score are dropped.
     pub fn score_threshold(&self) -> f32 {
         self.threshold
     }

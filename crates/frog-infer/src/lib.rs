@@ -14,7 +14,9 @@
 pub mod detector;
 pub mod model;
 pub mod runtime;
+pub mod scan;
 
 pub use detector::{DetectError, Detector, DetectorOptions};
 pub use model::{ContractError, ModelKind, ModelMetadata};
 pub use runtime::{runtime, runtime_with_hint, RuntimeError};
+pub use scan::{LaserScanDetector, ScanError};

@@ -11,8 +11,15 @@
 //! NMS and peaks live in frog-core, inference in frog-infer); this crate
 //! only moves data between files, the detector and the user.
 
+pub mod bag;
 pub mod bench;
 pub mod detect;
+pub mod latency;
+pub mod msg;
+pub mod node;
+pub mod outputs;
+pub mod params;
+pub mod tools;
 
 use std::path::PathBuf;
 

@@ -2,6 +2,8 @@ use clap::{Parser, Subcommand};
 use frog_ros::detect::{run_detect, DetectCommandError, DetectRequest};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 /// FROG people detection for robots.
 #[derive(Parser)]
@@ -24,6 +26,123 @@ enum Command {
     /// Latency (single scan, one thread) and batched throughput of a model,
     /// with ratios against baselines measured in the same run.
     Bench(BenchArgs),
+    /// The ROS 2 people detector node (LaserScan in; PersonDetectionList,
+    /// MarkerArray and PoseArray out).
+    #[command(long_about = NODE_HELP)]
+    Node(NodeArgs),
+    /// The detector over every scan of a rosbag2 (MCAP) bag: a new MCAP
+    /// with the scans and the three output topics, and/or the benchmark .npz.
+    Replay(ReplayArgs),
+    /// A bag's LaserScans as a FROG-layout HDF5 dataset (no annotations).
+    Bag2h5(Bag2h5Args),
+    /// A FROG (or simulated) dataset as a rosbag2 MCAP of LaserScans.
+    H52bag(H52bagArgs),
+    /// End-to-end latency through DDS: scans played at a fixed rate into a
+    /// running node (its own process), every detection message timed.
+    Latency(LatencyArgs),
+}
+
+const NODE_HELP: &str = "The ROS 2 people detector node (pure Rust, no ROS installation needed).
+
+Usage: frog-ros node [--ros-args -p name:=value ... -r __node:=name -r __ns:=/ns -r from:=to]
+
+Parameters (-p name:=value):
+  model_file       ONNX model (LFE-PPN or LFE-Peaks; default: the shipped LFE-PPN)
+  laser_topic      sensor_msgs/LaserScan input (/scanfront)
+  output_topic     upo_laser_people_msgs/PersonDetectionList (detected_people)
+  marker_topic     visualization_msgs/MarkerArray (detected_people_markers)
+  pose_topic       geometry_msgs/PoseArray (detected_people_poses; empty: none)
+  score_threshold  lowest score published (default: the model's recommended one)
+  scan_near, scan_far  normalisation range; must equal the model's (default: the model's)
+  person_radius    NMS distance / 2 and marker radius (default: the model's)
+  reliable_scan    subscribe reliable instead of best effort (false)
+  intra_threads    ONNX Runtime threads (1)
+  output_frame     publish in this frame (default: the scan's own)
+  laser_x, laser_y, laser_yaw  the laser's pose in output_frame (0; FROG: laser_x 0.22)
+  queue_size       scans waiting at most; beyond, the oldest is dropped (2)
+  stats_period     seconds between latency log lines (10; 0: none)
+
+Environment: ROS_DOMAIN_ID (0), ROS_LOCALHOST_ONLY (1: loopback only).
+Any scanner: scans are resampled to the model's beams (nearest beam);
+scans wider than the model (up to 360 degrees) run on overlapping windows
+merged by NMS. SIGINT/SIGTERM shut the node down cleanly.";
+
+#[derive(clap::Args)]
+struct NodeArgs {
+    /// `--ros-args -p name:=value -r __node:=name -r __ns:=/ns`.
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true, num_args = 0..)]
+    ros_args: Vec<String>,
+}
+
+#[derive(clap::Args)]
+struct ReplayArgs {
+    /// rosbag2 directory (with metadata.yaml) or .mcap file.
+    bag: PathBuf,
+    /// ONNX model (default: the shipped LFE-PPN).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// LaserScan topic (default: the bag's only LaserScan topic).
+    #[arg(long)]
+    topic: Option<String>,
+    /// MCAP to write (.mcap: one file; another name: a rosbag2 directory).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Benchmark detections (.npz) to write.
+    #[arg(long)]
+    npz: Option<PathBuf>,
+    /// ONNX Runtime threads.
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Lowest score kept (default: the model's recommended threshold; 0.01
+    /// keeps everything the benchmark counts).
+    #[arg(long, allow_negative_numbers = true)]
+    score_threshold: Option<f32>,
+}
+
+#[derive(clap::Args)]
+struct Bag2h5Args {
+    /// rosbag2 directory (with metadata.yaml) or .mcap file.
+    bag: PathBuf,
+    /// LaserScan topic (default: the bag's only LaserScan topic).
+    #[arg(long)]
+    topic: Option<String>,
+    /// HDF5 dataset to write.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(clap::Args)]
+struct H52bagArgs {
+    /// FROG-format HDF5 dataset.
+    dataset: PathBuf,
+    /// Bag to write (.mcap: one file; another name: a rosbag2 directory).
+    #[arg(long)]
+    out: PathBuf,
+    /// Topic of the LaserScans.
+    #[arg(long, default_value = "/scan")]
+    topic: String,
+    /// frame_id of the LaserScans.
+    #[arg(long, default_value = "laser")]
+    frame: String,
+}
+
+#[derive(clap::Args)]
+struct LatencyArgs {
+    /// Scans per second, or `max` for the highest rate with no drops.
+    #[arg(long, default_value = "800")]
+    rate: String,
+    /// Scans to play (per rate tried, at most, for --rate max).
+    #[arg(long, default_value_t = 20000)]
+    scans: usize,
+    /// ONNX model (default: the shipped LFE-PPN).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+    /// Extra node parameter `name:=value` (repeatable), e.g. intra_threads:=2.
+    #[arg(long = "node-param", value_name = "NAME:=VALUE")]
+    node_params: Vec<String>,
 }
 
 #[derive(clap::Args)]
@@ -71,16 +190,26 @@ struct DetectArgs {
     score_threshold: f32,
 }
 
+/// Set by SIGINT/SIGTERM for the commands that shut down cleanly.
+static SHUTDOWN: std::sync::LazyLock<Arc<AtomicBool>> =
+    std::sync::LazyLock::new(|| Arc::new(AtomicBool::new(false)));
+
 fn main() {
-    // Interrupted: remove half-written temporary files, keep old outputs.
-    let _ = ctrlc::set_handler(|| {
+    let cli = Cli::parse();
+    let graceful = matches!(cli.command, Command::Node(_) | Command::Latency(_));
+    let _ = ctrlc::set_handler(move || {
+        if graceful && !SHUTDOWN.swap(true, Ordering::SeqCst) {
+            // First signal: stop cleanly (DDS peers are told we leave).
+            return;
+        }
+        // Interrupted: remove half-written temporary files, keep old outputs.
         frog_eval::io::remove_pending_temporaries();
+        frog_ros::bag::remove_pending_bags();
         eprintln!("frog-ros: interrupted; temporary files removed");
         // `_exit`: no atexit handlers racing the main thread inside ONNX
         // Runtime; nothing else needs flushing.
         unsafe { libc::_exit(130) };
     });
-    let cli = Cli::parse();
     let level = match (cli.quiet, cli.verbose) {
         (true, _) => "error",
         (false, 0) => "warn",
@@ -97,6 +226,11 @@ fn main() {
     let code = match cli.command {
         Command::Detect(args) => detect(args, cli.quiet),
         Command::Bench(args) => bench(args),
+        Command::Node(args) => node(args),
+        Command::Replay(args) => replay(args, cli.quiet),
+        Command::Bag2h5(args) => bag2h5(args, cli.quiet),
+        Command::H52bag(args) => h52bag(args, cli.quiet),
+        Command::Latency(args) => latency(args, cli.quiet),
     };
     std::process::exit(code);
 }
@@ -220,6 +354,210 @@ fn bench(args: BenchArgs) -> i32 {
             match e {
                 frog_infer::DetectError::Inference(_) => 1,
                 _ => 2,
+            }
+        }
+    }
+}
+
+fn spinner(quiet: bool, template: &str) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new_spinner();
+    bar.set_style(ProgressStyle::with_template(template).expect("valid template"));
+    bar
+}
+
+fn node(args: NodeArgs) -> i32 {
+    use frog_ros::node::{run_node, NodeConfig};
+    use frog_ros::params::RosArgs;
+    let config = RosArgs::parse(&args.ros_args).and_then(|ros| {
+        NodeConfig::from_args(
+            &ros,
+            |k| std::env::var(k).ok(),
+            frog_ros::shipped_model("lfe-ppn.onnx"),
+        )
+    });
+    let config = match config {
+        Ok(c) => c,
+        Err(e) => {
+            report_error(&e);
+            return 2;
+        }
+    };
+    match run_node(&config, SHUTDOWN.clone()) {
+        Ok(s) => {
+            tracing::info!(
+                "shut down: {} scans received, {} published, {} dropped, {} skipped",
+                s.received, s.published, s.dropped, s.skipped
+            );
+            0
+        }
+        Err(e) => {
+            report_error(&e);
+            match e {
+                frog_ros::node::NodeError::Dds(_) => 1,
+                frog_ros::node::NodeError::Detect(frog_infer::DetectError::Inference(_)) => 1,
+                _ => 2,
+            }
+        }
+    }
+}
+
+fn tool_exit(e: &frog_ros::tools::ToolError) -> i32 {
+    use frog_ros::tools::ToolError;
+    match e {
+        ToolError::Write { .. } | ToolError::Bag(frog_ros::bag::BagError::Write { .. }) => 1,
+        ToolError::Detect(frog_infer::DetectError::Inference(_)) => 1,
+        _ => 2,
+    }
+}
+
+fn replay(args: ReplayArgs, quiet: bool) -> i32 {
+    use frog_ros::tools::{run_replay, ReplayRequest};
+    let request = ReplayRequest {
+        bag: args.bag,
+        model: args
+            .model
+            .unwrap_or_else(|| frog_ros::shipped_model("lfe-ppn.onnx")),
+        topic: args.topic,
+        out: args.out,
+        npz: args.npz,
+        threads: args.threads.clamp(1, 64),
+        score_threshold: args.score_threshold,
+    };
+    if let Some(t) = request.score_threshold {
+        if !(0.0..=1.0).contains(&t) {
+            eprintln!("frog-ros: error: --score-threshold {t}: expected a probability in [0, 1]");
+            return 2;
+        }
+    }
+    let bar = spinner(quiet, "replay {spinner} {pos} scans ({per_sec})");
+    let result = run_replay(&request, |n| bar.set_position(n as u64));
+    bar.finish_and_clear();
+    match result {
+        Ok(s) => {
+            if !quiet {
+                eprintln!(
+                    "{} scans ({} unusable), {} detections in {:.2} s",
+                    s.scans, s.skipped, s.detections, s.seconds
+                );
+            }
+            0
+        }
+        Err(e) => {
+            report_error(&e);
+            tool_exit(&e)
+        }
+    }
+}
+
+fn bag2h5(args: Bag2h5Args, quiet: bool) -> i32 {
+    let bar = spinner(quiet, "bag2h5 {spinner} {pos} scans ({per_sec})");
+    let result = frog_ros::tools::run_bag2h5(&args.bag, args.topic.as_deref(), &args.out, |n| {
+        bar.set_position(n as u64)
+    });
+    bar.finish_and_clear();
+    match result {
+        Ok(n) => {
+            if !quiet {
+                eprintln!("{n} scans -> {}", args.out.display());
+            }
+            0
+        }
+        Err(e) => {
+            report_error(&e);
+            tool_exit(&e)
+        }
+    }
+}
+
+fn h52bag(args: H52bagArgs, quiet: bool) -> i32 {
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        let bar = ProgressBar::new(0);
+        bar.set_style(
+            ProgressStyle::with_template("h52bag {bar:40} {pos}/{len} scans ({per_sec}, {eta})")
+                .expect("valid template"),
+        );
+        bar
+    };
+    let result = frog_ros::tools::run_h52bag(&args.dataset, &args.out, &args.topic, &args.frame, |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
+    bar.finish_and_clear();
+    match result {
+        Ok(n) => {
+            if !quiet {
+                eprintln!("{n} scans -> {}", args.out.display());
+            }
+            0
+        }
+        Err(e) => {
+            report_error(&e);
+            tool_exit(&e)
+        }
+    }
+}
+
+fn latency(args: LatencyArgs, quiet: bool) -> i32 {
+    use frog_ros::latency::{run_latency, LatencyRequest};
+    let rate = if args.rate == "max" {
+        None
+    } else {
+        match args.rate.parse::<f64>() {
+            Ok(r) => Some(r),
+            Err(_) => {
+                eprintln!("frog-ros: error: --rate {:?}: expected scans per second or max", args.rate);
+                return 2;
+            }
+        }
+    };
+    let node_exe = match std::env::current_exe() {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("frog-ros: error: cannot find this executable to run the node: {e}");
+            return 1;
+        }
+    };
+    let request = LatencyRequest {
+        model: args
+            .model
+            .unwrap_or_else(|| frog_ros::shipped_model("lfe-ppn.onnx")),
+        rate,
+        scans: args.scans,
+        node_exe,
+        node_params: args.node_params,
+    };
+    let result = run_latency(&request, SHUTDOWN.clone(), |what| {
+        if !quiet {
+            eprintln!("latency: {what}");
+        }
+    });
+    match result {
+        Ok(report) => {
+            if args.json {
+                println!("{}", serde_json::to_string(&report).expect("plain data"));
+            } else {
+                for run in &report.runs {
+                    println!("{:>7.0} Hz: {}", run.rate_hz, run.summary());
+                }
+                if let Some(max) = report.max_rate_hz {
+                    println!("highest rate with no drops: {max:.0} Hz");
+                }
+                if let (Some(a), Some(b)) = (report.node_rss_start_kib, report.node_rss_end_kib) {
+                    println!("node RSS {:.1} MiB after warm-up, {:.1} MiB at the end", a as f64 / 1024.0, b as f64 / 1024.0);
+                }
+            }
+            0
+        }
+        Err(e) => {
+            report_error(&e);
+            match e {
+                frog_ros::latency::LatencyError::Usage(_) => 2,
+                _ => 1,
             }
         }
     }

@@ -1,0 +1,637 @@
+//! `frog-ros node`: the people detector as a ROS 2 node on `ros2-client`.
+//!
+//! Data flow: DDS delivers `LaserScan`s to a receiving task, which puts
+//! them in a bounded queue ([`ScanQueue`]: when full, the oldest scan is
+//! dropped and counted, so the node never queues without bound); one
+//! inference thread takes the newest work, runs the
+//! [`LaserScanDetector`] (any scanner: geometry from each message) and
+//! publishes `PersonDetectionList`, `MarkerArray` and (unless disabled)
+//! `PoseArray` with the scan's header. Scans that cannot be used are
+//! skipped and reported once per cause per minute; latency (receive ->
+//! publish) is logged periodically as median / p99 / max with drop counts.
+
+use crate::msg::{LaserScan, MarkerArray, PersonDetectionList, PoseArray};
+use crate::outputs::{build_outputs, OutputFrame};
+use crate::params::{domain_id_from_env, localhost_only_from_env, ParamError, Params, RosArgs};
+use frog_infer::{DetectError, Detector, DetectorOptions, LaserScanDetector, ScanError};
+use futures::StreamExt;
+use ros2_client::dds::rustdds::DomainParticipantBuilder;
+use ros2_client::{
+    Context, MessageTypeName, Name, NodeName, NodeOptions, QosProfile,
+    qos::{History, WhenFull},
+};
+use std::collections::{HashMap, VecDeque};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+/// Every parameter the node declares.
+pub const PARAMETERS: &[&str] = &[
+    "model_file",
+    "laser_topic",
+    "output_topic",
+    "marker_topic",
+    "pose_topic",
+    "scan_near",
+    "scan_far",
+    "score_threshold",
+    "person_radius",
+    "reliable_scan",
+    "intra_threads",
+    "output_frame",
+    "laser_x",
+    "laser_y",
+    "laser_yaw",
+    "queue_size",
+    "stats_period",
+];
+
+/// Default node name (remap with `-r __node:=name`).
+pub const DEFAULT_NODE_NAME: &str = "frog_people_detector";
+
+/// The node's configuration: parameters, names and environment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeConfig {
+    pub model_file: PathBuf,
+    pub laser_topic: String,
+    pub output_topic: String,
+    pub marker_topic: String,
+    /// Empty: no PoseArray.
+    pub pose_topic: String,
+    pub scan_near: Option<f64>,
+    pub scan_far: Option<f64>,
+    pub score_threshold: Option<f32>,
+    pub person_radius: Option<f64>,
+    pub reliable_scan: bool,
+    pub intra_threads: usize,
+    pub output_frame: OutputFrame,
+    /// Scans waiting for inference at most (the oldest is dropped beyond).
+    pub queue_size: usize,
+    /// Seconds between latency reports (0: none).
+    pub stats_period: f64,
+    pub node_name: String,
+    pub namespace: String,
+    pub remaps: Vec<(String, String)>,
+    pub domain_id: u16,
+    pub localhost_only: bool,
+}
+
+impl NodeConfig {
+    /// From `--ros-args` and the environment (`env("ROS_DOMAIN_ID")` ...);
+    /// `default_model` when `model_file` is not given.
+    pub fn from_args(
+        args: &RosArgs,
+        env: impl Fn(&str) -> Option<String>,
+        default_model: PathBuf,
+    ) -> Result<Self, ParamError> {
+        let p = Params::new(&args.params, PARAMETERS)?;
+        let positive = |name: &str| -> Result<Option<f64>, ParamError> {
+            match p.double(name)? {
+                Some(v) if !(v > 0.0) => Err(ParamError::Type {
+                    name: name.into(),
+                    value: v.to_string(),
+                    expected: "a positive number",
+                }),
+                v => Ok(v),
+            }
+        };
+        let scan_near = match p.double("scan_near")? {
+            Some(v) if v < 0.0 => {
+                return Err(ParamError::Type {
+                    name: "scan_near".into(),
+                    value: v.to_string(),
+                    expected: "a distance >= 0",
+                })
+            }
+            v => v,
+        };
+        let score_threshold = match p.double("score_threshold")? {
+            Some(v) if !(0.0..=1.0).contains(&v) => {
+                return Err(ParamError::Type {
+                    name: "score_threshold".into(),
+                    value: v.to_string(),
+                    expected: "a probability in [0, 1]",
+                })
+            }
+            v => v.map(|v| v as f32),
+        };
+        let frame = p.string("output_frame").filter(|f| !f.is_empty());
+        let output_frame = OutputFrame::new(
+            frame,
+            p.double("laser_x")?.unwrap_or(0.0),
+            p.double("laser_y")?.unwrap_or(0.0),
+            p.double("laser_yaw")?.unwrap_or(0.0),
+        );
+        let namespace = args.namespace.clone().unwrap_or_else(|| "/".into());
+        let node_name = args
+            .node_name
+            .clone()
+            .unwrap_or_else(|| DEFAULT_NODE_NAME.into());
+        // Names are checked now, not when the first topic is made.
+        NodeName::new(&namespace, &node_name).map_err(|e| ParamError::Name {
+            what: "node name / namespace",
+            value: format!("{namespace} {node_name}"),
+            reason: format!("{e:?}"),
+        })?;
+        let config = Self {
+            model_file: p.string("model_file").map(PathBuf::from).unwrap_or(default_model),
+            laser_topic: p.string("laser_topic").unwrap_or_else(|| "/scanfront".into()),
+            output_topic: p.string("output_topic").unwrap_or_else(|| "detected_people".into()),
+            marker_topic: p
+                .string("marker_topic")
+                .unwrap_or_else(|| "detected_people_markers".into()),
+            pose_topic: p
+                .string("pose_topic")
+                .unwrap_or_else(|| "detected_people_poses".into()),
+            scan_near,
+            scan_far: positive("scan_far")?,
+            score_threshold,
+            person_radius: positive("person_radius")?,
+            reliable_scan: p.bool("reliable_scan")?.unwrap_or(false),
+            intra_threads: p
+                .integer("intra_threads", 1..=64, "1 to 64 threads")?
+                .unwrap_or(1) as usize,
+            output_frame,
+            queue_size: p
+                .integer("queue_size", 1..=1000, "1 to 1000 scans")?
+                .unwrap_or(2) as usize,
+            stats_period: match p.double("stats_period")? {
+                Some(v) if v < 0.0 => {
+                    return Err(ParamError::Type {
+                        name: "stats_period".into(),
+                        value: v.to_string(),
+                        expected: "seconds >= 0",
+                    })
+                }
+                v => v.unwrap_or(10.0),
+            },
+            node_name,
+            namespace,
+            remaps: args.remaps.clone(),
+            domain_id: domain_id_from_env(env("ROS_DOMAIN_ID").as_deref())?,
+            localhost_only: localhost_only_from_env(env("ROS_LOCALHOST_ONLY").as_deref())?,
+        };
+        for topic in [&config.laser_topic, &config.output_topic, &config.marker_topic] {
+            config.topic_name(topic)?;
+        }
+        if !config.pose_topic.is_empty() {
+            config.topic_name(&config.pose_topic)?;
+        }
+        Ok(config)
+    }
+
+    /// A topic name after remapping, as `ros2-client` takes it.
+    pub fn topic_name(&self, topic: &str) -> Result<Name, ParamError> {
+        let remapped = self
+            .remaps
+            .iter()
+            .rev()
+            .find(|(from, _)| from == topic)
+            .map_or(topic, |(_, to)| to.as_str());
+        Name::parse(remapped).map_err(|e| ParamError::Name {
+            what: "topic",
+            value: remapped.to_string(),
+            reason: format!("{e:?}"),
+        })
+    }
+}
+
+/// Why the node could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    #[error(transparent)]
+    Detect(#[from] DetectError),
+    #[error("{name} = {given}: model {model} was trained with {name} {trained} (its input normalisation); leave {name} unset or use a model trained for it")]
+    Normalisation {
+        name: &'static str,
+        given: f64,
+        trained: f64,
+        model: PathBuf,
+    },
+    #[error("DDS: {0}")]
+    Dds(String),
+}
+
+/// Counts over the node's life.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct NodeSummary {
+    pub received: u64,
+    pub published: u64,
+    pub dropped: u64,
+    pub skipped: u64,
+}
+
+/// Bounded queue of scans waiting for inference: full, it drops the oldest.
+pub struct ScanQueue<T> {
+    state: Mutex<QueueState<T>>,
+    ready: Condvar,
+    capacity: usize,
+}
+
+struct QueueState<T> {
+    items: VecDeque<T>,
+    dropped: u64,
+    closed: bool,
+}
+
+impl<T> ScanQueue<T> {
+    /// A queue holding at most `capacity` (>= 1) items.
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            state: Mutex::new(QueueState {
+                items: VecDeque::with_capacity(capacity.max(1)),
+                dropped: 0,
+                closed: false,
+            }),
+            ready: Condvar::new(),
+            capacity: capacity.max(1),
+        }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, QueueState<T>> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Adds `item`; returns whether the oldest waiting item was dropped.
+    pub fn push(&self, item: T) -> bool {
+        let mut s = self.lock();
+        let dropped = if s.items.len() >= self.capacity {
+            s.items.pop_front();
+            s.dropped += 1;
+            true
+        } else {
+            false
+        };
+        s.items.push_back(item);
+        drop(s);
+        self.ready.notify_one();
+        dropped
+    }
+
+    /// The oldest item, waiting for one; `None` once closed and empty.
+    pub fn pop(&self) -> Option<T> {
+        let mut s = self.lock();
+        loop {
+            if let Some(item) = s.items.pop_front() {
+                return Some(item);
+            }
+            if s.closed {
+                return None;
+            }
+            s = self.ready.wait(s).unwrap_or_else(|e| e.into_inner());
+        }
+    }
+
+    /// Wakes the consumer for good.
+    pub fn close(&self) {
+        self.lock().closed = true;
+        self.ready.notify_all();
+    }
+
+    /// Items dropped so far.
+    pub fn dropped(&self) -> u64 {
+        self.lock().dropped
+    }
+}
+
+/// Logs each cause at most once per `period`, with how many it hid.
+pub struct RateLimitedLog {
+    period: Duration,
+    last: HashMap<&'static str, (Instant, u64)>,
+}
+
+impl RateLimitedLog {
+    pub fn new(period: Duration) -> Self {
+        Self {
+            period,
+            last: HashMap::new(),
+        }
+    }
+
+    /// Reports `cause` (with `detail`) unless it was reported within the
+    /// period; returns whether it was logged.
+    pub fn report(&mut self, cause: &'static str, detail: &dyn std::fmt::Display) -> bool {
+        let now = Instant::now();
+        match self.last.get_mut(cause) {
+            Some((at, hidden)) if now.duration_since(*at) < self.period => {
+                *hidden += 1;
+                false
+            }
+            Some((at, hidden)) => {
+                tracing::warn!("skipping scans: {detail} ({} more like it since the last report)", hidden);
+                *at = now;
+                *hidden = 0;
+                true
+            }
+            None => {
+                tracing::warn!("skipping scans: {detail} (reported once per cause per {:?})", self.period);
+                self.last.insert(cause, (now, 0));
+                true
+            }
+        }
+    }
+}
+
+/// Median, 99th percentile and maximum of `samples` (ms), sorted in place.
+pub fn percentiles(samples: &mut [f64]) -> Option<(f64, f64, f64)> {
+    if samples.is_empty() {
+        return None;
+    }
+    samples.sort_by(f64::total_cmp);
+    let at = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize];
+    Some((at(0.5), at(0.99), samples[samples.len() - 1]))
+}
+
+/// Loads the node's detector, refusing normalisation overrides the model
+/// was not trained with.
+pub fn load_detector(config: &NodeConfig) -> Result<LaserScanDetector, NodeError> {
+    let options = DetectorOptions {
+        intra_threads: config.intra_threads,
+        score_threshold: config.score_threshold,
+        nms_distance: config.person_radius.map(|r| 2.0 * r),
+        ..DetectorOptions::default()
+    };
+    let detector = Detector::load(&config.model_file, &options)?;
+    let g = *detector.geometry();
+    for (name, given, trained) in [
+        ("scan_near", config.scan_near, g.near()),
+        ("scan_far", config.scan_far, g.far()),
+    ] {
+        if let Some(given) = given {
+            if (given - trained).abs() > 1e-9 * trained.abs().max(1.0) {
+                return Err(NodeError::Normalisation {
+                    name,
+                    given,
+                    trained,
+                    model: config.model_file.clone(),
+                });
+            }
+        }
+    }
+    Ok(LaserScanDetector::new(detector))
+}
+
+/// Runs the node until `shutdown` is set; returns its counts.
+pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSummary, NodeError> {
+    let mut detector = load_detector(config)?;
+    let radius = config
+        .person_radius
+        .unwrap_or(detector.detector().geometry().person_radius());
+    tracing::info!(
+        "model {} ({}, {} beams over {:.1} deg, score threshold {})",
+        config.model_file.display(),
+        detector.detector().kind().name(),
+        detector.detector().geometry().num_beams(),
+        detector.detector().geometry().fov().to_degrees(),
+        detector.detector().score_threshold()
+    );
+    let dds = |e: &dyn std::fmt::Debug| NodeError::Dds(format!("{e:?}"));
+    let mut builder = DomainParticipantBuilder::new(config.domain_id);
+    if config.localhost_only {
+        builder = builder.with_only_networks([std::net::Ipv4Addr::LOCALHOST]);
+    }
+    let participant = builder.build().map_err(|e| dds(&e))?;
+    let context = Context::from_domain_participant(participant).map_err(|e| dds(&e))?;
+    let node_name = NodeName::new(&config.namespace, &config.node_name).map_err(|e| dds(&e))?;
+    let mut node = context
+        .new_node(node_name, NodeOptions::new().enable_rosout(true))
+        .map_err(|e| dds(&e))?;
+    let scan_qos = if config.reliable_scan {
+        QosProfile::subscription_default().reliability_reliable(WhenFull::DEFAULT)
+    } else {
+        QosProfile::subscription_default()
+    }
+    .history(History::KeepLast {
+        depth: config.queue_size.max(4),
+    });
+    let out_qos = QosProfile::publisher_default().history(History::KeepLast { depth: 10 });
+    let scan_topic = node
+        .create_topic(
+            &config.topic_name(&config.laser_topic)?,
+            MessageTypeName::new("sensor_msgs", "LaserScan"),
+            &scan_qos,
+        )
+        .map_err(|e| dds(&e))?;
+    let topic = |node: &mut ros2_client::Node, name: &str, pkg: &str, ty: &str| {
+        node.create_topic(&config.topic_name(name)?, MessageTypeName::new(pkg, ty), &out_qos)
+            .map_err(|e| dds(&e))
+    };
+    let people_topic = topic(
+        &mut node,
+        &config.output_topic,
+        "upo_laser_people_msgs",
+        "PersonDetectionList",
+    )?;
+    let marker_topic = topic(&mut node, &config.marker_topic, "visualization_msgs", "MarkerArray")?;
+    let pose_topic = if config.pose_topic.is_empty() {
+        None
+    } else {
+        Some(topic(&mut node, &config.pose_topic, "geometry_msgs", "PoseArray")?)
+    };
+    let subscription = node
+        .create_subscription::<LaserScan>(&scan_topic, Some(scan_qos))
+        .map_err(|e| dds(&e))?;
+    let people_pub = node
+        .create_publisher::<PersonDetectionList>(&people_topic, None)
+        .map_err(|e| dds(&e))?;
+    let marker_pub = node
+        .create_publisher::<MarkerArray>(&marker_topic, None)
+        .map_err(|e| dds(&e))?;
+    let pose_pub = match &pose_topic {
+        Some(t) => Some(
+            node.create_publisher::<PoseArray>(t, None)
+                .map_err(|e| dds(&e))?,
+        ),
+        None => None,
+    };
+    tracing::info!(
+        "node {}/{} on domain {}{}: {} -> {}, {}{}",
+        config.namespace.trim_end_matches('/'),
+        config.node_name,
+        config.domain_id,
+        if config.localhost_only { " (localhost only)" } else { "" },
+        config.laser_topic,
+        config.output_topic,
+        config.marker_topic,
+        if config.pose_topic.is_empty() { String::new() } else { format!(", {}", config.pose_topic) }
+    );
+
+    let queue: ScanQueue<(LaserScan, Instant)> = ScanQueue::new(config.queue_size);
+    let received = AtomicU64::new(0);
+    let published = AtomicU64::new(0);
+    let skipped = AtomicU64::new(0);
+    let executor = smol::Executor::new();
+    let spinner = node.spinner().map_err(|e| dds(&e))?;
+    executor.spawn(spinner.spin()).detach();
+
+    let worker_result = std::thread::scope(|scope| -> Result<(), NodeError> {
+        let worker = scope.spawn(|| {
+            let mut skips = RateLimitedLog::new(Duration::from_secs(60));
+            let mut latencies: Vec<f64> = Vec::with_capacity(4096);
+            let mut last_report = Instant::now();
+            let period = config.stats_period;
+            while let Some((scan, received_at)) = queue.pop() {
+                match detector.detect_laser_scan(
+                    scan.angle_min,
+                    scan.angle_max,
+                    scan.angle_increment,
+                    &scan.ranges,
+                ) {
+                    Ok(dets) => {
+                        let out = build_outputs(&scan.header, &dets, &config.output_frame, radius);
+                        let mut ok = people_pub.publish(out.people).is_ok();
+                        ok &= marker_pub.publish(out.markers).is_ok();
+                        if let Some(p) = &pose_pub {
+                            ok &= p.publish(out.poses).is_ok();
+                        }
+                        if ok {
+                            published.fetch_add(1, Ordering::Relaxed);
+                        }
+                        latencies.push(received_at.elapsed().as_secs_f64() * 1e3);
+                    }
+                    Err(ScanError::Layout(e)) => {
+                        skipped.fetch_add(1, Ordering::Relaxed);
+                        skips.report(e.cause(), &e);
+                    }
+                    Err(ScanError::Detect(e)) => {
+                        skipped.fetch_add(1, Ordering::Relaxed);
+                        skips.report("inference failed", &e);
+                    }
+                }
+                if period > 0.0 && last_report.elapsed().as_secs_f64() >= period {
+                    if let Some((median, p99, max)) = percentiles(&mut latencies) {
+                        tracing::info!(
+                            "latency median {median:.2} ms, p99 {p99:.2} ms, max {max:.2} ms over {} scans; {} dropped, {} skipped so far",
+                            latencies.len(),
+                            queue.dropped(),
+                            skipped.load(Ordering::Relaxed)
+                        );
+                    }
+                    latencies.clear();
+                    last_report = Instant::now();
+                }
+            }
+        });
+        let receive = async {
+            let mut undecodable = RateLimitedLog::new(Duration::from_secs(60));
+            let stream = subscription.async_stream();
+            futures::pin_mut!(stream);
+            while let Some(item) = stream.next().await {
+                match item {
+                    Ok((scan, _info)) => {
+                        received.fetch_add(1, Ordering::Relaxed);
+                        queue.push((scan, Instant::now()));
+                    }
+                    Err(e) => {
+                        skipped.fetch_add(1, Ordering::Relaxed);
+                        undecodable.report("undecodable message", &format!("{e:?}"));
+                    }
+                }
+            }
+        };
+        let stop = async {
+            while !shutdown.load(Ordering::Relaxed) {
+                smol::Timer::after(Duration::from_millis(20)).await;
+            }
+        };
+        smol::block_on(executor.run(futures::future::select(
+            Box::pin(receive),
+            Box::pin(stop),
+        )));
+        queue.close();
+        worker.join().map_err(|_| NodeError::Dds("the inference thread panicked".into()))?;
+        Ok(())
+    });
+    let summary = NodeSummary {
+        received: received.load(Ordering::Relaxed),
+        published: published.load(Ordering::Relaxed),
+        dropped: queue.dropped(),
+        skipped: skipped.load(Ordering::Relaxed),
+    };
+    // Teardown order matters to rustdds: endpoints, node, executor, context.
+    drop(subscription);
+    drop(people_pub);
+    drop(marker_pub);
+    drop(pose_pub);
+    drop(node);
+    drop(executor);
+    drop(context);
+    worker_result?;
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config(args: &[&str]) -> Result<NodeConfig, ParamError> {
+        let args = RosArgs::parse(args)?;
+        NodeConfig::from_args(&args, |_| None, PathBuf::from("m.onnx"))
+    }
+
+    #[test]
+    fn defaults_follow_the_spec() {
+        let c = config(&[]).unwrap();
+        assert_eq!(c.laser_topic, "/scanfront");
+        assert_eq!(c.output_topic, "detected_people");
+        assert_eq!(c.marker_topic, "detected_people_markers");
+        assert_eq!(c.pose_topic, "detected_people_poses");
+        assert!(!c.reliable_scan);
+        assert_eq!(c.intra_threads, 1);
+        assert_eq!(c.output_frame, OutputFrame::default());
+        assert_eq!(c.model_file, PathBuf::from("m.onnx"));
+        assert_eq!(c.namespace, "/");
+    }
+
+    #[test]
+    fn parameters_and_remaps_apply() {
+        let c = config(&[
+            "--ros-args", "-p", "pose_topic:=", "-p", "laser_x:=0.22", "-p",
+            "output_frame:=base_link", "-r", "/scanfront:=/front/scan", "-r", "__ns:=/robot1",
+        ])
+        .unwrap();
+        assert!(c.pose_topic.is_empty());
+        assert_eq!(c.output_frame.frame.as_deref(), Some("base_link"));
+        assert_eq!(c.topic_name(&c.laser_topic).unwrap().to_string(), "/front/scan");
+        assert!(config(&["--ros-args", "-p", "intra_threads:=0"]).is_err());
+        assert!(config(&["--ros-args", "-p", "score_threshold:=1.5"]).is_err());
+        assert!(config(&["--ros-args", "-p", "laser_topic:=/bad topic"]).is_err());
+        assert!(config(&["--ros-args", "-r", "__ns:=//x"]).is_err());
+        assert!(config(&["--ros-args", "-p", "scan_far:=-1"]).is_err());
+    }
+
+    #[test]
+    fn queue_drops_the_oldest() {
+        let q = ScanQueue::new(2);
+        assert!(!q.push(1));
+        assert!(!q.push(2));
+        assert!(q.push(3));
+        assert_eq!(q.dropped(), 1);
+        assert_eq!(q.pop(), Some(2));
+        assert_eq!(q.pop(), Some(3));
+        q.close();
+        assert_eq!(q.pop(), None);
+    }
+
+    #[test]
+    fn rate_limited_log_reports_each_cause_once_per_period() {
+        let mut log = RateLimitedLog::new(Duration::from_secs(3600));
+        assert!(log.report("a", &"x"));
+        assert!(!log.report("a", &"x"));
+        assert!(log.report("b", &"y"));
+        let mut zero = RateLimitedLog::new(Duration::ZERO);
+        assert!(zero.report("a", &"x"));
+        assert!(zero.report("a", &"x"));
+    }
+
+    #[test]
+    fn percentiles_of_known_samples() {
+        let mut v: Vec<f64> = (1..=100).map(f64::from).collect();
+        let (m, p99, max) = percentiles(&mut v).unwrap();
+        assert_eq!((m, p99, max), (51.0, 99.0, 100.0));
+        assert!(percentiles(&mut []).is_none());
+    }
+}

@@ -1,0 +1,371 @@
+//! ROS 2 command-line arguments (`--ros-args -p name:=value -r
+//! __node:=name -r __ns:=/ns`), which `ros2-client` does not parse, and
+//! the environment variables of ROS 2 (`ROS_DOMAIN_ID`,
+//! `ROS_LOCALHOST_ONLY`).
+
+use std::collections::BTreeMap;
+
+/// A parameter value, typed as ROS 2 types command-line values (YAML
+/// scalars).
+#[derive(Debug, Clone, PartialEq)]
+pub enum ParamValue {
+    Bool(bool),
+    Integer(i64),
+    Double(f64),
+    String(String),
+}
+
+impl ParamValue {
+    /// The value of `text` as ROS 2 reads `-p name:=text`.
+    pub fn parse(text: &str) -> Self {
+        let t = text.trim();
+        match t {
+            "true" | "True" | "TRUE" => return Self::Bool(true),
+            "false" | "False" | "FALSE" => return Self::Bool(false),
+            _ => {}
+        }
+        if let Ok(i) = t.parse::<i64>() {
+            return Self::Integer(i);
+        }
+        if t.chars().any(|c| c.is_ascii_digit()) {
+            if let Ok(f) = t.parse::<f64>() {
+                return Self::Double(f);
+            }
+        }
+        let unquoted = if t.len() >= 2
+            && ((t.starts_with('\'') && t.ends_with('\'')) || (t.starts_with('"') && t.ends_with('"')))
+        {
+            &t[1..t.len() - 1]
+        } else {
+            t
+        };
+        Self::String(unquoted.to_string())
+    }
+
+    fn type_name(&self) -> &'static str {
+        match self {
+            Self::Bool(_) => "bool",
+            Self::Integer(_) => "integer",
+            Self::Double(_) => "double",
+            Self::String(_) => "string",
+        }
+    }
+}
+
+/// Why the arguments or environment cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    #[error("argument {0:?}: only ROS arguments are taken here (`--ros-args -p name:=value -r __node:=name -r __ns:=/ns`)")]
+    NotRosArgument(String),
+    #[error("{flag} needs a `name:=value` after it")]
+    MissingValue { flag: String },
+    #[error("{flag} {text:?}: expected `name:=value`")]
+    BadAssignment { flag: String, text: String },
+    #[error("--ros-args {0}: not supported here (give parameters with -p name:=value)")]
+    Unsupported(String),
+    #[error("unknown parameter {name:?}; this node takes: {known}")]
+    Unknown { name: String, known: String },
+    #[error("parameter {name} := {value}: expected {expected}")]
+    Type {
+        name: String,
+        value: String,
+        expected: &'static str,
+    },
+    #[error("{name}={value}: expected {expected}")]
+    Environment {
+        name: &'static str,
+        value: String,
+        expected: &'static str,
+    },
+    #[error("{what} {value:?}: {reason}")]
+    Name {
+        what: &'static str,
+        value: String,
+        reason: String,
+    },
+}
+
+/// What `--ros-args` sections said.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RosArgs {
+    pub params: BTreeMap<String, ParamValue>,
+    /// `-r __node:=name`.
+    pub node_name: Option<String>,
+    /// `-r __ns:=/ns`.
+    pub namespace: Option<String>,
+    /// Topic remappings `-r from:=to`, in order.
+    pub remaps: Vec<(String, String)>,
+    /// `--log-level LEVEL`.
+    pub log_level: Option<String>,
+}
+
+impl RosArgs {
+    /// Parses everything after the subcommand. Arguments outside a
+    /// `--ros-args` section (or after its `--`) are errors.
+    pub fn parse<S: AsRef<str>>(args: &[S]) -> Result<Self, ParamError> {
+        let mut out = RosArgs::default();
+        let mut in_ros = false;
+        let mut i = 0;
+        while i < args.len() {
+            let a = args[i].as_ref();
+            i += 1;
+            if a == "--ros-args" {
+                in_ros = true;
+                continue;
+            }
+            if !in_ros {
+                return Err(ParamError::NotRosArgument(a.to_string()));
+            }
+            if a == "--" {
+                in_ros = false;
+                continue;
+            }
+            let (flag, inline) = match a.split_once('=') {
+                Some((f, v)) if f.starts_with("--") => (f, Some(v)),
+                _ => (a, None),
+            };
+            let mut value = |flag: &str| -> Result<String, ParamError> {
+                if let Some(v) = inline {
+                    return Ok(v.to_string());
+                }
+                let v = args.get(i).map(|s| s.as_ref().to_string()).ok_or_else(|| {
+                    ParamError::MissingValue {
+                        flag: flag.to_string(),
+                    }
+                })?;
+                i += 1;
+                Ok(v)
+            };
+            match flag {
+                "-p" | "--param" => {
+                    let text = value(flag)?;
+                    let (name, v) = assignment(flag, &text)?;
+                    out.params.insert(name, ParamValue::parse(&v));
+                }
+                "-r" | "--remap" => {
+                    let text = value(flag)?;
+                    let (from, to) = assignment(flag, &text)?;
+                    // `node_name:__node:=x` targets one node: this process is one.
+                    let from = from.rsplit(':').next().unwrap_or(&from).to_string();
+                    match from.as_str() {
+                        "__node" | "__name" => out.node_name = Some(to),
+                        "__ns" => out.namespace = Some(to),
+                        _ => out.remaps.push((from, to)),
+                    }
+                }
+                "--log-level" => {
+                    out.log_level = Some(value(flag)?);
+                }
+                "-e" | "--enclave" => {
+                    // Security enclaves: nothing to do without DDS security.
+                    value(flag)?;
+                }
+                "--disable-rosout-logs" | "--enable-rosout-logs" | "--disable-stdout-logs"
+                | "--enable-stdout-logs" | "--disable-external-lib-logs" => {}
+                other => return Err(ParamError::Unsupported(other.to_string())),
+            }
+        }
+        Ok(out)
+    }
+}
+
+fn assignment(flag: &str, text: &str) -> Result<(String, String), ParamError> {
+    match text.split_once(":=") {
+        Some((name, value)) if !name.is_empty() => Ok((name.to_string(), value.to_string())),
+        _ => Err(ParamError::BadAssignment {
+            flag: flag.to_string(),
+            text: text.to_string(),
+        }),
+    }
+}
+
+/// Typed access to declared parameters; anything undeclared is an error
+/// (a misspelt parameter must not be silently ignored).
+pub struct Params<'a> {
+    given: &'a BTreeMap<String, ParamValue>,
+    known: &'a [&'a str],
+}
+
+impl<'a> Params<'a> {
+    /// Checks that every given parameter is one of `known`.
+    pub fn new(
+        given: &'a BTreeMap<String, ParamValue>,
+        known: &'a [&'a str],
+    ) -> Result<Self, ParamError> {
+        if let Some(name) = given.keys().find(|k| !known.contains(&k.as_str())) {
+            return Err(ParamError::Unknown {
+                name: name.clone(),
+                known: known.join(", "),
+            });
+        }
+        Ok(Self { given, known })
+    }
+
+    fn type_error(name: &str, v: &ParamValue, expected: &'static str) -> ParamError {
+        ParamError::Type {
+            name: name.to_string(),
+            value: format!("{v:?} ({})", v.type_name()),
+            expected,
+        }
+    }
+
+    fn get(&self, name: &str) -> Option<&ParamValue> {
+        debug_assert!(self.known.contains(&name), "{name} not declared");
+        self.given.get(name)
+    }
+
+    /// A string parameter (numbers and booleans given for it are taken as
+    /// their text, as a topic named `/1` would be).
+    pub fn string(&self, name: &str) -> Option<String> {
+        self.get(name).map(|v| match v {
+            ParamValue::String(s) => s.clone(),
+            ParamValue::Bool(b) => b.to_string(),
+            ParamValue::Integer(i) => i.to_string(),
+            ParamValue::Double(d) => d.to_string(),
+        })
+    }
+
+    /// A finite double (integers accepted).
+    pub fn double(&self, name: &str) -> Result<Option<f64>, ParamError> {
+        match self.get(name) {
+            None => Ok(None),
+            Some(ParamValue::Double(d)) if d.is_finite() => Ok(Some(*d)),
+            Some(ParamValue::Integer(i)) => Ok(Some(*i as f64)),
+            Some(v) => Err(Self::type_error(name, v, "a finite number")),
+        }
+    }
+
+    /// A boolean.
+    pub fn bool(&self, name: &str) -> Result<Option<bool>, ParamError> {
+        match self.get(name) {
+            None => Ok(None),
+            Some(ParamValue::Bool(b)) => Ok(Some(*b)),
+            Some(v) => Err(Self::type_error(name, v, "true or false")),
+        }
+    }
+
+    /// An integer in `range`.
+    pub fn integer(
+        &self,
+        name: &str,
+        range: std::ops::RangeInclusive<i64>,
+        expected: &'static str,
+    ) -> Result<Option<i64>, ParamError> {
+        match self.get(name) {
+            None => Ok(None),
+            Some(ParamValue::Integer(i)) if range.contains(i) => Ok(Some(*i)),
+            Some(v) => Err(Self::type_error(name, v, expected)),
+        }
+    }
+}
+
+/// `ROS_DOMAIN_ID` (0 when unset or empty, as ROS 2).
+pub fn domain_id_from_env(value: Option<&str>) -> Result<u16, ParamError> {
+    match value.map(str::trim) {
+        None | Some("") => Ok(0),
+        Some(v) => match v.parse::<u16>() {
+            // RTPS port arithmetic leaves 0..=232 on Linux.
+            Ok(d) if d <= 232 => Ok(d),
+            _ => Err(ParamError::Environment {
+                name: "ROS_DOMAIN_ID",
+                value: v.to_string(),
+                expected: "an integer from 0 to 232",
+            }),
+        },
+    }
+}
+
+/// `ROS_LOCALHOST_ONLY` (`1`: loopback only; unset, empty or `0`: every
+/// interface).
+pub fn localhost_only_from_env(value: Option<&str>) -> Result<bool, ParamError> {
+    match value.map(str::trim) {
+        None | Some("") | Some("0") => Ok(false),
+        Some("1") => Ok(true),
+        Some(v) => Err(ParamError::Environment {
+            name: "ROS_LOCALHOST_ONLY",
+            value: v.to_string(),
+            expected: "0 or 1",
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_the_issue_command_line() {
+        let args = [
+            "--ros-args",
+            "-p",
+            "model_file:=M.onnx",
+            "-p",
+            "laser_topic:=/scan",
+            "-r",
+            "__node:=people",
+            "-r",
+            "__ns:=/robot1",
+        ];
+        let r = RosArgs::parse(&args).unwrap();
+        assert_eq!(r.params["model_file"], ParamValue::String("M.onnx".into()));
+        assert_eq!(r.params["laser_topic"], ParamValue::String("/scan".into()));
+        assert_eq!(r.node_name.as_deref(), Some("people"));
+        assert_eq!(r.namespace.as_deref(), Some("/robot1"));
+    }
+
+    #[test]
+    fn values_are_typed_like_ros() {
+        assert_eq!(ParamValue::parse("true"), ParamValue::Bool(true));
+        assert_eq!(ParamValue::parse("3"), ParamValue::Integer(3));
+        assert_eq!(ParamValue::parse("0.22"), ParamValue::Double(0.22));
+        assert_eq!(ParamValue::parse("-1e-3"), ParamValue::Double(-1e-3));
+        assert_eq!(ParamValue::parse("inf"), ParamValue::String("inf".into()));
+        assert_eq!(ParamValue::parse("'0.5'"), ParamValue::String("0.5".into()));
+        assert_eq!(ParamValue::parse(""), ParamValue::String("".into()));
+    }
+
+    #[test]
+    fn bad_arguments_are_errors() {
+        assert!(matches!(
+            RosArgs::parse(&["-p", "a:=1"]),
+            Err(ParamError::NotRosArgument(_))
+        ));
+        assert!(matches!(
+            RosArgs::parse(&["--ros-args", "-p"]),
+            Err(ParamError::MissingValue { .. })
+        ));
+        assert!(matches!(
+            RosArgs::parse(&["--ros-args", "-p", "a=1"]),
+            Err(ParamError::BadAssignment { .. })
+        ));
+        assert!(matches!(
+            RosArgs::parse(&["--ros-args", "--params-file", "x.yaml"]),
+            Err(ParamError::Unsupported(_))
+        ));
+        assert!(matches!(
+            RosArgs::parse(&["--ros-args", "-p", "a:=1", "--", "extra"]),
+            Err(ParamError::NotRosArgument(_))
+        ));
+        let given = RosArgs::parse(&["--ros-args", "-p", "score_treshold:=0.5"]).unwrap();
+        assert!(matches!(
+            Params::new(&given.params, &["score_threshold"]),
+            Err(ParamError::Unknown { .. })
+        ));
+        let given = RosArgs::parse(&["--ros-args", "-p", "x:=abc", "-p", "n:=-3"]).unwrap();
+        let p = Params::new(&given.params, &["x", "n"]).unwrap();
+        assert!(p.double("x").is_err());
+        assert!(p.bool("x").is_err());
+        assert!(p.integer("n", 1..=64, "1 to 64").is_err());
+    }
+
+    #[test]
+    fn environment_is_checked() {
+        assert_eq!(domain_id_from_env(None), Ok(0));
+        assert_eq!(domain_id_from_env(Some("42")), Ok(42));
+        assert!(domain_id_from_env(Some("233")).is_err());
+        assert!(domain_id_from_env(Some("x")).is_err());
+        assert_eq!(localhost_only_from_env(Some("1")), Ok(true));
+        assert_eq!(localhost_only_from_env(Some("0")), Ok(false));
+        assert!(localhost_only_from_env(Some("yes")).is_err());
+    }
+}

@@ -1,0 +1,388 @@
+//! The rosbag2 tools: `replay` (the detector over every scan of a bag),
+//! `bag2h5` (a bag's scans as a FROG HDF5 dataset) and `h52bag` (a
+//! dataset as a bag of LaserScans).
+
+use crate::bag::{BagError, BagMessage, BagReader, BagWriter};
+use crate::msg::{Header, LaserScan, RosMessage, Time};
+use crate::outputs::{build_outputs, OutputFrame};
+use frog_core::resample::ScanLayout;
+use frog_core::{Detection, PerScan, ScanGeometry};
+use frog_eval::io::dataset::{read_dataset_arrays, recorded_geometry, write_dataset, DatasetArrays};
+use frog_infer::{DetectError, Detector, DetectorOptions, LaserScanDetector, ScanError};
+use std::path::{Path, PathBuf};
+
+/// Output topics `replay` writes (absolute: a bag has no namespace).
+pub const REPLAY_PEOPLE_TOPIC: &str = "/detected_people";
+pub const REPLAY_MARKER_TOPIC: &str = "/detected_people_markers";
+pub const REPLAY_POSE_TOPIC: &str = "/detected_people_poses";
+
+/// Why a tool failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ToolError {
+    #[error(transparent)]
+    Bag(#[from] BagError),
+    #[error(transparent)]
+    Detect(#[from] DetectError),
+    #[error(transparent)]
+    Read(#[from] frog_eval::io::ReadError),
+    #[error("{bag}: no LaserScan messages{}", topic.as_ref().map(|t| format!(" on {t}")).unwrap_or_default())]
+    NoScans { bag: PathBuf, topic: Option<String> },
+    #[error("{bag}: LaserScans on {first} and {second}: choose one with --topic")]
+    SeveralTopics {
+        bag: PathBuf,
+        first: String,
+        second: String,
+    },
+    #[error("{file}: message {index} on {topic}: {reason}")]
+    Scan {
+        file: PathBuf,
+        index: usize,
+        topic: String,
+        reason: String,
+    },
+    #[error("{0}")]
+    Usage(String),
+    #[error("{path}: cannot write it: {reason}")]
+    Write { path: PathBuf, reason: String },
+    #[error("{dataset}: {reason}")]
+    Geometry { dataset: PathBuf, reason: String },
+}
+
+/// Picks the scans of one topic out of a bag, in order.
+struct ScanSelector {
+    bag: PathBuf,
+    topic: Option<String>,
+}
+
+impl ScanSelector {
+    /// `Some(scan)` for a LaserScan of the chosen topic; `None` for other
+    /// messages.
+    fn select(&mut self, m: &BagMessage) -> Result<Option<LaserScan>, ToolError> {
+        let is_scan = m.schema == LaserScan::type_name();
+        match &self.topic {
+            Some(t) if *t == m.topic => {
+                if !is_scan {
+                    return Err(ToolError::Scan {
+                        file: m.file.clone(),
+                        index: m.index,
+                        topic: m.topic.clone(),
+                        reason: format!("type {:?}, expected {}", m.schema, LaserScan::type_name()),
+                    });
+                }
+            }
+            Some(_) => return Ok(None),
+            None if is_scan => self.topic = Some(m.topic.clone()),
+            None => return Ok(None),
+        }
+        Ok(Some(m.decode::<LaserScan>()?))
+    }
+
+    /// A second LaserScan topic in a bag where none was chosen.
+    fn check_single(&self, m: &BagMessage, chosen_by_user: bool) -> Result<(), ToolError> {
+        if chosen_by_user || m.schema != LaserScan::type_name() {
+            return Ok(());
+        }
+        match &self.topic {
+            Some(t) if *t != m.topic => Err(ToolError::SeveralTopics {
+                bag: self.bag.clone(),
+                first: t.clone(),
+                second: m.topic.clone(),
+            }),
+            _ => Ok(()),
+        }
+    }
+}
+
+/// Every LaserScan of `topic` (default: the bag's only LaserScan topic),
+/// with its log time, passed to `each` in order.
+pub fn for_each_scan(
+    bag: &Path,
+    topic: Option<&str>,
+    mut each: impl FnMut(&BagMessage, LaserScan) -> Result<(), ToolError>,
+) -> Result<usize, ToolError> {
+    let mut selector = ScanSelector {
+        bag: bag.to_path_buf(),
+        topic: topic.map(str::to_string),
+    };
+    let mut count = 0;
+    for message in BagReader::open(bag)? {
+        let message = message?;
+        selector.check_single(&message, topic.is_some())?;
+        if let Some(scan) = selector.select(&message)? {
+            each(&message, scan)?;
+            count += 1;
+        }
+    }
+    if count == 0 {
+        return Err(ToolError::NoScans {
+            bag: bag.to_path_buf(),
+            topic: topic.map(str::to_string),
+        });
+    }
+    Ok(count)
+}
+
+/// What `replay` needs.
+#[derive(Debug, Clone)]
+pub struct ReplayRequest {
+    pub bag: PathBuf,
+    pub model: PathBuf,
+    pub topic: Option<String>,
+    /// MCAP (bare `.mcap`, or a bag directory) of the input scans and the
+    /// three output topics.
+    pub out: Option<PathBuf>,
+    /// Benchmark `.npz` (one entry per scan, in bag order).
+    pub npz: Option<PathBuf>,
+    pub threads: usize,
+    /// `None`: the model's recommended threshold.
+    pub score_threshold: Option<f32>,
+}
+
+/// What `replay` did.
+#[derive(Debug, Clone)]
+pub struct ReplaySummary {
+    pub scans: usize,
+    pub detections: usize,
+    pub skipped: usize,
+    pub seconds: f64,
+}
+
+/// Runs the detector over every scan of a bag.
+pub fn run_replay(
+    request: &ReplayRequest,
+    mut progress: impl FnMut(usize),
+) -> Result<ReplaySummary, ToolError> {
+    if request.out.is_none() && request.npz.is_none() {
+        return Err(ToolError::Usage(
+            "nothing to write: give --out OUT.mcap and/or --npz OUT.npz".into(),
+        ));
+    }
+    if let Some(npz) = &request.npz {
+        if let Some(dir) = frog_eval::io::missing_output_folder(npz) {
+            return Err(ToolError::Usage(format!(
+                "--npz {}: the folder {} does not exist",
+                npz.display(),
+                dir.display()
+            )));
+        }
+    }
+    let options = DetectorOptions {
+        intra_threads: request.threads,
+        score_threshold: request.score_threshold,
+        ..DetectorOptions::default()
+    };
+    let mut detector = LaserScanDetector::new(Detector::load(&request.model, &options)?);
+    let radius = detector.detector().geometry().person_radius();
+    let mut writer = request.out.as_deref().map(BagWriter::create).transpose()?;
+    let started = std::time::Instant::now();
+    let mut per_scan: Vec<Vec<Detection>> = Vec::new();
+    let mut skipped = 0;
+    let frame = OutputFrame::default();
+    let scan_schema = LaserScan::schema();
+    for_each_scan(&request.bag, request.topic.as_deref(), |m, scan| {
+        let dets = match detector.detect_laser_scan(
+            scan.angle_min,
+            scan.angle_max,
+            scan.angle_increment,
+            &scan.ranges,
+        ) {
+            Ok(d) => d,
+            Err(ScanError::Layout(e)) => {
+                // Unusable scans keep their place (no detections), as the node skips them.
+                if skipped == 0 {
+                    tracing::warn!("{}: message {} on {}: {e}; no detections for it", m.file.display(), m.index, m.topic);
+                }
+                skipped += 1;
+                Vec::new()
+            }
+            Err(ScanError::Detect(e)) => return Err(e.into()),
+        };
+        if let Some(w) = writer.as_mut() {
+            w.write_raw(&m.topic, &LaserScan::type_name(), &scan_schema, m.log_time, &m.data)?;
+            let out = build_outputs(&scan.header, &dets, &frame, radius);
+            w.write(REPLAY_PEOPLE_TOPIC, m.log_time, &out.people)?;
+            w.write(REPLAY_MARKER_TOPIC, m.log_time, &out.markers)?;
+            w.write(REPLAY_POSE_TOPIC, m.log_time, &out.poses)?;
+        }
+        per_scan.push(dets);
+        progress(per_scan.len());
+        Ok(())
+    })?;
+    let detections = PerScan::from_scans(per_scan);
+    if let Some(npz) = &request.npz {
+        frog_eval::synth::write_detections_npz(npz, &detections).map_err(|e| ToolError::Write {
+            path: npz.clone(),
+            reason: e.to_string(),
+        })?;
+    }
+    if let Some(w) = writer {
+        w.finish()?;
+    }
+    Ok(ReplaySummary {
+        scans: detections.num_scans(),
+        detections: detections.num_items(),
+        skipped,
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// The seconds a scan is stamped with: its header stamp, or the bag's log
+/// time when the stamp is zero (drivers that never set it).
+fn scan_seconds(header: &Header, log_time: u64) -> f64 {
+    if header.stamp == Time::default() {
+        Time::from_nanos(log_time).to_seconds()
+    } else {
+        header.stamp.to_seconds()
+    }
+}
+
+/// Writes the scans of a bag topic as a FROG-layout dataset (no
+/// annotations); returns the number of scans.
+pub fn run_bag2h5(
+    bag: &Path,
+    topic: Option<&str>,
+    out: &Path,
+    mut progress: impl FnMut(usize),
+) -> Result<usize, ToolError> {
+    if let Some(dir) = frog_eval::io::missing_output_folder(out) {
+        return Err(ToolError::Usage(format!(
+            "--out {}: the folder {} does not exist",
+            out.display(),
+            dir.display()
+        )));
+    }
+    let mut scans: Vec<f32> = Vec::new();
+    let mut timestamps: Vec<f64> = Vec::new();
+    let mut first: Option<(LaserScan, String)> = None;
+    for_each_scan(bag, topic, |m, scan| {
+        let layout = ScanLayout::from_laser_scan(
+            scan.angle_min,
+            scan.angle_max,
+            scan.angle_increment,
+            scan.ranges.len(),
+        )
+        .map_err(|e| ToolError::Scan {
+            file: m.file.clone(),
+            index: m.index,
+            topic: m.topic.clone(),
+            reason: e.to_string(),
+        })?;
+        match &first {
+            None => first = Some((scan.clone(), m.topic.clone())),
+            Some((f, _)) => {
+                if layout.count() != f.ranges.len()
+                    || scan.angle_min != f.angle_min
+                    || scan.angle_increment != f.angle_increment
+                {
+                    return Err(ToolError::Scan {
+                        file: m.file.clone(),
+                        index: m.index,
+                        topic: m.topic.clone(),
+                        reason: format!(
+                            "{} beams from {} rad every {} rad, but the first scan had {} from {} every {}: a dataset holds one sensor's scans",
+                            layout.count(), scan.angle_min, scan.angle_increment,
+                            f.ranges.len(), f.angle_min, f.angle_increment
+                        ),
+                    });
+                }
+            }
+        }
+        scans.extend_from_slice(&scan.ranges);
+        timestamps.push(scan_seconds(&scan.header, m.log_time));
+        progress(timestamps.len());
+        Ok(())
+    })?;
+    let (first, topic) = first.expect("for_each_scan saw a scan");
+    let n = timestamps.len();
+    let w = first.ranges.len();
+    let geometry = ScanGeometry::new(
+        w,
+        first.angle_min as f64,
+        first.angle_increment as f64,
+        if first.range_min.is_finite() && first.range_min >= 0.0 { first.range_min as f64 } else { 0.0 },
+        if first.range_max.is_finite() && first.range_max > first.range_min.max(0.0) { first.range_max as f64 } else { 100.0 },
+        0.4,
+    )
+    .ok();
+    let settings = serde_json::json!({
+        "source": "frog-ros bag2h5",
+        "bag": bag.display().to_string(),
+        "topic": topic,
+        "frame_id": first.header.frame_id,
+        "geometry": geometry.map(|g| serde_json::json!({
+            "num_beams": g.num_beams(),
+            "angle_min": g.angle_min(),
+            "angle_increment": g.angle_increment(),
+            "fov": g.fov(),
+            "near": g.near(),
+            "far": g.far(),
+            "person_radius": g.person_radius(),
+        })),
+    });
+    let arrays = DatasetArrays {
+        scans,
+        num_beams: w,
+        timestamps,
+        circles: Vec::new(),
+        circle_idx: vec![0; n],
+        circle_num: vec![0; n],
+        split: None,
+    };
+    write_dataset(out, &arrays, Some(&settings.to_string())).map_err(|e| ToolError::Write {
+        path: out.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    Ok(n)
+}
+
+/// Writes a dataset's scans as LaserScans on `topic` in frame `frame`,
+/// stamped (and logged) at the file's timestamps; returns the number of
+/// scans.
+pub fn run_h52bag(
+    dataset: &Path,
+    out: &Path,
+    topic: &str,
+    frame: &str,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<usize, ToolError> {
+    if ros2_client::Name::parse(topic).is_err() || !topic.starts_with('/') {
+        return Err(ToolError::Usage(format!(
+            "--topic {topic:?}: expected an absolute ROS topic name like /scan"
+        )));
+    }
+    let data = read_dataset_arrays(dataset)?;
+    let w = data.num_beams;
+    let geometry = match recorded_geometry(dataset)? {
+        Some(g) if g.num_beams() == w => g,
+        _ => ScanGeometry::from_width(w).map_err(|e| ToolError::Geometry {
+            dataset: dataset.to_path_buf(),
+            reason: e.to_string(),
+        })?,
+    };
+    let mut writer = BagWriter::create(out)?;
+    let n = data.timestamps.len();
+    for (i, (ranges, &t)) in data.scans.chunks(w.max(1)).zip(&data.timestamps).enumerate() {
+        let stamp = Time::from_seconds(t);
+        let scan = LaserScan {
+            header: Header {
+                stamp,
+                frame_id: frame.to_string(),
+            },
+            angle_min: geometry.angle_min() as f32,
+            angle_max: geometry.beam_angle(w - 1) as f32,
+            angle_increment: geometry.angle_increment() as f32,
+            time_increment: 0.0,
+            scan_time: 0.0,
+            range_min: geometry.near() as f32,
+            range_max: geometry.far() as f32,
+            ranges: ranges.to_vec(),
+            intensities: Vec::new(),
+        };
+        writer.write(topic, stamp.to_nanos(), &scan)?;
+        if i % 256 == 0 || i + 1 == n {
+            progress(i + 1, n);
+        }
+    }
+    writer.finish()?;
+    Ok(n)
+}

@@ -1,0 +1,161 @@
+//! rosbag2 MCAP reading and writing through the library: round trips,
+//! and damaged bags (truncated at many points, bits flipped) that must give
+//! every message before the damage and then one clean error, never an
+//! abort or a panic.
+
+use frog_ros::bag::{BagReader, BagWriter};
+use frog_ros::msg::{self, Header, LaserScan, PersonDetectionList, Time};
+
+fn scan(i: usize, beams: usize) -> LaserScan {
+    LaserScan {
+        header: Header {
+            stamp: Time::from_nanos(1_700_000_000_000_000_000 + i as u64 * 66_666_667),
+            frame_id: "laser".into(),
+        },
+        angle_min: -1.5707964,
+        angle_max: 1.5663331,
+        angle_increment: 0.004363323,
+        range_min: 0.2,
+        range_max: 10.0,
+        ranges: (0..beams).map(|b| ((i * 31 + b * 7) % 1000) as f32 / 100.0).collect(),
+        ..LaserScan::default()
+    }
+}
+
+fn write_bag(path: &std::path::Path, n: usize) {
+    let mut w = BagWriter::create(path).unwrap();
+    for i in 0..n {
+        let s = scan(i, 720);
+        w.write("/scan", s.header.stamp.to_nanos(), &s).unwrap();
+        if i % 3 == 0 {
+            w.write("/people", s.header.stamp.to_nanos(), &PersonDetectionList::default())
+                .unwrap();
+        }
+    }
+    w.finish().unwrap();
+}
+
+#[test]
+fn bare_and_directory_bags_read_back_in_order() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["b.mcap", "bagdir"] {
+        let path = dir.path().join(name);
+        write_bag(&path, 300);
+        let mut scans = 0;
+        for m in BagReader::open(&path).unwrap() {
+            let m = m.unwrap();
+            if m.topic == "/scan" {
+                let s: LaserScan = m.decode().unwrap();
+                assert_eq!(s, scan(scans, 720));
+                assert_eq!(m.log_time, s.header.stamp.to_nanos());
+                scans += 1;
+            } else {
+                assert_eq!(m.schema, "upo_laser_people_msgs/msg/PersonDetectionList");
+                assert!(m.decode::<LaserScan>().is_err(), "wrong type must not decode");
+            }
+        }
+        assert_eq!(scans, 300, "{name}");
+    }
+    let meta = std::fs::read_to_string(dir.path().join("bagdir/metadata.yaml")).unwrap();
+    assert!(meta.contains("storage_identifier: mcap"));
+    assert!(meta.contains("- bagdir_0.mcap"));
+    assert!(meta.contains("message_count: 400"));
+}
+
+/// Messages read before the first error, and whether an error came.
+fn read_all(path: &std::path::Path) -> (Vec<Vec<u8>>, Option<String>) {
+    let mut ok = Vec::new();
+    let reader = match BagReader::open(path) {
+        Ok(r) => r,
+        Err(e) => return (ok, Some(e.to_string())),
+    };
+    for m in reader {
+        match m {
+            Ok(m) => ok.push(m.data),
+            Err(e) => return (ok, Some(e.to_string())),
+        }
+    }
+    (ok, None)
+}
+
+#[test]
+fn truncated_bags_give_every_message_before_the_cut_then_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("b.mcap");
+    write_bag(&path, 2000);
+    let bytes = std::fs::read(&path).unwrap();
+    let (all, err) = read_all(&path);
+    assert!(err.is_none(), "{err:?}");
+    let cut_path = dir.path().join("cut.mcap");
+    let mut last = 0;
+    for k in 1..40 {
+        let cut = bytes.len() * k / 40;
+        std::fs::write(&cut_path, &bytes[..cut]).unwrap();
+        let (got, err) = read_all(&cut_path);
+        let err = err.unwrap_or_else(|| panic!("cut at {cut} of {} read cleanly", bytes.len()));
+        assert!(err.contains("cut.mcap"), "{err}");
+        assert!(got.len() <= all.len());
+        assert_eq!(got[..], all[..got.len()], "a prefix, unchanged");
+        assert!(got.len() >= last, "a longer file gives no fewer messages");
+        last = got.len();
+    }
+    assert!(last > 0, "chunks before the cut are read");
+}
+
+#[test]
+fn bit_flips_never_abort() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("b.mcap");
+    write_bag(&path, 600);
+    let bytes = std::fs::read(&path).unwrap();
+    let (all, _) = read_all(&path);
+    let flipped = dir.path().join("flipped.mcap");
+    let mut state = 0x9e3779b97f4a7c15u64;
+    let mut errors = 0;
+    for _ in 0..300 {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        let at = (state % bytes.len() as u64) as usize;
+        let mut b = bytes.clone();
+        b[at] ^= 1 << (state >> 61);
+        std::fs::write(&flipped, &b).unwrap();
+        let (got, err) = read_all(&flipped);
+        errors += usize::from(err.is_some());
+        // Whatever was read decodes or fails cleanly; nothing aborts.
+        for data in &got {
+            let _ = msg::decode::<LaserScan>(data);
+        }
+        // CRCs catch flips inside chunks: what is read is never altered.
+        if got.len() == all.len() && err.is_none() {
+            continue;
+        }
+        assert!(got.len() <= all.len());
+    }
+    assert!(errors > 150, "most flips must be detected ({errors} of 300)");
+}
+
+#[test]
+fn unfinished_writers_leave_nothing_and_keep_the_old_bag() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("b.mcap");
+    write_bag(&path, 10);
+    let before = std::fs::read(&path).unwrap();
+    {
+        let mut w = BagWriter::create(&path).unwrap();
+        let s = scan(0, 5);
+        w.write("/scan", 1, &s).unwrap();
+        // Dropped without finish.
+    }
+    assert_eq!(std::fs::read(&path).unwrap(), before);
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+    // A type clash on one topic is an error, not a silent mix.
+    let mut w = BagWriter::create(&dir.path().join("c.mcap")).unwrap();
+    w.write("/x", 1, &scan(0, 5)).unwrap();
+    assert!(w.write("/x", 2, &PersonDetectionList::default()).is_err());
+}

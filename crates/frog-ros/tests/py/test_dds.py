@@ -1,0 +1,123 @@
+"""The node against a real ROS 2 middleware: Cyclone DDS (PyPI
+``cyclonedds``) publishes LaserScans and subscribes to every output, inside
+a private network namespace that has only loopback (no DDS traffic ever
+leaves this machine). Skipped, with a message, where ``unshare --net``
+does not work."""
+
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import npz_per_scan, run
+
+HERE = pathlib.Path(__file__).resolve().parent
+NETNS = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo && "
+CYCLONE = (
+    '<CycloneDDS><Domain id="any"><General><Interfaces><NetworkInterface name="lo" multicast="true"/>'
+    "</Interfaces><AllowMulticast>true</AllowMulticast></General></Domain></CycloneDDS>"
+)
+
+
+def _netns_works() -> bool:
+    if shutil.which("unshare") is None or shutil.which("ip") is None:
+        return False
+    p = subprocess.run(["unshare", "--net", "sh", "-c", NETNS + "true"], capture_output=True)
+    return p.returncode == 0
+
+
+pytestmark = pytest.mark.skipif(
+    not _netns_works(),
+    reason="needs `unshare --net` (a private loopback-only network namespace) so DDS stays off the network",
+)
+
+
+def in_netns(args: list, timeout: float) -> subprocess.CompletedProcess:
+    """Runs `args` inside a fresh loopback-only network namespace."""
+    cmd = NETNS + " ".join(_quote(a) for a in args) + " && ip -br addr"
+    env = {"CYCLONEDDS_URI": CYCLONE, "PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "ROS_DISTRO": "jazzy"}
+    import os
+
+    env.update({k: v for k, v in os.environ.items() if k in ("ORT_DYLIB_PATH", "VIRTUAL_ENV", "FROG_MODELS", "HOME")})
+    p = subprocess.run(["unshare", "--net", "sh", "-c", cmd], capture_output=True, text=True, env=env, timeout=timeout)
+    if p.returncode != 0:
+        pytest.fail(f"netns run exited {p.returncode}:\n{p.stdout}\n{p.stderr}")
+    # The namespace had loopback only.
+    interfaces = [l.split()[0] for l in p.stdout.strip().splitlines() if l.strip()]
+    assert interfaces[-1:] == ["lo"], p.stdout
+    return p
+
+
+def _quote(a) -> str:
+    import shlex
+
+    return shlex.quote(str(a))
+
+
+def _geometry(dataset):
+    import h5py
+
+    with h5py.File(dataset, "r") as f:
+        w = f["scans"].shape[1]
+    assert w == 720
+    fov = math.pi
+    return -fov / 2, fov / w
+
+
+def test_cyclone_peer_gets_the_detections_of_detect(tmp_path, frog_ros, sim_dataset):
+    scans = 40
+    angle_min, inc = _geometry(sim_dataset)
+    out = tmp_path / "peer.json"
+    in_netns(
+        [sys.executable, HERE / "dds_peer.py", "--node-exe", frog_ros, "--dataset", sim_dataset,
+         "--out", out, "--scans", scans, "--angle-min", angle_min, "--angle-increment", inc],
+        timeout=300,
+    )
+    got = json.loads(out.read_text())
+    run(frog_ros, "detect", "--dataset", sim_dataset, "--out", tmp_path / "d.npz", "--score-threshold", "0.01", "--batch", "1", "-q")
+    want = npz_per_scan(tmp_path / "d.npz")[:scans]
+    assert got["node_exit"] == 0, "the node must shut down cleanly on SIGINT"
+    total = 0
+    for i, (people, markers, poses) in enumerate(zip(got["people"], got["markers"], got["poses"])):
+        assert people["stamp"] == got["stamps"][i] == poses["stamp"]
+        assert people["frame"] == "laser_front" == poses["frame"] == markers["frame"]
+        d = np.array(people["detections"], dtype=np.float64).reshape(-1, 5)
+        w = want[i]
+        assert len(d) == len(w), f"scan {i}: {len(d)} detections over DDS, {len(w)} from detect"
+        total += len(d)
+        assert np.all(d[:, 0] == 0) and np.all(d[:, 4] == 0)
+        # Same bits: float32 scores and positions carried as float32/float64.
+        np.testing.assert_array_equal(d[:, 1].astype(np.float32), w[:, 0])
+        np.testing.assert_array_equal(d[:, 2].astype(np.float32), w[:, 1])
+        np.testing.assert_array_equal(d[:, 3].astype(np.float32), w[:, 2])
+        assert markers["actions"][0] == 3 and all(a == 0 for a in markers["actions"][1:])
+        assert all(t == 3 for t in markers["types"][1:])
+        assert len(markers["xy"]) == len(w) == len(poses["xy"])
+        np.testing.assert_array_equal(np.array(poses["xy"]).reshape(-1, 2).astype(np.float32), w[:, 1:])
+        assert all(abs(dm - 0.8) < 1e-9 for dm in markers["diameter"])
+    assert total > 20, "the scans should hold people"
+
+
+def test_malformed_scans_never_kill_the_node(tmp_path, frog_ros, sim_dataset):
+    angle_min, inc = _geometry(sim_dataset)
+    out = tmp_path / "peer.json"
+    in_netns(
+        [sys.executable, HERE / "dds_peer.py", "--node-exe", frog_ros, "--dataset", sim_dataset,
+         "--out", out, "--scans", 3, "--angle-min", angle_min, "--angle-increment", inc, "--malformed"],
+        timeout=300,
+    )
+    got = json.loads(out.read_text())
+    answered = got["malformed_answered"]
+    for cause in ("shorter_than_claimed", "nan_angle_min", "nan_increment", "zero_increment",
+                  "empty", "inf_angle_max", "more_than_a_turn"):
+        assert answered[cause] is False, f"{cause}: an unusable scan must be skipped, not answered"
+    assert got["alive_after_malformed"], "the node died on malformed input"
+    assert got["answers_after_malformed"], "the node stopped answering after malformed input"
+    assert got["node_exit"] == 0

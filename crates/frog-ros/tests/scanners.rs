@@ -1,0 +1,145 @@
+//! Any scanner: simulated scans of 360-degree (RPLidar-like, 360 beams) and
+//! 270-degree (1081 beams) sensors through the shipped FROG-trained
+//! LFE-PPN via [`frog_infer::LaserScanDetector`] (resampling and
+//! overlapping windows): detections land on the people, behind the sensor
+//! too, and a scan of the model's own geometry gives exactly `detect`'s
+//! detections.
+
+use frog_core::sim::{simulate, SimConfig};
+use frog_core::{Detection, ScanGeometry};
+use frog_infer::{Detector, DetectorOptions, LaserScanDetector};
+use std::f64::consts::{PI, TAU};
+
+fn shipped() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/lfe-ppn.onnx")
+}
+
+struct Counts {
+    people: usize,
+    found: usize,
+    behind: usize,
+    behind_found: usize,
+    detections: usize,
+    true_detections: usize,
+}
+
+fn evaluate(geometry: ScanGeometry, scans: usize, seed: u64) -> Counts {
+    let config = SimConfig {
+        scene_length: 20,
+        ..SimConfig::new(geometry)
+    };
+    let data = simulate(&config, scans, seed);
+    let detector = Detector::load(&shipped(), &DetectorOptions::default()).unwrap();
+    let mut detector = LaserScanDetector::new(detector);
+    let w = geometry.num_beams();
+    let mut c = Counts {
+        people: 0,
+        found: 0,
+        behind: 0,
+        behind_found: 0,
+        detections: 0,
+        true_detections: 0,
+    };
+    for (i, ranges) in data.scans.chunks(w).enumerate() {
+        let angle_min = geometry.angle_min() as f32;
+        let inc = geometry.angle_increment() as f32;
+        let angle_max = (geometry.angle_min() + (w - 1) as f64 * geometry.angle_increment()) as f32;
+        let dets: Vec<Detection> = detector
+            .detect_laser_scan(angle_min, angle_max, inc, ranges)
+            .unwrap();
+        let start = data.circle_idx[i] as usize;
+        let people = &data.circles[start..start + data.circle_num[i] as usize];
+        let near = |d: &Detection, p: &[f32; 6]| {
+            (d.x - p[0]).hypot(d.y - p[1]) <= 0.5
+        };
+        for p in people {
+            let found = dets.iter().any(|d| near(d, p));
+            c.people += 1;
+            c.found += usize::from(found);
+            if (p[4] as f64).abs() > 100f64.to_radians() {
+                c.behind += 1;
+                c.behind_found += usize::from(found);
+            }
+        }
+        c.detections += dets.len();
+        c.true_detections += dets.iter().filter(|d| people.iter().any(|p| near(d, p))).count();
+    }
+    c
+}
+
+fn report(name: &str, c: &Counts) -> (f64, f64) {
+    let recall = c.found as f64 / c.people.max(1) as f64;
+    let precision = c.true_detections as f64 / c.detections.max(1) as f64;
+    eprintln!(
+        "{name}: recall {recall:.3} ({} of {} people), behind {} of {}, precision {precision:.3} ({} of {})",
+        c.found, c.people, c.behind_found, c.behind, c.true_detections, c.detections
+    );
+    (recall, precision)
+}
+
+#[test]
+fn full_turn_and_wide_scanners_find_people_where_they_are() {
+    let frog = evaluate(ScanGeometry::frog(), 400, 11);
+    let (frog_recall, frog_precision) = report("FROG 720/180", &frog);
+    let hokuyo = ScanGeometry::new(1081, -135f64.to_radians(), 270f64.to_radians() / 1080.0, 0.2, 10.0, 0.4).unwrap();
+    let wide = evaluate(hokuyo, 400, 12);
+    let (wide_recall, wide_precision) = report("270 deg 1081 beams", &wide);
+    let rplidar = ScanGeometry::new(720, -PI, TAU / 720.0, 0.2, 10.0, 0.4).unwrap();
+    let full = evaluate(rplidar, 400, 13);
+    let (full_recall, full_precision) = report("360 deg 720 beams", &full);
+    let coarse = ScanGeometry::new(360, -PI, TAU / 360.0, 0.2, 10.0, 0.4).unwrap();
+    let rp = evaluate(coarse, 400, 14);
+    let (rp_recall, rp_precision) = report("360 deg 360 beams", &rp);
+    assert!(frog.people > 200 && wide.people > 200 && full.people > 200 && rp.people > 100);
+    // Same resolution as the model: close to its own sensor's numbers.
+    assert!(wide_recall > 0.8 * frog_recall && wide_precision > 0.8 * frog_precision);
+    assert!(full_recall > 0.5 * frog_recall && full_precision > 0.5 * frog_precision);
+    // People behind the sensor are found as well as the rest.
+    assert!(full.behind > 30 && full.behind_found as f64 / full.behind as f64 > 0.7 * full_recall);
+    assert!(rp.behind > 10 && rp.behind_found > 0);
+    // A quarter of the model's resolution: still most people, in place.
+    assert!(rp_recall > 0.3 && rp_precision > 0.3, "{rp_recall} {rp_precision}");
+}
+
+#[test]
+fn the_model_geometry_gives_detect_bits() {
+    let g = ScanGeometry::frog();
+    let data = simulate(&SimConfig { scene_length: 20, ..SimConfig::new(g) }, 60, 5);
+    let mut plain = Detector::load(&shipped(), &DetectorOptions::default()).unwrap();
+    let mut any = LaserScanDetector::new(Detector::load(&shipped(), &DetectorOptions::default()).unwrap());
+    for ranges in data.scans.chunks(720) {
+        let want = plain.detect(ranges).unwrap();
+        // As a driver sends it: f32 angles.
+        let got = any
+            .detect_laser_scan(
+                g.angle_min() as f32,
+                g.beam_angle(719) as f32,
+                g.angle_increment() as f32,
+                ranges,
+            )
+            .unwrap();
+        assert_eq!(got, want);
+    }
+    // The same scans described clockwise (beam 0 leftmost, negative
+    // increment) find the same people.
+    let inc = g.angle_increment();
+    let mut found = 0;
+    let mut total = 0;
+    for ranges in data.scans.chunks(720) {
+        let want = plain.detect(ranges).unwrap();
+        let reversed: Vec<f32> = ranges.iter().rev().copied().collect();
+        let got = any
+            .detect_laser_scan(
+                (g.angle_min() + 719.0 * inc) as f32,
+                g.angle_min() as f32,
+                -inc as f32,
+                &reversed,
+            )
+            .unwrap();
+        for w in want.iter().filter(|d| d.score > 0.5) {
+            total += 1;
+            found += usize::from(got.iter().any(|d| (d.x - w.x).hypot(d.y - w.y) < 0.15));
+        }
+    }
+    assert!(total > 20 && found as f64 > 0.9 * total as f64, "{found} of {total}");
+}
