@@ -28,6 +28,9 @@ if cargo tree --locked -p frog-py -e normal --prefix none | grep -E '^(clap|indi
     echo "scripts/test.sh: frog-py depends on frog-eval's CLI crates (enable only its library)" >&2
     exit 1
 fi
-# The CLI the tests above built, for the pytest cases that read its files.
+# The CLIs the tests above built, for the pytest cases that run them.
 export FROG_EVAL="${CARGO_TARGET_DIR:-$PWD/target}/debug/frog-eval"
-"$venv/bin/python" -m pytest -q -p no:cacheprovider crates/frog-py/tests training/tests
+export FROG_ROS="${CARGO_TARGET_DIR:-$PWD/target}/debug/frog-ros"
+# crates/frog-ros/tests/py: the node and bag tools against real ROS 2 peers
+# (Cyclone DDS inside a loopback-only network namespace, rosbags, mcap).
+"$venv/bin/python" -m pytest -q -p no:cacheprovider crates/frog-py/tests training/tests crates/frog-ros/tests/py

@@ -179,9 +179,9 @@ impl ScanLayout {
         self.fov() >= TAU - 0.5 * self.increment.abs()
     }
 
-    /// The direction halfway across the field of view.
+    /// The scanner's axis: halfway between the first and last beams.
     fn centre(&self) -> f64 {
-        self.angle_min + self.count as f64 * self.increment / 2.0
+        self.angle_min + (self.count - 1) as f64 * self.increment / 2.0
     }
 }
 
@@ -218,7 +218,9 @@ impl ResamplePlan {
             };
         }
         let model_fov = model.fov();
-        let model_centre = model.angle_min() + model_fov / 2.0;
+        // Axes (halfway between first and last beams) are aligned, so a
+        // scan described clockwise maps onto the model's beams exactly.
+        let model_centre = model.angle_min() + (w - 1) as f64 * model_inc / 2.0;
         let scan_fov = layout.fov();
         let full_turn = layout.is_full_turn();
         let centres: Vec<f64> = if scan_fov <= model_fov + 0.5 * layout.increment.abs() {
@@ -235,7 +237,18 @@ impl ResamplePlan {
             let step = layout.increment.signum() * spread / (n - 1) as f64;
             (0..n).map(|k| first + k as f64 * step).collect()
         };
-        let rotations: Vec<f64> = centres.iter().map(|c| c - model_centre).collect();
+        // Each window is turned by less than half a scan beam so that its
+        // first beam points exactly along a scan beam: at equal (or integer
+        // multiple) resolutions every model beam then reads a beam in its
+        // own direction, none read twice or skipped.
+        let rotations: Vec<f64> = centres
+            .iter()
+            .map(|c| {
+                let rotation = c - model_centre;
+                let offset = (model.angle_min() + rotation - layout.angle_min) / layout.increment;
+                rotation + (offset.round() - offset) * layout.increment
+            })
+            .collect();
         let mut source = Vec::with_capacity(rotations.len() * w);
         let count = layout.count as i64;
         for &rotation in &rotations {
@@ -419,8 +432,13 @@ mod tests {
         let layout = ScanLayout::new(1440, g.angle_min(), g.angle_increment() / 2.0).unwrap();
         let plan = ResamplePlan::new(layout, &g);
         assert_eq!(plan.windows(), 1);
-        for j in 0..720 {
-            assert_eq!(plan.source_beam(0, j), Some(2 * j));
+        // The axes differ by a quarter of a model beam; the window turns by
+        // half a scan beam at most and then reads every other beam.
+        assert!(plan.rotation(0).abs() <= g.angle_increment() / 2.0 + 1e-12);
+        let first = plan.source_beam(0, 0).unwrap();
+        assert!(first <= 1);
+        for j in 0..719 {
+            assert_eq!(plan.source_beam(0, j), Some(first + 2 * j));
         }
     }
 
@@ -432,11 +450,9 @@ mod tests {
         let layout = ScanLayout::new(720, g.angle_min() + 719.0 * inc, -inc).unwrap();
         let plan = ResamplePlan::new(layout, &g);
         assert_eq!(plan.windows(), 1);
-        // The window's centre is half a beam off the model's; nearest beams
-        // are still the mirror indices up to that half beam.
-        for j in 1..719 {
-            let i = plan.source_beam(0, j).unwrap();
-            assert!((i as i64 - (719 - j) as i64).abs() <= 1, "{j} -> {i}");
+        assert_eq!(plan.rotation(0), 0.0);
+        for j in 0..720 {
+            assert_eq!(plan.source_beam(0, j), Some(719 - j));
         }
     }
 

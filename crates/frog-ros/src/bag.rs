@@ -49,6 +49,8 @@ pub enum BagError {
     },
     #[error("{path}: cannot write the bag: {reason}")]
     Write { path: PathBuf, reason: String },
+    #[error("--out {out}: the folder {dir} does not exist")]
+    OutputFolder { out: PathBuf, dir: PathBuf },
 }
 
 /// One message of a bag, its CDR bytes undecoded.
@@ -367,7 +369,10 @@ impl BagWriter {
             reason,
         };
         if let Some(dir) = frog_eval::io::missing_output_folder(out) {
-            return Err(err(format!("the folder {} does not exist", dir.display())));
+            return Err(BagError::OutputFolder {
+                out: out.to_path_buf(),
+                dir,
+            });
         }
         let parent = out
             .parent()

@@ -129,11 +129,17 @@ impl NodeConfig {
             .clone()
             .unwrap_or_else(|| DEFAULT_NODE_NAME.into());
         // Names are checked now, not when the first topic is made.
-        NodeName::new(&namespace, &node_name).map_err(|e| ParamError::Name {
-            what: "node name / namespace",
+        // ROS 2 name rules (Name::new checks the tokens; NodeName::new is laxer).
+        let name_error = |reason: String| ParamError::Name {
+            what: "node namespace / name",
             value: format!("{namespace} {node_name}"),
-            reason: format!("{e:?}"),
-        })?;
+            reason,
+        };
+        if !namespace.starts_with('/') {
+            return Err(name_error("the namespace must be absolute (start with /)".into()));
+        }
+        Name::new(&namespace, &node_name).map_err(|e| name_error(format!("{e:?}")))?;
+        NodeName::new(&namespace, &node_name).map_err(|e| name_error(format!("{e:?}")))?;
         let config = Self {
             model_file: p.string("model_file").map(PathBuf::from).unwrap_or(default_model),
             laser_topic: p.string("laser_topic").unwrap_or_else(|| "/scanfront".into()),

@@ -97,8 +97,11 @@ fn full_turn_and_wide_scanners_find_people_where_they_are() {
     // People behind the sensor are found as well as the rest.
     assert!(full.behind > 30 && full.behind_found as f64 / full.behind as f64 > 0.7 * full_recall);
     assert!(rp.behind > 10 && rp.behind_found > 0);
-    // A quarter of the model's resolution: still most people, in place.
-    assert!(rp_recall > 0.3 && rp_precision > 0.3, "{rp_recall} {rp_precision}");
+    // A quarter of the model's resolution: still most people, in place
+    // (precision is low: at 1 degree per beam only people within about
+    // 3 m get the 3 beams an annotation needs, yet the model also finds
+    // people beyond; and the blocky upsampled scan adds clutter).
+    assert!(rp_recall > 0.5 && rp_precision > 0.1, "{rp_recall} {rp_precision}");
 }
 
 #[test]
@@ -141,5 +144,6 @@ fn the_model_geometry_gives_detect_bits() {
             found += usize::from(got.iter().any(|d| (d.x - w.x).hypot(d.y - w.y) < 0.15));
         }
     }
+    eprintln!("clockwise: {found} of {total} confident detections found again");
     assert!(total > 20 && found as f64 > 0.9 * total as f64, "{found} of {total}");
 }

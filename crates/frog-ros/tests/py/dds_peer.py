@@ -69,7 +69,7 @@ def main() -> int:
         scans = np.asarray(f["scans"][: args.scans], dtype=np.float32)
         stamps = np.asarray(f["timestamps"][: args.scans], dtype=np.float64)
 
-    env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain), RUST_LOG="warn")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain), RUST_LOG="warn,rustdds=error")
     cmd = [
         args.node_exe, "node", "--ros-args",
         "-p", "laser_topic:=/scan",
@@ -80,6 +80,19 @@ def main() -> int:
     for p in args.node_param:
         cmd += ["-p", p]
     node = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL)
+    try:
+        return run_peer(args, node)
+    finally:
+        # Never leave the node behind (the namespace would not end).
+        if node.poll() is None:
+            node.kill()
+            node.wait()
+
+
+def run_peer(args, node) -> int:
+    with h5py.File(args.dataset, "r") as f:
+        scans = np.asarray(f["scans"][: args.scans], dtype=np.float32)
+        stamps = np.asarray(f["timestamps"][: args.scans], dtype=np.float64)
 
     dp = DomainParticipant(args.domain)
     scan_writer = DataWriter(dp, Topic(dp, "rt/scan", LaserScan), qos=qos(False))
@@ -93,7 +106,8 @@ def main() -> int:
     def drain() -> None:
         for name, reader in readers.items():
             for sample in reader.take(N=1000):
-                s = sample.header.stamp
+                header = sample.markers[0].header if name == "markers" else sample.header
+                s = header.stamp
                 received[name][(s.sec, s.nanosec)] = sample
 
     wait_for(lambda: node.poll() is not None or len(scan_writer.get_matched_subscriptions()) > 0, 60, "the node's subscription")

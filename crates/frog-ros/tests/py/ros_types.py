@@ -4,7 +4,6 @@ The names are the DDS names ROS 2 middlewares use
 (``pkg::msg::dds_::Type_``), so these interoperate with any ROS 2 node.
 """
 
-from __future__ import annotations
 
 from dataclasses import dataclass, field
 

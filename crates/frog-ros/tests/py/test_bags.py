@@ -15,7 +15,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.typesys import Stores, get_typestore
 
-from conftest import npz_per_scan, run
+from frog_ros_helpers import npz_per_scan, run
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 

@@ -16,7 +16,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import npz_per_scan, run
+from frog_ros_helpers import npz_per_scan, run
 
 HERE = pathlib.Path(__file__).resolve().parent
 NETNS = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo && "
