@@ -397,39 +397,45 @@ pub fn run_latency(
                 runs.push(play(rate, request.scans));
             }
             None => {
-                // Up by half each time until something drops, then bisect.
+                // Bracket the highest rate without drops (up by half from
+                // 400 Hz while nothing drops, else down by half), then bisect.
                 let trial = |rate: f64| (rate * 4.0).clamp(500.0, request.scans as f64) as usize;
-                let (mut good, mut bad) = (None::<f64>, None::<f64>);
-                let mut rate = 400.0;
-                while bad.is_none() && rate <= 100_000.0 && !interrupted.load(Ordering::Relaxed) {
+                let mut try_rate = |rate: f64, runs: &mut Vec<LatencyRun>| -> bool {
                     progress(&format!("trying {rate:.0} Hz"));
                     let run = play(rate, trial(rate));
                     let ok = run.dropped == 0 && run.achieved_hz >= 0.97 * rate;
                     runs.push(run);
-                    if ok {
+                    std::thread::sleep(Duration::from_millis(300));
+                    ok
+                };
+                let (mut good, mut bad) = (None::<f64>, None::<f64>);
+                let mut rate = 400.0;
+                while !interrupted.load(Ordering::Relaxed) {
+                    if try_rate(rate, &mut runs) {
                         good = Some(rate);
-                        rate *= 1.5;
+                        if bad.is_some() || rate >= 100_000.0 {
+                            break;
+                        }
+                        rate = (rate * 1.5).round();
                     } else {
                         bad = Some(rate);
+                        if good.is_some() || rate <= 5.0 {
+                            break;
+                        }
+                        rate = (rate / 2.0).round();
                     }
-                    std::thread::sleep(Duration::from_millis(300));
                 }
                 if let (Some(mut lo), Some(mut hi)) = (good, bad) {
-                    for _ in 0..3 {
-                        if interrupted.load(Ordering::Relaxed) {
+                    for _ in 0..4 {
+                        if interrupted.load(Ordering::Relaxed) || hi - lo <= 0.05 * lo {
                             break;
                         }
                         let mid = ((lo + hi) / 2.0).round();
-                        progress(&format!("trying {mid:.0} Hz"));
-                        let run = play(mid, trial(mid));
-                        let ok = run.dropped == 0 && run.achieved_hz >= 0.97 * mid;
-                        runs.push(run);
-                        if ok {
+                        if try_rate(mid, &mut runs) {
                             lo = mid;
                         } else {
                             hi = mid;
                         }
-                        std::thread::sleep(Duration::from_millis(300));
                     }
                     good = Some(lo);
                 }
