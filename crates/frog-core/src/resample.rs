@@ -12,9 +12,11 @@
 //!   `+inf` (no return), which normalises to "nothing there".
 //! - A scan no wider than the model gets one window, centred on the scan.
 //! - A wider scan gets overlapping windows, their centres at most half the
-//!   model's field of view apart, so every direction lies within a quarter
-//!   of the model's field of view of some window's centre; a full turn is
-//!   covered all round (the scan wraps). Detections from each window are
+//!   model's field of view apart, so every direction at least a quarter of
+//!   the model's field of view from the scan's edges (every direction, for
+//!   a full turn, which wraps) lies within a quarter of the model's field
+//!   of view of some window's centre; the scan's own edges sit at a
+//!   window's edge, as on the model's own sensor. Detections from each window are
 //!   rotated into the scan's frame and merged by the same greedy NMS the
 //!   detector uses ([`crate::ppn::nms`]).
 //! - A scan with the model's own geometry (up to float rounding of the
@@ -41,7 +43,7 @@ pub enum ScanLayoutError {
     Empty,
     #[error("angle_increment is {0}: it must be finite and non-zero")]
     BadIncrement(f64),
-    #[error("{field} is {value}: it must be finite")]
+    #[error("{field} is {value}: it must be finite and within ±4π")]
     BadAngle { field: &'static str, value: f64 },
     #[error("the scan claims {claimed} beams from angle_min to angle_max but carries {found} ranges")]
     ShorterThanClaimed { claimed: u64, found: usize },
@@ -246,7 +248,15 @@ impl ResamplePlan {
             .map(|c| {
                 let rotation = c - model_centre;
                 let offset = (model.angle_min() + rotation - layout.angle_min) / layout.increment;
-                rotation + (offset.round() - offset) * layout.increment
+                let rotation = rotation + (offset.round() - offset) * layout.increment;
+                // Below a thousandth of a beam (f32 angles of a message) a
+                // turn is rounding, not geometry: none, so no rotation
+                // touches the detections' bits.
+                if rotation.abs() <= tolerance {
+                    0.0
+                } else {
+                    rotation
+                }
             })
             .collect();
         let mut source = Vec::with_capacity(rotations.len() * w);

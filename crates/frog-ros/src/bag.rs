@@ -317,6 +317,30 @@ pub fn remove_pending_bags() -> usize {
         .count()
 }
 
+/// Whether `dir` is a bag directory `BagWriter` may replace: it holds
+/// only `metadata.yaml` and `.mcap` files (no subfolders, nothing else).
+fn is_replaceable_bag(dir: &Path) -> bool {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return false;
+    };
+    let mut has_metadata = false;
+    for entry in entries {
+        let Ok(entry) = entry else { return false };
+        let path = entry.path();
+        if !path.is_file() {
+            return false;
+        }
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if name == "metadata.yaml" {
+            has_metadata = true;
+        } else if !name.ends_with(".mcap") {
+            return false;
+        }
+    }
+    has_metadata
+}
+
 /// How a bag is laid out on disk.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BagLayout {
@@ -388,29 +412,39 @@ impl BagWriter {
                 "a file is in the way (a path without .mcap names a bag directory)".into(),
             ));
         }
+        if layout == BagLayout::Directory && out.is_dir() && !is_replaceable_bag(out) {
+            return Err(err(
+                "a directory is there that is not a rosbag2 MCAP bag (only metadata.yaml and .mcap files may be replaced); choose a new name".into(),
+            ));
+        }
         if layout == BagLayout::Bare && out.is_dir() {
             return Err(err("it is a directory".into()));
         }
         let staging = parent.join(format!(".{name}.tmp{}", std::process::id()));
+        let cleanup = |e: String| {
+            let _ = std::fs::remove_file(&staging);
+            let _ = std::fs::remove_dir_all(&staging);
+            pending().retain(|p| p != &staging);
+            err(e)
+        };
+        pending().push(staging.clone());
         let (mcap_path, mcap_name) = match layout {
             BagLayout::Bare => (staging.clone(), name.clone()),
             BagLayout::Directory => {
                 let _ = std::fs::remove_dir_all(&staging);
-                std::fs::create_dir(&staging).map_err(|e| err(e.to_string()))?;
-                let stem = name.clone();
-                let file = format!("{stem}_0.mcap");
+                std::fs::create_dir(&staging).map_err(|e| cleanup(e.to_string()))?;
+                let file = format!("{name}_0.mcap");
                 (staging.join(&file), file)
             }
         };
-        pending().push(staging.clone());
-        let file = File::create(&mcap_path).map_err(|e| err(e.to_string()))?;
+        let file = File::create(&mcap_path).map_err(|e| cleanup(e.to_string()))?;
         let options = mcap::WriteOptions::new()
             .profile("ros2")
             .library("frog-ros")
             .compression(Some(mcap::Compression::Zstd));
         let writer = options
             .create(BufWriter::new(file))
-            .map_err(|e| err(e.to_string()))?;
+            .map_err(|e| cleanup(e.to_string()))?;
         Ok(Self {
             out: out.to_path_buf(),
             layout,
@@ -546,8 +580,19 @@ impl BagWriter {
             let yaml = self.metadata_yaml();
             std::fs::write(self.staging.join("metadata.yaml"), yaml).map_err(|e| self.error(e))?;
             if self.out.is_dir() {
-                // Replace an older bag of the same name.
-                std::fs::remove_dir_all(&self.out).map_err(|e| self.error(e))?;
+                // Replace an older bag of the same name: moved aside first,
+                // removed only once the new one is in place.
+                if !is_replaceable_bag(&self.out) {
+                    return Err(self.error("a directory that is not a bag appeared there"));
+                }
+                let aside = self.staging.with_extension("old");
+                std::fs::rename(&self.out, &aside).map_err(|e| self.error(e))?;
+                if let Err(e) = std::fs::rename(&self.staging, &self.out) {
+                    let _ = std::fs::rename(&aside, &self.out);
+                    return Err(self.error(e));
+                }
+                let _ = std::fs::remove_dir_all(&aside);
+                return Ok(());
             }
         }
         std::fs::rename(&self.staging, &self.out).map_err(|e| self.error(e))

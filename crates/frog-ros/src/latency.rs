@@ -87,6 +87,8 @@ pub enum LatencyError {
 
 const PREFIX: &str = "/frog_latency";
 const WARMUP_SEC: i32 = 1;
+/// Runs stamp their scans `MEASURE_SEC + run`: a late answer from one
+/// run is never credited to the next.
 const MEASURE_SEC: i32 = 1000;
 
 fn rss_kib(pid: u32) -> Option<u64> {
@@ -245,6 +247,7 @@ pub fn run_latency(
     let max_scans = request.scans;
     let answers: Vec<AtomicU64> = (0..max_scans).map(|_| AtomicU64::new(0)).collect();
     let warm_answers = AtomicU64::new(0);
+    let current_run = std::sync::atomic::AtomicI32::new(0);
     let done = AtomicBool::new(false);
     let mut runs = Vec::new();
     let mut rss_start = None;
@@ -255,8 +258,9 @@ pub fn run_latency(
         let ranges = &scans[i % scans.len()];
         LaserScan {
             header: Header {
+                // --scans is at most 10^7: the index fits the nanoseconds.
                 stamp: Time {
-                    sec: sec + (i / 1_000_000_000) as i32,
+                    sec,
                     nanosec: (i % 1_000_000_000) as u32,
                 },
                 frame_id: "laser".into(),
@@ -280,9 +284,8 @@ pub fn run_latency(
                     if let Ok((people, _)) = item {
                         let t = epoch.elapsed().as_nanos() as u64;
                         let stamp = people.header.stamp;
-                        if stamp.sec >= MEASURE_SEC {
-                            let i = (stamp.sec - MEASURE_SEC) as usize * 1_000_000_000
-                                + stamp.nanosec as usize;
+                        if stamp.sec == MEASURE_SEC + current_run.load(Ordering::Relaxed) {
+                            let i = stamp.nanosec as usize;
                             if let Some(slot) = answers.get(i) {
                                 slot.store(t.max(1), Ordering::Relaxed);
                             }
@@ -331,6 +334,7 @@ pub fn run_latency(
         rss_start = rss_kib(node_pid);
 
         let play = |rate: f64, count: usize| -> LatencyRun {
+            let run = current_run.fetch_add(1, Ordering::Relaxed) + 1;
             for a in &answers[..count] {
                 a.store(0, Ordering::Relaxed);
             }
@@ -343,7 +347,7 @@ pub fn run_latency(
                 if due > now {
                     std::thread::sleep(due - now);
                 }
-                let msg = make_scan(k, MEASURE_SEC);
+                let msg = make_scan(k, MEASURE_SEC + run);
                 *slot = epoch.elapsed().as_nanos() as u64;
                 let _ = publisher.publish(msg);
                 if interrupted.load(Ordering::Relaxed) {
@@ -399,7 +403,7 @@ pub fn run_latency(
             None => {
                 // Bracket the highest rate without drops (up by half from
                 // 400 Hz while nothing drops, else down by half), then bisect.
-                let trial = |rate: f64| (rate * 4.0).clamp(500.0, request.scans as f64) as usize;
+                let trial = |rate: f64| (rate * 4.0).max(500.0).min(request.scans as f64) as usize;
                 let mut try_rate = |rate: f64, runs: &mut Vec<LatencyRun>| -> bool {
                     progress(&format!("trying {rate:.0} Hz"));
                     let run = play(rate, trial(rate));

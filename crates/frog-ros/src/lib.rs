@@ -1,15 +1,21 @@
 //! `frog-ros`: FROG people detection where robots run it.
 //!
-//! Today it owns offline detection over datasets ([`detect`]): a FROG (or
-//! simulated) HDF5 file in, the benchmark's detections `.npz` out, through
-//! the same [`frog_infer::Detector`] the ROS 2 node uses, so the numbers
-//! `frog-eval` reports are the node's; latency and throughput of a model
-//! against baselines in the same run ([`bench`]). It also knows where the
-//! shipped models live ([`shipped_model`]).
+//! It owns the ROS 2 side of `frog`: the people-detector node on
+//! `ros2-client` ([`node`], with ROS argument and environment parsing in
+//! [`params`]), the ROS messages and their CDR and schemas ([`msg`]), the
+//! three published outputs ([`outputs`]), rosbag2 MCAP reading and
+//! writing ([`bag`]) and the bag tools ([`tools`]: `replay`, `bag2h5`,
+//! `h52bag`), the end-to-end DDS latency test ([`latency`]); and offline
+//! detection over datasets ([`detect`]) and model benchmarks ([`bench`]),
+//! all through the same [`frog_infer::Detector`], so the numbers
+//! `frog-eval` reports are the node's. It also knows where the shipped
+//! models live ([`shipped_model`]).
 //!
-//! Architecture invariant: no detection logic here (normalising, decoding,
-//! NMS and peaks live in frog-core, inference in frog-infer); this crate
-//! only moves data between files, the detector and the user.
+//! Architecture invariant: no detection logic here (normalising,
+//! resampling, decoding, NMS and peaks live in frog-core, inference in
+//! frog-infer); this crate only moves data between DDS, files, the
+//! detector and the user. It never sends DDS traffic unless asked to run
+//! a node or the latency test.
 
 pub mod bag;
 pub mod bench;

@@ -423,9 +423,13 @@ fn replay(args: ReplayArgs, quiet: bool) -> i32 {
         topic: args.topic,
         out: args.out,
         npz: args.npz,
-        threads: args.threads.clamp(1, 64),
+        threads: args.threads,
         score_threshold: args.score_threshold,
     };
+    if !(1..=64).contains(&request.threads) {
+        eprintln!("frog-ros: error: --threads {}: expected 1 to 64", request.threads);
+        return 2;
+    }
     if let Some(t) = request.score_threshold {
         if !(0.0..=1.0).contains(&t) {
             eprintln!("frog-ros: error: --score-threshold {t}: expected a probability in [0, 1]");

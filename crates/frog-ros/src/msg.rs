@@ -16,9 +16,12 @@ pub struct Time {
 }
 
 impl Time {
-    /// Nanoseconds since the epoch (negative times saturate at 0).
+    /// Nanoseconds since the epoch (times before it saturate at 0).
     pub fn to_nanos(self) -> u64 {
-        (self.sec.max(0) as u64) * 1_000_000_000 + self.nanosec.min(999_999_999) as u64
+        if self.sec < 0 {
+            return 0;
+        }
+        (self.sec as u64) * 1_000_000_000 + self.nanosec.min(999_999_999) as u64
     }
 
     /// From nanoseconds since the epoch (beyond 2038 saturates).

@@ -3,7 +3,7 @@
 //! Data flow: DDS delivers `LaserScan`s to a receiving task, which puts
 //! them in a bounded queue ([`ScanQueue`]: when full, the oldest scan is
 //! dropped and counted, so the node never queues without bound); one
-//! inference thread takes the newest work, runs the
+//! inference thread takes the scans in arrival order, runs the
 //! [`LaserScanDetector`] (any scanner: geometry from each message) and
 //! publishes `PersonDetectionList`, `MarkerArray` and (unless disabled)
 //! `PoseArray` with the scan's header. Scans that cannot be used are
@@ -13,6 +13,7 @@
 use crate::msg::{LaserScan, MarkerArray, PersonDetectionList, PoseArray};
 use crate::outputs::{build_outputs, OutputFrame};
 use crate::params::{domain_id_from_env, localhost_only_from_env, ParamError, Params, RosArgs};
+use frog_core::resample::ScanLayoutError;
 use frog_infer::{DetectError, Detector, DetectorOptions, LaserScanDetector, ScanError};
 use futures::StreamExt;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
@@ -85,7 +86,7 @@ impl NodeConfig {
         env: impl Fn(&str) -> Option<String>,
         default_model: PathBuf,
     ) -> Result<Self, ParamError> {
-        let p = Params::new(&args.params, PARAMETERS)?;
+        let p = Params::new(&args.params, PARAMETERS)?.with_raw(&args.raw);
         let positive = |name: &str| -> Result<Option<f64>, ParamError> {
             match p.double(name)? {
                 Some(v) if !(v > 0.0) => Err(ParamError::Type {
@@ -187,19 +188,56 @@ impl NodeConfig {
         Ok(config)
     }
 
-    /// A topic name after remapping, as `ros2-client` takes it.
+    /// The fully qualified form of `name` in this node's namespace
+    /// (`scan` in `/robot1` is `/robot1/scan`; absolute names stay).
+    pub fn resolve(&self, name: &str) -> String {
+        if name.starts_with('/') {
+            name.to_string()
+        } else if self.namespace == "/" {
+            format!("/{name}")
+        } else {
+            format!("{}/{name}", self.namespace.trim_end_matches('/'))
+        }
+    }
+
+    /// A topic name after remapping, as `ros2-client` takes it. Remaps
+    /// match on fully qualified names, as in ROS 2 (`-r scan:=/front` and
+    /// `-r /robot1/scan:=/front` both remap `scan` in `/robot1`); the last
+    /// matching rule wins.
     pub fn topic_name(&self, topic: &str) -> Result<Name, ParamError> {
+        let resolved = self.resolve(topic);
         let remapped = self
             .remaps
             .iter()
             .rev()
-            .find(|(from, _)| from == topic)
+            .find(|(from, _)| self.resolve(from) == resolved)
             .map_or(topic, |(_, to)| to.as_str());
+        // ROS 2 caps names (DDS discovery data must carry them).
+        if remapped.len() > 255 {
+            return Err(ParamError::Name {
+                what: "topic",
+                value: format!("{}...", remapped.chars().take(40).collect::<String>()),
+                reason: format!("{} characters: ROS 2 allows at most 255", remapped.len()),
+            });
+        }
         Name::parse(remapped).map_err(|e| ParamError::Name {
             what: "topic",
             value: remapped.to_string(),
             reason: format!("{e:?}"),
         })
+    }
+
+    /// Remaps that match none of the node's topics (likely typos).
+    pub fn unused_remaps(&self) -> Vec<String> {
+        let mut topics = vec![&self.laser_topic, &self.output_topic, &self.marker_topic];
+        if !self.pose_topic.is_empty() {
+            topics.push(&self.pose_topic);
+        }
+        self.remaps
+            .iter()
+            .filter(|(from, _)| !topics.iter().any(|t| self.resolve(t) == self.resolve(from)))
+            .map(|(from, to)| format!("{from}:={to}"))
+            .collect()
     }
 }
 
@@ -383,6 +421,9 @@ pub fn load_detector(config: &NodeConfig) -> Result<LaserScanDetector, NodeError
 /// Runs the node until `shutdown` is set; returns its counts.
 pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSummary, NodeError> {
     let mut detector = load_detector(config)?;
+    for remap in config.unused_remaps() {
+        tracing::warn!("remap {remap} matches none of this node's topics");
+    }
     let radius = config
         .person_radius
         .unwrap_or(detector.detector().geometry().person_radius());
@@ -480,12 +521,25 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
             let mut last_report = Instant::now();
             let period = config.stats_period;
             while let Some((scan, received_at)) = queue.pop() {
-                match detector.detect_laser_scan(
-                    scan.angle_min,
-                    scan.angle_max,
-                    scan.angle_increment,
-                    &scan.ranges,
-                ) {
+                // A bug on one scan must not leave a node that looks alive
+                // but never publishes: it is reported and skipped.
+                let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    detector.detect_laser_scan(
+                        scan.angle_min,
+                        scan.angle_max,
+                        scan.angle_increment,
+                        &scan.ranges,
+                    )
+                }));
+                let result = match result {
+                    Ok(r) => r,
+                    Err(_) => {
+                        skipped.fetch_add(1, Ordering::Relaxed);
+                        skips.report("internal error", &"detection panicked on a scan (a bug: please report it)");
+                        continue;
+                    }
+                };
+                match result {
                     Ok(dets) => {
                         let out = build_outputs(&scan.header, &dets, &config.output_frame, radius);
                         let mut ok = people_pub.publish(out.people).is_ok();
@@ -496,7 +550,9 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
                         if ok {
                             published.fetch_add(1, Ordering::Relaxed);
                         }
-                        latencies.push(received_at.elapsed().as_secs_f64() * 1e3);
+                        if period > 0.0 && latencies.len() < 1_000_000 {
+                            latencies.push(received_at.elapsed().as_secs_f64() * 1e3);
+                        }
                     }
                     Err(ScanError::Layout(e)) => {
                         skipped.fetch_add(1, Ordering::Relaxed);
@@ -529,6 +585,14 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
                 match item {
                     Ok((scan, _info)) => {
                         received.fetch_add(1, Ordering::Relaxed);
+                        // Bounded in bytes too: a queue of huge scans would
+                        // hold gigabytes.
+                        if scan.ranges.len() > frog_core::resample::MAX_SCAN_BEAMS {
+                            skipped.fetch_add(1, Ordering::Relaxed);
+                            let e = ScanLayoutError::TooManyBeams(scan.ranges.len());
+                            undecodable.report(e.cause(), &e);
+                            continue;
+                        }
                         queue.push((scan, Instant::now()));
                     }
                     Err(e) => {
@@ -602,11 +666,21 @@ mod tests {
         assert!(c.pose_topic.is_empty());
         assert_eq!(c.output_frame.frame.as_deref(), Some("base_link"));
         assert_eq!(c.topic_name(&c.laser_topic).unwrap().to_string(), "/front/scan");
+        // Remaps match fully qualified names.
+        let c = config(&["--ros-args", "-r", "__ns:=/robot1", "-r", "/robot1/detected_people:=/people", "-r", "scanfront:=/x", "-r", "typo:=/y"]).unwrap();
+        assert_eq!(c.topic_name(&c.output_topic).unwrap().to_string(), "/people");
+        assert_eq!(c.topic_name(&c.laser_topic).unwrap().to_string(), "/scanfront");
+        assert_eq!(c.unused_remaps(), vec!["scanfront:=/x".to_string(), "typo:=/y".to_string()]);
         assert!(config(&["--ros-args", "-p", "intra_threads:=0"]).is_err());
         assert!(config(&["--ros-args", "-p", "score_threshold:=1.5"]).is_err());
         assert!(config(&["--ros-args", "-p", "laser_topic:=/bad topic"]).is_err());
         assert!(config(&["--ros-args", "-r", "__ns:=//x"]).is_err());
         assert!(config(&["--ros-args", "-p", "scan_far:=-1"]).is_err());
+        let c = config(&["--ros-args", "-p", "model_file:=007", "-p", "output_frame:=1e3"]).unwrap();
+        assert_eq!(c.model_file, PathBuf::from("007"));
+        assert_eq!(c.output_frame.frame.as_deref(), Some("1e3"));
+        let long = format!("laser_topic:=/{}", "a".repeat(300));
+        assert!(config(&["--ros-args", "-p", &long]).is_err());
     }
 
     #[test]

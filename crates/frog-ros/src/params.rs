@@ -89,6 +89,9 @@ pub enum ParamError {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RosArgs {
     pub params: BTreeMap<String, ParamValue>,
+    /// The text of each parameter as given (string parameters keep it:
+    /// `model_file:=007` is the file `007`, not the number 7).
+    pub raw: BTreeMap<String, String>,
     /// `-r __node:=name`.
     pub node_name: Option<String>,
     /// `-r __ns:=/ns`.
@@ -140,7 +143,8 @@ impl RosArgs {
                 "-p" | "--param" => {
                     let text = value(flag)?;
                     let (name, v) = assignment(flag, &text)?;
-                    out.params.insert(name, ParamValue::parse(&v));
+                    out.params.insert(name.clone(), ParamValue::parse(&v));
+                    out.raw.insert(name, v);
                 }
                 "-r" | "--remap" => {
                     let text = value(flag)?;
@@ -154,7 +158,15 @@ impl RosArgs {
                     }
                 }
                 "--log-level" => {
-                    out.log_level = Some(value(flag)?);
+                    let level = value(flag).map_err(|_| ParamError::Unsupported(
+                        "--log-level needs a level (debug, info, warn, error, fatal)".into(),
+                    ))?;
+                    if !["debug", "info", "warn", "error", "fatal"].contains(&level.to_ascii_lowercase().as_str()) {
+                        return Err(ParamError::Unsupported(format!(
+                            "--log-level {level}: expected debug, info, warn, error or fatal"
+                        )));
+                    }
+                    out.log_level = Some(level);
                 }
                 "-e" | "--enclave" => {
                     // Security enclaves: nothing to do without DDS security.
@@ -183,6 +195,7 @@ fn assignment(flag: &str, text: &str) -> Result<(String, String), ParamError> {
 /// (a misspelt parameter must not be silently ignored).
 pub struct Params<'a> {
     given: &'a BTreeMap<String, ParamValue>,
+    raw: Option<&'a BTreeMap<String, String>>,
     known: &'a [&'a str],
 }
 
@@ -198,7 +211,17 @@ impl<'a> Params<'a> {
                 known: known.join(", "),
             });
         }
-        Ok(Self { given, known })
+        Ok(Self {
+            given,
+            raw: None,
+            known,
+        })
+    }
+
+    /// Also keeps the given text of string parameters.
+    pub fn with_raw(mut self, raw: &'a BTreeMap<String, String>) -> Self {
+        self.raw = Some(raw);
+        self
     }
 
     fn type_error(name: &str, v: &ParamValue, expected: &'static str) -> ParamError {
@@ -217,6 +240,14 @@ impl<'a> Params<'a> {
     /// A string parameter (numbers and booleans given for it are taken as
     /// their text, as a topic named `/1` would be).
     pub fn string(&self, name: &str) -> Option<String> {
+        if let Some(text) = self.raw.and_then(|r| r.get(name)) {
+            if self.given.contains_key(name) {
+                return Some(match ParamValue::parse(text) {
+                    ParamValue::String(s) => s,
+                    _ => text.trim().to_string(),
+                });
+            }
+        }
         self.get(name).map(|v| match v {
             ParamValue::String(s) => s.clone(),
             ParamValue::Bool(b) => b.to_string(),

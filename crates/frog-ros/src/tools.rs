@@ -46,6 +46,37 @@ pub enum ToolError {
     Write { path: PathBuf, reason: String },
     #[error("{dataset}: {reason}")]
     Geometry { dataset: PathBuf, reason: String },
+    #[error("{dataset}: timestamps[{index}] is {value}: a ROS stamp holds seconds from 0 to 2^31 (1970 to 2038)")]
+    Timestamp {
+        dataset: PathBuf,
+        index: usize,
+        value: f64,
+    },
+    #[error("--out {out}: that is the input {input}; write somewhere else")]
+    OutIsInput { out: PathBuf, input: PathBuf },
+}
+
+/// Refuses an output that is the input (or one of a bag's files, or the
+/// bag directory itself): writing it would destroy what is being read.
+fn refuse_overwriting_input(out: &Path, input: &Path) -> Result<(), ToolError> {
+    let Ok(out_real) = out.canonicalize() else {
+        return Ok(()); // does not exist yet
+    };
+    let mut inputs = vec![input.to_path_buf()];
+    if let Ok(files) = crate::bag::bag_files(input) {
+        inputs.extend(files);
+    }
+    for i in inputs {
+        if let Ok(real) = i.canonicalize() {
+            if real == out_real || real.starts_with(&out_real) {
+                return Err(ToolError::OutIsInput {
+                    out: out.to_path_buf(),
+                    input: input.to_path_buf(),
+                });
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Picks the scans of one topic out of a bag, in order.
@@ -157,6 +188,9 @@ pub fn run_replay(
             "nothing to write: give --out OUT.mcap and/or --npz OUT.npz".into(),
         ));
     }
+    for out in request.out.iter().chain(request.npz.iter()) {
+        refuse_overwriting_input(out, &request.bag)?;
+    }
     if let Some(npz) = &request.npz {
         if let Some(dir) = frog_eval::io::missing_output_folder(npz) {
             return Err(ToolError::Usage(format!(
@@ -251,6 +285,7 @@ pub fn run_bag2h5(
             dir.display()
         )));
     }
+    refuse_overwriting_input(out, bag)?;
     let mut scans: Vec<f32> = Vec::new();
     let mut timestamps: Vec<f64> = Vec::new();
     let mut first: Option<(LaserScan, String)> = None;
@@ -287,18 +322,35 @@ pub fn run_bag2h5(
                 }
             }
         }
-        scans.extend_from_slice(&scan.ranges);
+        // A dataset's beams run counter-clockwise (SPEC 1): a clockwise
+        // scanner's ranges are stored reversed, so nothing is mirrored.
+        if scan.angle_increment < 0.0 {
+            scans.extend(scan.ranges.iter().rev());
+        } else {
+            scans.extend_from_slice(&scan.ranges);
+        }
         timestamps.push(scan_seconds(&scan.header, m.log_time));
         progress(timestamps.len());
         Ok(())
     })?;
     let (first, topic) = first.expect("for_each_scan saw a scan");
+    // Kept for the record: a geometry the dataset convention cannot hold
+    // (e.g. more than one turn) is left out rather than guessed.
     let n = timestamps.len();
     let w = first.ranges.len();
+    let clockwise = first.angle_increment < 0.0;
+    let (angle_min, increment) = if clockwise {
+        (
+            first.angle_min as f64 + (w - 1) as f64 * first.angle_increment as f64,
+            -(first.angle_increment as f64),
+        )
+    } else {
+        (first.angle_min as f64, first.angle_increment as f64)
+    };
     let geometry = ScanGeometry::new(
         w,
-        first.angle_min as f64,
-        first.angle_increment as f64,
+        angle_min,
+        increment,
         if first.range_min.is_finite() && first.range_min >= 0.0 { first.range_min as f64 } else { 0.0 },
         if first.range_max.is_finite() && first.range_max > first.range_min.max(0.0) { first.range_max as f64 } else { 100.0 },
         0.4,
@@ -309,6 +361,7 @@ pub fn run_bag2h5(
         "bag": bag.display().to_string(),
         "topic": topic,
         "frame_id": first.header.frame_id,
+        "reversed_clockwise_scans": clockwise,
         "geometry": geometry.map(|g| serde_json::json!({
             "num_beams": g.num_beams(),
             "angle_min": g.angle_min(),
@@ -350,15 +403,30 @@ pub fn run_h52bag(
             "--topic {topic:?}: expected an absolute ROS topic name like /scan"
         )));
     }
+    refuse_overwriting_input(out, dataset)?;
     let data = read_dataset_arrays(dataset)?;
     let w = data.num_beams;
     let geometry = match recorded_geometry(dataset)? {
         Some(g) if g.num_beams() == w => g,
-        _ => ScanGeometry::from_width(w).map_err(|e| ToolError::Geometry {
+        _ => ScanGeometry::from_width(w).map_err(|_| ToolError::Geometry {
             dataset: dataset.to_path_buf(),
-            reason: e.to_string(),
+            reason: format!(
+                "{w} beams and no valid sensor geometry in its settings: h52bag needs one (a known width: 720 FROG, 450 DROW, or a settings record with num_beams, angle_min, angle_increment, near, far, person_radius)"
+            ),
         })?,
     };
+    if let Some((index, &value)) = data
+        .timestamps
+        .iter()
+        .enumerate()
+        .find(|(_, &t)| !(t >= 0.0 && t < 2_147_483_648.0))
+    {
+        return Err(ToolError::Timestamp {
+            dataset: dataset.to_path_buf(),
+            index,
+            value,
+        });
+    }
     let mut writer = BagWriter::create(out)?;
     let n = data.timestamps.len();
     for (i, (ranges, &t)) in data.scans.chunks(w.max(1)).zip(&data.timestamps).enumerate() {

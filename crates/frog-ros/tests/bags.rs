@@ -126,11 +126,10 @@ fn bit_flips_never_abort() {
         for data in &got {
             let _ = msg::decode::<LaserScan>(data);
         }
-        // CRCs catch flips inside chunks: what is read is never altered.
-        if got.len() == all.len() && err.is_none() {
-            continue;
-        }
+        // CRCs catch flips inside chunks: what is read is never altered,
+        // always a prefix of the messages.
         assert!(got.len() <= all.len());
+        assert_eq!(got[..], all[..got.len()], "flip at byte {at} altered a message");
     }
     assert!(errors > 150, "most flips must be detected ({errors} of 300)");
 }

@@ -124,10 +124,8 @@ fn the_model_geometry_gives_detect_bits() {
         assert_eq!(got, want);
     }
     // The same scans described clockwise (beam 0 leftmost, negative
-    // increment) find the same people.
+    // increment) map onto the model's beams exactly: the same detections.
     let inc = g.angle_increment();
-    let mut found = 0;
-    let mut total = 0;
     for ranges in data.scans.chunks(720) {
         let want = plain.detect(ranges).unwrap();
         let reversed: Vec<f32> = ranges.iter().rev().copied().collect();
@@ -139,11 +137,6 @@ fn the_model_geometry_gives_detect_bits() {
                 &reversed,
             )
             .unwrap();
-        for w in want.iter().filter(|d| d.score > 0.5) {
-            total += 1;
-            found += usize::from(got.iter().any(|d| (d.x - w.x).hypot(d.y - w.y) < 0.15));
-        }
+        assert_eq!(got, want);
     }
-    eprintln!("clockwise: {found} of {total} confident detections found again");
-    assert!(total > 20 && found as f64 > 0.9 * total as f64, "{found} of {total}");
 }

@@ -19,6 +19,14 @@ from frog_ros_helpers import npz_per_scan, run
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 
+LASER_SCAN_SCHEMA = (
+    "std_msgs/Header header\nfloat32 angle_min\nfloat32 angle_max\nfloat32 angle_increment\n"
+    "float32 time_increment\nfloat32 scan_time\nfloat32 range_min\nfloat32 range_max\n"
+    "float32[] ranges\nfloat32[] intensities\n"
+    + "=" * 80 + "\nMSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
+    + "=" * 80 + "\nMSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
+)
+
 
 def read_h5(path):
     with h5py.File(path, "r") as f:
@@ -126,13 +134,7 @@ def test_bare_zstd_mcap_from_mcap_ros2_is_read(tmp_path, frog_ros, sim_dataset):
 
     s0, t0 = read_h5(sim_dataset)
     path = tmp_path / "m.mcap"
-    schema_text = (
-        "std_msgs/Header header\nfloat32 angle_min\nfloat32 angle_max\nfloat32 angle_increment\n"
-        "float32 time_increment\nfloat32 scan_time\nfloat32 range_min\nfloat32 range_max\n"
-        "float32[] ranges\nfloat32[] intensities\n"
-        + "=" * 80 + "\nMSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
-        + "=" * 80 + "\nMSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
-    )
+    schema_text = LASER_SCAN_SCHEMA
     with open(path, "wb") as f:
         writer = Ros2Writer(f, compression=CompressionType.ZSTD)
         schema = writer.register_msgdef("sensor_msgs/msg/LaserScan", schema_text)
@@ -201,6 +203,27 @@ def test_replay_output_is_read_by_both_and_equals_detect(tmp_path, frog_ros, sim
     assert counts["/detected_people"] == len(want)
     assert counts["/detected_people_markers"] == len(want)
 
+    # Our schemas and CDR layouts against rosbags' own Jazzy definitions
+    # (not the bag's schema text): a field-order mistake would misdecode.
+    with AnyReader([out], default_typestore=STORE) as reader:
+        raw_by_topic: dict[str, list] = {}
+        for conn, _, raw in reader.messages():
+            raw_by_topic.setdefault(conn.topic, []).append(raw)
+    for topic, msgtype in [("/scan", "sensor_msgs/msg/LaserScan"),
+                           ("/detected_people_markers", "visualization_msgs/msg/MarkerArray"),
+                           ("/detected_people_poses", "geometry_msgs/msg/PoseArray")]:
+        for i, raw in enumerate(raw_by_topic[topic]):
+            msg = STORE.deserialize_cdr(raw, msgtype)
+            assert STORE.serialize_cdr(msg, msgtype) == raw, (topic, i)
+            if topic == "/detected_people_markers":
+                assert msg.markers[0].action == 3
+                for m, d in zip(msg.markers[1:], want[i]):
+                    assert m.type == 3 and m.ns == "people" and m.mesh_use_embedded_materials is False
+                    assert np.float32(m.pose.position.x) == d[1] and np.float32(m.pose.position.y) == d[2]
+                    assert m.scale.z == 1.5 and m.pose.orientation.w == 1.0
+    scan_msgs = [STORE.deserialize_cdr(r, "sensor_msgs/msg/LaserScan") for r in raw_by_topic["/scan"]]
+    same_ranges(np.stack([np.asarray(m.ranges, dtype=np.float32) for m in scan_msgs]), s0)
+
 
 def test_bag_errors_are_clean(tmp_path, frog_ros, sim_dataset):
     import subprocess
@@ -214,12 +237,68 @@ def test_bag_errors_are_clean(tmp_path, frog_ros, sim_dataset):
     assert p.returncode == 2, p.stderr
     assert "cut.mcap" in p.stderr and "damaged after" in p.stderr
     assert not (tmp_path / "x.h5").exists()
+    # A directory that is not a bag is never replaced by a bag.
+    victim = tmp_path / "victim"
+    (victim / "sub").mkdir(parents=True)
+    (victim / "keep.txt").write_text("precious")
+    p = subprocess.run([str(frog_ros), "h52bag", str(sim_dataset), "--out", str(victim), "-q"], capture_output=True, text=True)
+    assert p.returncode != 0 and "not a rosbag2" in p.stderr, p.stderr
+    assert (victim / "keep.txt").read_text() == "precious" and (victim / "sub").is_dir()
+    # An older bag directory is replaced.
+    old = tmp_path / "oldbag"
+    run(frog_ros, "h52bag", sim_dataset, "--out", old, "-q")
+    run(frog_ros, "h52bag", sim_dataset, "--out", old, "--topic", "/again", "-q")
+    assert "/again" in (old / "metadata.yaml").read_text()
+    # Timestamps a ROS stamp cannot hold are refused, naming the row.
+    bad = tmp_path / "badtime.h5"
+    import shutil
+    shutil.copy(sim_dataset, bad)
+    with h5py.File(bad, "r+") as f:
+        f["timestamps"][3] = float("nan")
+    p = subprocess.run([str(frog_ros), "h52bag", str(bad), "--out", str(tmp_path / "t.mcap"), "-q"], capture_output=True, text=True)
+    assert p.returncode == 2 and "timestamps[3]" in p.stderr, p.stderr
     for args, needle in [
         (["bag2h5", str(tmp_path / "nothing"), "--out", str(tmp_path / "y.h5")], "no such bag"),
         (["replay", str(bag)], "nothing to write"),
         (["bag2h5", str(bag), "--topic", "/other", "--out", str(tmp_path / "y.h5")], "no LaserScan messages on /other"),
         (["h52bag", str(sim_dataset), "--out", str(tmp_path / "z.mcap"), "--topic", "bad topic"], "--topic"),
+        (["replay", str(bag), "--out", str(bag)], "that is the input"),
+        (["bag2h5", str(bag), "--out", str(bag)], "that is the input"),
     ]:
         p = subprocess.run([str(frog_ros), *args, "-q"], capture_output=True, text=True)
         assert p.returncode == 2, (args, p.stderr)
         assert needle in p.stderr, (args, p.stderr)
+
+
+def test_clockwise_scans_are_stored_counter_clockwise(tmp_path, frog_ros, sim_dataset):
+    """A clockwise scanner (negative increment) must not come out mirrored."""
+    s0, t0 = read_h5(sim_dataset)
+    from mcap_ros2.writer import Writer as Ros2Writer
+
+    schema_text = LASER_SCAN_SCHEMA
+    path = tmp_path / "cw.mcap"
+    w = s0.shape[1]
+    inc = math.pi / w
+    with open(path, "wb") as f:
+        writer = Ros2Writer(f)
+        schema = writer.register_msgdef("sensor_msgs/msg/LaserScan", schema_text)
+        for k, (ranges, t) in enumerate(zip(s0[:20], t0[:20])):
+            writer.write_message(
+                topic="/scan", schema=schema, log_time=k + 1,
+                message={
+                    "header": {"stamp": {"sec": 100 + k, "nanosec": 0}, "frame_id": "laser"},
+                    "angle_min": -math.pi / 2 + (w - 1) * inc, "angle_max": -math.pi / 2,
+                    "angle_increment": -inc, "time_increment": 0.0, "scan_time": 0.0,
+                    "range_min": 0.2, "range_max": 10.0, "ranges": ranges[::-1].tolist(), "intensities": [],
+                },
+            )
+        writer.finish()
+    back = tmp_path / "cw.h5"
+    run(frog_ros, "bag2h5", path, "--out", back, "-q")
+    same_ranges(s0[:20], read_h5(back)[0])
+    import json
+    with h5py.File(back, "r") as f:
+        settings = json.loads(f.attrs["settings"])
+    g = settings["geometry"]
+    assert settings["reversed_clockwise_scans"] is True
+    assert abs(g["angle_min"] + math.pi / 2) < 1e-6 and abs(g["angle_increment"] - inc) < 1e-9
