@@ -456,16 +456,16 @@ fn replay(args: ReplayArgs, quiet: bool) -> i32 {
     }
 }
 
-fn bag2h5(args: Bag2h5Args, quiet: bool) -> i32 {
-    let bar = spinner(quiet, "bag2h5 {spinner} {pos} scans ({per_sec})");
-    let result = frog_ros::tools::run_bag2h5(&args.bag, args.topic.as_deref(), &args.out, |n| {
-        bar.set_position(n as u64)
-    });
-    bar.finish_and_clear();
+/// Exit code and summary line of a tool that writes `n` scans to `out`.
+fn scans_written(
+    result: Result<usize, frog_ros::tools::ToolError>,
+    out: &std::path::Path,
+    quiet: bool,
+) -> i32 {
     match result {
         Ok(n) => {
             if !quiet {
-                eprintln!("{n} scans -> {}", args.out.display());
+                eprintln!("{n} scans -> {}", out.display());
             }
             0
         }
@@ -474,6 +474,15 @@ fn bag2h5(args: Bag2h5Args, quiet: bool) -> i32 {
             tool_exit(&e)
         }
     }
+}
+
+fn bag2h5(args: Bag2h5Args, quiet: bool) -> i32 {
+    let bar = spinner(quiet, "bag2h5 {spinner} {pos} scans ({per_sec})");
+    let result = frog_ros::tools::run_bag2h5(&args.bag, args.topic.as_deref(), &args.out, |n| {
+        bar.set_position(n as u64)
+    });
+    bar.finish_and_clear();
+    scans_written(result, &args.out, quiet)
 }
 
 fn h52bag(args: H52bagArgs, quiet: bool) -> i32 {
@@ -492,18 +501,7 @@ fn h52bag(args: H52bagArgs, quiet: bool) -> i32 {
         bar.set_position(done as u64);
     });
     bar.finish_and_clear();
-    match result {
-        Ok(n) => {
-            if !quiet {
-                eprintln!("{n} scans -> {}", args.out.display());
-            }
-            0
-        }
-        Err(e) => {
-            report_error(&e);
-            tool_exit(&e)
-        }
-    }
+    scans_written(result, &args.out, quiet)
 }
 
 fn latency(args: LatencyArgs, quiet: bool) -> i32 {
