@@ -31,6 +31,8 @@ fi
 # The CLIs the tests above built, for the pytest cases that run them.
 export FROG_EVAL="${CARGO_TARGET_DIR:-$PWD/target}/debug/frog-eval"
 export FROG_ROS="${CARGO_TARGET_DIR:-$PWD/target}/debug/frog-ros"
+"$venv/bin/python" -m pytest -q -p no:cacheprovider crates/frog-py/tests training/tests
 # crates/frog-ros/tests/py: the node and bag tools against real ROS 2 peers
 # (Cyclone DDS inside a loopback-only network namespace, rosbags, mcap).
-"$venv/bin/python" -m pytest -q -p no:cacheprovider crates/frog-py/tests training/tests crates/frog-ros/tests/py
+# A session of its own: both suites have a conftest module.
+"$venv/bin/python" -m pytest -q -p no:cacheprovider crates/frog-ros/tests/py
