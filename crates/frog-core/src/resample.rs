@@ -45,7 +45,9 @@ pub enum ScanLayoutError {
     BadIncrement(f64),
     #[error("{field} is {value}: it must be finite and within ±4π")]
     BadAngle { field: &'static str, value: f64 },
-    #[error("the scan claims {claimed} beams from angle_min to angle_max but carries {found} ranges")]
+    #[error(
+        "the scan claims {claimed} beams from angle_min to angle_max but carries {found} ranges"
+    )]
     ShorterThanClaimed { claimed: u64, found: usize },
     #[error("{0} beams is more than the {MAX_SCAN_BEAMS} a scan may have")]
     TooManyBeams(usize),
@@ -271,7 +273,11 @@ impl ResamplePlan {
                     offset = offset.rem_euclid(beams_per_turn);
                 }
                 let i = offset.round() as i64;
-                let i = if full_turn && i >= count { i - count } else { i };
+                let i = if full_turn && i >= count {
+                    i - count
+                } else {
+                    i
+                };
                 source.push(if (0..count).contains(&i) {
                     i as u32
                 } else {

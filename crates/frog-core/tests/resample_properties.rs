@@ -13,20 +13,28 @@ fn models() -> impl Strategy<Value = ScanGeometry> {
     prop_oneof![
         Just(ScanGeometry::frog()),
         Just(ScanGeometry::drow()),
-        (12usize..2000, 0.3f64..TAU).prop_map(|(w, fov)| ScanGeometry::centred(w, fov, 0.1, 12.0, 0.4).unwrap()),
+        (12usize..2000, 0.3f64..TAU)
+            .prop_map(|(w, fov)| ScanGeometry::centred(w, fov, 0.1, 12.0, 0.4).unwrap()),
     ]
 }
 
 /// A scanner: beam count, first angle, signed increment (within one turn).
 fn layouts() -> impl Strategy<Value = ScanLayout> {
-    (1usize..5000, -PI..PI, 0.05f64..1.0, any::<bool>(), any::<bool>()).prop_filter_map(
-        "within one turn",
-        |(count, angle_min, share, clockwise, full)| {
-            let fov = if full { TAU } else { share * TAU };
-            let inc = fov / count as f64 * if clockwise { -1.0 } else { 1.0 };
-            ScanLayout::new(count, angle_min, inc).ok()
-        },
+    (
+        1usize..5000,
+        -PI..PI,
+        0.05f64..1.0,
+        any::<bool>(),
+        any::<bool>(),
     )
+        .prop_filter_map(
+            "within one turn",
+            |(count, angle_min, share, clockwise, full)| {
+                let fov = if full { TAU } else { share * TAU };
+                let inc = fov / count as f64 * if clockwise { -1.0 } else { 1.0 };
+                ScanLayout::new(count, angle_min, inc).ok()
+            },
+        )
 }
 
 proptest! {

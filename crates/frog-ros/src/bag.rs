@@ -28,7 +28,9 @@ pub const RECORD_LIMIT: usize = 256 << 20;
 /// Why a bag could not be read or written.
 #[derive(Debug, thiserror::Error)]
 pub enum BagError {
-    #[error("{path}: no such bag (expected a rosbag2 directory with metadata.yaml, or a .mcap file)")]
+    #[error(
+        "{path}: no such bag (expected a rosbag2 directory with metadata.yaml, or a .mcap file)"
+    )]
     Missing { path: PathBuf },
     #[error("{path}: {reason}")]
     Metadata { path: PathBuf, reason: String },
@@ -123,7 +125,9 @@ pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
         }
         let names = yaml_list(&text, "relative_file_paths");
         if names.is_empty() {
-            return Err(meta_err("no relative_file_paths: which files hold the messages?".into()));
+            return Err(meta_err(
+                "no relative_file_paths: which files hold the messages?".into(),
+            ));
         }
         let files: Vec<PathBuf> = names.iter().map(|n| path.join(n)).collect();
         if let Some(missing) = files.iter().find(|f| !f.is_file()) {
@@ -166,7 +170,11 @@ pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
 fn yaml_scalar(text: &str, key: &str) -> Option<String> {
     text.lines().find_map(|line| {
         let rest = line.trim_start().strip_prefix(key)?.strip_prefix(':')?;
-        Some(rest.trim().trim_matches(|c| c == '"' || c == '\'').to_string())
+        Some(
+            rest.trim()
+                .trim_matches(|c| c == '"' || c == '\'')
+                .to_string(),
+        )
     })
 }
 
@@ -187,7 +195,11 @@ fn yaml_list(text: &str, key: &str) -> Vec<String> {
         let this_indent = line.len() - trimmed.len();
         if let Some(item) = trimmed.strip_prefix("- ") {
             if this_indent >= indent {
-                items.push(item.trim().trim_matches(|c| c == '"' || c == '\'').to_string());
+                items.push(
+                    item.trim()
+                        .trim_matches(|c| c == '"' || c == '\'')
+                        .to_string(),
+                );
                 continue;
             }
         }
@@ -474,7 +486,13 @@ impl BagWriter {
         log_time: u64,
         message: &T,
     ) -> Result<(), BagError> {
-        self.write_raw(topic, &T::type_name(), &T::schema(), log_time, &msg::encode(message))
+        self.write_raw(
+            topic,
+            &T::type_name(),
+            &T::schema(),
+            log_time,
+            &msg::encode(message),
+        )
     }
 
     /// Appends CDR bytes (with encapsulation header) of type `type_name`.
@@ -628,7 +646,10 @@ impl BagWriter {
             ));
         }
         y.push_str("  compression_format: \"\"\n  compression_mode: \"\"\n");
-        y.push_str(&format!("  relative_file_paths:\n    - {}\n", self.mcap_name));
+        y.push_str(&format!(
+            "  relative_file_paths:\n    - {}\n",
+            self.mcap_name
+        ));
         y.push_str(&format!(
             "  files:\n    - path: {}\n      starting_time:\n        nanoseconds_since_epoch: {start}\n      duration:\n        nanoseconds: {duration}\n      message_count: {}\n",
             self.mcap_name, self.messages
@@ -654,8 +675,14 @@ mod tests {
     #[test]
     fn yaml_list_reads_rosbag2_metadata() {
         let text = "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n  relative_file_paths:\n    - a_0.mcap\n    - 'a_1.mcap'\n  files:\n    - path: a_0.mcap\n";
-        assert_eq!(yaml_list(text, "relative_file_paths"), vec!["a_0.mcap", "a_1.mcap"]);
-        assert_eq!(yaml_scalar(text, "storage_identifier").as_deref(), Some("mcap"));
+        assert_eq!(
+            yaml_list(text, "relative_file_paths"),
+            vec!["a_0.mcap", "a_1.mcap"]
+        );
+        assert_eq!(
+            yaml_scalar(text, "storage_identifier").as_deref(),
+            Some("mcap")
+        );
         assert!(yaml_list(text, "nothing").is_empty());
     }
 }

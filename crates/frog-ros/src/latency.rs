@@ -75,7 +75,9 @@ pub struct LatencyReport {
 pub enum LatencyError {
     #[error("cannot start the node ({exe}): {reason}")]
     Spawn { exe: PathBuf, reason: String },
-    #[error("the node exited before answering (status {0}); run `frog-ros node` by hand to see why")]
+    #[error(
+        "the node exited before answering (status {0}); run `frog-ros node` by hand to see why"
+    )]
     NodeDied(String),
     #[error("no detections came back within {0} s: is DDS blocked (multicast on loopback)?")]
     NoAnswer(u64),
@@ -160,17 +162,19 @@ pub fn run_latency(
         }
     }
     // The model's sensor, read here so scans fit it without a resample.
-    let detector = frog_infer::Detector::load(&request.model, &frog_infer::DetectorOptions::default())
-        .map_err(|e| LatencyError::Usage(e.to_string()))?;
+    let detector =
+        frog_infer::Detector::load(&request.model, &frog_infer::DetectorOptions::default())
+            .map_err(|e| LatencyError::Usage(e.to_string()))?;
     let geometry = *detector.geometry();
     drop(detector);
     let scans = test_scans(&geometry, request.scans.min(2000));
 
     let domain = domain_id_from_env(std::env::var("ROS_DOMAIN_ID").ok().as_deref())
         .map_err(|e| LatencyError::Usage(e.to_string()))?;
-    let localhost_only = localhost_only_from_env(std::env::var("ROS_LOCALHOST_ONLY").ok().as_deref())
-        .map_err(|e| LatencyError::Usage(e.to_string()))?
-        || std::env::var_os("ROS_LOCALHOST_ONLY").is_none();
+    let localhost_only =
+        localhost_only_from_env(std::env::var("ROS_LOCALHOST_ONLY").ok().as_deref())
+            .map_err(|e| LatencyError::Usage(e.to_string()))?
+            || std::env::var_os("ROS_LOCALHOST_ONLY").is_none();
     let mut args: Vec<String> = vec!["node".into(), "--ros-args".into()];
     for p in [
         format!("model_file:={}", request.model.display()),
@@ -210,8 +214,8 @@ pub fn run_latency(
     if localhost_only {
         builder = builder.with_only_networks([std::net::Ipv4Addr::LOCALHOST]);
     }
-    let context =
-        Context::from_domain_participant(builder.build().map_err(|e| dds(&e))?).map_err(|e| dds(&e))?;
+    let context = Context::from_domain_participant(builder.build().map_err(|e| dds(&e))?)
+        .map_err(|e| dds(&e))?;
     let mut node = context
         .new_node(
             NodeName::new("/", "frog_latency_probe").map_err(|e| dds(&e))?,
@@ -252,7 +256,9 @@ pub fn run_latency(
     let mut runs = Vec::new();
     let mut rss_start = None;
     let executor = smol::Executor::new();
-    executor.spawn(node.spinner().map_err(|e| dds(&e))?.spin()).detach();
+    executor
+        .spawn(node.spinner().map_err(|e| dds(&e))?.spin())
+        .detach();
 
     let make_scan = |i: usize, sec: i32| -> LaserScan {
         let ranges = &scans[i % scans.len()];
@@ -275,181 +281,191 @@ pub fn run_latency(
         }
     };
 
-    let result = std::thread::scope(|scope| -> Result<(Option<f64>, Option<i32>), LatencyError> {
-        let receiver = scope.spawn(|| {
-            let receive = async {
-                let stream = subscription.async_stream();
-                futures::pin_mut!(stream);
-                while let Some(item) = stream.next().await {
-                    if let Ok((people, _)) = item {
-                        let t = epoch.elapsed().as_nanos() as u64;
-                        let stamp = people.header.stamp;
-                        if stamp.sec == MEASURE_SEC + current_run.load(Ordering::Relaxed) {
-                            let i = stamp.nanosec as usize;
-                            if let Some(slot) = answers.get(i) {
-                                slot.store(t.max(1), Ordering::Relaxed);
+    let result = std::thread::scope(
+        |scope| -> Result<(Option<f64>, Option<i32>), LatencyError> {
+            let receiver = scope.spawn(|| {
+                let receive = async {
+                    let stream = subscription.async_stream();
+                    futures::pin_mut!(stream);
+                    while let Some(item) = stream.next().await {
+                        if let Ok((people, _)) = item {
+                            let t = epoch.elapsed().as_nanos() as u64;
+                            let stamp = people.header.stamp;
+                            if stamp.sec == MEASURE_SEC + current_run.load(Ordering::Relaxed) {
+                                let i = stamp.nanosec as usize;
+                                if let Some(slot) = answers.get(i) {
+                                    slot.store(t.max(1), Ordering::Relaxed);
+                                }
+                            } else if stamp.sec == WARMUP_SEC {
+                                warm_answers.fetch_add(1, Ordering::Relaxed);
                             }
-                        } else if stamp.sec == WARMUP_SEC {
-                            warm_answers.fetch_add(1, Ordering::Relaxed);
                         }
                     }
-                }
-            };
-            let stop = async {
-                while !done.load(Ordering::Relaxed) {
-                    smol::Timer::after(Duration::from_millis(20)).await;
-                }
-            };
-            smol::block_on(executor.run(futures::future::select(Box::pin(receive), Box::pin(stop))));
-        });
-        let finish = |code: Result<(Option<f64>, Option<i32>), LatencyError>| {
-            done.store(true, Ordering::Relaxed);
-            code
-        };
-        // Warm-up: until the node answers (model loaded, DDS matched).
-        progress("starting the node and waiting for its first answers");
-        let started = Instant::now();
-        let mut i = 0;
-        while warm_answers.load(Ordering::Relaxed) < 20 {
-            if interrupted.load(Ordering::Relaxed) {
-                return finish(Err(LatencyError::Usage("interrupted".into())));
-            }
-            if let Ok(Some(status)) = node_process.0.try_wait() {
-                return finish(Err(LatencyError::NodeDied(status.to_string())));
-            }
-            if started.elapsed() > Duration::from_secs(60) {
-                return finish(Err(LatencyError::NoAnswer(60)));
-            }
-            let _ = publisher.publish(make_scan(i, WARMUP_SEC));
-            i += 1;
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        // Let the node drain the warm-up and settle its allocations.
-        for _ in 0..200 {
-            let _ = publisher.publish(make_scan(i, WARMUP_SEC));
-            i += 1;
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        std::thread::sleep(Duration::from_millis(300));
-        rss_start = rss_kib(node_pid);
-
-        let play = |rate: f64, count: usize| -> LatencyRun {
-            let run = current_run.fetch_add(1, Ordering::Relaxed) + 1;
-            for a in &answers[..count] {
-                a.store(0, Ordering::Relaxed);
-            }
-            let period = Duration::from_secs_f64(1.0 / rate);
-            let mut sent_at = vec![0u64; count];
-            let t0 = Instant::now();
-            for (k, slot) in sent_at.iter_mut().enumerate() {
-                let due = t0 + period * k as u32;
-                let now = Instant::now();
-                if due > now {
-                    std::thread::sleep(due - now);
-                }
-                let msg = make_scan(k, MEASURE_SEC + run);
-                *slot = epoch.elapsed().as_nanos() as u64;
-                let _ = publisher.publish(msg);
-                if interrupted.load(Ordering::Relaxed) {
-                    break;
-                }
-            }
-            let send_seconds = t0.elapsed().as_secs_f64();
-            // Stragglers: until all answered or a second of silence.
-            let mut last_count = 0;
-            let mut quiet_since = Instant::now();
-            loop {
-                let answered = answers[..count].iter().filter(|a| a.load(Ordering::Relaxed) != 0).count();
-                if answered == count {
-                    break;
-                }
-                if answered != last_count {
-                    last_count = answered;
-                    quiet_since = Instant::now();
-                } else if quiet_since.elapsed() > Duration::from_secs(1) {
-                    break;
-                }
-                std::thread::sleep(Duration::from_millis(10));
-            }
-            let mut latencies: Vec<f64> = answers[..count]
-                .iter()
-                .zip(&sent_at)
-                .filter_map(|(a, &s)| {
-                    let a = a.load(Ordering::Relaxed);
-                    (a != 0 && s != 0).then(|| a.saturating_sub(s) as f64 / 1e6)
-                })
-                .collect();
-            let received = latencies.len();
-            let (median_ms, p99_ms, max_ms) =
-                percentiles(&mut latencies).unwrap_or((f64::NAN, f64::NAN, f64::NAN));
-            LatencyRun {
-                rate_hz: rate,
-                sent: count,
-                received,
-                dropped: count - received,
-                median_ms,
-                p99_ms,
-                max_ms,
-                achieved_hz: count as f64 / send_seconds.max(1e-9),
-            }
-        };
-
-        let mut max_rate = None;
-        match request.rate {
-            Some(rate) => {
-                progress(&format!("playing {} scans at {rate} Hz", request.scans));
-                runs.push(play(rate, request.scans));
-            }
-            None => {
-                // Bracket the highest rate without drops (up by half from
-                // 400 Hz while nothing drops, else down by half), then bisect.
-                let trial = |rate: f64| (rate * 4.0).max(500.0).min(request.scans as f64) as usize;
-                let mut try_rate = |rate: f64, runs: &mut Vec<LatencyRun>| -> bool {
-                    progress(&format!("trying {rate:.0} Hz"));
-                    let run = play(rate, trial(rate));
-                    let ok = run.dropped == 0 && run.achieved_hz >= 0.97 * rate;
-                    runs.push(run);
-                    std::thread::sleep(Duration::from_millis(300));
-                    ok
                 };
-                let (mut good, mut bad) = (None::<f64>, None::<f64>);
-                let mut rate = 400.0;
-                while !interrupted.load(Ordering::Relaxed) {
-                    if try_rate(rate, &mut runs) {
-                        good = Some(rate);
-                        if bad.is_some() || rate >= 100_000.0 {
-                            break;
-                        }
-                        rate = (rate * 1.5).round();
-                    } else {
-                        bad = Some(rate);
-                        if good.is_some() || rate <= 5.0 {
-                            break;
-                        }
-                        rate = (rate / 2.0).round();
+                let stop = async {
+                    while !done.load(Ordering::Relaxed) {
+                        smol::Timer::after(Duration::from_millis(20)).await;
                     }
+                };
+                smol::block_on(
+                    executor.run(futures::future::select(Box::pin(receive), Box::pin(stop))),
+                );
+            });
+            let finish = |code: Result<(Option<f64>, Option<i32>), LatencyError>| {
+                done.store(true, Ordering::Relaxed);
+                code
+            };
+            // Warm-up: until the node answers (model loaded, DDS matched).
+            progress("starting the node and waiting for its first answers");
+            let started = Instant::now();
+            let mut i = 0;
+            while warm_answers.load(Ordering::Relaxed) < 20 {
+                if interrupted.load(Ordering::Relaxed) {
+                    return finish(Err(LatencyError::Usage("interrupted".into())));
                 }
-                if let (Some(mut lo), Some(mut hi)) = (good, bad) {
-                    for _ in 0..4 {
-                        if interrupted.load(Ordering::Relaxed) || hi - lo <= 0.05 * lo {
-                            break;
-                        }
-                        let mid = ((lo + hi) / 2.0).round();
-                        if try_rate(mid, &mut runs) {
-                            lo = mid;
-                        } else {
-                            hi = mid;
-                        }
-                    }
-                    good = Some(lo);
+                if let Ok(Some(status)) = node_process.0.try_wait() {
+                    return finish(Err(LatencyError::NodeDied(status.to_string())));
                 }
-                max_rate = good;
+                if started.elapsed() > Duration::from_secs(60) {
+                    return finish(Err(LatencyError::NoAnswer(60)));
+                }
+                let _ = publisher.publish(make_scan(i, WARMUP_SEC));
+                i += 1;
+                std::thread::sleep(Duration::from_millis(20));
             }
-        }
-        let code = finish(Ok((max_rate, None)));
-        receiver.join().map_err(|_| LatencyError::Dds("the receiving thread panicked".into()))?;
-        code
-    });
+            // Let the node drain the warm-up and settle its allocations.
+            for _ in 0..200 {
+                let _ = publisher.publish(make_scan(i, WARMUP_SEC));
+                i += 1;
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            std::thread::sleep(Duration::from_millis(300));
+            rss_start = rss_kib(node_pid);
+
+            let play = |rate: f64, count: usize| -> LatencyRun {
+                let run = current_run.fetch_add(1, Ordering::Relaxed) + 1;
+                for a in &answers[..count] {
+                    a.store(0, Ordering::Relaxed);
+                }
+                let period = Duration::from_secs_f64(1.0 / rate);
+                let mut sent_at = vec![0u64; count];
+                let t0 = Instant::now();
+                for (k, slot) in sent_at.iter_mut().enumerate() {
+                    let due = t0 + period * k as u32;
+                    let now = Instant::now();
+                    if due > now {
+                        std::thread::sleep(due - now);
+                    }
+                    let msg = make_scan(k, MEASURE_SEC + run);
+                    *slot = epoch.elapsed().as_nanos() as u64;
+                    let _ = publisher.publish(msg);
+                    if interrupted.load(Ordering::Relaxed) {
+                        break;
+                    }
+                }
+                let send_seconds = t0.elapsed().as_secs_f64();
+                // Stragglers: until all answered or a second of silence.
+                let mut last_count = 0;
+                let mut quiet_since = Instant::now();
+                loop {
+                    let answered = answers[..count]
+                        .iter()
+                        .filter(|a| a.load(Ordering::Relaxed) != 0)
+                        .count();
+                    if answered == count {
+                        break;
+                    }
+                    if answered != last_count {
+                        last_count = answered;
+                        quiet_since = Instant::now();
+                    } else if quiet_since.elapsed() > Duration::from_secs(1) {
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                let mut latencies: Vec<f64> = answers[..count]
+                    .iter()
+                    .zip(&sent_at)
+                    .filter_map(|(a, &s)| {
+                        let a = a.load(Ordering::Relaxed);
+                        (a != 0 && s != 0).then(|| a.saturating_sub(s) as f64 / 1e6)
+                    })
+                    .collect();
+                let received = latencies.len();
+                let (median_ms, p99_ms, max_ms) =
+                    percentiles(&mut latencies).unwrap_or((f64::NAN, f64::NAN, f64::NAN));
+                LatencyRun {
+                    rate_hz: rate,
+                    sent: count,
+                    received,
+                    dropped: count - received,
+                    median_ms,
+                    p99_ms,
+                    max_ms,
+                    achieved_hz: count as f64 / send_seconds.max(1e-9),
+                }
+            };
+
+            let mut max_rate = None;
+            match request.rate {
+                Some(rate) => {
+                    progress(&format!("playing {} scans at {rate} Hz", request.scans));
+                    runs.push(play(rate, request.scans));
+                }
+                None => {
+                    // Bracket the highest rate without drops (up by half from
+                    // 400 Hz while nothing drops, else down by half), then bisect.
+                    let trial =
+                        |rate: f64| (rate * 4.0).max(500.0).min(request.scans as f64) as usize;
+                    let mut try_rate = |rate: f64, runs: &mut Vec<LatencyRun>| -> bool {
+                        progress(&format!("trying {rate:.0} Hz"));
+                        let run = play(rate, trial(rate));
+                        let ok = run.dropped == 0 && run.achieved_hz >= 0.97 * rate;
+                        runs.push(run);
+                        std::thread::sleep(Duration::from_millis(300));
+                        ok
+                    };
+                    let (mut good, mut bad) = (None::<f64>, None::<f64>);
+                    let mut rate = 400.0;
+                    while !interrupted.load(Ordering::Relaxed) {
+                        if try_rate(rate, &mut runs) {
+                            good = Some(rate);
+                            if bad.is_some() || rate >= 100_000.0 {
+                                break;
+                            }
+                            rate = (rate * 1.5).round();
+                        } else {
+                            bad = Some(rate);
+                            if good.is_some() || rate <= 5.0 {
+                                break;
+                            }
+                            rate = (rate / 2.0).round();
+                        }
+                    }
+                    if let (Some(mut lo), Some(mut hi)) = (good, bad) {
+                        for _ in 0..4 {
+                            if interrupted.load(Ordering::Relaxed) || hi - lo <= 0.05 * lo {
+                                break;
+                            }
+                            let mid = ((lo + hi) / 2.0).round();
+                            if try_rate(mid, &mut runs) {
+                                lo = mid;
+                            } else {
+                                hi = mid;
+                            }
+                        }
+                        good = Some(lo);
+                    }
+                    max_rate = good;
+                }
+            }
+            let code = finish(Ok((max_rate, None)));
+            receiver
+                .join()
+                .map_err(|_| LatencyError::Dds("the receiving thread panicked".into()))?;
+            code
+        },
+    );
     let (max_rate, _) = result?;
     let rss_end = rss_kib(node_pid);
     let exit = node_process.stop();

@@ -389,7 +389,10 @@ fn node(args: NodeArgs) -> i32 {
         Ok(s) => {
             tracing::info!(
                 "shut down: {} scans received, {} published, {} dropped, {} skipped",
-                s.received, s.published, s.dropped, s.skipped
+                s.received,
+                s.published,
+                s.dropped,
+                s.skipped
             );
             0
         }
@@ -427,7 +430,10 @@ fn replay(args: ReplayArgs, quiet: bool) -> i32 {
         score_threshold: args.score_threshold,
     };
     if !(1..=64).contains(&request.threads) {
-        eprintln!("frog-ros: error: --threads {}: expected 1 to 64", request.threads);
+        eprintln!(
+            "frog-ros: error: --threads {}: expected 1 to 64",
+            request.threads
+        );
         return 2;
     }
     if let Some(t) = request.score_threshold {
@@ -496,10 +502,16 @@ fn h52bag(args: H52bagArgs, quiet: bool) -> i32 {
         );
         bar
     };
-    let result = frog_ros::tools::run_h52bag(&args.dataset, &args.out, &args.topic, &args.frame, |done, total| {
-        bar.set_length(total as u64);
-        bar.set_position(done as u64);
-    });
+    let result = frog_ros::tools::run_h52bag(
+        &args.dataset,
+        &args.out,
+        &args.topic,
+        &args.frame,
+        |done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        },
+    );
     bar.finish_and_clear();
     scans_written(result, &args.out, quiet)
 }
@@ -512,7 +524,10 @@ fn latency(args: LatencyArgs, quiet: bool) -> i32 {
         match args.rate.parse::<f64>() {
             Ok(r) => Some(r),
             Err(_) => {
-                eprintln!("frog-ros: error: --rate {:?}: expected scans per second or max", args.rate);
+                eprintln!(
+                    "frog-ros: error: --rate {:?}: expected scans per second or max",
+                    args.rate
+                );
                 return 2;
             }
         }
@@ -550,7 +565,11 @@ fn latency(args: LatencyArgs, quiet: bool) -> i32 {
                     println!("highest rate with no drops: {max:.0} Hz");
                 }
                 if let (Some(a), Some(b)) = (report.node_rss_start_kib, report.node_rss_end_kib) {
-                    println!("node RSS {:.1} MiB after warm-up, {:.1} MiB at the end", a as f64 / 1024.0, b as f64 / 1024.0);
+                    println!(
+                        "node RSS {:.1} MiB after warm-up, {:.1} MiB at the end",
+                        a as f64 / 1024.0,
+                        b as f64 / 1024.0
+                    );
                 }
             }
             0

@@ -257,7 +257,11 @@ macro_rules! ros_message {
     };
 }
 ros_message!(LaserScan, "sensor_msgs", "LaserScan");
-ros_message!(PersonDetectionList, "upo_laser_people_msgs", "PersonDetectionList");
+ros_message!(
+    PersonDetectionList,
+    "upo_laser_people_msgs",
+    "PersonDetectionList"
+);
 ros_message!(MarkerArray, "visualization_msgs", "MarkerArray");
 ros_message!(PoseArray, "geometry_msgs", "PoseArray");
 
@@ -338,7 +342,12 @@ fn dependencies(name: &str) -> Vec<String> {
             continue;
         }
         let base = field_type.split('[').next().unwrap_or(field_type);
-        if PRIMITIVES.contains(&base) || line.split_whitespace().nth(1).is_some_and(|f| f.contains('=')) {
+        if PRIMITIVES.contains(&base)
+            || line
+                .split_whitespace()
+                .nth(1)
+                .is_some_and(|f| f.contains('='))
+        {
             continue;
         }
         let full = if base.contains('/') {

@@ -18,8 +18,8 @@ use frog_infer::{DetectError, Detector, DetectorOptions, LaserScanDetector, Scan
 use futures::StreamExt;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::{
-    Context, MessageTypeName, Name, NodeName, NodeOptions, QosProfile,
     qos::{History, WhenFull},
+    Context, MessageTypeName, Name, NodeName, NodeOptions, QosProfile,
 };
 use std::collections::{HashMap, VecDeque};
 use std::path::PathBuf;
@@ -137,14 +137,23 @@ impl NodeConfig {
             reason,
         };
         if !namespace.starts_with('/') {
-            return Err(name_error("the namespace must be absolute (start with /)".into()));
+            return Err(name_error(
+                "the namespace must be absolute (start with /)".into(),
+            ));
         }
         Name::new(&namespace, &node_name).map_err(|e| name_error(format!("{e:?}")))?;
         NodeName::new(&namespace, &node_name).map_err(|e| name_error(format!("{e:?}")))?;
         let config = Self {
-            model_file: p.string("model_file").map(PathBuf::from).unwrap_or(default_model),
-            laser_topic: p.string("laser_topic").unwrap_or_else(|| "/scanfront".into()),
-            output_topic: p.string("output_topic").unwrap_or_else(|| "detected_people".into()),
+            model_file: p
+                .string("model_file")
+                .map(PathBuf::from)
+                .unwrap_or(default_model),
+            laser_topic: p
+                .string("laser_topic")
+                .unwrap_or_else(|| "/scanfront".into()),
+            output_topic: p
+                .string("output_topic")
+                .unwrap_or_else(|| "detected_people".into()),
             marker_topic: p
                 .string("marker_topic")
                 .unwrap_or_else(|| "detected_people_markers".into()),
@@ -179,7 +188,11 @@ impl NodeConfig {
             domain_id: domain_id_from_env(env("ROS_DOMAIN_ID").as_deref())?,
             localhost_only: localhost_only_from_env(env("ROS_LOCALHOST_ONLY").as_deref())?,
         };
-        for topic in [&config.laser_topic, &config.output_topic, &config.marker_topic] {
+        for topic in [
+            &config.laser_topic,
+            &config.output_topic,
+            &config.marker_topic,
+        ] {
             config.topic_name(topic)?;
         }
         if !config.pose_topic.is_empty() {
@@ -365,13 +378,19 @@ impl RateLimitedLog {
                 false
             }
             Some((at, hidden)) => {
-                tracing::warn!("skipping scans: {detail} ({} more like it since the last report)", hidden);
+                tracing::warn!(
+                    "skipping scans: {detail} ({} more like it since the last report)",
+                    hidden
+                );
                 *at = now;
                 *hidden = 0;
                 true
             }
             None => {
-                tracing::warn!("skipping scans: {detail} (reported once per cause per {:?})", self.period);
+                tracing::warn!(
+                    "skipping scans: {detail} (reported once per cause per {:?})",
+                    self.period
+                );
                 self.last.insert(cause, (now, 0));
                 true
             }
@@ -463,8 +482,12 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
         )
         .map_err(|e| dds(&e))?;
     let topic = |node: &mut ros2_client::Node, name: &str, pkg: &str, ty: &str| {
-        node.create_topic(&config.topic_name(name)?, MessageTypeName::new(pkg, ty), &out_qos)
-            .map_err(|e| dds(&e))
+        node.create_topic(
+            &config.topic_name(name)?,
+            MessageTypeName::new(pkg, ty),
+            &out_qos,
+        )
+        .map_err(|e| dds(&e))
     };
     let people_topic = topic(
         &mut node,
@@ -472,11 +495,21 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
         "upo_laser_people_msgs",
         "PersonDetectionList",
     )?;
-    let marker_topic = topic(&mut node, &config.marker_topic, "visualization_msgs", "MarkerArray")?;
+    let marker_topic = topic(
+        &mut node,
+        &config.marker_topic,
+        "visualization_msgs",
+        "MarkerArray",
+    )?;
     let pose_topic = if config.pose_topic.is_empty() {
         None
     } else {
-        Some(topic(&mut node, &config.pose_topic, "geometry_msgs", "PoseArray")?)
+        Some(topic(
+            &mut node,
+            &config.pose_topic,
+            "geometry_msgs",
+            "PoseArray",
+        )?)
     };
     let subscription = node
         .create_subscription::<LaserScan>(&scan_topic, Some(scan_qos))
@@ -499,11 +532,19 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
         config.namespace.trim_end_matches('/'),
         config.node_name,
         config.domain_id,
-        if config.localhost_only { " (localhost only)" } else { "" },
+        if config.localhost_only {
+            " (localhost only)"
+        } else {
+            ""
+        },
         config.laser_topic,
         config.output_topic,
         config.marker_topic,
-        if config.pose_topic.is_empty() { String::new() } else { format!(", {}", config.pose_topic) }
+        if config.pose_topic.is_empty() {
+            String::new()
+        } else {
+            format!(", {}", config.pose_topic)
+        }
     );
 
     let queue: ScanQueue<(LaserScan, Instant)> = ScanQueue::new(config.queue_size);
@@ -607,12 +648,11 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
                 smol::Timer::after(Duration::from_millis(20)).await;
             }
         };
-        smol::block_on(executor.run(futures::future::select(
-            Box::pin(receive),
-            Box::pin(stop),
-        )));
+        smol::block_on(executor.run(futures::future::select(Box::pin(receive), Box::pin(stop))));
         queue.close();
-        worker.join().map_err(|_| NodeError::Dds("the inference thread panicked".into()))?;
+        worker
+            .join()
+            .map_err(|_| NodeError::Dds("the inference thread panicked".into()))?;
         Ok(())
     });
     let summary = NodeSummary {
@@ -659,24 +699,63 @@ mod tests {
     #[test]
     fn parameters_and_remaps_apply() {
         let c = config(&[
-            "--ros-args", "-p", "pose_topic:=", "-p", "laser_x:=0.22", "-p",
-            "output_frame:=base_link", "-r", "/scanfront:=/front/scan", "-r", "__ns:=/robot1",
+            "--ros-args",
+            "-p",
+            "pose_topic:=",
+            "-p",
+            "laser_x:=0.22",
+            "-p",
+            "output_frame:=base_link",
+            "-r",
+            "/scanfront:=/front/scan",
+            "-r",
+            "__ns:=/robot1",
         ])
         .unwrap();
         assert!(c.pose_topic.is_empty());
         assert_eq!(c.output_frame.frame.as_deref(), Some("base_link"));
-        assert_eq!(c.topic_name(&c.laser_topic).unwrap().to_string(), "/front/scan");
+        assert_eq!(
+            c.topic_name(&c.laser_topic).unwrap().to_string(),
+            "/front/scan"
+        );
         // Remaps match fully qualified names.
-        let c = config(&["--ros-args", "-r", "__ns:=/robot1", "-r", "/robot1/detected_people:=/people", "-r", "scanfront:=/x", "-r", "typo:=/y"]).unwrap();
-        assert_eq!(c.topic_name(&c.output_topic).unwrap().to_string(), "/people");
-        assert_eq!(c.topic_name(&c.laser_topic).unwrap().to_string(), "/scanfront");
-        assert_eq!(c.unused_remaps(), vec!["scanfront:=/x".to_string(), "typo:=/y".to_string()]);
+        let c = config(&[
+            "--ros-args",
+            "-r",
+            "__ns:=/robot1",
+            "-r",
+            "/robot1/detected_people:=/people",
+            "-r",
+            "scanfront:=/x",
+            "-r",
+            "typo:=/y",
+        ])
+        .unwrap();
+        assert_eq!(
+            c.topic_name(&c.output_topic).unwrap().to_string(),
+            "/people"
+        );
+        assert_eq!(
+            c.topic_name(&c.laser_topic).unwrap().to_string(),
+            "/scanfront"
+        );
+        assert_eq!(
+            c.unused_remaps(),
+            vec!["scanfront:=/x".to_string(), "typo:=/y".to_string()]
+        );
         assert!(config(&["--ros-args", "-p", "intra_threads:=0"]).is_err());
         assert!(config(&["--ros-args", "-p", "score_threshold:=1.5"]).is_err());
         assert!(config(&["--ros-args", "-p", "laser_topic:=/bad topic"]).is_err());
         assert!(config(&["--ros-args", "-r", "__ns:=//x"]).is_err());
         assert!(config(&["--ros-args", "-p", "scan_far:=-1"]).is_err());
-        let c = config(&["--ros-args", "-p", "model_file:=007", "-p", "output_frame:=1e3"]).unwrap();
+        let c = config(&[
+            "--ros-args",
+            "-p",
+            "model_file:=007",
+            "-p",
+            "output_frame:=1e3",
+        ])
+        .unwrap();
         assert_eq!(c.model_file, PathBuf::from("007"));
         assert_eq!(c.output_frame.frame.as_deref(), Some("1e3"));
         let long = format!("laser_topic:=/{}", "a".repeat(300));

@@ -160,7 +160,12 @@ mod tests {
             x: 1.0,
             y: 2.0,
         }];
-        let frame = OutputFrame::new(Some("base_link".into()), 0.22, 0.0, std::f64::consts::FRAC_PI_2);
+        let frame = OutputFrame::new(
+            Some("base_link".into()),
+            0.22,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+        );
         let out = build_outputs(&scan, &dets, &frame, 0.4);
         assert_eq!(out.people.header.frame_id, "base_link");
         assert_eq!(out.people.header.stamp, scan.stamp);

@@ -33,7 +33,8 @@ impl ParamValue {
             }
         }
         let unquoted = if t.len() >= 2
-            && ((t.starts_with('\'') && t.ends_with('\'')) || (t.starts_with('"') && t.ends_with('"')))
+            && ((t.starts_with('\'') && t.ends_with('\''))
+                || (t.starts_with('"') && t.ends_with('"')))
         {
             &t[1..t.len() - 1]
         } else {
@@ -158,10 +159,14 @@ impl RosArgs {
                     }
                 }
                 "--log-level" => {
-                    let level = value(flag).map_err(|_| ParamError::Unsupported(
-                        "--log-level needs a level (debug, info, warn, error, fatal)".into(),
-                    ))?;
-                    if !["debug", "info", "warn", "error", "fatal"].contains(&level.to_ascii_lowercase().as_str()) {
+                    let level = value(flag).map_err(|_| {
+                        ParamError::Unsupported(
+                            "--log-level needs a level (debug, info, warn, error, fatal)".into(),
+                        )
+                    })?;
+                    if !["debug", "info", "warn", "error", "fatal"]
+                        .contains(&level.to_ascii_lowercase().as_str())
+                    {
                         return Err(ParamError::Unsupported(format!(
                             "--log-level {level}: expected debug, info, warn, error or fatal"
                         )));
@@ -172,8 +177,11 @@ impl RosArgs {
                     // Security enclaves: nothing to do without DDS security.
                     value(flag)?;
                 }
-                "--disable-rosout-logs" | "--enable-rosout-logs" | "--disable-stdout-logs"
-                | "--enable-stdout-logs" | "--disable-external-lib-logs" => {}
+                "--disable-rosout-logs"
+                | "--enable-rosout-logs"
+                | "--disable-stdout-logs"
+                | "--enable-stdout-logs"
+                | "--disable-external-lib-logs" => {}
                 other => return Err(ParamError::Unsupported(other.to_string())),
             }
         }

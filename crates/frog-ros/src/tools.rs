@@ -7,7 +7,9 @@ use crate::msg::{Header, LaserScan, RosMessage, Time};
 use crate::outputs::{build_outputs, OutputFrame};
 use frog_core::resample::ScanLayout;
 use frog_core::{Detection, PerScan, ScanGeometry};
-use frog_eval::io::dataset::{read_dataset_arrays, recorded_geometry, write_dataset, DatasetArrays};
+use frog_eval::io::dataset::{
+    read_dataset_arrays, recorded_geometry, write_dataset, DatasetArrays,
+};
 use frog_infer::{DetectError, Detector, DetectorOptions, LaserScanDetector, ScanError};
 use std::path::{Path, PathBuf};
 
@@ -224,7 +226,12 @@ pub fn run_replay(
             Err(ScanError::Layout(e)) => {
                 // Unusable scans keep their place (no detections), as the node skips them.
                 if skipped == 0 {
-                    tracing::warn!("{}: message {} on {}: {e}; no detections for it", m.file.display(), m.index, m.topic);
+                    tracing::warn!(
+                        "{}: message {} on {}: {e}; no detections for it",
+                        m.file.display(),
+                        m.index,
+                        m.topic
+                    );
                 }
                 skipped += 1;
                 Vec::new()
@@ -232,7 +239,13 @@ pub fn run_replay(
             Err(ScanError::Detect(e)) => return Err(e.into()),
         };
         if let Some(w) = writer.as_mut() {
-            w.write_raw(&m.topic, &LaserScan::type_name(), &scan_schema, m.log_time, &m.data)?;
+            w.write_raw(
+                &m.topic,
+                &LaserScan::type_name(),
+                &scan_schema,
+                m.log_time,
+                &m.data,
+            )?;
             let out = build_outputs(&scan.header, &dets, &frame, radius);
             w.write(REPLAY_PEOPLE_TOPIC, m.log_time, &out.people)?;
             w.write(REPLAY_MARKER_TOPIC, m.log_time, &out.markers)?;
@@ -351,8 +364,16 @@ pub fn run_bag2h5(
         w,
         angle_min,
         increment,
-        if first.range_min.is_finite() && first.range_min >= 0.0 { first.range_min as f64 } else { 0.0 },
-        if first.range_max.is_finite() && first.range_max > first.range_min.max(0.0) { first.range_max as f64 } else { 100.0 },
+        if first.range_min.is_finite() && first.range_min >= 0.0 {
+            first.range_min as f64
+        } else {
+            0.0
+        },
+        if first.range_max.is_finite() && first.range_max > first.range_min.max(0.0) {
+            first.range_max as f64
+        } else {
+            100.0
+        },
         0.4,
     )
     .ok();
@@ -429,7 +450,12 @@ pub fn run_h52bag(
     }
     let mut writer = BagWriter::create(out)?;
     let n = data.timestamps.len();
-    for (i, (ranges, &t)) in data.scans.chunks(w.max(1)).zip(&data.timestamps).enumerate() {
+    for (i, (ranges, &t)) in data
+        .scans
+        .chunks(w.max(1))
+        .zip(&data.timestamps)
+        .enumerate()
+    {
         let stamp = Time::from_seconds(t);
         let scan = LaserScan {
             header: Header {

@@ -17,7 +17,9 @@ fn scan(i: usize, beams: usize) -> LaserScan {
         angle_increment: 0.004363323,
         range_min: 0.2,
         range_max: 10.0,
-        ranges: (0..beams).map(|b| ((i * 31 + b * 7) % 1000) as f32 / 100.0).collect(),
+        ranges: (0..beams)
+            .map(|b| ((i * 31 + b * 7) % 1000) as f32 / 100.0)
+            .collect(),
         ..LaserScan::default()
     }
 }
@@ -28,8 +30,12 @@ fn write_bag(path: &std::path::Path, n: usize) {
         let s = scan(i, 720);
         w.write("/scan", s.header.stamp.to_nanos(), &s).unwrap();
         if i % 3 == 0 {
-            w.write("/people", s.header.stamp.to_nanos(), &PersonDetectionList::default())
-                .unwrap();
+            w.write(
+                "/people",
+                s.header.stamp.to_nanos(),
+                &PersonDetectionList::default(),
+            )
+            .unwrap();
         }
     }
     w.finish().unwrap();
@@ -51,7 +57,10 @@ fn bare_and_directory_bags_read_back_in_order() {
                 scans += 1;
             } else {
                 assert_eq!(m.schema, "upo_laser_people_msgs/msg/PersonDetectionList");
-                assert!(m.decode::<LaserScan>().is_err(), "wrong type must not decode");
+                assert!(
+                    m.decode::<LaserScan>().is_err(),
+                    "wrong type must not decode"
+                );
             }
         }
         assert_eq!(scans, 300, "{name}");
@@ -129,9 +138,16 @@ fn bit_flips_never_abort() {
         // CRCs catch flips inside chunks: what is read is never altered,
         // always a prefix of the messages.
         assert!(got.len() <= all.len());
-        assert_eq!(got[..], all[..got.len()], "flip at byte {at} altered a message");
+        assert_eq!(
+            got[..],
+            all[..got.len()],
+            "flip at byte {at} altered a message"
+        );
     }
-    assert!(errors > 150, "most flips must be detected ({errors} of 300)");
+    assert!(
+        errors > 150,
+        "most flips must be detected ({errors} of 300)"
+    );
 }
 
 #[test]

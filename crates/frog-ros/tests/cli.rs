@@ -301,22 +301,71 @@ fn bench_reports_latency_against_its_baseline() {
 #[test]
 fn node_and_latency_refuse_bad_configuration() {
     let bad: &[(&[&str], &[(&str, &str)], &[&str])] = &[
-        (&["node", "--ros-args", "-p", "score_treshold:=0.5"], &[], &["unknown parameter", "score_treshold", "score_threshold"]),
-        (&["node", "--ros-args", "-p", "model_file:=/nonexistent/m.onnx"], &[], &["/nonexistent/m.onnx", "no such file"]),
+        (
+            &["node", "--ros-args", "-p", "score_treshold:=0.5"],
+            &[],
+            &["unknown parameter", "score_treshold", "score_threshold"],
+        ),
+        (
+            &[
+                "node",
+                "--ros-args",
+                "-p",
+                "model_file:=/nonexistent/m.onnx",
+            ],
+            &[],
+            &["/nonexistent/m.onnx", "no such file"],
+        ),
         (&["node", "extra"], &[], &["only ROS arguments"]),
         (&["node", "--ros-args", "-p"], &[], &["-p needs"]),
-        (&["node", "--ros-args", "-p", "intra_threads:=0"], &[], &["intra_threads", "1 to 64"]),
-        (&["node", "--ros-args", "-p", "reliable_scan:=maybe"], &[], &["reliable_scan", "true or false"]),
-        (&["node", "--ros-args", "-p", "laser_topic:=/has space"], &[], &["topic", "/has space"]),
-        (&["node", "--ros-args", "-r", "__ns:=robot//1"], &[], &["namespace"]),
-        (&["node", "--ros-args", "-p", "scan_far:=30"], &[], &["scan_far", "trained with scan_far 10"]),
-        (&["node", "--ros-args", "--params-file", "p.yaml"], &[], &["--params-file", "not supported"]),
-        (&["node"], &[("ROS_DOMAIN_ID", "999")], &["ROS_DOMAIN_ID", "0 to 232"]),
-        (&["node"], &[("ROS_LOCALHOST_ONLY", "yes")], &["ROS_LOCALHOST_ONLY"]),
+        (
+            &["node", "--ros-args", "-p", "intra_threads:=0"],
+            &[],
+            &["intra_threads", "1 to 64"],
+        ),
+        (
+            &["node", "--ros-args", "-p", "reliable_scan:=maybe"],
+            &[],
+            &["reliable_scan", "true or false"],
+        ),
+        (
+            &["node", "--ros-args", "-p", "laser_topic:=/has space"],
+            &[],
+            &["topic", "/has space"],
+        ),
+        (
+            &["node", "--ros-args", "-r", "__ns:=robot//1"],
+            &[],
+            &["namespace"],
+        ),
+        (
+            &["node", "--ros-args", "-p", "scan_far:=30"],
+            &[],
+            &["scan_far", "trained with scan_far 10"],
+        ),
+        (
+            &["node", "--ros-args", "--params-file", "p.yaml"],
+            &[],
+            &["--params-file", "not supported"],
+        ),
+        (
+            &["node"],
+            &[("ROS_DOMAIN_ID", "999")],
+            &["ROS_DOMAIN_ID", "0 to 232"],
+        ),
+        (
+            &["node"],
+            &[("ROS_LOCALHOST_ONLY", "yes")],
+            &["ROS_LOCALHOST_ONLY"],
+        ),
         (&["latency", "--rate", "fast"], &[], &["--rate", "max"]),
         (&["latency", "--rate", "0"], &[], &["--rate 0"]),
         (&["latency", "--scans", "0"], &[], &["--scans"]),
-        (&["latency", "--model", "/nonexistent/m.onnx"], &[], &["no such file"]),
+        (
+            &["latency", "--model", "/nonexistent/m.onnx"],
+            &[],
+            &["no such file"],
+        ),
     ];
     for (args, env, needles) in bad {
         let out = frog_ros(args, env);
@@ -337,8 +386,15 @@ fn bag_tools_refuse_bad_input() {
     let d = dir.path();
     let data = dataset(d, "d.h5", frog_core::ScanGeometry::frog(), 30);
     let bag = d.join("b.mcap");
-    let out = frog_ros(&["h52bag", &data, "--out", bag.to_str().unwrap(), "-q"], &[]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = frog_ros(
+        &["h52bag", &data, "--out", bag.to_str().unwrap(), "-q"],
+        &[],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     std::fs::write(d.join("junk.mcap"), b"not an mcap file at all").unwrap();
     std::fs::create_dir(d.join("emptydir")).unwrap();
     std::fs::create_dir(d.join("sqlite")).unwrap();
@@ -346,14 +402,82 @@ fn bag_tools_refuse_bad_input() {
     let junk = d.join("junk.mcap");
     let x = d.join("x.h5");
     let cases: Vec<(Vec<String>, Vec<&str>)> = vec![
-        (vec!["bag2h5".into(), junk.display().to_string(), "--out".into(), x.display().to_string()], vec!["junk.mcap"]),
-        (vec!["bag2h5".into(), d.join("emptydir").display().to_string(), "--out".into(), x.display().to_string()], vec!["emptydir", "metadata.yaml"]),
-        (vec!["bag2h5".into(), d.join("sqlite").display().to_string(), "--out".into(), x.display().to_string()], vec!["sqlite3", "only MCAP"]),
-        (vec!["bag2h5".into(), bag.display().to_string(), "--out".into(), d.join("no/such/x.h5").display().to_string()], vec!["does not exist"]),
-        (vec!["replay".into(), bag.display().to_string(), "--npz".into(), d.join("r.npz").display().to_string(), "--score-threshold".into(), "2".into()], vec!["--score-threshold"]),
-        (vec!["replay".into(), bag.display().to_string(), "--npz".into(), d.join("r.npz").display().to_string(), "--model".into(), model("bad-output-name.onnx")], vec!["bad-output-name.onnx"]),
-        (vec!["h52bag".into(), d.join("missing.h5").display().to_string(), "--out".into(), d.join("y.mcap").display().to_string()], vec!["missing.h5"]),
-        (vec!["h52bag".into(), data.clone(), "--out".into(), d.join("no/such/y.mcap").display().to_string()], vec!["does not exist"]),
+        (
+            vec![
+                "bag2h5".into(),
+                junk.display().to_string(),
+                "--out".into(),
+                x.display().to_string(),
+            ],
+            vec!["junk.mcap"],
+        ),
+        (
+            vec![
+                "bag2h5".into(),
+                d.join("emptydir").display().to_string(),
+                "--out".into(),
+                x.display().to_string(),
+            ],
+            vec!["emptydir", "metadata.yaml"],
+        ),
+        (
+            vec![
+                "bag2h5".into(),
+                d.join("sqlite").display().to_string(),
+                "--out".into(),
+                x.display().to_string(),
+            ],
+            vec!["sqlite3", "only MCAP"],
+        ),
+        (
+            vec![
+                "bag2h5".into(),
+                bag.display().to_string(),
+                "--out".into(),
+                d.join("no/such/x.h5").display().to_string(),
+            ],
+            vec!["does not exist"],
+        ),
+        (
+            vec![
+                "replay".into(),
+                bag.display().to_string(),
+                "--npz".into(),
+                d.join("r.npz").display().to_string(),
+                "--score-threshold".into(),
+                "2".into(),
+            ],
+            vec!["--score-threshold"],
+        ),
+        (
+            vec![
+                "replay".into(),
+                bag.display().to_string(),
+                "--npz".into(),
+                d.join("r.npz").display().to_string(),
+                "--model".into(),
+                model("bad-output-name.onnx"),
+            ],
+            vec!["bad-output-name.onnx"],
+        ),
+        (
+            vec![
+                "h52bag".into(),
+                d.join("missing.h5").display().to_string(),
+                "--out".into(),
+                d.join("y.mcap").display().to_string(),
+            ],
+            vec!["missing.h5"],
+        ),
+        (
+            vec![
+                "h52bag".into(),
+                data.clone(),
+                "--out".into(),
+                d.join("no/such/y.mcap").display().to_string(),
+            ],
+            vec!["does not exist"],
+        ),
     ];
     for (args, needles) in cases {
         let args: Vec<&str> = args.iter().map(String::as_str).chain(["-q"]).collect();

@@ -49,9 +49,7 @@ fn evaluate(geometry: ScanGeometry, scans: usize, seed: u64) -> Counts {
             .unwrap();
         let start = data.circle_idx[i] as usize;
         let people = &data.circles[start..start + data.circle_num[i] as usize];
-        let near = |d: &Detection, p: &[f32; 6]| {
-            (d.x - p[0]).hypot(d.y - p[1]) <= 0.5
-        };
+        let near = |d: &Detection, p: &[f32; 6]| (d.x - p[0]).hypot(d.y - p[1]) <= 0.5;
         for p in people {
             let found = dets.iter().any(|d| near(d, p));
             c.people += 1;
@@ -62,7 +60,10 @@ fn evaluate(geometry: ScanGeometry, scans: usize, seed: u64) -> Counts {
             }
         }
         c.detections += dets.len();
-        c.true_detections += dets.iter().filter(|d| people.iter().any(|p| near(d, p))).count();
+        c.true_detections += dets
+            .iter()
+            .filter(|d| people.iter().any(|p| near(d, p)))
+            .count();
     }
     c
 }
@@ -81,7 +82,15 @@ fn report(name: &str, c: &Counts) -> (f64, f64) {
 fn full_turn_and_wide_scanners_find_people_where_they_are() {
     let frog = evaluate(ScanGeometry::frog(), 400, 11);
     let (frog_recall, frog_precision) = report("FROG 720/180", &frog);
-    let hokuyo = ScanGeometry::new(1081, -135f64.to_radians(), 270f64.to_radians() / 1080.0, 0.2, 10.0, 0.4).unwrap();
+    let hokuyo = ScanGeometry::new(
+        1081,
+        -135f64.to_radians(),
+        270f64.to_radians() / 1080.0,
+        0.2,
+        10.0,
+        0.4,
+    )
+    .unwrap();
     let wide = evaluate(hokuyo, 400, 12);
     let (wide_recall, wide_precision) = report("270 deg 1081 beams", &wide);
     let rplidar = ScanGeometry::new(720, -PI, TAU / 720.0, 0.2, 10.0, 0.4).unwrap();
@@ -101,15 +110,26 @@ fn full_turn_and_wide_scanners_find_people_where_they_are() {
     // (precision is low: at 1 degree per beam only people within about
     // 3 m get the 3 beams an annotation needs, yet the model also finds
     // people beyond; and the blocky upsampled scan adds clutter).
-    assert!(rp_recall > 0.5 && rp_precision > 0.1, "{rp_recall} {rp_precision}");
+    assert!(
+        rp_recall > 0.5 && rp_precision > 0.1,
+        "{rp_recall} {rp_precision}"
+    );
 }
 
 #[test]
 fn the_model_geometry_gives_detect_bits() {
     let g = ScanGeometry::frog();
-    let data = simulate(&SimConfig { scene_length: 20, ..SimConfig::new(g) }, 60, 5);
+    let data = simulate(
+        &SimConfig {
+            scene_length: 20,
+            ..SimConfig::new(g)
+        },
+        60,
+        5,
+    );
     let mut plain = Detector::load(&shipped(), &DetectorOptions::default()).unwrap();
-    let mut any = LaserScanDetector::new(Detector::load(&shipped(), &DetectorOptions::default()).unwrap());
+    let mut any =
+        LaserScanDetector::new(Detector::load(&shipped(), &DetectorOptions::default()).unwrap());
     for ranges in data.scans.chunks(720) {
         let want = plain.detect(ranges).unwrap();
         // As a driver sends it: f32 angles.
