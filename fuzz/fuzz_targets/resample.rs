@@ -16,7 +16,8 @@ fuzz_target!(|data: &[u8]| {
         .chunks_exact(4)
         .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
         .collect();
-    let Ok(layout) = ScanLayout::from_laser_scan(angle_min, angle_max, increment, ranges.len()) else {
+    let Ok(layout) = ScanLayout::from_laser_scan(angle_min, angle_max, increment, ranges.len())
+    else {
         return;
     };
     let model = ScanGeometry::frog();

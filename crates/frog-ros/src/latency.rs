@@ -9,10 +9,9 @@ use crate::msg::{Header, LaserScan, PersonDetectionList, Time};
 use crate::node::percentiles;
 use crate::params::{domain_id_from_env, localhost_only_from_env};
 use futures::StreamExt;
-use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::{
     qos::{History, WhenFull},
-    Context, MessageTypeName, Name, NodeName, NodeOptions, QosProfile,
+    MessageTypeName, Name, NodeName, NodeOptions, QosProfile,
 };
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -210,12 +209,7 @@ pub fn run_latency(
     let node_pid = node_process.0.id();
 
     let dds = |e: &dyn std::fmt::Debug| LatencyError::Dds(format!("{e:?}"));
-    let mut builder = DomainParticipantBuilder::new(domain);
-    if localhost_only {
-        builder = builder.with_only_networks([std::net::Ipv4Addr::LOCALHOST]);
-    }
-    let context = Context::from_domain_participant(builder.build().map_err(|e| dds(&e))?)
-        .map_err(|e| dds(&e))?;
+    let context = crate::node::dds_context(domain, localhost_only).map_err(LatencyError::Dds)?;
     let mut node = context
         .new_node(
             NodeName::new("/", "frog_latency_probe").map_err(|e| dds(&e))?,

@@ -437,6 +437,17 @@ pub fn load_detector(config: &NodeConfig) -> Result<LaserScanDetector, NodeError
     Ok(LaserScanDetector::new(detector))
 }
 
+/// A ROS 2 context on DDS domain `domain`, on loopback alone when
+/// `localhost_only` (what `ROS_LOCALHOST_ONLY=1` means); errors as text.
+pub fn dds_context(domain: u16, localhost_only: bool) -> Result<Context, String> {
+    let mut builder = DomainParticipantBuilder::new(domain);
+    if localhost_only {
+        builder = builder.with_only_networks([std::net::Ipv4Addr::LOCALHOST]);
+    }
+    let participant = builder.build().map_err(|e| format!("{e:?}"))?;
+    Context::from_domain_participant(participant).map_err(|e| format!("{e:?}"))
+}
+
 /// Runs the node until `shutdown` is set; returns its counts.
 pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSummary, NodeError> {
     let mut detector = load_detector(config)?;
@@ -455,12 +466,7 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
         detector.detector().score_threshold()
     );
     let dds = |e: &dyn std::fmt::Debug| NodeError::Dds(format!("{e:?}"));
-    let mut builder = DomainParticipantBuilder::new(config.domain_id);
-    if config.localhost_only {
-        builder = builder.with_only_networks([std::net::Ipv4Addr::LOCALHOST]);
-    }
-    let participant = builder.build().map_err(|e| dds(&e))?;
-    let context = Context::from_domain_participant(participant).map_err(|e| dds(&e))?;
+    let context = dds_context(config.domain_id, config.localhost_only).map_err(NodeError::Dds)?;
     let node_name = NodeName::new(&config.namespace, &config.node_name).map_err(|e| dds(&e))?;
     let mut node = context
         .new_node(node_name, NodeOptions::new().enable_rosout(true))
