@@ -25,7 +25,8 @@ def _fit_parser(sub) -> None:
         if f.name in {"model", "data", "val_data", "geometry", "out", "channels"}:
             continue
         flag = "--" + f.name.replace("_", "-")
-        p.add_argument(flag, type=type(getattr(defaults, f.name)), default=getattr(defaults, f.name))
+        p.add_argument(flag, type=type(getattr(defaults, f.name)), default=getattr(defaults, f.name),
+                       help="a .pt checkpoint or an exported fp32 .onnx model to start from (fine-tuning)" if f.name == "init" else None)
     p.add_argument("--channels", type=int, nargs=3, default=list(defaults.channels))
 
 

@@ -66,6 +66,9 @@ class FitConfig:
     threads: int = 0
     max_batches: int = 0
     """Stop each epoch after this many batches (0: no limit; smoke tests)."""
+    init: str = ""
+    """Start from these weights (a ``.pt`` checkpoint or an exported
+    ``.onnx`` model, e.g. a shipped one) instead of random ones: fine-tuning."""
 
 
 class Stop:
@@ -188,6 +191,89 @@ def _load_files(paths: list[str], split: int, geometry, geometry_name: str):
     return scans, circles
 
 
+def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, path: str | Path) -> str:
+    """Copy weights into ``model`` from a checkpoint or an exported ONNX
+    model of the same kind, geometry and channels; returns what was done.
+
+    An ONNX file keeps every tensor under its state-dict name, except
+    scalars the exporter folded into constants (LFE-PPN's ``sharpness``):
+    those are fitted so that the model reproduces the file's outputs under
+    ONNX Runtime, and the remaining difference is reported."""
+    path = Path(path)
+    if not path.is_file():
+        raise SystemExit(f"--init {path}: no such file")
+    own = model.state_dict()
+    if path.suffix != ".onnx":
+        saved = torch.load(path, map_location="cpu", weights_only=False)
+        if not isinstance(saved, dict) or "model" not in saved:
+            raise SystemExit(f"--init {path}: not a frog_train checkpoint (no 'model' entry)")
+        kind = saved.get("config", {}).get("model", config.model)
+        if kind != config.model:
+            raise SystemExit(f"--init {path}: a {kind} checkpoint, but --model is {config.model}")
+        try:
+            model.load_state_dict(saved["model"])
+        except RuntimeError as e:
+            raise SystemExit(f"--init {path}: its weights do not fit this network (--channels?): {e}") from None
+        return f"initial weights: {path} (checkpoint, every tensor)"
+    import onnx
+    from onnx import numpy_helper
+
+    try:
+        proto = onnx.load(str(path))
+    except Exception as e:  # noqa: BLE001 - onnx raises several types for a bad file
+        raise SystemExit(f"--init {path}: not an ONNX model ({e})") from None
+    meta = {p.key: p.value for p in proto.metadata_props}
+    if meta.get("kind") != config.model:
+        raise SystemExit(f"--init {path}: metadata kind {meta.get('kind')!r}, but --model is {config.model}")
+    if meta.get("num_beams") != str(geometry.num_beams):
+        raise SystemExit(f"--init {path}: a model for {meta.get('num_beams')} beams, but --geometry has {geometry.num_beams}")
+    if "quantization" in meta or any(n.op_type == "QuantizeLinear" for n in proto.graph.node):
+        raise SystemExit(f"--init {path}: a quantised model; start from its fp32 original")
+    tensors = {t.name: numpy_helper.to_array(t) for t in proto.graph.initializer}
+    loaded, missing = {}, []
+    for name, value in own.items():
+        if name in tensors and tuple(tensors[name].shape) == tuple(value.shape):
+            loaded[name] = torch.from_numpy(tensors[name].copy()).to(value.dtype)
+        elif name.endswith("num_batches_tracked"):
+            continue
+        else:
+            missing.append(name)
+    folded = {n for n, p in model.named_parameters() if n in missing and p.numel() == 1}
+    unfit = [n for n in missing if n not in folded]
+    if unfit:
+        raise SystemExit(f"--init {path}: these weights are not in the file or have other shapes (--channels?): {', '.join(unfit[:8])}")
+    model.load_state_dict(loaded, strict=False)
+    import onnxruntime as ort
+
+    scans = frog_py.simulate(16, seed=424_242, geometry=geometry, scene_length=8)["scans"]
+    x = frog_py.normalize(scans, geometry)[:, :, None]
+    want = torch.from_numpy(ort.InferenceSession(str(path)).run(None, {"scan": x})[0])
+    model.eval()
+    model.probabilities = True
+    params = [p for n, p in model.named_parameters() if n in folded]
+    try:
+        if params:
+            # A few scalars: quasi-Newton converges in a handful of steps.
+            optimizer = torch.optim.LBFGS(params, lr=1.0, max_iter=60, tolerance_change=1e-12, line_search_fn="strong_wolfe")
+
+            def closure():
+                optimizer.zero_grad()
+                loss = torch.mean((model(torch.from_numpy(x)) - want) ** 2)
+                loss.backward()
+                return loss
+
+            optimizer.step(closure)
+        with torch.no_grad():
+            error = float((model(torch.from_numpy(x)) - want).abs().max())
+    finally:
+        model.probabilities = False
+        model.train()
+    if not error < 1e-3:
+        raise SystemExit(f"--init {path}: the network rebuilt from it differs from the file's outputs by {error:.3g}")
+    fitted = f"; fitted {', '.join(sorted(folded))}" if folded else ""
+    return f"initial weights: {path} ({len(loaded)} tensors{fitted}; max output difference {error:.2e})"
+
+
 def _save(path: Path, state: dict) -> None:
     tmp = path.with_suffix(".tmp")
     torch.save(state, tmp)
@@ -222,7 +308,12 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
     if len(val[0]) == 0:
         raise SystemExit("no validation scans (split = 1 in the files, or --val-data): early stopping needs them")
 
-    model = build_model(config, geometry).to(device)
+    model = build_model(config, geometry)
+    if config.init and not resume:
+        report = load_initial_weights(model, config, geometry, config.init)
+        if lead:
+            print(report, flush=True)
+    model = model.to(device)
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     scheduler = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=config.lr_decay)
     state = {"epoch": 0, "batch": 0, "best_map": -1.0, "best_epoch": -1, "history": [], "stopped": False}

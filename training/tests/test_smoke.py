@@ -56,6 +56,50 @@ def test_fit_one_epoch_then_export_passes_the_contract(tmp_path, kind):
         fit(FitConfig(**{**config.__dict__, "epochs": 2, "batch_size": 16}), resume=True)
 
 
+def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):
+    """``--init M.onnx`` (fine-tuning a shipped model): the network rebuilt
+    from the file computes what the file computes, folded scalars fitted."""
+    import onnxruntime as ort
+
+    from frog_train.fit import build_model, load_initial_weights
+    from frog_train.geometry import geometry_from_text
+
+    config = FitConfig(model="lfe-ppn", out=str(tmp_path / "run"), epochs=1, epoch_scans=128, val_scans=32,
+                       threads=1, channels=(8, 16, 16))
+    fit(config)
+    # A sharpness the fresh network does not start with, so fitting it is tested.
+    saved = torch.load(tmp_path / "run" / "best.pt", weights_only=False)
+    saved["model"]["sharpness"] = torch.tensor(1.3)
+    torch.save(saved, tmp_path / "run" / "best.pt")
+    onnx_path = tmp_path / "m.onnx"
+    export(tmp_path / "run" / "best.pt", onnx_path)
+    geometry = geometry_from_text("frog")
+    net = build_model(config, geometry)
+    report = load_initial_weights(net, config, geometry, onnx_path)
+    assert "fitted sharpness" in report
+    assert abs(net.sharpness.item() - 1.3) < 1e-2
+    net.eval()
+    net.probabilities = True
+    x = frog_py.normalize(frog_py.simulate(5, seed=3)["scans"])[:, :, None]
+    with torch.no_grad():
+        got = net(torch.from_numpy(x)).numpy()
+    want = ort.InferenceSession(str(onnx_path)).run(None, {"scan": x})[0]
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-4)
+    # The checkpoint itself loads too; wrong kinds, widths and files are refused.
+    load_initial_weights(build_model(config, geometry), config, geometry, tmp_path / "run" / "best.pt")
+    peaks = FitConfig(model="lfe-peaks", channels=(8, 16, 16))
+    with pytest.raises(SystemExit, match="kind 'lfe-ppn', but --model is lfe-peaks"):
+        load_initial_weights(build_model(peaks, geometry), peaks, geometry, onnx_path)
+    wide = FitConfig(model="lfe-ppn", channels=(8, 16, 32))
+    with pytest.raises(SystemExit, match="--channels"):
+        load_initial_weights(build_model(wide, geometry), wide, geometry, onnx_path)
+    with pytest.raises(SystemExit, match="no such file"):
+        load_initial_weights(net, config, geometry, tmp_path / "missing.onnx")
+    (tmp_path / "junk.onnx").write_bytes(b"not a model")
+    with pytest.raises(SystemExit, match="not an ONNX model"):
+        load_initial_weights(net, config, geometry, tmp_path / "junk.onnx")
+
+
 def test_ddp_with_gloo_on_two_processes(tmp_path):
     """The same trainer under torchrun: 2 CPU processes, gloo, rank 0 writes."""
     import os

@@ -129,6 +129,21 @@ pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
                 "no relative_file_paths: which files hold the messages?".into(),
             ));
         }
+        // A bag's files live in its folder: an entry that is absolute or
+        // climbs out with `..` (a crafted or hand-edited metadata.yaml)
+        // would make us read some other file.
+        if let Some(outside) = names.iter().find(|n| {
+            Path::new(n).components().any(|c| {
+                !matches!(
+                    c,
+                    std::path::Component::Normal(_) | std::path::Component::CurDir
+                )
+            })
+        }) {
+            return Err(meta_err(format!(
+                "relative_file_paths lists {outside:?}, which is not a file inside the bag folder"
+            )));
+        }
         let files: Vec<PathBuf> = names.iter().map(|n| path.join(n)).collect();
         if let Some(missing) = files.iter().find(|f| !f.is_file()) {
             return Err(meta_err(format!(
@@ -178,8 +193,27 @@ fn yaml_scalar(text: &str, key: &str) -> Option<String> {
     })
 }
 
-/// The `- item` lines under `key:`.
+/// The `- item` lines under `key:`, or the items of a flow list
+/// `key: [a, 'b']` on the key's line.
 fn yaml_list(text: &str, key: &str) -> Vec<String> {
+    let unquote = |item: &str| {
+        item.trim()
+            .trim_matches(|c| c == '"' || c == '\'')
+            .to_string()
+    };
+    let flow = text.lines().find_map(|l| {
+        let rest = l.trim_start().strip_prefix(key)?.strip_prefix(':')?.trim();
+        rest.strip_prefix('[')?
+            .strip_suffix(']')
+            .map(str::to_string)
+    });
+    if let Some(items) = flow {
+        return items
+            .split(',')
+            .map(unquote)
+            .filter(|i| !i.is_empty())
+            .collect();
+    }
     let mut lines = text.lines();
     let Some(header) = lines.by_ref().find(|l| {
         l.trim_start()
@@ -684,5 +718,43 @@ mod tests {
             Some("mcap")
         );
         assert!(yaml_list(text, "nothing").is_empty());
+        let flow =
+            "rosbag2_bagfile_information:\n  relative_file_paths: [a_0.mcap, \"a_1.mcap\"]\n";
+        assert_eq!(
+            yaml_list(flow, "relative_file_paths"),
+            vec!["a_0.mcap", "a_1.mcap"]
+        );
+        assert!(yaml_list("relative_file_paths: []\n", "relative_file_paths").is_empty());
+    }
+
+    #[test]
+    fn metadata_naming_files_outside_the_bag_is_refused() {
+        let dir = std::env::temp_dir().join(format!("frog-bag-escape-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("bag")).unwrap();
+        std::fs::write(dir.join("outside.mcap"), b"").unwrap();
+        std::fs::write(dir.join("bag").join("inside.mcap"), b"").unwrap();
+        let outside = dir.join("outside.mcap").display().to_string();
+        for entry in ["../outside.mcap", outside.as_str(), "./../outside.mcap"] {
+            std::fs::write(
+                dir.join("bag").join("metadata.yaml"),
+                format!("rosbag2_bagfile_information:\n  storage_identifier: mcap\n  relative_file_paths:\n    - {entry}\n"),
+            )
+            .unwrap();
+            let err = bag_files(&dir.join("bag")).unwrap_err().to_string();
+            assert!(
+                err.contains("not a file inside the bag folder"),
+                "{entry}: {err}"
+            );
+        }
+        std::fs::write(
+            dir.join("bag").join("metadata.yaml"),
+            "rosbag2_bagfile_information:\n  storage_identifier: mcap\n  relative_file_paths: [./inside.mcap]\n",
+        )
+        .unwrap();
+        assert_eq!(
+            bag_files(&dir.join("bag")).unwrap(),
+            vec![dir.join("bag").join("./inside.mcap")]
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
