@@ -59,6 +59,10 @@ class FitConfig:
     scene_length: int = 10
     positive_overlap: float = 0.25
     regression_weight: float = 1.0
+    objectness_range_reference: float = 2.0
+    """LFE-PPN: positive anchors weigh (anchor distance / this, in metres)
+    in the objectness BCE, so far people (few anchors) count about as much
+    as near ones (many); 0: unweighted, the paper's loss."""
     dropout: float = 0.1
     range_dropout: float = 0.02
     channels: tuple[int, int, int] = (32, 64, 128)
@@ -352,6 +356,9 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
             flush=True,
         )
     Stop.install()
+    positive_weight = None
+    if config.model == "lfe-ppn" and config.objectness_range_reference > 0:
+        positive_weight = torch.from_numpy(grid.anchor_distances() / config.objectness_range_reference).float().to(device)
 
     def checkpoint(path: Path) -> None:
         if lead:
@@ -382,7 +389,7 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
             target = _targets(config, batch, geometry, grid, device)
             y = net(x)
             if config.model == "lfe-ppn":
-                loss, _, _ = ppn_loss(y, target, config.regression_weight)
+                loss, _, _ = ppn_loss(y, target, config.regression_weight, positive_weight)
             else:
                 loss = segmentation_loss(y, target)
             optimizer.zero_grad(set_to_none=True)

@@ -20,10 +20,24 @@ def bce_dice(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return F.binary_cross_entropy_with_logits(logits, target) + dice_loss(logits, target)
 
 
-def ppn_loss(grid: torch.Tensor, target: torch.Tensor, regression_weight: float = 1.0):
+def ppn_loss(grid: torch.Tensor, target: torch.Tensor, regression_weight: float = 1.0,
+             positive_weight: torch.Tensor | None = None):
     """``grid`` ``(B, S, A, 3)`` with an objectness logit, ``target`` from
-    ``AnchorGrid.encode``. Returns ``(total, objectness, regression)``."""
-    objectness = bce_dice(grid[..., 0], target[..., 0])
+    ``AnchorGrid.encode``. Returns ``(total, objectness, regression)``.
+
+    ``positive_weight`` ``(A,)``: the BCE weight of a positive anchor at each
+    anchor distance (negatives weigh 1). A person's positive anchors are the
+    polar cells within 1.5 radii of it, and a cell's width grows with its
+    distance: a person at 1.5 m has about 110 of them, one at 9.5 m about
+    16. Weighting positives by their distance makes every person count about
+    the same, where the plain loss taught the network that far people hardly
+    matter (it found 11% of those beyond 8 m, LFE-Peaks 48%)."""
+    logits, labels = grid[..., 0], target[..., 0]
+    if positive_weight is None:
+        objectness = bce_dice(logits, labels)
+    else:
+        weight = torch.where(labels > 0.5, positive_weight.to(logits.dtype), torch.ones_like(logits))
+        objectness = F.binary_cross_entropy_with_logits(logits, labels, weight=weight) + dice_loss(logits, labels)
     positive = target[..., 0] > 0.5
     if positive.any():
         regression = F.smooth_l1_loss(grid[..., 1:][positive], target[..., 1:][positive], beta=SMOOTH_L1_BETA)

@@ -56,6 +56,28 @@ def test_fit_one_epoch_then_export_passes_the_contract(tmp_path, kind):
         fit(FitConfig(**{**config.__dict__, "epochs": 2, "batch_size": 16}), resume=True)
 
 
+def test_range_weighted_objectness_weighs_positives_only():
+    from torch.nn import functional as F
+
+    from frog_train.losses import dice_loss, ppn_loss
+
+    g = torch.Generator().manual_seed(0)
+    grid = torch.randn(2, 4, 3, 3, generator=g)
+    target = torch.zeros(2, 4, 3, 3)
+    target[0, 1, 2, 0] = 1.0
+    target[1, 3, 0, 0] = 1.0
+    plain, _, _ = ppn_loss(grid, target)
+    ones, _, _ = ppn_loss(grid, target, positive_weight=torch.ones(3))
+    torch.testing.assert_close(plain, ones)
+    weights = torch.tensor([0.5, 1.0, 4.0])
+    got, objectness, _ = ppn_loss(grid, target, positive_weight=weights)
+    logits, labels = grid[..., 0], target[..., 0]
+    per_anchor = F.binary_cross_entropy_with_logits(logits, labels, reduction="none")
+    per_anchor[0, 1, 2] *= 4.0
+    per_anchor[1, 3, 0] *= 0.5
+    torch.testing.assert_close(objectness, per_anchor.mean() + dice_loss(logits, labels))
+
+
 def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):
     """``--init M.onnx`` (fine-tuning a shipped model): the network rebuilt
     from the file computes what the file computes, folded scalars fitted."""
