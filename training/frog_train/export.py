@@ -28,7 +28,7 @@ OUTPUT_NAMES = {"lfe-ppn": "grid", "lfe-peaks": "confidence"}
 
 
 def load_checkpoint(path: str | Path):
-    saved = torch.load(path, map_location="cpu", weights_only=False)
+    saved = torch.load(path, map_location="cpu", weights_only=True)
     config = FitConfig(**{**saved["config"], "channels": tuple(saved["config"]["channels"])})
     geometry = geometry_from_text(config.geometry)
     model = build_model(config, geometry)
@@ -59,7 +59,8 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
         "far": repr(g["far"]),
         "person_radius": repr(g["person_radius"]),
         "score_threshold": repr(float(threshold)),
-        "training_data": f"{data}; seed {config.seed}; {state['epoch']} epochs of {config.epoch_scans} scans",
+        "training_data": f"{data}; seed {config.seed}; {state['epoch']} epochs of {config.epoch_scans} scans"
+        + (f"; fine-tuned from {Path(config.init).name}" if config.init else ""),
         "validation": json.dumps(best) if best else "{}",
         "producer": "frog_train export",
     }

@@ -195,30 +195,77 @@ def _load_files(paths: list[str], split: int, geometry, geometry_name: str):
     return scans, circles
 
 
+def _same_geometry(recorded: dict, geometry) -> list[str]:
+    """The fields of a recorded geometry (checkpoint or ONNX metadata) that
+    differ from ``geometry``."""
+    want = geometry_record(geometry)
+    differ = []
+    for key, value in want.items():
+        got = recorded.get(key)
+        try:
+            same = got is not None and abs(float(got) - float(value)) <= 1e-6 * max(1.0, abs(float(value)))
+        except (TypeError, ValueError):
+            same = False
+        if not same:
+            differ.append(f"{key} {got} (--geometry: {value})")
+    return differ
+
+
+def _own_tensors(model: torch.nn.Module) -> dict:
+    """What an initialisation replaces: the parameters and batch-norm
+    statistics. Buffers computed from the geometry (anchor distances, beam
+    offsets) are this run's own."""
+    derived = {n for n, _ in model.named_buffers() if not n.rsplit(".", 1)[-1].startswith(("running_", "num_batches"))}
+    return {n: v for n, v in model.state_dict().items() if n not in derived}
+
+
+def _refuse_non_finite(path: Path, weights: dict) -> None:
+    """A diverged run's weights (NaN, inf) would train to NaN silently."""
+    bad = [n for n, v in weights.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    if bad:
+        raise SystemExit(f"--init {path}: non-finite weights (a diverged run?): {', '.join(bad[:6])}")
+
+
 def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, path: str | Path) -> str:
-    """Copy weights into ``model`` from a checkpoint or an exported ONNX
+    """Copy weights into ``model`` from a checkpoint or an exported fp32 ONNX
     model of the same kind, geometry and channels; returns what was done.
 
     An ONNX file keeps every tensor under its state-dict name, except
     scalars the exporter folded into constants (LFE-PPN's ``sharpness``):
     those are fitted so that the model reproduces the file's outputs under
-    ONNX Runtime, and the remaining difference is reported."""
+    ONNX Runtime, and the remaining difference is reported (and refused
+    above 1e-3)."""
     path = Path(path)
     if not path.is_file():
-        raise SystemExit(f"--init {path}: no such file")
-    own = model.state_dict()
-    if path.suffix != ".onnx":
-        saved = torch.load(path, map_location="cpu", weights_only=False)
-        if not isinstance(saved, dict) or "model" not in saved:
-            raise SystemExit(f"--init {path}: not a frog_train checkpoint (no 'model' entry)")
+        raise SystemExit(f"--init {path}: {'a directory, expected a file' if path.is_dir() else 'no such file'}")
+    own = _own_tensors(model)
+    if path.suffix.lower() != ".onnx":
+        try:
+            saved = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as e:  # noqa: BLE001 - pickle and zip errors of many types
+            raise SystemExit(f"--init {path}: not a frog_train checkpoint (.pt) nor an .onnx model ({e})") from None
+        if not isinstance(saved, dict) or not isinstance(saved.get("model"), dict):
+            raise SystemExit(f"--init {path}: not a frog_train checkpoint (no 'model' weights in it)")
+        if not isinstance(saved.get("config", {}), dict) or not isinstance(saved.get("geometry", {}), dict):
+            raise SystemExit(f"--init {path}: not a frog_train checkpoint ('config' and 'geometry' must be records)")
+        if not all(isinstance(v, torch.Tensor) for v in saved["model"].values()):
+            raise SystemExit(f"--init {path}: not a frog_train checkpoint ('model' holds something other than tensors)")
         kind = saved.get("config", {}).get("model", config.model)
         if kind != config.model:
             raise SystemExit(f"--init {path}: a {kind} checkpoint, but --model is {config.model}")
-        try:
-            model.load_state_dict(saved["model"])
-        except RuntimeError as e:
-            raise SystemExit(f"--init {path}: its weights do not fit this network (--channels?): {e}") from None
-        return f"initial weights: {path} (checkpoint, every tensor)"
+        if "geometry" in saved and (differ := _same_geometry(saved["geometry"], geometry)):
+            raise SystemExit(f"--init {path}: trained for another sensor: {'; '.join(differ)}")
+        weights = {n: v for n, v in saved["model"].items() if n in own}
+        absent = [n for n in own if n not in weights]
+        shapes = [n for n, v in weights.items() if tuple(v.shape) != tuple(own[n].shape)]
+        if absent or shapes:
+            raise SystemExit(
+                f"--init {path}: its weights do not fit this network (other --channels?): "
+                f"{'missing ' + ', '.join(absent[:6]) if absent else ''}{' other shapes ' + ', '.join(shapes[:6]) if shapes else ''}"
+            )
+        _refuse_non_finite(path, weights)
+        model.load_state_dict(weights, strict=False)
+        return f"initial weights: {path} (checkpoint, {len(weights)} tensors)"
     import onnx
     from onnx import numpy_helper
 
@@ -229,9 +276,9 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
     meta = {p.key: p.value for p in proto.metadata_props}
     if meta.get("kind") != config.model:
         raise SystemExit(f"--init {path}: metadata kind {meta.get('kind')!r}, but --model is {config.model}")
-    if meta.get("num_beams") != str(geometry.num_beams):
-        raise SystemExit(f"--init {path}: a model for {meta.get('num_beams')} beams, but --geometry has {geometry.num_beams}")
-    if "quantization" in meta or any(n.op_type == "QuantizeLinear" for n in proto.graph.node):
+    if differ := _same_geometry(meta, geometry):
+        raise SystemExit(f"--init {path}: a model for another sensor (metadata): {'; '.join(differ)}")
+    if "quantization" in meta or any(n.op_type in ("QuantizeLinear", "DequantizeLinear") for n in proto.graph.node):
         raise SystemExit(f"--init {path}: a quantised model; start from its fp32 original")
     tensors = {t.name: numpy_helper.to_array(t) for t in proto.graph.initializer}
     loaded, missing = {}, []
@@ -245,17 +292,27 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
     folded = {n for n, p in model.named_parameters() if n in missing and p.numel() == 1}
     unfit = [n for n in missing if n not in folded]
     if unfit:
-        raise SystemExit(f"--init {path}: these weights are not in the file or have other shapes (--channels?): {', '.join(unfit[:8])}")
+        raise SystemExit(
+            f"--init {path}: these weights are not in the file or have other shapes (other --channels?): {', '.join(unfit[:8])}"
+        )
+    _refuse_non_finite(path, loaded)
     model.load_state_dict(loaded, strict=False)
     import onnxruntime as ort
 
     scans = frog_py.simulate(16, seed=424_242, geometry=geometry, scene_length=8)["scans"]
     x = frog_py.normalize(scans, geometry)[:, :, None]
-    want = torch.from_numpy(ort.InferenceSession(str(path)).run(None, {"scan": x})[0])
+    try:
+        session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        want = torch.from_numpy(session.run(None, {"scan": x})[0])
+    except Exception as e:  # noqa: BLE001 - onnxruntime's own exception types
+        raise SystemExit(f"--init {path}: ONNX Runtime cannot run it on {geometry.num_beams}-beam scans ({e})") from None
     model.eval()
     model.probabilities = True
     params = [p for n, p in model.named_parameters() if n in folded]
+    trainable = {n: p.requires_grad for n, p in model.named_parameters()}
     try:
+        for n, p in model.named_parameters():
+            p.requires_grad_(n in folded)
         if params:
             # A few scalars: quasi-Newton converges in a handful of steps.
             optimizer = torch.optim.LBFGS(params, lr=1.0, max_iter=60, tolerance_change=1e-12, line_search_fn="strong_wolfe")
@@ -268,8 +325,12 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
 
             optimizer.step(closure)
         with torch.no_grad():
-            error = float((model(torch.from_numpy(x)) - want).abs().max())
+            got = model(torch.from_numpy(x))
+            error = float((got - want).abs().max()) if got.shape == want.shape else math.inf
     finally:
+        for n, p in model.named_parameters():
+            p.requires_grad_(trainable[n])
+            p.grad = None
         model.probabilities = False
         model.train()
     if not error < 1e-3:
@@ -325,7 +386,7 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
     if resume:
         if not last.exists():
             raise SystemExit(f"--resume: no checkpoint at {last}")
-        saved = torch.load(last, map_location=device, weights_only=False)
+        saved = torch.load(last, map_location=device, weights_only=True)
         # What decides the data order and the network must not change
         # under a resumed run (the batches skipped would be the wrong ones).
         fixed = ["model", "data", "geometry", "seed", "epoch_scans", "batch_size", "scene_length", "channels", "val_data"]
@@ -333,6 +394,12 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         changed = [k for k in fixed if k in before and list(np.atleast_1d(before[k])) != list(np.atleast_1d(asdict(config)[k]))]
         if changed:
             raise SystemExit(f"--resume: {', '.join(changed)} differ from the run in {last}; start a new --out instead")
+        # The loss of the run, not of this command line's defaults (runs from
+        # before the option existed had the unweighted loss).
+        reference = float(before.get("objectness_range_reference", 0.0))
+        if reference != config.objectness_range_reference and lead:
+            print(f"--resume: objectness_range_reference {reference} as the run in {last} had it", flush=True)
+        config.objectness_range_reference = reference
         model.load_state_dict(saved["model"])
         optimizer.load_state_dict(saved["optimizer"])
         scheduler.load_state_dict(saved["scheduler"])
@@ -356,6 +423,8 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
             flush=True,
         )
     Stop.install()
+    if not config.objectness_range_reference >= 0:
+        raise SystemExit(f"--objectness-range-reference {config.objectness_range_reference}: expected metres >= 0 (0: unweighted)")
     positive_weight = None
     if config.model == "lfe-ppn" and config.objectness_range_reference > 0:
         positive_weight = torch.from_numpy(grid.anchor_distances() / config.objectness_range_reference).float().to(device)
@@ -375,6 +444,18 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
                 },
             )
 
+    if config.init and state["epoch"] == 0 and state["batch"] == 0 and not state["history"] and lead:
+        # The starting weights are the first candidate: fine-tuning that
+        # never beats them leaves them as best.pt, and patience counts
+        # from them.
+        metrics = validate(model, config, geometry, grid, *val, device)
+        metrics.update(epoch=0, loss=None, scans_per_s=None, lr=optimizer.param_groups[0]["lr"], init=str(config.init))
+        state["history"].append(metrics)
+        state["best_map"] = 0.0 if math.isnan(metrics["map"]) else metrics["map"]
+        state["best_epoch"] = 0
+        checkpoint(out / "best.pt")
+        (out / "history.json").write_text(json.dumps(state["history"], indent=1))
+        print(f"epoch 0 (--init {config.init}): val mAP {metrics['map']:.4f} (AP@0.5 {metrics['ap_05']:.4f})", flush=True)
     while state["epoch"] < config.epochs:
         epoch = state["epoch"]
         scans, circles = _epoch_data(config, geometry, epoch, rank, world, files)

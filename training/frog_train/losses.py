@@ -29,9 +29,11 @@ def ppn_loss(grid: torch.Tensor, target: torch.Tensor, regression_weight: float 
     anchor distance (negatives weigh 1). A person's positive anchors are the
     polar cells within 1.5 radii of it, and a cell's width grows with its
     distance: a person at 1.5 m has about 110 of them, one at 9.5 m about
-    16. Weighting positives by their distance makes every person count about
-    the same, where the plain loss taught the network that far people hardly
-    matter (it found 11% of those beyond 8 m, LFE-Peaks 48%)."""
+    16. Weighting positives by their distance makes every person weigh about
+    the same in the BCE, where the plain loss taught the network that far
+    people hardly matter (it found 11% of those beyond 8 m, LFE-Peaks 48%).
+    The Dice term stays unweighted (a set overlap: it already counts each
+    positive cell once, whatever the range), and so does the regression."""
     logits, labels = grid[..., 0], target[..., 0]
     if positive_weight is None:
         objectness = bce_dice(logits, labels)

@@ -86,11 +86,11 @@ def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):
     from frog_train.fit import build_model, load_initial_weights
     from frog_train.geometry import geometry_from_text
 
-    config = FitConfig(model="lfe-ppn", out=str(tmp_path / "run"), epochs=1, epoch_scans=128, val_scans=32,
-                       threads=1, channels=(8, 16, 16))
+    config = FitConfig(model="lfe-ppn", out=str(tmp_path / "run"), epochs=1, epoch_scans=128, val_scans=96,
+                       val_seed=5, threads=1, channels=(8, 16, 16))
     fit(config)
     # A sharpness the fresh network does not start with, so fitting it is tested.
-    saved = torch.load(tmp_path / "run" / "best.pt", weights_only=False)
+    saved = torch.load(tmp_path / "run" / "best.pt", weights_only=True)
     saved["model"]["sharpness"] = torch.tensor(1.3)
     torch.save(saved, tmp_path / "run" / "best.pt")
     onnx_path = tmp_path / "m.onnx"
@@ -107,6 +107,17 @@ def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):
         got = net(torch.from_numpy(x)).numpy()
     want = ort.InferenceSession(str(onnx_path)).run(None, {"scan": x})[0]
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-4)
+    # fit --init: the starting weights are validated first (epoch 0), as
+    # the exported model scores them.
+    tuned = fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "tuned"), "init": str(onnx_path), "lr": 1e-9}))
+    assert [h["epoch"] for h in tuned["history"]] == [0, 1]
+    det = frog_py.Detector(onnx_path, score_threshold=0.01)
+    val = frog_py.simulate(config.val_scans, seed=config.val_seed, scene_length=50, val_fraction=0.0)
+    r = frog_py.evaluate(val["circles"], val["circle_idx"], val["circle_num"], *det.detect(val["scans"]))
+    assert r["ground_truth"] > 0 and np.isfinite(r["mean"]["ap"])
+    assert abs(tuned["history"][0]["map"] - r["mean"]["ap"]) < 1e-3
+    with pytest.raises(SystemExit, match="expected metres >= 0"):
+        fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "nan"), "objectness_range_reference": float("nan")}))
     # The checkpoint itself loads too; wrong kinds, widths and files are refused.
     load_initial_weights(build_model(config, geometry), config, geometry, tmp_path / "run" / "best.pt")
     peaks = FitConfig(model="lfe-peaks", channels=(8, 16, 16))
@@ -120,6 +131,21 @@ def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):
     (tmp_path / "junk.onnx").write_bytes(b"not a model")
     with pytest.raises(SystemExit, match="not an ONNX model"):
         load_initial_weights(net, config, geometry, tmp_path / "junk.onnx")
+    poisoned = torch.load(tmp_path / "run" / "best.pt", weights_only=True)
+    poisoned["model"]["out.bias"][0] = float("nan")
+    torch.save(poisoned, tmp_path / "nan.pt")
+    with pytest.raises(SystemExit, match="non-finite weights"):
+        load_initial_weights(build_model(config, geometry), config, geometry, tmp_path / "nan.pt")
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(SystemExit, match="not a frog_train checkpoint"):
+        load_initial_weights(net, config, geometry, tmp_path / "junk.pt")
+    # Another sensor with the same shapes (a 270-degree field of view over
+    # 720 beams): the anchors would sit at the wrong angles.
+    other = geometry_from_text("720,270,0.2,10")
+    with pytest.raises(SystemExit, match="another sensor"):
+        load_initial_weights(build_model(config, other), config, other, onnx_path)
+    with pytest.raises(SystemExit, match="another sensor"):
+        load_initial_weights(build_model(config, other), config, other, tmp_path / "run" / "best.pt")
 
 
 def test_ddp_with_gloo_on_two_processes(tmp_path):

@@ -98,6 +98,9 @@ impl BagMessage {
     }
 }
 
+/// The largest `metadata.yaml` read (rosbag2's are a few kB).
+const METADATA_LIMIT: u64 = 16 << 20;
+
 /// The `.mcap` files of a bag, in order.
 pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
     if path.is_file() {
@@ -113,54 +116,80 @@ pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
         path: metadata.clone(),
         reason,
     };
-    if metadata.is_file() {
-        let text = std::fs::read_to_string(&metadata).map_err(|e| meta_err(e.to_string()))?;
-        let storage = yaml_scalar(&text, "storage_identifier");
-        if let Some(storage) = storage.as_deref() {
+    // Canonical paths: a bag's files must live in its folder, links
+    // included (a crafted bag could otherwise make us read, and echo in
+    // errors, any file on the machine).
+    let folder = path.canonicalize().map_err(|e| BagError::Io {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    let inside = |p: &Path| p.canonicalize().ok().filter(|c| c.starts_with(&folder));
+    if std::fs::symlink_metadata(&metadata).is_ok() {
+        let Some(real) = inside(&metadata) else {
+            return Err(meta_err("a link to a file outside the bag folder".into()));
+        };
+        let info = std::fs::metadata(&real).map_err(|e| meta_err(e.to_string()))?;
+        if !info.is_file() {
+            return Err(meta_err("not a regular file".into()));
+        }
+        if info.len() > METADATA_LIMIT {
+            return Err(meta_err(format!(
+                "{} bytes: more than the {METADATA_LIMIT} a bag's metadata can need",
+                info.len()
+            )));
+        }
+        let text = std::fs::read_to_string(&real).map_err(|e| meta_err(e.to_string()))?;
+        let meta = Rosbag2Metadata::parse(&text).map_err(meta_err)?;
+        if let Some(storage) = meta.storage.as_deref() {
             if storage != "mcap" {
                 return Err(meta_err(format!(
-                    "storage {storage:?}: only MCAP bags are read (convert with `ros2 bag convert`)"
+                    "storage_identifier {storage:?}: only MCAP bags are read (convert with `ros2 bag convert`)"
                 )));
             }
         }
-        let names = yaml_list(&text, "relative_file_paths");
-        if names.is_empty() {
-            return Err(meta_err(
-                "no relative_file_paths: which files hold the messages?".into(),
-            ));
-        }
-        // A bag's files live in its folder: an entry that is absolute or
-        // climbs out with `..` (a crafted or hand-edited metadata.yaml)
-        // would make us read some other file.
-        if let Some(outside) = names.iter().find(|n| {
-            Path::new(n).components().any(|c| {
+        let mut files = Vec::with_capacity(meta.files.len());
+        for name in &meta.files {
+            let listed = Path::new(name);
+            if listed.components().any(|c| {
                 !matches!(
                     c,
                     std::path::Component::Normal(_) | std::path::Component::CurDir
                 )
-            })
-        }) {
-            return Err(meta_err(format!(
-                "relative_file_paths lists {outside:?}, which is not a file inside the bag folder"
-            )));
+            }) {
+                return Err(meta_err(format!(
+                    "relative_file_paths lists {name:?}, which is not a file inside the bag folder"
+                )));
+            }
+            let file = path.join(listed);
+            if std::fs::symlink_metadata(&file).is_err() {
+                return Err(meta_err(format!(
+                    "relative_file_paths lists {name:?} but {} does not exist",
+                    file.display()
+                )));
+            }
+            let Some(real) = inside(&file) else {
+                return Err(meta_err(format!(
+                    "relative_file_paths lists {name:?}, a link to a file outside the bag folder"
+                )));
+            };
+            if !real.is_file() {
+                return Err(meta_err(format!(
+                    "relative_file_paths lists {name:?}, which is not a regular file"
+                )));
+            }
+            if file.extension().and_then(|e| e.to_str()) != Some("mcap") {
+                return Err(meta_err(format!(
+                    "relative_file_paths lists {name:?}: only .mcap files are read"
+                )));
+            }
+            if files.iter().any(|(r, _)| r == &real) {
+                return Err(meta_err(format!(
+                    "relative_file_paths lists {name:?} twice: its messages would be read twice"
+                )));
+            }
+            files.push((real, file));
         }
-        let files: Vec<PathBuf> = names.iter().map(|n| path.join(n)).collect();
-        if let Some(missing) = files.iter().find(|f| !f.is_file()) {
-            return Err(meta_err(format!(
-                "it lists {} but that file does not exist",
-                missing.display()
-            )));
-        }
-        if let Some(other) = files
-            .iter()
-            .find(|f| f.extension().and_then(|e| e.to_str()) != Some("mcap"))
-        {
-            return Err(meta_err(format!(
-                "{}: only .mcap files are read",
-                other.display()
-            )));
-        }
-        return Ok(files);
+        return Ok(files.into_iter().map(|(_, f)| f).collect());
     }
     // No metadata: the folder's .mcap files in name order.
     let mut files: Vec<PathBuf> = std::fs::read_dir(path)
@@ -169,7 +198,10 @@ pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
             reason: e.to_string(),
         })?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().and_then(|e| e.to_str()) == Some("mcap") && p.is_file())
+        .filter(|p| {
+            p.extension().and_then(|e| e.to_str()) == Some("mcap")
+                && inside(p).is_some_and(|r| r.is_file())
+        })
         .collect();
     files.sort();
     if files.is_empty() {
@@ -181,68 +213,168 @@ pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
     Ok(files)
 }
 
-/// `key: value` anywhere in a YAML text (rosbag2's metadata is simple).
-fn yaml_scalar(text: &str, key: &str) -> Option<String> {
-    text.lines().find_map(|line| {
-        let rest = line.trim_start().strip_prefix(key)?.strip_prefix(':')?;
-        Some(
-            rest.trim()
-                .trim_matches(|c| c == '"' || c == '\'')
-                .to_string(),
-        )
-    })
+/// What we read of a rosbag2 `metadata.yaml`: the direct children
+/// `storage_identifier` and `relative_file_paths` of the top-level
+/// `rosbag2_bagfile_information` mapping (keys of the same name nested
+/// deeper, e.g. under `custom_data`, are not these). A YAML subset: block
+/// mappings, block or one-line flow sequences, plain or quoted scalars,
+/// comments; rosbag2 writes nothing else there.
+#[derive(Debug, PartialEq)]
+struct Rosbag2Metadata {
+    storage: Option<String>,
+    files: Vec<String>,
 }
 
-/// The `- item` lines under `key:`, or the items of a flow list
-/// `key: [a, 'b']` on the key's line.
-fn yaml_list(text: &str, key: &str) -> Vec<String> {
-    let unquote = |item: &str| {
-        item.trim()
-            .trim_matches(|c| c == '"' || c == '\'')
-            .to_string()
-    };
-    let flow = text.lines().find_map(|l| {
-        let rest = l.trim_start().strip_prefix(key)?.strip_prefix(':')?.trim();
-        rest.strip_prefix('[')?
-            .strip_suffix(']')
-            .map(str::to_string)
-    });
-    if let Some(items) = flow {
-        return items
-            .split(',')
-            .map(unquote)
-            .filter(|i| !i.is_empty())
+impl Rosbag2Metadata {
+    fn parse(text: &str) -> Result<Self, String> {
+        // Lines without comments, with their indent (tabs count as one).
+        let lines: Vec<(usize, &str)> = text
+            .lines()
+            .map(|l| l.trim_start_matches('\u{feff}'))
+            .map(strip_comment)
+            .filter(|l| !l.trim().is_empty())
+            .map(|l| (l.len() - l.trim_start().len(), l.trim()))
             .collect();
-    }
-    let mut lines = text.lines();
-    let Some(header) = lines.by_ref().find(|l| {
-        l.trim_start()
-            .strip_prefix(key)
-            .is_some_and(|r| r.trim() == ":")
-    }) else {
-        return Vec::new();
-    };
-    let indent = header.len() - header.trim_start().len();
-    let mut items = Vec::new();
-    for line in lines {
-        let trimmed = line.trim_start();
-        let this_indent = line.len() - trimmed.len();
-        if let Some(item) = trimmed.strip_prefix("- ") {
-            if this_indent >= indent {
-                items.push(
-                    item.trim()
-                        .trim_matches(|c| c == '"' || c == '\'')
-                        .to_string(),
-                );
+        let Some(root) = lines.iter().position(|&(indent, l)| {
+            indent == 0 && key_value(l).is_some_and(|(k, _)| k == "rosbag2_bagfile_information")
+        }) else {
+            return Err(
+                "no top-level rosbag2_bagfile_information: not a rosbag2 metadata file".into(),
+            );
+        };
+        let body = &lines[root + 1..];
+        let Some(&(child, _)) = body.first().filter(|(i, _)| *i > 0) else {
+            return Err("rosbag2_bagfile_information is empty".into());
+        };
+        let (mut storage, mut files) = (None, None);
+        let mut k = 0;
+        while k < body.len() && body[k].0 >= child {
+            let (indent, line) = body[k];
+            k += 1;
+            if indent != child {
                 continue;
             }
+            let Some((key, value)) = key_value(line) else {
+                continue;
+            };
+            match key {
+                "storage_identifier" => storage = Some(unquote(value)?),
+                "relative_file_paths" => {
+                    if files.is_some() {
+                        return Err("relative_file_paths appears twice".into());
+                    }
+                    let items = if value.is_empty() {
+                        // A block sequence: `- item` lines, indented more
+                        // than the key or at its indent (both are YAML).
+                        let mut items = Vec::new();
+                        while k < body.len() && body[k].0 >= child {
+                            let item = body[k].1;
+                            let Some(rest) = item
+                                .strip_prefix('-')
+                                .filter(|r| r.is_empty() || r.starts_with([' ', '\t']))
+                            else {
+                                if body[k].0 == child {
+                                    break;
+                                }
+                                return Err(format!(
+                                    "relative_file_paths: expected `- name` lines, found {item:?}"
+                                ));
+                            };
+                            items.push(unquote(rest.trim())?);
+                            k += 1;
+                        }
+                        items
+                    } else if let Some(inner) = value.strip_prefix('[') {
+                        let Some(inner) = inner.strip_suffix(']') else {
+                            return Err(format!(
+                                "relative_file_paths: a flow list must close on its line, found {value:?}"
+                            ));
+                        };
+                        split_flow(inner)?
+                    } else {
+                        return Err(format!(
+                            "relative_file_paths: expected a list of file names, found {value:?}"
+                        ));
+                    };
+                    files = Some(items);
+                }
+                _ => {}
+            }
         }
-        if trimmed.is_empty() {
-            continue;
+        let files = files.ok_or("no relative_file_paths under rosbag2_bagfile_information: which files hold the messages?")?;
+        if files.is_empty() || files.iter().any(|f| f.is_empty()) {
+            return Err("relative_file_paths lists no file (or an empty name)".into());
         }
-        break;
+        Ok(Self { storage, files })
     }
-    items
+}
+
+/// The line without a ` #` comment outside quotes.
+fn strip_comment(line: &str) -> &str {
+    let mut quote = None;
+    let mut previous = ' ';
+    for (i, c) in line.char_indices() {
+        match quote {
+            Some(q) if c == q => quote = None,
+            Some(_) => {}
+            None if c == '"' || c == '\'' => quote = Some(c),
+            None if c == '#' && (previous == ' ' || previous == '\t' || i == 0) => {
+                return &line[..i]
+            }
+            None => {}
+        }
+        previous = c;
+    }
+    line
+}
+
+/// `key: value` (value may be empty); quoted keys are not used by rosbag2.
+fn key_value(line: &str) -> Option<(&str, &str)> {
+    let (key, value) = line.split_once(':')?;
+    if !(value.is_empty() || value.starts_with([' ', '\t'])) {
+        return None;
+    }
+    Some((key.trim(), value.trim()))
+}
+
+/// A plain or quoted scalar.
+fn unquote(value: &str) -> Result<String, String> {
+    let v = value.trim();
+    for q in ['"', '\''] {
+        if let Some(rest) = v.strip_prefix(q) {
+            return rest
+                .strip_suffix(q)
+                .map(str::to_string)
+                .ok_or_else(|| format!("unbalanced quotes in {v:?}"));
+        }
+    }
+    if v.ends_with(['"', '\'']) {
+        return Err(format!("unbalanced quotes in {v:?}"));
+    }
+    Ok(v.to_string())
+}
+
+/// The items of a one-line flow sequence's inside, split at commas outside quotes.
+fn split_flow(inner: &str) -> Result<Vec<String>, String> {
+    let mut items = Vec::new();
+    let (mut start, mut quote) = (0, None);
+    for (i, c) in inner.char_indices() {
+        match quote {
+            Some(q) if c == q => quote = None,
+            Some(_) => {}
+            None if c == '"' || c == '\'' => quote = Some(c),
+            None if c == ',' => {
+                items.push(unquote(&inner[start..i])?);
+                start = i + 1;
+            }
+            None => {}
+        }
+    }
+    let last = inner[start..].trim();
+    if !last.is_empty() || !items.is_empty() {
+        items.push(unquote(last)?);
+    }
+    Ok(items)
 }
 
 /// Every message of a bag in file order, safely.
@@ -706,30 +838,48 @@ impl Drop for BagWriter {
 mod tests {
     use super::*;
 
+    fn files(text: &str) -> Result<Vec<String>, String> {
+        Rosbag2Metadata::parse(text).map(|m| m.files)
+    }
+
     #[test]
-    fn yaml_list_reads_rosbag2_metadata() {
-        let text = "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n  relative_file_paths:\n    - a_0.mcap\n    - 'a_1.mcap'\n  files:\n    - path: a_0.mcap\n";
+    fn rosbag2_metadata_is_read_from_its_own_mapping() {
+        let text = "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n  relative_file_paths:\n    - a_0.mcap\n    # a comment between items\n    - 'a_1.mcap'  # and after one\n  files:\n    - path: a_0.mcap\n  custom_data:\n    relative_file_paths: [x.mcap]\n";
+        let meta = Rosbag2Metadata::parse(text).unwrap();
+        assert_eq!(meta.files, vec!["a_0.mcap", "a_1.mcap"]);
+        assert_eq!(meta.storage.as_deref(), Some("mcap"));
+        // Items at the key's own indent are a block sequence too; CRLF.
+        let text = "rosbag2_bagfile_information:\r\n  storage_identifier: mcap # default\r\n  relative_file_paths:\r\n  - a_0.mcap\r\n  - \"b 1.mcap\"\r\n  duration: 5\r\n";
+        let meta = Rosbag2Metadata::parse(text).unwrap();
+        assert_eq!(meta.files, vec!["a_0.mcap", "b 1.mcap"]);
+        assert_eq!(meta.storage.as_deref(), Some("mcap"));
+        // Flow lists: quotes keep commas, comments after the list.
         assert_eq!(
-            yaml_list(text, "relative_file_paths"),
-            vec!["a_0.mcap", "a_1.mcap"]
+            files("rosbag2_bagfile_information:\n  relative_file_paths: [a_0.mcap, 'a,1.mcap', \"c.mcap\"]  # three\n").unwrap(),
+            vec!["a_0.mcap", "a,1.mcap", "c.mcap"]
         );
-        assert_eq!(
-            yaml_scalar(text, "storage_identifier").as_deref(),
-            Some("mcap")
-        );
-        assert!(yaml_list(text, "nothing").is_empty());
-        let flow =
-            "rosbag2_bagfile_information:\n  relative_file_paths: [a_0.mcap, \"a_1.mcap\"]\n";
-        assert_eq!(
-            yaml_list(flow, "relative_file_paths"),
-            vec!["a_0.mcap", "a_1.mcap"]
-        );
-        assert!(yaml_list("relative_file_paths: []\n", "relative_file_paths").is_empty());
+        // A nested key of the same name is not the bag's list.
+        let nested = "rosbag2_bagfile_information:\n  custom_data:\n    relative_file_paths:\n      - x.mcap\n";
+        assert!(files(nested)
+            .unwrap_err()
+            .contains("no relative_file_paths"));
+        for (text, why) in [
+            ("rosbag2_bagfile_information:\n  relative_file_paths: []\n", "lists no file"),
+            ("rosbag2_bagfile_information:\n  relative_file_paths: [a.mcap,\n    b.mcap]\n", "must close on its line"),
+            ("rosbag2_bagfile_information:\n  relative_file_paths: a.mcap\n", "expected a list"),
+            ("rosbag2_bagfile_information:\n  relative_file_paths:\n    - \"a.mcap'\n", "unbalanced quotes"),
+            ("version: 5\n", "no top-level rosbag2_bagfile_information"),
+            ("rosbag2_bagfile_information:\n  relative_file_paths:\n    - a.mcap\n  relative_file_paths:\n    - b.mcap\n", "appears twice"),
+        ] {
+            let err = files(text).unwrap_err();
+            assert!(err.contains(why), "{text:?}: {err}");
+        }
     }
 
     #[test]
     fn metadata_naming_files_outside_the_bag_is_refused() {
         let dir = std::env::temp_dir().join(format!("frog-bag-escape-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(dir.join("bag")).unwrap();
         std::fs::write(dir.join("outside.mcap"), b"").unwrap();
         std::fs::write(dir.join("bag").join("inside.mcap"), b"").unwrap();
@@ -746,15 +896,55 @@ mod tests {
                 "{entry}: {err}"
             );
         }
-        std::fs::write(
-            dir.join("bag").join("metadata.yaml"),
-            "rosbag2_bagfile_information:\n  storage_identifier: mcap\n  relative_file_paths: [./inside.mcap]\n",
-        )
-        .unwrap();
+        let meta = |list: &str| {
+            std::fs::write(
+                dir.join("bag").join("metadata.yaml"),
+                format!("rosbag2_bagfile_information:\n  storage_identifier: mcap\n  relative_file_paths: {list}\n"),
+            )
+            .unwrap()
+        };
+        meta("[./inside.mcap]");
         assert_eq!(
             bag_files(&dir.join("bag")).unwrap(),
             vec![dir.join("bag").join("./inside.mcap")]
         );
+        meta("[inside.mcap, ./inside.mcap]");
+        assert!(bag_files(&dir.join("bag"))
+            .unwrap_err()
+            .to_string()
+            .contains("twice"));
+        // Links out of the folder: a listed file, and metadata.yaml itself.
+        std::os::unix::fs::symlink(dir.join("outside.mcap"), dir.join("bag").join("link.mcap"))
+            .unwrap();
+        meta("[link.mcap]");
+        let err = bag_files(&dir.join("bag")).unwrap_err().to_string();
+        assert!(
+            err.contains("a link to a file outside the bag folder"),
+            "{err}"
+        );
+        std::fs::remove_file(dir.join("bag").join("metadata.yaml")).unwrap();
+        // Without metadata the folder's own .mcap files, never the link.
+        assert_eq!(
+            bag_files(&dir.join("bag")).unwrap(),
+            vec![dir.join("bag").join("inside.mcap")]
+        );
+        std::fs::write(dir.join("secret.yaml"), "storage_identifier: SECRET\n").unwrap();
+        std::os::unix::fs::symlink(
+            dir.join("secret.yaml"),
+            dir.join("bag").join("metadata.yaml"),
+        )
+        .unwrap();
+        let err = bag_files(&dir.join("bag")).unwrap_err().to_string();
+        assert!(
+            err.contains("outside the bag folder") && !err.contains("SECRET"),
+            "{err}"
+        );
+        std::fs::remove_file(dir.join("bag").join("metadata.yaml")).unwrap();
+        std::fs::create_dir(dir.join("bag").join("metadata.yaml")).unwrap();
+        assert!(bag_files(&dir.join("bag"))
+            .unwrap_err()
+            .to_string()
+            .contains("not a regular file"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
