@@ -13,13 +13,26 @@ fn model(name: &str) -> String {
     repo().join("tests/models").join(name).display().to_string()
 }
 
+/// Held while an HDF5 file is open in this process and while a child is
+/// forked: the HDF5 C library opens files without close-on-exec, so a
+/// child forked by a parallel test meanwhile would inherit the descriptor
+/// and its lock, and the next `frog-ros` opening that file would fail with
+/// "unable to lock file" (seen under load).
+static HDF5_OR_SPAWN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn frog_ros(args: &[&str], env: &[(&str, &str)]) -> Output {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_frog-ros"));
     cmd.args(args);
     for (k, v) in env {
         cmd.env(k, v);
     }
-    cmd.output().expect("binary runs")
+    cmd.stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped());
+    let child = {
+        let _guard = HDF5_OR_SPAWN.lock().unwrap_or_else(|e| e.into_inner());
+        cmd.spawn().expect("binary runs")
+    };
+    child.wait_with_output().expect("binary runs")
 }
 
 /// A small simulated dataset (through the frog-eval library: no binary).
@@ -40,6 +53,7 @@ fn dataset(dir: &Path, name: &str, geometry: frog_core::ScanGeometry, scans: usi
         split: Some(d.split),
     };
     let path = dir.join(name);
+    let _guard = HDF5_OR_SPAWN.lock().unwrap_or_else(|e| e.into_inner());
     frog_eval::io::dataset::write_dataset(&path, &arrays, None).unwrap();
     path.display().to_string()
 }
