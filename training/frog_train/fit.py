@@ -70,6 +70,10 @@ class FitConfig:
     threads: int = 0
     max_batches: int = 0
     """Stop each epoch after this many batches (0: no limit; smoke tests)."""
+    input_features: int = 1
+    """LFE-PPN input channels: 1, the normalised scan (the paper); 2, also
+    whether each beam returned (computed inside the network: the ONNX
+    contract is unchanged)."""
     init: str = ""
     """Start from these weights (a ``.pt`` checkpoint or an exported
     ``.onnx`` model, e.g. a shipped one) instead of random ones: fine-tuning."""
@@ -107,7 +111,7 @@ def build_model(config: FitConfig, geometry) -> torch.nn.Module:
         grid = frog_py.AnchorGrid(geometry)
         return LfePpn(grid.anchors, tuple(config.channels), dropout=config.dropout,
                       near=geometry.near, far=geometry.far, depth=grid.depth,
-                      angle_increment=geometry.angle_increment)
+                      angle_increment=geometry.angle_increment, input_features=config.input_features)
     if config.model == "lfe-peaks":
         return LfePeaks(tuple(config.channels), dropout=config.dropout)
     raise ValueError(f"--model {config.model!r}: expected one of {', '.join(KINDS)}")
@@ -219,6 +223,30 @@ def _own_tensors(model: torch.nn.Module) -> dict:
     return {n: v for n, v in model.state_dict().items() if n not in derived}
 
 
+_INPUT_LAYER = ("lfe.block1.convs.0.depthwise.weight", "lfe.block1.convs.0.pointwise.weight", "lfe.block1.skip.weight")
+
+
+def _widened(name: str, source: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """``source`` fitted into a first layer that takes more input channels
+    (``--input-features 2`` from a 1-feature model): a pointwise or skip
+    weight ``(C, 1, 1)`` gets zero columns for the new inputs, a depthwise
+    weight ``(1, 1, K)`` keeps the target's own filters for them (their
+    pointwise columns are zero), so the network starts as the source's.
+    Anything else is returned as it is (a shape mismatch reports it)."""
+    s, t = tuple(source.shape), tuple(target.shape)
+    if name not in _INPUT_LAYER or len(s) != 3 or len(t) != 3 or s == t:
+        return source
+    if s[0] == t[0] and s[2] == t[2] and s[1] < t[1]:
+        out = torch.zeros(t, dtype=source.dtype)
+        out[:, : s[1]] = source
+        return out
+    if s[1] == t[1] == 1 and s[2] == t[2] and s[0] < t[0] and s[0] == 1:
+        out = target.detach().clone().to(source.dtype)
+        out[: s[0]] = source
+        return out
+    return source
+
+
 def _refuse_non_finite(path: Path, weights: dict) -> None:
     """A diverged run's weights (NaN, inf) would train to NaN silently."""
     bad = [n for n, v in weights.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
@@ -255,7 +283,7 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
             raise SystemExit(f"--init {path}: a {kind} checkpoint, but --model is {config.model}")
         if "geometry" in saved and (differ := _same_geometry(saved["geometry"], geometry)):
             raise SystemExit(f"--init {path}: trained for another sensor: {'; '.join(differ)}")
-        weights = {n: v for n, v in saved["model"].items() if n in own}
+        weights = {n: _widened(n, v, own[n]) if isinstance(v, torch.Tensor) else v for n, v in saved["model"].items() if n in own}
         absent = [n for n in own if n not in weights]
         shapes = [n for n, v in weights.items() if tuple(v.shape) != tuple(own[n].shape)]
         if absent or shapes:
@@ -283,8 +311,11 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
     tensors = {t.name: numpy_helper.to_array(t) for t in proto.graph.initializer}
     loaded, missing = {}, []
     for name, value in own.items():
-        if name in tensors and tuple(tensors[name].shape) == tuple(value.shape):
-            loaded[name] = torch.from_numpy(tensors[name].copy()).to(value.dtype)
+        source = torch.from_numpy(tensors[name].copy()) if name in tensors else None
+        if source is not None:
+            source = _widened(name, source, value)
+        if source is not None and tuple(source.shape) == tuple(value.shape):
+            loaded[name] = source.to(value.dtype)
         elif name.endswith("num_batches_tracked"):
             continue
         else:
@@ -389,7 +420,8 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         saved = torch.load(last, map_location=device, weights_only=True)
         # What decides the data order and the network must not change
         # under a resumed run (the batches skipped would be the wrong ones).
-        fixed = ["model", "data", "geometry", "seed", "epoch_scans", "batch_size", "scene_length", "channels", "val_data"]
+        fixed = ["model", "data", "geometry", "seed", "epoch_scans", "batch_size", "scene_length", "channels", "val_data",
+                 "input_features"]
         before = saved["config"]
         changed = [k for k in fixed if k in before and list(np.atleast_1d(before[k])) != list(np.atleast_1d(asdict(config)[k]))]
         if changed:

@@ -74,10 +74,10 @@ class ResidualBlock(nn.Module):
 class LFE(nn.Module):
     """The feature extractor: ``(B, 1, W)`` to features at full, 1/2 and 1/6."""
 
-    def __init__(self, channels: tuple[int, int, int] = (32, 64, 128), dropout: float = 0.1):
+    def __init__(self, channels: tuple[int, int, int] = (32, 64, 128), dropout: float = 0.1, in_channels: int = 1):
         super().__init__()
         c1, c2, c3 = channels
-        self.block1 = ResidualBlock(1, c1, dropout)
+        self.block1 = ResidualBlock(in_channels, c1, dropout)
         self.block2 = ResidualBlock(c1, c2, dropout)
         self.block3 = ResidualBlock(c2, c3, dropout)
         self.channels = channels
@@ -127,10 +127,13 @@ class LfePpn(nn.Module):
 
     def __init__(self, anchors: int, channels=(32, 64, 128), head_channels: int = 128, dropout: float = 0.1,
                  near: float = 0.2, far: float = 10.0, depth: float | None = None,
-                 angle_increment: float = math.pi / 720, window: int = 30):
+                 angle_increment: float = math.pi / 720, window: int = 30, input_features: int = 1):
         super().__init__()
+        if input_features not in (1, 2):
+            raise ValueError(f"input_features {input_features}: expected 1 (the scan) or 2 (the scan and its returns)")
         self.anchors = anchors
-        self.lfe = LFE(channels, dropout)
+        self.input_features = input_features
+        self.lfe = LFE(channels, dropout, in_channels=input_features)
         c = self.lfe.out_channels
         self.head = nn.Sequential(
             nn.Conv1d(c, c, 3, padding=1, groups=c, bias=False),
@@ -162,14 +165,19 @@ class LfePpn(nn.Module):
 
     def forward(self, scan: torch.Tensor) -> torch.Tensor:
         x = scan.transpose(1, 2)  # (B, 1, W), 1 - clip(r, near, far) / far
-        h = self.head(self.lfe.sector_features(*self.lfe.encode(x)))
-        y = self.out(h)  # (B, 3A, S)
-        b, _, s = y.shape
-        e = y.transpose(1, 2).reshape(b, s, self.anchors, 3)
         # Measured ranges and which beams have a real return (not clipped
         # to far: no return; not clipped to near: NaN, -inf, too close).
         r = self.far * (1.0 - x)
         valid = ((r > self.near * 1.001) & (r < self.far * 0.999)).to(x.dtype)
+        # With input_features 2 the LFE also sees which beams returned: a
+        # person at 9 m is a bump of 0.05 in x over "nothing there" (0),
+        # which the pooled LFE-PPN features lost (it found a fifth of the
+        # people beyond 8 m); as a second channel it is a full-height edge.
+        features = torch.cat([x, valid], dim=1) if self.input_features == 2 else x
+        h = self.head(self.lfe.sector_features(*self.lfe.encode(features)))
+        y = self.out(h)  # (B, 3A, S)
+        b, _, s = y.shape
+        e = y.transpose(1, 2).reshape(b, s, self.anchors, 3)
         rw = F.conv1d(r, self.unfold, stride=POINTS_PER_SECTOR, padding=self.pad)  # (B, K, S)
         vw = F.conv1d(valid, self.unfold, stride=POINTS_PER_SECTOR, padding=self.pad)
         weights = torch.softmax(self.attend(h) + (vw - 1.0) * 1e4, dim=1)

@@ -107,6 +107,17 @@ def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):
         got = net(torch.from_numpy(x)).numpy()
     want = ort.InferenceSession(str(onnx_path)).run(None, {"scan": x})[0]
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-4)
+    # A network that also sees which beams returned (--input-features 2)
+    # starts as the 1-feature file: the new input columns are zero.
+    two = FitConfig(**{**config.__dict__, "input_features": 2})
+    wide_net = build_model(two, geometry)
+    load_initial_weights(wide_net, two, geometry, onnx_path)
+    assert wide_net.lfe.block1.convs[0].pointwise.weight.shape[1] == 2
+    assert float(wide_net.lfe.block1.convs[0].pointwise.weight[:, 1].abs().max()) == 0.0
+    wide_net.eval()
+    wide_net.probabilities = True
+    with torch.no_grad():
+        np.testing.assert_allclose(wide_net(torch.from_numpy(x)).numpy(), want, rtol=0, atol=1e-4)
     # fit --init: the starting weights are validated first (epoch 0), as
     # the exported model scores them.
     tuned = fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "tuned"), "init": str(onnx_path), "lr": 1e-9}))
