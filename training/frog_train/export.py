@@ -63,6 +63,7 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
         + (f"; fine-tuned from {Path(config.init).name}" if config.init else ""),
         "validation": json.dumps(best) if best else "{}",
         "producer": "frog_train export",
+        "input_features": str(config.input_features),
     }
     return meta
 

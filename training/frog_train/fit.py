@@ -113,6 +113,8 @@ def build_model(config: FitConfig, geometry) -> torch.nn.Module:
                       near=geometry.near, far=geometry.far, depth=grid.depth,
                       angle_increment=geometry.angle_increment, input_features=config.input_features)
     if config.model == "lfe-peaks":
+        if config.input_features != 1:
+            raise SystemExit(f"--input-features {config.input_features}: only LFE-PPN takes a second input feature")
         return LfePeaks(tuple(config.channels), dropout=config.dropout)
     raise ValueError(f"--model {config.model!r}: expected one of {', '.join(KINDS)}")
 
@@ -247,6 +249,15 @@ def _widened(name: str, source: torch.Tensor, target: torch.Tensor) -> torch.Ten
     return source
 
 
+def _refuse_narrowing(path: Path, source, target) -> None:
+    """A model trained with more input features than this run's network
+    takes: say which option to add (rather than a shape list)."""
+    if source is None or target is None or len(source.shape) != 3 or len(target.shape) != 3:
+        return
+    if source.shape[1] > target.shape[1]:
+        raise SystemExit(f"--init {path}: trained with --input-features {source.shape[1]}: add --input-features {source.shape[1]}")
+
+
 def _refuse_non_finite(path: Path, weights: dict) -> None:
     """A diverged run's weights (NaN, inf) would train to NaN silently."""
     bad = [n for n, v in weights.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
@@ -283,6 +294,7 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
             raise SystemExit(f"--init {path}: a {kind} checkpoint, but --model is {config.model}")
         if "geometry" in saved and (differ := _same_geometry(saved["geometry"], geometry)):
             raise SystemExit(f"--init {path}: trained for another sensor: {'; '.join(differ)}")
+        _refuse_narrowing(path, saved["model"].get(_INPUT_LAYER[1]), own.get(_INPUT_LAYER[1]))
         weights = {n: _widened(n, v, own[n]) if isinstance(v, torch.Tensor) else v for n, v in saved["model"].items() if n in own}
         absent = [n for n in own if n not in weights]
         shapes = [n for n, v in weights.items() if tuple(v.shape) != tuple(own[n].shape)]
@@ -309,6 +321,7 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
     if "quantization" in meta or any(n.op_type in ("QuantizeLinear", "DequantizeLinear") for n in proto.graph.node):
         raise SystemExit(f"--init {path}: a quantised model; start from its fp32 original")
     tensors = {t.name: numpy_helper.to_array(t) for t in proto.graph.initializer}
+    _refuse_narrowing(path, tensors.get(_INPUT_LAYER[1]), own.get(_INPUT_LAYER[1]))
     loaded, missing = {}, []
     for name, value in own.items():
         source = torch.from_numpy(tensors[name].copy()) if name in tensors else None

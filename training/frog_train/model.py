@@ -170,9 +170,10 @@ class LfePpn(nn.Module):
         r = self.far * (1.0 - x)
         valid = ((r > self.near * 1.001) & (r < self.far * 0.999)).to(x.dtype)
         # With input_features 2 the LFE also sees which beams returned: a
-        # person at 9 m is a bump of 0.05 in x over "nothing there" (0),
-        # which the pooled LFE-PPN features lost (it found a fifth of the
-        # people beyond 8 m); as a second channel it is a full-height edge.
+        # person at 9.5 m is a bump of 0.05 in x over "nothing there" (0),
+        # which the pooled LFE-PPN features lose (the 1-feature model found
+        # 12% of the people beyond 8 m on the test split, LFE-Peaks 39%);
+        # as a second channel it is a full-height edge.
         features = torch.cat([x, valid], dim=1) if self.input_features == 2 else x
         h = self.head(self.lfe.sector_features(*self.lfe.encode(features)))
         y = self.out(h)  # (B, 3A, S)

@@ -118,6 +118,12 @@ def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):
     wide_net.probabilities = True
     with torch.no_grad():
         np.testing.assert_allclose(wide_net(torch.from_numpy(x)).numpy(), want, rtol=0, atol=1e-4)
+    # The other way round is refused naming the option to add.
+    torch.save({"model": wide_net.state_dict(), "config": {"model": "lfe-ppn"}}, tmp_path / "two.pt")
+    with pytest.raises(SystemExit, match="add --input-features 2"):
+        load_initial_weights(build_model(config, geometry), config, geometry, tmp_path / "two.pt")
+    with pytest.raises(SystemExit, match="only LFE-PPN"):
+        build_model(FitConfig(model="lfe-peaks", input_features=2), geometry)
     # fit --init: the starting weights are validated first (epoch 0), as
     # the exported model scores them.
     tuned = fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "tuned"), "init": str(onnx_path), "lr": 1e-9}))

@@ -182,12 +182,17 @@ pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
                     "relative_file_paths lists {name:?}: only .mcap files are read"
                 )));
             }
-            if files.iter().any(|(r, _)| r == &real) {
+            let id = {
+                use std::os::unix::fs::MetadataExt;
+                let m = std::fs::metadata(&real).map_err(|e| meta_err(e.to_string()))?;
+                (m.dev(), m.ino())
+            };
+            if files.iter().any(|(r, _)| r == &id) {
                 return Err(meta_err(format!(
                     "relative_file_paths lists {name:?} twice: its messages would be read twice"
                 )));
             }
-            files.push((real, file));
+            files.push((id, file));
         }
         return Ok(files.into_iter().map(|(_, f)| f).collect());
     }
@@ -228,13 +233,13 @@ struct Rosbag2Metadata {
 impl Rosbag2Metadata {
     fn parse(text: &str) -> Result<Self, String> {
         // Lines without comments, with their indent (tabs count as one).
-        let lines: Vec<(usize, &str)> = text
-            .lines()
-            .map(|l| l.trim_start_matches('\u{feff}'))
-            .map(strip_comment)
-            .filter(|l| !l.trim().is_empty())
-            .map(|l| (l.len() - l.trim_start().len(), l.trim()))
-            .collect();
+        let mut lines: Vec<(usize, &str)> = Vec::new();
+        for l in text.lines() {
+            let l = strip_comment(l.trim_start_matches('\u{feff}'))?;
+            if !l.trim().is_empty() {
+                lines.push((l.len() - l.trim_start().len(), l.trim()));
+            }
+        }
         let Some(root) = lines.iter().position(|&(indent, l)| {
             indent == 0 && key_value(l).is_some_and(|(k, _)| k == "rosbag2_bagfile_information")
         }) else {
@@ -309,23 +314,52 @@ impl Rosbag2Metadata {
     }
 }
 
-/// The line without a ` #` comment outside quotes.
-fn strip_comment(line: &str) -> &str {
+/// The characters of `line` outside YAML quotes (double quotes with `\`
+/// escapes, single quotes with `''`), and whether a quote is left open at
+/// its end (a multi-line scalar: not read here).
+fn outside_quotes(line: &str) -> (Vec<(usize, char)>, bool) {
+    let mut out = Vec::new();
+    let mut chars = line.char_indices().peekable();
     let mut quote = None;
-    let mut previous = ' ';
-    for (i, c) in line.char_indices() {
+    while let Some((i, c)) = chars.next() {
         match quote {
+            Some('"') if c == '\\' => {
+                chars.next();
+            }
+            Some('\'') if c == '\'' && chars.peek().is_some_and(|&(_, n)| n == '\'') => {
+                chars.next();
+            }
             Some(q) if c == q => quote = None,
             Some(_) => {}
             None if c == '"' || c == '\'' => quote = Some(c),
-            None if c == '#' && (previous == ' ' || previous == '\t' || i == 0) => {
-                return &line[..i]
-            }
-            None => {}
+            None => out.push((i, c)),
         }
-        previous = c;
     }
-    line
+    (out, quote.is_some())
+}
+
+/// The line without a ` #` comment outside quotes.
+fn strip_comment(line: &str) -> Result<&str, String> {
+    let (outside, open) = outside_quotes(line);
+    let mut previous = None;
+    for &(i, c) in &outside {
+        if c == '#'
+            && (i == 0
+                || previous
+                    .is_some_and(|p: usize| line[p..i].chars().all(|x| x == ' ' || x == '\t'))
+                || line[..i].ends_with([' ', '\t']))
+        {
+            return Ok(&line[..i]);
+        }
+        previous = Some(i + c.len_utf8());
+    }
+    if open {
+        return Err(format!(
+            "a quoted value that does not close on its line: {:?}",
+            line.trim()
+        ));
+    }
+    Ok(line)
 }
 
 /// `key: value` (value may be empty); quoted keys are not used by rosbag2.
@@ -337,37 +371,57 @@ fn key_value(line: &str) -> Option<(&str, &str)> {
     Some((key.trim(), value.trim()))
 }
 
-/// A plain or quoted scalar.
+/// A plain or quoted scalar (`\"` and `\\` in double quotes, `''` in single).
 fn unquote(value: &str) -> Result<String, String> {
     let v = value.trim();
-    for q in ['"', '\''] {
-        if let Some(rest) = v.strip_prefix(q) {
-            return rest
-                .strip_suffix(q)
-                .map(str::to_string)
-                .ok_or_else(|| format!("unbalanced quotes in {v:?}"));
+    let unbalanced = || format!("unbalanced quotes in {v:?}");
+    if let Some(rest) = v.strip_prefix('"') {
+        let inner = rest.strip_suffix('"').ok_or_else(unbalanced)?;
+        let mut out = String::new();
+        let mut chars = inner.chars();
+        while let Some(c) = chars.next() {
+            match c {
+                '\\' => match chars.next() {
+                    Some(e @ ('"' | '\\' | '/')) => out.push(e),
+                    other => {
+                        return Err(format!(
+                            "escape \\{} in {v:?}: only \\\" and \\\\ are read",
+                            other.map(String::from).unwrap_or_default()
+                        ))
+                    }
+                },
+                '"' => return Err(unbalanced()),
+                c => out.push(c),
+            }
         }
+        return Ok(out);
+    }
+    if let Some(rest) = v.strip_prefix('\'') {
+        let inner = rest.strip_suffix('\'').ok_or_else(unbalanced)?;
+        if inner.replace("''", "").contains('\'') {
+            return Err(unbalanced());
+        }
+        return Ok(inner.replace("''", "'"));
     }
     if v.ends_with(['"', '\'']) {
-        return Err(format!("unbalanced quotes in {v:?}"));
+        return Err(unbalanced());
     }
     Ok(v.to_string())
+}
+
+/// `name` as a YAML double-quoted scalar (what `unquote` reads back).
+fn yaml_quoted(name: &str) -> String {
+    format!("\"{}\"", name.replace('\\', "\\\\").replace('"', "\\\""))
 }
 
 /// The items of a one-line flow sequence's inside, split at commas outside quotes.
 fn split_flow(inner: &str) -> Result<Vec<String>, String> {
     let mut items = Vec::new();
-    let (mut start, mut quote) = (0, None);
-    for (i, c) in inner.char_indices() {
-        match quote {
-            Some(q) if c == q => quote = None,
-            Some(_) => {}
-            None if c == '"' || c == '\'' => quote = Some(c),
-            None if c == ',' => {
-                items.push(unquote(&inner[start..i])?);
-                start = i + 1;
-            }
-            None => {}
+    let mut start = 0;
+    for (i, c) in outside_quotes(inner).0 {
+        if c == ',' {
+            items.push(unquote(&inner[start..i])?);
+            start = i + 1;
         }
     }
     let last = inner[start..].trim();
@@ -812,13 +866,12 @@ impl BagWriter {
             ));
         }
         y.push_str("  compression_format: \"\"\n  compression_mode: \"\"\n");
+        // Quoted: an output named `run #3` or `a: b` must read back as itself.
+        let name = yaml_quoted(&self.mcap_name);
+        y.push_str(&format!("  relative_file_paths:\n    - {name}\n"));
         y.push_str(&format!(
-            "  relative_file_paths:\n    - {}\n",
-            self.mcap_name
-        ));
-        y.push_str(&format!(
-            "  files:\n    - path: {}\n      starting_time:\n        nanoseconds_since_epoch: {start}\n      duration:\n        nanoseconds: {duration}\n      message_count: {}\n",
-            self.mcap_name, self.messages
+            "  files:\n    - path: {name}\n      starting_time:\n        nanoseconds_since_epoch: {start}\n      duration:\n        nanoseconds: {duration}\n      message_count: {}\n",
+            self.messages
         ));
         y
     }
@@ -867,7 +920,7 @@ mod tests {
             ("rosbag2_bagfile_information:\n  relative_file_paths: []\n", "lists no file"),
             ("rosbag2_bagfile_information:\n  relative_file_paths: [a.mcap,\n    b.mcap]\n", "must close on its line"),
             ("rosbag2_bagfile_information:\n  relative_file_paths: a.mcap\n", "expected a list"),
-            ("rosbag2_bagfile_information:\n  relative_file_paths:\n    - \"a.mcap'\n", "unbalanced quotes"),
+            ("rosbag2_bagfile_information:\n  relative_file_paths:\n    - \"a.mcap'\n", "does not close on its line"),
             ("version: 5\n", "no top-level rosbag2_bagfile_information"),
             ("rosbag2_bagfile_information:\n  relative_file_paths:\n    - a.mcap\n  relative_file_paths:\n    - b.mcap\n", "appears twice"),
         ] {
@@ -913,6 +966,17 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("twice"));
+        std::fs::hard_link(
+            dir.join("bag").join("inside.mcap"),
+            dir.join("bag").join("hard.mcap"),
+        )
+        .unwrap();
+        meta("[inside.mcap, hard.mcap]");
+        assert!(bag_files(&dir.join("bag"))
+            .unwrap_err()
+            .to_string()
+            .contains("twice"));
+        std::fs::remove_file(dir.join("bag").join("hard.mcap")).unwrap();
         // Links out of the folder: a listed file, and metadata.yaml itself.
         std::os::unix::fs::symlink(dir.join("outside.mcap"), dir.join("bag").join("link.mcap"))
             .unwrap();

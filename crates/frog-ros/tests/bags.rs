@@ -67,7 +67,7 @@ fn bare_and_directory_bags_read_back_in_order() {
     }
     let meta = std::fs::read_to_string(dir.path().join("bagdir/metadata.yaml")).unwrap();
     assert!(meta.contains("storage_identifier: mcap"));
-    assert!(meta.contains("- bagdir_0.mcap"));
+    assert!(meta.contains("- \"bagdir_0.mcap\""), "{meta}");
     assert!(meta.contains("message_count: 400"));
 }
 

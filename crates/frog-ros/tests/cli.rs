@@ -26,7 +26,8 @@ fn frog_ros(args: &[&str], env: &[(&str, &str)]) -> Output {
     for (k, v) in env {
         cmd.env(k, v);
     }
-    cmd.stdout(std::process::Stdio::piped())
+    cmd.stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped());
     let child = {
         let _guard = HDF5_OR_SPAWN.lock().unwrap_or_else(|e| e.into_inner());
