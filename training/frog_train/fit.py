@@ -107,6 +107,8 @@ def pick_device(name: str) -> torch.device:
 
 
 def build_model(config: FitConfig, geometry) -> torch.nn.Module:
+    if config.input_features not in (1, 2):
+        raise SystemExit(f"--input-features {config.input_features}: expected 1 (the scan) or 2 (the scan and its returns)")
     if config.model == "lfe-ppn":
         grid = frog_py.AnchorGrid(geometry)
         return LfePpn(grid.anchors, tuple(config.channels), dropout=config.dropout,
@@ -255,7 +257,9 @@ def _refuse_narrowing(path: Path, source, target) -> None:
     if source is None or target is None or len(source.shape) != 3 or len(target.shape) != 3:
         return
     if source.shape[1] > target.shape[1]:
-        raise SystemExit(f"--init {path}: trained with --input-features {source.shape[1]}: add --input-features {source.shape[1]}")
+        if source.shape[1] == 2:
+            raise SystemExit(f"--init {path}: trained with --input-features 2: add --input-features 2")
+        raise SystemExit(f"--init {path}: its first layer takes {source.shape[1]} inputs; frog_train models take 1 or 2")
 
 
 def _refuse_non_finite(path: Path, weights: dict) -> None:

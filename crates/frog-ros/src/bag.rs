@@ -209,6 +209,23 @@ pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
         })
         .collect();
     files.sort();
+    // A link or hard link to another of the folder's files (`latest.mcap
+    // -> run.mcap`) would read its messages twice: the first name stays.
+    let mut seen = std::collections::HashSet::new();
+    files.retain(|f| {
+        use std::os::unix::fs::MetadataExt;
+        let Ok(m) = std::fs::metadata(f) else {
+            return false;
+        };
+        let first = seen.insert((m.dev(), m.ino()));
+        if !first {
+            tracing::warn!(
+                "{}: the same file as one read before it, skipped",
+                f.display()
+            );
+        }
+        first
+    });
     if files.is_empty() {
         return Err(BagError::Metadata {
             path: path.to_path_buf(),
@@ -236,8 +253,10 @@ impl Rosbag2Metadata {
         let mut lines: Vec<(usize, &str)> = Vec::new();
         for l in text.lines() {
             let l = strip_comment(l.trim_start_matches('\u{feff}'))?;
-            if !l.trim().is_empty() {
-                lines.push((l.len() - l.trim_start().len(), l.trim()));
+            // YAML whitespace is spaces and tabs: a name may end in U+00A0.
+            let body = l.trim_matches([' ', '\t']);
+            if !body.is_empty() {
+                lines.push((l.len() - l.trim_start_matches([' ', '\t']).len(), body));
             }
         }
         let Some(root) = lines.iter().position(|&(indent, l)| {
@@ -247,6 +266,11 @@ impl Rosbag2Metadata {
                 "no top-level rosbag2_bagfile_information: not a rosbag2 metadata file".into(),
             );
         };
+        if lines[root + 1..].iter().any(|&(indent, l)| {
+            indent == 0 && key_value(l).is_some_and(|(k, _)| k == "rosbag2_bagfile_information")
+        }) {
+            return Err("rosbag2_bagfile_information appears twice".into());
+        }
         let body = &lines[root + 1..];
         let Some(&(child, _)) = body.first().filter(|(i, _)| *i > 0) else {
             return Err("rosbag2_bagfile_information is empty".into());
@@ -263,6 +287,9 @@ impl Rosbag2Metadata {
                 continue;
             };
             match key {
+                "storage_identifier" if storage.is_some() => {
+                    return Err("storage_identifier appears twice".into())
+                }
                 "storage_identifier" => storage = Some(unquote(value)?),
                 "relative_file_paths" => {
                     if files.is_some() {
@@ -285,7 +312,7 @@ impl Rosbag2Metadata {
                                     "relative_file_paths: expected `- name` lines, found {item:?}"
                                 ));
                             };
-                            items.push(unquote(rest.trim())?);
+                            items.push(unquote(rest)?);
                             k += 1;
                         }
                         items
@@ -341,22 +368,18 @@ fn outside_quotes(line: &str) -> (Vec<(usize, char)>, bool) {
 /// The line without a ` #` comment outside quotes.
 fn strip_comment(line: &str) -> Result<&str, String> {
     let (outside, open) = outside_quotes(line);
-    let mut previous = None;
-    for &(i, c) in &outside {
-        if c == '#'
-            && (i == 0
-                || previous
-                    .is_some_and(|p: usize| line[p..i].chars().all(|x| x == ' ' || x == '\t'))
-                || line[..i].ends_with([' ', '\t']))
-        {
-            return Ok(&line[..i]);
-        }
-        previous = Some(i + c.len_utf8());
+    // YAML: `#` starts a comment at the line's start or after a space or
+    // tab only (`run#1.mcap` is a name).
+    if let Some(&(i, _)) = outside
+        .iter()
+        .find(|&&(i, c)| c == '#' && (i == 0 || line[..i].ends_with([' ', '\t'])))
+    {
+        return Ok(&line[..i]);
     }
     if open {
         return Err(format!(
             "a quoted value that does not close on its line: {:?}",
-            line.trim()
+            line.trim_matches([' ', '\t'])
         ));
     }
     Ok(line)
@@ -368,12 +391,15 @@ fn key_value(line: &str) -> Option<(&str, &str)> {
     if !(value.is_empty() || value.starts_with([' ', '\t'])) {
         return None;
     }
-    Some((key.trim(), value.trim()))
+    Some((
+        key.trim_matches([' ', '\t']),
+        value.trim_matches([' ', '\t']),
+    ))
 }
 
 /// A plain or quoted scalar (`\"` and `\\` in double quotes, `''` in single).
 fn unquote(value: &str) -> Result<String, String> {
-    let v = value.trim();
+    let v = value.trim_matches([' ', '\t']);
     let unbalanced = || format!("unbalanced quotes in {v:?}");
     if let Some(rest) = v.strip_prefix('"') {
         let inner = rest.strip_suffix('"').ok_or_else(unbalanced)?;
@@ -637,8 +663,15 @@ impl BagWriter {
         let name = out
             .file_name()
             .and_then(|n| n.to_str())
-            .ok_or_else(|| err("the path has no file name".into()))?
+            .ok_or_else(|| err("the path has no file name in UTF-8".into()))?
             .to_string();
+        if layout == BagLayout::Directory && name.chars().any(char::is_control) {
+            // metadata.yaml would have to carry it escaped, which rosbag2's
+            // and our readers do not agree on.
+            return Err(err(
+                "a bag directory's name may not hold control characters (newlines, tabs)".into(),
+            ));
+        }
         if layout == BagLayout::Directory && out.is_file() {
             return Err(err(
                 "a file is in the way (a path without .mcap names a bag directory)".into(),
@@ -916,7 +949,33 @@ mod tests {
         assert!(files(nested)
             .unwrap_err()
             .contains("no relative_file_paths"));
+        // What the writer writes reads back, whatever the name.
+        for name in [
+            "run #3_0.mcap",
+            "a: b_0.mcap",
+            "say \"hi\"_0.mcap",
+            "back\\slash_0.mcap",
+            "'q'_0.mcap",
+            "nbsp\u{a0}_0.mcap",
+        ] {
+            let text = format!(
+                "rosbag2_bagfile_information:\n  relative_file_paths:\n    - {}\n",
+                yaml_quoted(name)
+            );
+            assert_eq!(files(&text).unwrap(), vec![name.to_string()], "{text}");
+        }
+        assert_eq!(
+            files(
+                "rosbag2_bagfile_information:\n  relative_file_paths: ['it''s.mcap', run#1.mcap]\n"
+            )
+            .unwrap(),
+            vec!["it's.mcap", "run#1.mcap"]
+        );
         for (text, why) in [
+            ("note: \"a scalar\nrosbag2_bagfile_information:\n  relative_file_paths: [x.mcap]\n\"\n", "does not close on its line"),
+            ("rosbag2_bagfile_information:\n  relative_file_paths: [\"a\\n.mcap\"]\n", "escape"),
+            ("rosbag2_bagfile_information:\n  relative_file_paths: [a.mcap]\nrosbag2_bagfile_information:\n  relative_file_paths: [b.mcap]\n", "appears twice"),
+            ("rosbag2_bagfile_information:\n  storage_identifier: sqlite3\n  storage_identifier: mcap\n  relative_file_paths: [a.mcap]\n", "appears twice"),
             ("rosbag2_bagfile_information:\n  relative_file_paths: []\n", "lists no file"),
             ("rosbag2_bagfile_information:\n  relative_file_paths: [a.mcap,\n    b.mcap]\n", "must close on its line"),
             ("rosbag2_bagfile_information:\n  relative_file_paths: a.mcap\n", "expected a list"),
@@ -992,6 +1051,13 @@ mod tests {
             bag_files(&dir.join("bag")).unwrap(),
             vec![dir.join("bag").join("inside.mcap")]
         );
+        // ... and a link to one of them is not read a second time.
+        std::os::unix::fs::symlink("inside.mcap", dir.join("bag").join("z.mcap")).unwrap();
+        assert_eq!(
+            bag_files(&dir.join("bag")).unwrap(),
+            vec![dir.join("bag").join("inside.mcap")]
+        );
+        std::fs::remove_file(dir.join("bag").join("z.mcap")).unwrap();
         std::fs::write(dir.join("secret.yaml"), "storage_identifier: SECRET\n").unwrap();
         std::os::unix::fs::symlink(
             dir.join("secret.yaml"),
