@@ -182,11 +182,7 @@ pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
                     "relative_file_paths lists {name:?}: only .mcap files are read"
                 )));
             }
-            let id = {
-                use std::os::unix::fs::MetadataExt;
-                let m = std::fs::metadata(&real).map_err(|e| meta_err(e.to_string()))?;
-                (m.dev(), m.ino())
-            };
+            let id = file_id(&real).map_err(|e| meta_err(e.to_string()))?;
             if files.iter().any(|(r, _)| r == &id) {
                 return Err(meta_err(format!(
                     "relative_file_paths lists {name:?} twice: its messages would be read twice"
@@ -213,11 +209,10 @@ pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
     // -> run.mcap`) would read its messages twice: the first name stays.
     let mut seen = std::collections::HashSet::new();
     files.retain(|f| {
-        use std::os::unix::fs::MetadataExt;
-        let Ok(m) = std::fs::metadata(f) else {
+        let Ok(id) = file_id(f) else {
             return false;
         };
-        let first = seen.insert((m.dev(), m.ino()));
+        let first = seen.insert(id);
         if !first {
             tracing::warn!(
                 "{}: the same file as one read before it, skipped",
@@ -233,6 +228,14 @@ pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
         });
     }
     Ok(files)
+}
+
+/// A file's identity (device, inode): equal for two names of one file,
+/// through symbolic or hard links.
+fn file_id(path: &Path) -> std::io::Result<(u64, u64)> {
+    use std::os::unix::fs::MetadataExt;
+    let m = std::fs::metadata(path)?;
+    Ok((m.dev(), m.ino()))
 }
 
 /// What we read of a rosbag2 `metadata.yaml`: the direct children
