@@ -262,6 +262,24 @@ def _refuse_narrowing(path: Path, source, target) -> None:
         raise SystemExit(f"--init {path}: its first layer takes {source.shape[1]} inputs; frog_train models take 1 or 2")
 
 
+def _matched(path: Path, source: dict, own: dict) -> tuple[dict, list[str], list[str]]:
+    """The ``source`` tensors that fit this network's (``own``), the input
+    layer widened (``_widened``); also the names ``source`` lacks and those
+    it has in another shape."""
+    _refuse_narrowing(path, source.get(_INPUT_LAYER[1]), own.get(_INPUT_LAYER[1]))
+    loaded, absent, shapes = {}, [], []
+    for name, value in own.items():
+        if name not in source:
+            absent.append(name)
+            continue
+        tensor = _widened(name, source[name], value)
+        if tuple(tensor.shape) == tuple(value.shape):
+            loaded[name] = tensor
+        else:
+            shapes.append(name)
+    return loaded, absent, shapes
+
+
 def _refuse_non_finite(path: Path, weights: dict) -> None:
     """A diverged run's weights (NaN, inf) would train to NaN silently."""
     bad = [n for n, v in weights.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
@@ -298,10 +316,7 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
             raise SystemExit(f"--init {path}: a {kind} checkpoint, but --model is {config.model}")
         if "geometry" in saved and (differ := _same_geometry(saved["geometry"], geometry)):
             raise SystemExit(f"--init {path}: trained for another sensor: {'; '.join(differ)}")
-        _refuse_narrowing(path, saved["model"].get(_INPUT_LAYER[1]), own.get(_INPUT_LAYER[1]))
-        weights = {n: _widened(n, v, own[n]) if isinstance(v, torch.Tensor) else v for n, v in saved["model"].items() if n in own}
-        absent = [n for n in own if n not in weights]
-        shapes = [n for n, v in weights.items() if tuple(v.shape) != tuple(own[n].shape)]
+        weights, absent, shapes = _matched(path, saved["model"], own)
         if absent or shapes:
             raise SystemExit(
                 f"--init {path}: its weights do not fit this network (other --channels?): "
@@ -324,19 +339,10 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
         raise SystemExit(f"--init {path}: a model for another sensor (metadata): {'; '.join(differ)}")
     if "quantization" in meta or any(n.op_type in ("QuantizeLinear", "DequantizeLinear") for n in proto.graph.node):
         raise SystemExit(f"--init {path}: a quantised model; start from its fp32 original")
-    tensors = {t.name: numpy_helper.to_array(t) for t in proto.graph.initializer}
-    _refuse_narrowing(path, tensors.get(_INPUT_LAYER[1]), own.get(_INPUT_LAYER[1]))
-    loaded, missing = {}, []
-    for name, value in own.items():
-        source = torch.from_numpy(tensors[name].copy()) if name in tensors else None
-        if source is not None:
-            source = _widened(name, source, value)
-        if source is not None and tuple(source.shape) == tuple(value.shape):
-            loaded[name] = source.to(value.dtype)
-        elif name.endswith("num_batches_tracked"):
-            continue
-        else:
-            missing.append(name)
+    tensors = {t.name: torch.from_numpy(numpy_helper.to_array(t).copy()) for t in proto.graph.initializer}
+    loaded, absent, shapes = _matched(path, tensors, own)
+    # The file has no batch counters; what else it lacks was folded or is missing.
+    missing = [n for n in absent + shapes if not n.endswith("num_batches_tracked")]
     folded = {n for n, p in model.named_parameters() if n in missing and p.numel() == 1}
     unfit = [n for n in missing if n not in folded]
     if unfit:
@@ -394,6 +400,9 @@ def _save(path: Path, state: dict) -> None:
 
 
 def fit(config: FitConfig, resume: bool = False) -> dict:
+    # Before any data is drawn or weights loaded.
+    if not config.objectness_range_reference >= 0:
+        raise SystemExit(f"--objectness-range-reference {config.objectness_range_reference}: expected metres >= 0 (0: unweighted)")
     world = int(os.environ.get("WORLD_SIZE", 1))
     rank = int(os.environ.get("RANK", 0))
     device = pick_device(config.device)
@@ -472,8 +481,6 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
             flush=True,
         )
     Stop.install()
-    if not config.objectness_range_reference >= 0:
-        raise SystemExit(f"--objectness-range-reference {config.objectness_range_reference}: expected metres >= 0 (0: unweighted)")
     positive_weight = None
     if config.model == "lfe-ppn" and config.objectness_range_reference > 0:
         positive_weight = torch.from_numpy(grid.anchor_distances() / config.objectness_range_reference).float().to(device)
