@@ -19,4 +19,4 @@ pub mod scan;
 pub use detector::{DetectError, Detector, DetectorOptions};
 pub use model::{ContractError, ModelKind, ModelMetadata};
 pub use runtime::{runtime, runtime_with_hint, RuntimeError};
-pub use scan::{LaserScanDetector, ScanError};
+pub use scan::{LaserScanDetector, RangeLimits, ScanError};

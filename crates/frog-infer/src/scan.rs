@@ -25,12 +25,72 @@ pub enum ScanError {
     Detect(#[from] DetectError),
 }
 
+/// The interval of ranges a `sensor_msgs/LaserScan` says it measures
+/// (`range_min`, `range_max`). REP 117 and the message's own definition:
+/// readings outside it are not measurements, so a reading below `min` is
+/// read as invalid (`NaN`) and one above `max` as no return (`+inf`),
+/// whatever the model's own near and far are. Without this, a scanner that
+/// stops at 5 m but reports 7.3 m for a stray echo would show the model a
+/// wall at 7.3 m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RangeLimits {
+    min: f32,
+    max: f32,
+}
+
+impl RangeLimits {
+    /// The limits of a message, or `None` when they describe no usable
+    /// interval (either not finite, `min` negative, `max <= min`): the
+    /// ranges are then used as given, as before this check existed.
+    pub fn from_laser_scan(range_min: f32, range_max: f32) -> Option<Self> {
+        (range_min.is_finite()
+            && range_max.is_finite()
+            && range_min >= 0.0
+            && range_max > range_min)
+            .then_some(Self {
+                min: range_min,
+                max: range_max,
+            })
+    }
+
+    /// Smallest valid reading (m).
+    pub fn min(&self) -> f32 {
+        self.min
+    }
+
+    /// Largest valid reading (m).
+    pub fn max(&self) -> f32 {
+        self.max
+    }
+
+    /// Whether applying these limits can change what a model of `near` ..
+    /// `far` sees: SPEC 1 clips to `[near, far]` and maps `NaN` to `near`
+    /// and `+inf` to `far`, so limits at or outside the model's interval
+    /// change nothing and the scan is used without a copy.
+    fn matter_for(&self, near: f64, far: f64) -> bool {
+        f64::from(self.min) > near || f64::from(self.max) < far
+    }
+
+    /// One reading as the model should see it.
+    fn apply(&self, r: f32) -> f32 {
+        if r < self.min {
+            f32::NAN
+        } else if r > self.max {
+            f32::INFINITY
+        } else {
+            r
+        }
+    }
+}
+
 /// A [`Detector`] taking scans of any layout.
 pub struct LaserScanDetector {
     detector: Detector,
     /// Most recently used first.
     plans: Vec<(LayoutKey, ResamplePlan)>,
     windows: Vec<f32>,
+    /// The scan with its range limits applied (reused between scans).
+    limited: Vec<f32>,
 }
 
 /// Exact identity of a layout: equal keys, equal plans.
@@ -48,6 +108,7 @@ impl LaserScanDetector {
             detector,
             plans: Vec::with_capacity(PLAN_CACHE),
             windows: Vec::new(),
+            limited: Vec::new(),
         }
     }
 
@@ -57,18 +118,31 @@ impl LaserScanDetector {
     }
 
     /// Detections of one `sensor_msgs/LaserScan` (its `angle_min`,
-    /// `angle_max`, `angle_increment` and `ranges`), in the scan's frame,
+    /// `angle_max`, `angle_increment`, `ranges` and, when given, its
+    /// `range_min` / `range_max` as [`RangeLimits`]), in the scan's frame,
     /// by descending score.
     pub fn detect_laser_scan(
         &mut self,
         angle_min: f32,
         angle_max: f32,
         angle_increment: f32,
+        limits: Option<RangeLimits>,
         ranges: &[f32],
     ) -> Result<Vec<Detection>, ScanError> {
         let layout =
             ScanLayout::from_laser_scan(angle_min, angle_max, angle_increment, ranges.len())?;
-        self.detect_layout(layout, ranges)
+        let geometry = self.detector.geometry();
+        match limits {
+            Some(limits) if limits.matter_for(geometry.near(), geometry.far()) => {
+                let mut limited = std::mem::take(&mut self.limited);
+                limited.clear();
+                limited.extend(ranges.iter().map(|&r| limits.apply(r)));
+                let result = self.detect_layout(layout, &limited);
+                self.limited = limited;
+                result
+            }
+            _ => self.detect_layout(layout, ranges),
+        }
     }
 
     /// Detections of one scan of `layout`.
@@ -116,5 +190,57 @@ impl LaserScanDetector {
             batch.iter().map(<[Detection]>::to_vec).collect()
         };
         Ok(plan.merge(&per_window, self.detector.nms_distance()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::RangeLimits;
+
+    #[test]
+    fn limits_need_a_finite_non_negative_interval() {
+        assert!(RangeLimits::from_laser_scan(0.02, 30.0).is_some());
+        assert!(RangeLimits::from_laser_scan(0.0, 0.5).is_some());
+        for (min, max) in [
+            (f32::NAN, 30.0),
+            (0.1, f32::NAN),
+            (0.1, f32::INFINITY),
+            (f32::NEG_INFINITY, 30.0),
+            (-0.1, 30.0),
+            (5.0, 5.0),
+            (6.0, 5.0),
+        ] {
+            assert_eq!(RangeLimits::from_laser_scan(min, max), None, "{min} {max}");
+        }
+    }
+
+    #[test]
+    fn readings_outside_the_limits_become_invalid_or_no_return() {
+        let l = RangeLimits::from_laser_scan(0.5, 5.0).unwrap();
+        assert!(l.apply(0.49).is_nan());
+        assert!(l.apply(0.0).is_nan());
+        assert!(l.apply(-1.0).is_nan());
+        assert_eq!(l.apply(0.5), 0.5);
+        assert_eq!(l.apply(3.0), 3.0);
+        assert_eq!(l.apply(5.0), 5.0);
+        assert_eq!(l.apply(5.01), f32::INFINITY);
+        assert_eq!(l.apply(f32::INFINITY), f32::INFINITY);
+        // -inf (too close, REP 117) is below any minimum: invalid, as SPEC 1 reads it anyway.
+        assert!(l.apply(f32::NEG_INFINITY).is_nan());
+        assert!(l.apply(f32::NAN).is_nan());
+    }
+
+    #[test]
+    fn limits_wider_than_the_model_change_nothing() {
+        let wide = RangeLimits::from_laser_scan(0.02, 30.0).unwrap();
+        assert!(!wide.matter_for(0.2, 10.0));
+        let exact = RangeLimits::from_laser_scan(0.0, 10.0).unwrap();
+        assert!(!exact.matter_for(0.2, 10.0));
+        assert!(RangeLimits::from_laser_scan(0.3, 30.0)
+            .unwrap()
+            .matter_for(0.2, 10.0));
+        assert!(RangeLimits::from_laser_scan(0.0, 8.0)
+            .unwrap()
+            .matter_for(0.2, 10.0));
     }
 }

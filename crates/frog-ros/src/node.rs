@@ -14,7 +14,9 @@ use crate::msg::{LaserScan, MarkerArray, PersonDetectionList, PoseArray};
 use crate::outputs::{build_outputs, OutputFrame};
 use crate::params::{domain_id_from_env, localhost_only_from_env, ParamError, Params, RosArgs};
 use frog_core::resample::ScanLayoutError;
-use frog_infer::{DetectError, Detector, DetectorOptions, LaserScanDetector, ScanError};
+use frog_infer::{
+    DetectError, Detector, DetectorOptions, LaserScanDetector, RangeLimits, ScanError,
+};
 use futures::StreamExt;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::{
@@ -575,6 +577,7 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
                         scan.angle_min,
                         scan.angle_max,
                         scan.angle_increment,
+                        RangeLimits::from_laser_scan(scan.range_min, scan.range_max),
                         &scan.ranges,
                     )
                 }));

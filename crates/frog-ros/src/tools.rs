@@ -10,7 +10,9 @@ use frog_core::{Detection, PerScan, ScanGeometry};
 use frog_eval::io::dataset::{
     read_dataset_arrays, recorded_geometry, write_dataset, DatasetArrays,
 };
-use frog_infer::{DetectError, Detector, DetectorOptions, LaserScanDetector, ScanError};
+use frog_infer::{
+    DetectError, Detector, DetectorOptions, LaserScanDetector, RangeLimits, ScanError,
+};
 use std::path::{Path, PathBuf};
 
 /// Output topics `replay` writes (absolute: a bag has no namespace).
@@ -220,6 +222,7 @@ pub fn run_replay(
             scan.angle_min,
             scan.angle_max,
             scan.angle_increment,
+            RangeLimits::from_laser_scan(scan.range_min, scan.range_max),
             &scan.ranges,
         ) {
             Ok(d) => d,
@@ -341,6 +344,19 @@ pub fn run_bag2h5(
             scans.extend(scan.ranges.iter().rev());
         } else {
             scans.extend_from_slice(&scan.ranges);
+        }
+        // builtin_interfaces/Time holds nanosec below one second; more
+        // would silently move the scan into a later second.
+        if scan.header.stamp.nanosec >= 1_000_000_000 {
+            return Err(ToolError::Scan {
+                file: m.file.clone(),
+                index: m.index,
+                topic: m.topic.clone(),
+                reason: format!(
+                    "header.stamp.nanosec is {}: expected below 1000000000 (builtin_interfaces/Time)",
+                    scan.header.stamp.nanosec
+                ),
+            });
         }
         timestamps.push(scan_seconds(&scan.header, m.log_time));
         progress(timestamps.len());

@@ -174,3 +174,42 @@ fn unfinished_writers_leave_nothing_and_keep_the_old_bag() {
     w.write("/x", 1, &scan(0, 5)).unwrap();
     assert!(w.write("/x", 2, &PersonDetectionList::default()).is_err());
 }
+
+/// A stamp whose nanosec is a second or more is no builtin_interfaces/Time:
+/// bag2h5 refuses it naming the message, rather than storing a timestamp a
+/// second or more late; nothing is written.
+#[test]
+fn bag2h5_refuses_nanoseconds_beyond_a_second() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("b.mcap");
+    let mut w = BagWriter::create(&bag).unwrap();
+    for i in 0..3 {
+        let mut s = scan(i, 720);
+        if i == 2 {
+            s.header.stamp.nanosec = 1_000_000_000;
+        }
+        w.write("/scan", 1_700_000_000_000_000_000 + i as u64, &s)
+            .unwrap();
+    }
+    w.finish().unwrap();
+    let out = dir.path().join("d.h5");
+    let err = frog_ros::tools::run_bag2h5(&bag, None, &out, |_| {}).unwrap_err();
+    let text = err.to_string();
+    assert!(
+        text.contains("b.mcap")
+            && text.contains("message 2")
+            && text.contains("nanosec is 1000000000"),
+        "{text}"
+    );
+    assert!(!out.exists());
+    // The largest valid value is accepted.
+    let mut w = BagWriter::create(&bag).unwrap();
+    let mut s = scan(0, 720);
+    s.header.stamp.nanosec = 999_999_999;
+    w.write("/scan", 1, &s).unwrap();
+    w.finish().unwrap();
+    assert_eq!(
+        frog_ros::tools::run_bag2h5(&bag, None, &out, |_| {}).unwrap(),
+        1
+    );
+}

@@ -7,7 +7,7 @@
 
 use frog_core::sim::{simulate, SimConfig};
 use frog_core::{Detection, ScanGeometry};
-use frog_infer::{Detector, DetectorOptions, LaserScanDetector};
+use frog_infer::{Detector, DetectorOptions, LaserScanDetector, RangeLimits};
 use std::f64::consts::{PI, TAU};
 
 fn shipped() -> std::path::PathBuf {
@@ -45,7 +45,7 @@ fn evaluate(geometry: ScanGeometry, scans: usize, seed: u64) -> Counts {
         let inc = geometry.angle_increment() as f32;
         let angle_max = (geometry.angle_min() + (w - 1) as f64 * geometry.angle_increment()) as f32;
         let dets: Vec<Detection> = detector
-            .detect_laser_scan(angle_min, angle_max, inc, ranges)
+            .detect_laser_scan(angle_min, angle_max, inc, None, ranges)
             .unwrap();
         let start = data.circle_idx[i] as usize;
         let people = &data.circles[start..start + data.circle_num[i] as usize];
@@ -138,6 +138,7 @@ fn the_model_geometry_gives_detect_bits() {
                 g.angle_min() as f32,
                 g.beam_angle(719) as f32,
                 g.angle_increment() as f32,
+                None,
                 ranges,
             )
             .unwrap();
@@ -154,9 +155,81 @@ fn the_model_geometry_gives_detect_bits() {
                 (g.angle_min() + 719.0 * inc) as f32,
                 g.angle_min() as f32,
                 -inc as f32,
+                None,
                 &reversed,
             )
             .unwrap();
         assert_eq!(got, want);
     }
+}
+
+/// `range_min` / `range_max` of a message (REP 117): readings below are
+/// invalid, above are no return, whatever the model's own interval is.
+#[test]
+fn range_limits_of_the_message_are_honoured() {
+    let g = ScanGeometry::frog();
+    let data = simulate(
+        &SimConfig {
+            scene_length: 5,
+            ..SimConfig::new(g)
+        },
+        60,
+        6,
+    );
+    let mut any =
+        LaserScanDetector::new(Detector::load(&shipped(), &DetectorOptions::default()).unwrap());
+    let (a0, a1, inc) = (
+        g.angle_min() as f32,
+        g.beam_angle(719) as f32,
+        g.angle_increment() as f32,
+    );
+    let mut changed = 0;
+    for ranges in data.scans.chunks(720) {
+        let plain = any.detect_laser_scan(a0, a1, inc, None, ranges).unwrap();
+        // Limits at or outside the model's 0.2-10 m change nothing, whether
+        // the copy is skipped (0-30 m) or made (0.2 as f32 is above 0.2).
+        for (min, max) in [(0.0, 30.0), (0.02, 10.0), (g.near() as f32, g.far() as f32)] {
+            let limits = RangeLimits::from_laser_scan(min, max);
+            assert!(limits.is_some());
+            assert_eq!(
+                any.detect_laser_scan(a0, a1, inc, limits, ranges).unwrap(),
+                plain
+            );
+        }
+        // A scanner of 0.5-3 m: what the model sees is the scan with
+        // readings outside turned into NaN (invalid) and +inf (no return).
+        let limits = RangeLimits::from_laser_scan(0.5, 3.0);
+        let by_hand: Vec<f32> = ranges
+            .iter()
+            .map(|&r| {
+                if r < 0.5 {
+                    f32::NAN
+                } else if r > 3.0 {
+                    f32::INFINITY
+                } else {
+                    r
+                }
+            })
+            .collect();
+        let want = any.detect_laser_scan(a0, a1, inc, None, &by_hand).unwrap();
+        let got = any.detect_laser_scan(a0, a1, inc, limits, ranges).unwrap();
+        assert_eq!(got, want);
+        changed += usize::from(got != plain);
+        // The same through the resampling path (a 360-degree scanner of
+        // 720 beams: the model runs on overlapping windows).
+        let full_inc = (2.0 * std::f64::consts::PI / 720.0) as f32;
+        let full_min = -std::f32::consts::PI;
+        let full_max = full_min + 719.0 * full_inc;
+        let want = any
+            .detect_laser_scan(full_min, full_max, full_inc, None, &by_hand)
+            .unwrap();
+        let got = any
+            .detect_laser_scan(full_min, full_max, full_inc, limits, ranges)
+            .unwrap();
+        assert_eq!(got, want);
+    }
+    // Not vacuous: cutting the scans at 3 m changed detections (the
+    // people beyond are gone, those near keep their scores: the model's
+    // features are local but for the global max).
+    assert!(changed > 10, "{changed} of 60 scans changed");
 }
