@@ -372,6 +372,12 @@ fn node(args: NodeArgs) -> i32 {
     use frog_ros::node::{run_node, NodeConfig};
     use frog_ros::params::RosArgs;
     let config = RosArgs::parse(&args.ros_args).and_then(|ros| {
+        for rule in &ros.ignored {
+            tracing::info!(
+                "{rule}: addressed to another node (this one is {}); ignored",
+                frog_ros::node::DEFAULT_NODE_NAME
+            );
+        }
         NodeConfig::from_args(
             &ros,
             |k| std::env::var(k).ok(),

@@ -101,6 +101,21 @@ pub struct RosArgs {
     pub remaps: Vec<(String, String)>,
     /// `--log-level LEVEL`.
     pub log_level: Option<String>,
+    /// Rules addressed to another node (`other:__ns:=/x`,
+    /// `-p other:name:=v`), as given: ROS 2 applies a `node:` prefix only
+    /// to the node of that (original) name, and this process is one node,
+    /// [`crate::node::DEFAULT_NODE_NAME`]. Kept so the node can say it
+    /// ignored them.
+    pub ignored: Vec<String>,
+}
+
+/// Splits a `node:name` rule target into its node and name (ROS names
+/// hold no `:`, so the first one ends a node prefix).
+fn addressed(target: &str) -> (Option<&str>, &str) {
+    match target.split_once(':') {
+        Some((node, name)) => (Some(node), name),
+        None => (None, target),
+    }
 }
 
 impl RosArgs {
@@ -143,19 +158,27 @@ impl RosArgs {
             match flag {
                 "-p" | "--param" => {
                     let text = value(flag)?;
-                    let (name, v) = assignment(flag, &text)?;
-                    out.params.insert(name.clone(), ParamValue::parse(&v));
-                    out.raw.insert(name, v);
+                    let (target, v) = assignment(flag, &text)?;
+                    let (node, name) = addressed(&target);
+                    if node.is_some_and(|n| n != crate::node::DEFAULT_NODE_NAME) {
+                        out.ignored.push(format!("{flag} {text}"));
+                        continue;
+                    }
+                    out.params.insert(name.to_string(), ParamValue::parse(&v));
+                    out.raw.insert(name.to_string(), v);
                 }
                 "-r" | "--remap" => {
                     let text = value(flag)?;
-                    let (from, to) = assignment(flag, &text)?;
-                    // `node_name:__node:=x` targets one node: this process is one.
-                    let from = from.rsplit(':').next().unwrap_or(&from).to_string();
-                    match from.as_str() {
+                    let (target, to) = assignment(flag, &text)?;
+                    let (node, from) = addressed(&target);
+                    if node.is_some_and(|n| n != crate::node::DEFAULT_NODE_NAME) {
+                        out.ignored.push(format!("{flag} {text}"));
+                        continue;
+                    }
+                    match from {
                         "__node" | "__name" => out.node_name = Some(to),
                         "__ns" => out.namespace = Some(to),
-                        _ => out.remaps.push((from, to)),
+                        _ => out.remaps.push((from.to_string(), to)),
                     }
                 }
                 "--log-level" => {
@@ -350,6 +373,48 @@ mod tests {
         assert_eq!(r.params["laser_topic"], ParamValue::String("/scan".into()));
         assert_eq!(r.node_name.as_deref(), Some("people"));
         assert_eq!(r.namespace.as_deref(), Some("/robot1"));
+    }
+
+    #[test]
+    fn rules_for_another_node_are_ignored() {
+        let me = crate::node::DEFAULT_NODE_NAME;
+        let mine_ns = format!("{me}:__ns:=/mine");
+        let mine_p = format!("{me}:laser_topic:=/front");
+        let args = [
+            "--ros-args",
+            "-r",
+            "other:__ns:=/elsewhere",
+            "-r",
+            "other:__node:=x",
+            "-p",
+            "other:laser_topic:=/rear",
+            "-r",
+            "other:/scan:=/rear",
+            "-r",
+            &mine_ns,
+            "-p",
+            &mine_p,
+            "-r",
+            "/people:=/robot/people",
+        ];
+        let r = RosArgs::parse(&args).unwrap();
+        assert_eq!(r.namespace.as_deref(), Some("/mine"));
+        assert_eq!(r.node_name, None);
+        assert_eq!(r.params["laser_topic"], ParamValue::String("/front".into()));
+        assert_eq!(r.params.len(), 1);
+        assert_eq!(
+            r.remaps,
+            vec![("/people".to_string(), "/robot/people".to_string())]
+        );
+        assert_eq!(
+            r.ignored,
+            vec![
+                "-r other:__ns:=/elsewhere",
+                "-r other:__node:=x",
+                "-p other:laser_topic:=/rear",
+                "-r other:/scan:=/rear"
+            ]
+        );
     }
 
     #[test]
