@@ -346,7 +346,10 @@ impl Rosbag2Metadata {
 
 /// The characters of `line` outside YAML quotes (double quotes with `\`
 /// escapes, single quotes with `''`), and whether a quote is left open at
-/// its end (a multi-line scalar: not read here).
+/// its end (a multi-line scalar: not read here). A quote opens a quoted
+/// scalar only where a scalar can begin (the line's start, or after `:`,
+/// `-`, `?`, `[`, `{` or `,` and any blanks): inside a plain scalar
+/// (`don't.mcap`, `note: it's fine`) it is an ordinary character.
 fn outside_quotes(line: &str) -> (Vec<(usize, char)>, bool) {
     let mut out = Vec::new();
     let mut chars = line.char_indices().peekable();
@@ -361,11 +364,24 @@ fn outside_quotes(line: &str) -> (Vec<(usize, char)>, bool) {
             }
             Some(q) if c == q => quote = None,
             Some(_) => {}
-            None if c == '"' || c == '\'' => quote = Some(c),
+            None if (c == '"' || c == '\'') && scalar_may_begin(&line[..i]) => quote = Some(c),
             None => out.push((i, c)),
         }
     }
     (out, quote.is_some())
+}
+
+/// Whether a scalar may begin right after `before` (the line up to it).
+fn scalar_may_begin(before: &str) -> bool {
+    let blanks = before.len() - before.trim_end_matches([' ', '\t']).len();
+    match before.trim_end_matches([' ', '\t']).chars().last() {
+        None => true,
+        Some('[' | '{' | ',') => true,
+        // `key:` and `-` need a blank before the value (`a:'b'` is one
+        // plain scalar, `-'x'` too).
+        Some(':' | '-' | '?') => blanks > 0,
+        Some(_) => false,
+    }
 }
 
 /// The line without a ` #` comment outside quotes.
@@ -432,9 +448,7 @@ fn unquote(value: &str) -> Result<String, String> {
         }
         return Ok(inner.replace("''", "'"));
     }
-    if v.ends_with(['"', '\'']) {
-        return Err(unbalanced());
-    }
+    // A plain scalar may hold quotes anywhere after its first character.
     Ok(v.to_string())
 }
 
@@ -453,8 +467,10 @@ fn split_flow(inner: &str) -> Result<Vec<String>, String> {
             start = i + 1;
         }
     }
-    let last = inner[start..].trim();
-    if !last.is_empty() || !items.is_empty() {
+    let last = inner[start..].trim_matches([' ', '\t']);
+    // `[a, b, ]`: YAML allows one trailing comma (`[a, , b]` still gives an
+    // empty name, refused by the caller).
+    if !last.is_empty() {
         items.push(unquote(last)?);
     }
     Ok(items)
@@ -973,6 +989,24 @@ mod tests {
             )
             .unwrap(),
             vec!["it's.mcap", "run#1.mcap"]
+        );
+        // Quotes inside plain scalars are characters, wherever they stand
+        // (in the bag's names or elsewhere in the file); a trailing comma
+        // in a flow list is YAML.
+        let text = "rosbag2_bagfile_information:\n  custom_data:\n    note: it's the robot's bag \"v2\n    other: a:'b\n  relative_file_paths:\n    - don't.mcap\n    - say\"hi\".mcap\n    - x'\n";
+        assert_eq!(
+            files(text).unwrap(),
+            vec!["don't.mcap", "say\"hi\".mcap", "x'"]
+        );
+        assert_eq!(
+            files("rosbag2_bagfile_information:\n  relative_file_paths: [a.mcap, 'b.mcap', ]\n")
+                .unwrap(),
+            vec!["a.mcap", "b.mcap"]
+        );
+        assert_eq!(
+            files("rosbag2_bagfile_information:\n  relative_file_paths: [a.mcap,, b.mcap]\n")
+                .unwrap_err(),
+            "relative_file_paths lists no file (or an empty name)"
         );
         for (text, why) in [
             ("note: \"a scalar\nrosbag2_bagfile_information:\n  relative_file_paths: [x.mcap]\n\"\n", "does not close on its line"),
