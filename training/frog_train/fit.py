@@ -187,28 +187,44 @@ def _epoch_data(config: FitConfig, geometry, epoch: int, rank: int, world: int, 
     return scans[mine], [circles[i] for i in mine]
 
 
+BEAM_LAYOUT = ("num_beams", "angle_min", "angle_increment")
+"""Where a sensor's beams point: what a file's scans must share with the
+model's geometry (the same beam index must be the same direction)."""
+
+
 def _load_files(paths: list[str], split: int, geometry, geometry_name: str):
-    """The ``split`` scans of every file, each file read once; a file that
-    records another sensor than the one trained for is refused."""
+    """The ``split`` scans of every file, each file read once. A file that
+    records other beams than the geometry trained for (count, first angle,
+    increment) is refused; other near/far limits (a recording's are its
+    scanner's, e.g. ``bag2h5`` of a 30 m scanner) or person radius are
+    only reported: scans are normalised with the training geometry."""
     parts = []
     for path in paths:
         d = frog_py.read_dataset(path)
         recorded = d["geometry"]
-        if recorded is not None and (recorded.num_beams != geometry.num_beams or abs(recorded.fov - geometry.fov) > 1e-6
-                                     or abs(recorded.far - geometry.far) > 1e-6):
-            raise SystemExit(f"{path}: its sensor {recorded} is not --geometry {geometry_name} ({geometry})")
+        if recorded is not None:
+            record = geometry_record(recorded)
+            if differ := _same_geometry(record, geometry, BEAM_LAYOUT):
+                raise SystemExit(
+                    f"{path}: its scans' beams are not those of --geometry {geometry_name}: {', '.join(differ)}"
+                )
+            if differ := _same_geometry(record, geometry):
+                print(f"{path}: recorded {', '.join(differ)}; its scans are normalised with --geometry "
+                      f"{geometry_name}'s near and far", flush=True)
         parts.append(frog_data.select(d, split))
     scans = np.concatenate([p[0] for p in parts])
     circles = [c for p in parts for c in p[1]]
     return scans, circles
 
 
-def _same_geometry(recorded: dict, geometry) -> list[str]:
+def _same_geometry(recorded: dict, geometry, keys=None) -> list[str]:
     """The fields of a recorded geometry (checkpoint or ONNX metadata) that
-    differ from ``geometry``."""
+    differ from ``geometry`` (all fields, or those in ``keys``)."""
     want = geometry_record(geometry)
     differ = []
     for key, value in want.items():
+        if keys is not None and key not in keys:
+            continue
         got = recorded.get(key)
         try:
             same = got is not None and abs(float(got) - float(value)) <= 1e-6 * max(1.0, abs(float(value)))

@@ -185,3 +185,33 @@ def test_ddp_with_gloo_on_two_processes(tmp_path):
     assert saved["state"]["epoch"] == 1
     # DDP's wrapper is not in the checkpoint: it loads into a plain model.
     assert not any(k.startswith("module.") for k in saved["model"])
+
+
+def test_files_must_share_the_beams_not_the_range_limits(monkeypatch, capsys):
+    """A recording's near/far are its scanner's (bag2h5 of a 30 m scanner):
+    reported, not refused. Other beams (count, first angle, increment)
+    would put people at the wrong angles: refused naming the file."""
+    from frog_train import fit as fit_module
+
+    frog = frog_py.ScanGeometry(720)
+    files = {
+        "far30.h5": frog_py.ScanGeometry.from_laser_scan(frog.angle_min, frog.angle_increment, 720, 0.02, 30.0, 0.4),
+        "same.h5": frog,
+        "rotated.h5": frog_py.ScanGeometry.from_laser_scan(frog.angle_min + 0.1, frog.angle_increment, 720, 0.2, 10.0, 0.4),
+        "coarser.h5": frog_py.ScanGeometry.from_laser_scan(frog.angle_min, 2 * frog.angle_increment, 720, 0.2, 10.0, 0.4),
+        "fewer.h5": frog_py.ScanGeometry(450, fov=frog.fov * 450 / 720),
+    }
+
+    def read(path):
+        d = frog_py.simulate(8, seed=3, geometry=frog)
+        d["geometry"] = files[path]
+        return d
+
+    monkeypatch.setattr(fit_module.frog_py, "read_dataset", read)
+    scans, circles = fit_module._load_files(["same.h5", "far30.h5"], None, frog, "frog")
+    assert scans.shape == (16, 720) and len(circles) == 16
+    out = capsys.readouterr().out
+    assert "far30.h5: recorded near 0.02" in out and "far 30.0" in out and "same.h5" not in out
+    for name, field in [("rotated.h5", "angle_min"), ("coarser.h5", "angle_increment"), ("fewer.h5", "num_beams")]:
+        with pytest.raises(SystemExit, match=f"{name}: its scans' beams are not those of --geometry frog: {field}"):
+            fit_module._load_files(["same.h5", name], None, frog, "frog")
