@@ -32,7 +32,10 @@ def _fit_parser(sub) -> None:
 
 def _export_parser(sub) -> None:
     p = sub.add_parser("export", help="write a checkpoint as ONNX (SPEC section 7 for LFE-PPN)")
-    p.add_argument("checkpoint", help="best.pt or last.pt from fit")
+    p.add_argument(
+        "checkpoint",
+        help="best.pt or last.pt from fit, or an fp32 .onnx model of frog_train export (written again in the current, faster graph layout, its metadata kept)",
+    )
     p.add_argument("--out", required=True, help="ONNX file to write")
     p.add_argument("--int8", default=None, help="also write a static int8 QDQ copy here")
     p.add_argument("--score-threshold", type=float, default=None, help="recommended threshold (default: validation Peak-F1 at 0.5 m)")

@@ -8,6 +8,13 @@ LFE-PPN follows SPEC section 7: input ``scan`` float32 ``[B, W, 1]``
 geometry, the training data and the recommended ``score_threshold`` (the
 Peak-F1 threshold at 0.5 m on validation). ``--int8`` adds a static int8
 QDQ copy calibrated on simulated scans.
+
+The graph is the network's planar layout (``frog_train.model``: 2D
+convolutions of kernel ``(1, k)``, the same function, much faster under
+ONNX Runtime). An fp32 ``.onnx`` file written by ``frog_train export`` can
+be the source too: its network is rebuilt from the file (as ``fit --init``
+does) and written again in the current layout, its metadata kept, so older
+model files get the faster graph without their checkpoint.
 """
 
 from __future__ import annotations
@@ -28,7 +35,12 @@ OUTPUT_NAMES = {"lfe-ppn": "grid", "lfe-peaks": "confidence"}
 
 
 def load_checkpoint(path: str | Path):
-    saved = torch.load(path, map_location="cpu", weights_only=True)
+    try:
+        saved = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001 - pickle and zip errors of many types
+        raise SystemExit(f"{path}: not a frog_train checkpoint (.pt) nor an .onnx model ({e})") from None
+    if not isinstance(saved, dict) or not all(k in saved for k in ("config", "model", "state")):
+        raise SystemExit(f"{path}: not a frog_train checkpoint (no config, model and state in it)")
     config = FitConfig(**{**saved["config"], "channels": tuple(saved["config"]["channels"])})
     geometry = geometry_from_text(config.geometry)
     model = build_model(config, geometry)
@@ -68,11 +80,50 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
     return meta
 
 
-def export(checkpoint: str | Path, out: str | Path, threshold: float | None = None, int8: str | None = None) -> dict:
+def load_onnx_model(path: str | Path):
+    """The network of an fp32 ONNX file of ``frog_train export`` (kind,
+    geometry and input features from its metadata, weights from its
+    tensors, checked against its own outputs), its config and metadata."""
     import onnx
 
-    model, config, geometry, saved = load_checkpoint(checkpoint)
+    from .fit import load_initial_weights
+    from .geometry import geometry_from_record
+
+    path = Path(path)
+    if not path.is_file():
+        raise SystemExit(f"{path}: {'a directory, expected a file' if path.is_dir() else 'no such file'}")
+    try:
+        proto = onnx.load(str(path), load_external_data=False)
+    except Exception as e:  # noqa: BLE001 - onnx raises several types for a bad file
+        raise SystemExit(f"{path}: not an ONNX model ({e})") from None
+    meta = {p.key: p.value for p in proto.metadata_props}
+    # The LFE's widths: each block's first pointwise convolution's outputs.
+    dims = {t.name: list(t.dims) for t in proto.graph.initializer}
+    channels = tuple(dims.get(f"lfe.block{i}.convs.0.pointwise.weight", [0])[0] for i in (1, 2, 3))
+    if not all(channels):
+        raise SystemExit(f"{path}: no LFE weights under their names (lfe.block1.convs.0.pointwise.weight ...): not a frog_train model")
+    try:
+        record = {k: float(meta[k]) for k in ("angle_min", "angle_increment", "near", "far", "person_radius")}
+        record["num_beams"] = int(meta["num_beams"])
+        geometry = geometry_from_record(record)
+        input_features = int(meta.get("input_features", "1"))
+    except (KeyError, ValueError) as e:
+        raise SystemExit(f"{path}: its metadata does not describe a frog_train model (kind and sensor geometry): {e}") from None
+    if meta.get("kind") not in OUTPUT_NAMES:
+        raise SystemExit(f"{path}: metadata kind {meta.get('kind')!r}, expected lfe-ppn or lfe-peaks")
+    config = FitConfig(model=meta["kind"], input_features=input_features, channels=channels, init=str(path))
+    model = build_model(config, geometry)
+    print(load_initial_weights(model, config, geometry, path), flush=True)
+    model.eval()
+    return model, config, geometry, meta
+
+
+def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: Path) -> None:
+    """``model`` (eval mode) as ONNX in the planar layout, with ``meta``."""
+    import onnx
+
     model.probabilities = True
+    model.planar = True
     w = geometry.num_beams
     example = torch.zeros(2, w, 1)
     batch = torch.export.Dim("batch", min=1, max=4096)
@@ -90,13 +141,60 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
         external_data=False,
     )
     proto = onnx.load(str(tmp))
-    meta = metadata(config, geometry, saved, threshold)
+    _restore_weight_names(proto, model)
     del proto.metadata_props[:]
     for k, v in meta.items():
         entry = proto.metadata_props.add()
         entry.key, entry.value = k, v
     onnx.save(proto, str(tmp))
     os.replace(tmp, out)
+
+
+def _restore_weight_names(proto, model) -> None:
+    """The exporter folds each planar convolution's weight (the state-dict
+    tensor unsqueezed to ``(O, I, 1, K)``) into a constant of a generated
+    name; give every such constant its tensor's name back, so that the file
+    keeps every weight under its state-dict name (what ``fit --init`` and
+    re-export read). Found by exact value and shape."""
+    from onnx import numpy_helper
+
+    present = {t.name for t in proto.graph.initializer}
+    candidates = [t for t in proto.graph.initializer if t.name not in model.state_dict() and len(t.dims) == 4]
+    renames: dict[str, str] = {}
+    for name, tensor in model.state_dict().items():
+        if name in present or tensor.dim() != 3:
+            continue
+        planar = tensor.detach().unsqueeze(2).cpu().numpy()
+        for t in candidates:
+            if t.name not in renames and tuple(t.dims) == planar.shape and np.array_equal(numpy_helper.to_array(t), planar):
+                renames[t.name] = name
+                break
+    for t in proto.graph.initializer:
+        t.name = renames.get(t.name, t.name)
+    for node in proto.graph.node:
+        for i, name in enumerate(node.input):
+            if name in renames:
+                node.input[i] = renames[name]
+    for info in list(proto.graph.value_info) + list(proto.graph.input):
+        info.name = renames.get(info.name, info.name)
+
+
+def export(checkpoint: str | Path, out: str | Path, threshold: float | None = None, int8: str | None = None) -> dict:
+    """Writes ``checkpoint`` (a ``.pt`` of ``fit``, or an exported fp32
+    ``.onnx``) to ``out``; returns the metadata written."""
+    out = Path(out)
+    source = Path(checkpoint)
+    if not source.is_file():
+        raise SystemExit(f"{source}: {'a directory, expected a file' if source.is_dir() else 'no such file'}")
+    if source.suffix.lower() == ".onnx":
+        model, config, geometry, meta = load_onnx_model(checkpoint)
+        if threshold is not None:
+            meta["score_threshold"] = repr(float(threshold))
+        meta["producer"] = f"frog_train export (from {Path(checkpoint).name})"
+    else:
+        model, config, geometry, saved = load_checkpoint(checkpoint)
+        meta = metadata(config, geometry, saved, threshold)
+    _write_onnx(model, config, geometry, meta, out)
     if int8:
         quantize(out, int8, geometry, config)
     return meta

@@ -356,6 +356,11 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
     if "quantization" in meta or any(n.op_type in ("QuantizeLinear", "DequantizeLinear") for n in proto.graph.node):
         raise SystemExit(f"--init {path}: a quantised model; start from its fp32 original")
     tensors = {t.name: torch.from_numpy(numpy_helper.to_array(t).copy()) for t in proto.graph.initializer}
+    # The planar layout (frog_train export) holds convolution weights as (O, I, 1, K).
+    tensors = {
+        n: v.squeeze(2) if v.dim() == 4 and v.shape[2] == 1 and n in own and own[n].dim() == 3 else v
+        for n, v in tensors.items()
+    }
     loaded, absent, shapes = _matched(path, tensors, own)
     # The file has no batch counters; what else it lacks was folded or is missing.
     missing = [n for n in absent + shapes if not n.endswith("num_batches_tracked")]

@@ -17,6 +17,13 @@ each) and a pointwise conv to one logit per beam.
 
 Every pooling goes through ``max_pool2d`` on an unsqueezed axis: with the
 dynamo exporter ``max_pool1d`` silently fixes the width.
+
+Both models also run in a *planar* layout (``model.planar = True``, what
+``frog_train export`` writes): the same weights and the same function, but
+features held as ``(B, C, 1, W)`` and every convolution a 2D one of kernel
+``(1, k)``. ONNX Runtime's CPU kernels run those far faster than 1D
+convolutions (depthwise ones above all): LFE-PPN takes 0.6 times the time
+per scan on one thread. Training keeps the 1D layout.
 """
 
 from __future__ import annotations
@@ -32,13 +39,46 @@ POINTS_PER_SECTOR = 6
 
 
 def _pool(x: torch.Tensor, k: int) -> torch.Tensor:
+    """Max-pooling by ``k`` along the width of ``(B, C, W)`` or planar ``(B, C, 1, W)``."""
+    if x.dim() == 4:
+        return F.max_pool2d(x, kernel_size=(1, k))
     return F.max_pool2d(x.unsqueeze(2), kernel_size=(1, k)).squeeze(2)
 
 
 def _upsample(x: torch.Tensor, k: int) -> torch.Tensor:
-    """Nearest upsampling by ``k`` along the width (export-friendly)."""
-    b, c, w = x.shape
-    return x.unsqueeze(3).expand(b, c, w, k).reshape(b, c, w * k)
+    """Nearest upsampling by ``k`` along the width (export-friendly), of
+    ``(B, C, W)`` or planar ``(B, C, 1, W)``."""
+    *lead, w = x.shape
+    return x.unsqueeze(-1).expand(*lead, w, k).reshape(*lead, w * k)
+
+
+def _conv(conv: nn.Conv1d, x: torch.Tensor) -> torch.Tensor:
+    """``conv`` on ``(B, C, W)``, or on planar ``(B, C, 1, W)`` as the 2D
+    convolution of kernel ``(1, k)`` with the same weights."""
+    if x.dim() == 3:
+        return conv(x)
+    return F.conv2d(
+        x, conv.weight.unsqueeze(2), conv.bias, stride=(1, conv.stride[0]), padding=(0, conv.padding[0]),
+        dilation=(1, conv.dilation[0]), groups=conv.groups,
+    )
+
+
+def _norm(norm: nn.BatchNorm1d, x: torch.Tensor) -> torch.Tensor:
+    """``norm`` on ``(B, C, W)``, or on planar ``(B, C, 1, W)`` with its
+    running statistics (the planar layout is for inference only)."""
+    if x.dim() == 3:
+        return norm(x)
+    if norm.training:
+        raise RuntimeError("the planar layout is for inference (export): call eval() first")
+    return F.batch_norm(x, norm.running_mean, norm.running_var, norm.weight, norm.bias, False, 0.0, norm.eps)
+
+
+def _layer(layer: nn.Module, x: torch.Tensor) -> torch.Tensor:
+    if isinstance(layer, nn.Conv1d):
+        return _conv(layer, x)
+    if isinstance(layer, nn.BatchNorm1d):
+        return _norm(layer, x)
+    return layer(x)
 
 
 class SeparableConv(nn.Module):
@@ -52,7 +92,7 @@ class SeparableConv(nn.Module):
         self.dropout = nn.Dropout(dropout)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.dropout(self.norm(F.relu(self.pointwise(self.depthwise(x)))))
+        return self.dropout(_norm(self.norm, F.relu(_conv(self.pointwise, _conv(self.depthwise, x)))))
 
 
 class ResidualBlock(nn.Module):
@@ -68,7 +108,7 @@ class ResidualBlock(nn.Module):
         self.skip = nn.Identity() if c_in == c_out else nn.Conv1d(c_in, c_out, 1, bias=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.convs(x) + self.skip(x)
+        return self.convs(x) + _layer(self.skip, x)
 
 
 class LFE(nn.Module):
@@ -95,7 +135,7 @@ class LFE(nn.Module):
 
     def sector_features(self, f1: torch.Tensor, f2: torch.Tensor, f3: torch.Tensor) -> torch.Tensor:
         local = torch.cat([_pool(f1, POINTS_PER_SECTOR), _pool(f2, 3), f3], dim=1)
-        context = local.amax(dim=2, keepdim=True).expand_as(local)
+        context = local.amax(dim=-1, keepdim=True).expand_as(local)
         return torch.cat([local, context], dim=1)
 
 
@@ -162,6 +202,7 @@ class LfePpn(nn.Module):
         nn.init.zeros_(self.sector.weight)
         nn.init.zeros_(self.sector.bias)
         self.probabilities = False
+        self.planar = False
 
     def forward(self, scan: torch.Tensor) -> torch.Tensor:
         x = scan.transpose(1, 2)  # (B, 1, W), 1 - clip(r, near, far) / far
@@ -175,14 +216,20 @@ class LfePpn(nn.Module):
         # 12% of the people beyond 8 m on the test split, LFE-Peaks 39%);
         # as a second channel it is a full-height edge.
         features = torch.cat([x, valid], dim=1) if self.input_features == 2 else x
-        h = self.head(self.lfe.sector_features(*self.lfe.encode(features)))
-        y = self.out(h)  # (B, 3A, S)
-        b, _, s = y.shape
+        if self.planar:
+            features = features.unsqueeze(2)
+        h = self.lfe.sector_features(*self.lfe.encode(features))
+        for layer in self.head:
+            h = _layer(layer, h)
+        y, attend, sector = (_conv(c, h) for c in (self.out, self.attend, self.sector))
+        if self.planar:
+            y, attend, sector = y.squeeze(2), attend.squeeze(2), sector.squeeze(2)
+        b, _, s = y.shape  # y: (B, 3A, S)
         e = y.transpose(1, 2).reshape(b, s, self.anchors, 3)
         rw = F.conv1d(r, self.unfold, stride=POINTS_PER_SECTOR, padding=self.pad)  # (B, K, S)
         vw = F.conv1d(valid, self.unfold, stride=POINTS_PER_SECTOR, padding=self.pad)
-        weights = torch.softmax(self.attend(h) + (vw - 1.0) * 1e4, dim=1)
-        sector = self.sector(h)  # (B, 3, S)
+        weights = torch.softmax(attend + (vw - 1.0) * 1e4, dim=1)
+        # sector: (B, 3, S)
         r_hat = (weights * rw).sum(dim=1) + sector[:, 0]  # (B, S)
         phi = (weights * self.beam_offset).sum(dim=1) + sector[:, 1] * POINTS_PER_SECTOR * self.increment
         presence = sector[:, 2]
@@ -208,14 +255,17 @@ class LfePeaks(nn.Module):
         self.up1 = ResidualBlock(c2 + c1, c1, dropout)
         self.out = nn.Conv1d(c1, 1, 1)
         self.probabilities = False
+        self.planar = False
 
     def forward(self, scan: torch.Tensor) -> torch.Tensor:
         x = scan.transpose(1, 2)
+        if self.planar:
+            x = x.unsqueeze(2)
         f1, f2, f3 = self.lfe.encode(x)
-        context = f3.amax(dim=2, keepdim=True).expand_as(f3)
+        context = f3.amax(dim=-1, keepdim=True).expand_as(f3)
         u2 = self.up2(torch.cat([_upsample(torch.cat([f3, context], dim=1), 3), f2], dim=1))
         u1 = self.up1(torch.cat([_upsample(u2, 2), f1], dim=1))
-        logits = self.out(u1).squeeze(1)
+        logits = _conv(self.out, u1).flatten(1)  # (B, W)
         return torch.sigmoid(logits) if self.probabilities else logits
 
 

@@ -215,3 +215,73 @@ def test_files_must_share_the_beams_not_the_range_limits(monkeypatch, capsys):
     for name, field in [("rotated.h5", "angle_min"), ("coarser.h5", "angle_increment"), ("fewer.h5", "num_beams")]:
         with pytest.raises(SystemExit, match=f"{name}: its scans' beams are not those of --geometry frog: {field}"):
             fit_module._load_files(["same.h5", name], None, frog, "frog")
+
+
+@pytest.mark.parametrize("kind", ["lfe-ppn", "lfe-peaks"])
+def test_the_planar_layout_is_the_same_function(kind):
+    """What export writes (2D convolutions of kernel (1, k)) computes what
+    training computes (1D), at any width, one sector included."""
+    from frog_train.fit import build_model
+    from frog_train.geometry import geometry_from_text
+
+    torch.manual_seed(3)
+    net = build_model(FitConfig(model=kind, channels=(8, 16, 16), input_features=2 if kind == "lfe-ppn" else 1),
+                      geometry_from_text("frog"))
+    # Batch statistics that are not the initial ones.
+    net.train()
+    with torch.no_grad():
+        for _ in range(3):
+            net(torch.rand(8, 720, 1))
+    net.eval()
+    with torch.no_grad():
+        for p in net.parameters():
+            p.add_(0.1 * torch.randn_like(p))
+    for probabilities in (False, True):
+        net.probabilities = probabilities
+        for w in (6, 720, 1446):
+            x = torch.rand(3, w, 1)
+            with torch.no_grad():
+                net.planar = False
+                want = net(x)
+                net.planar = True
+                got = net(x)
+            assert got.shape == want.shape
+            torch.testing.assert_close(got, want, rtol=0, atol=1e-5)
+    net.train()
+    with pytest.raises(RuntimeError, match="inference"):
+        net(torch.rand(2, 720, 1))
+
+
+def test_export_rewrites_an_onnx_model_in_the_current_layout(tmp_path):
+    """``export M.onnx --out N.onnx``: the network rebuilt from the file,
+    written again (planar), computes the same and keeps the metadata."""
+    import onnx
+    import onnxruntime as ort
+
+    config = FitConfig(model="lfe-peaks", out=str(tmp_path / "run"), epochs=1, epoch_scans=64, val_scans=32,
+                       threads=1, channels=(8, 16, 24), max_batches=2)
+    fit(config)
+    first = tmp_path / "first.onnx"
+    export(tmp_path / "run" / "best.pt", first)
+    again = tmp_path / "again.onnx"
+    meta = export(first, again)
+    before = {p.key: p.value for p in onnx.load(str(first)).metadata_props}
+    after = {p.key: p.value for p in onnx.load(str(again)).metadata_props}
+    assert after == meta and after["producer"] == "frog_train export (from first.onnx)"
+    assert {k: v for k, v in after.items() if k != "producer"} == {k: v for k, v in before.items() if k != "producer"}
+    x = np.random.default_rng(0).uniform(0, 1, size=(4, 720, 1)).astype(np.float32)
+    a = ort.InferenceSession(str(first)).run(None, {"scan": x})[0]
+    b = ort.InferenceSession(str(again)).run(None, {"scan": x})[0]
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-5)
+    for bad, why in [(tmp_path / "none.onnx", "no such file"), (tmp_path, "a directory")]:
+        with pytest.raises(SystemExit, match=why):
+            export(bad, tmp_path / "x.onnx")
+    junk = tmp_path / "junk.onnx"
+    junk.write_bytes(b"not onnx")
+    with pytest.raises(SystemExit, match="not an ONNX model"):
+        export(junk, tmp_path / "x.onnx")
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint")
+    with pytest.raises(SystemExit, match="not a frog_train checkpoint"):
+        export(junk, tmp_path / "x.onnx")
+    assert not (tmp_path / "x.onnx").exists()
