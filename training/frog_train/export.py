@@ -177,6 +177,33 @@ def _restore_weight_names(proto, model) -> None:
                 node.input[i] = renames[name]
     for info in list(proto.graph.value_info) + list(proto.graph.input):
         info.name = renames.get(info.name, info.name)
+    # The exporter keeps some weights (the larger ones) unfolded: a 3D
+    # initializer and an Unsqueeze node. Fold those too, so that every
+    # convolution reads a planar initializer (the int8 quantiser only
+    # quantises weights that are initializers).
+    init = {t.name: t for t in proto.graph.initializer}
+    unsqueezed: dict[str, str] = {}
+    for node in list(proto.graph.node):
+        if node.op_type != "Unsqueeze" or len(node.input) != 2 or node.input[0] not in model.state_dict():
+            continue
+        weight, axes = init.get(node.input[0]), init.get(node.input[1])
+        if weight is None or axes is None or len(weight.dims) != 3 or numpy_helper.to_array(axes).tolist() != [2]:
+            continue
+        folded = numpy_helper.from_array(numpy_helper.to_array(weight)[:, :, None, :], weight.name)
+        weight.CopyFrom(folded)
+        unsqueezed[node.output[0]] = weight.name
+        proto.graph.node.remove(node)
+    for node in proto.graph.node:
+        for i, name in enumerate(node.input):
+            if name in unsqueezed:
+                node.input[i] = unsqueezed[name]
+    if any(o.name in unsqueezed for o in proto.graph.output):
+        raise RuntimeError("an unsqueezed weight is a graph output: not a frog_train model graph")
+    # Shapes recorded for the unsqueezed outputs and the weights themselves are stale.
+    stale = set(unsqueezed) | set(unsqueezed.values())
+    kept = [v for v in proto.graph.value_info if v.name not in stale]
+    del proto.graph.value_info[:]
+    proto.graph.value_info.extend(kept)
 
 
 def export(checkpoint: str | Path, out: str | Path, threshold: float | None = None, int8: str | None = None) -> dict:

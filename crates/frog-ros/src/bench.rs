@@ -144,16 +144,15 @@ pub fn report(results: &[ModelBench]) -> String {
         );
     }
     if let [a, b] = results {
+        // File names, or whole paths when the names alone are the same
+        // (two releases of lfe-ppn.onnx).
+        let name = |p: &std::path::Path| p.file_name().map(|n| n.to_string_lossy().into_owned());
+        let (na, nb) = match (name(&a.model), name(&b.model)) {
+            (Some(x), Some(y)) if x != y => (x, y),
+            _ => (a.model.display().to_string(), b.model.display().to_string()),
+        };
         s += &format!(
-            "{} vs {}: single-scan median {:.2}x, batched throughput {:.2}x\n",
-            b.model
-                .file_name()
-                .map(|n| n.to_string_lossy())
-                .unwrap_or_default(),
-            a.model
-                .file_name()
-                .map(|n| n.to_string_lossy())
-                .unwrap_or_default(),
+            "{nb} vs {na} (time per scan and throughput of the first over the second): single-scan median {:.2}x, batched throughput {:.2}x\n",
             b.detect.median_ms / a.detect.median_ms,
             b.batch_scans_per_s / a.batch_scans_per_s
         );
