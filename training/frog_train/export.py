@@ -246,13 +246,19 @@ def quantize(fp32: Path, out: str | Path, geometry, config: FitConfig, scans: in
 
     out = Path(out)
     tmp = out.with_suffix(".tmp.onnx")
+    # LFE-PPN's window gathers (convolutions with the fixed `unfold`
+    # identity kernel) carry measured ranges in metres into the head: at 8
+    # bits over 0-10 m they would be 4 cm steps, so they stay float.
+    graph = onnx.load(str(fp32)).graph
+    gathers = [n.name for n in graph.node if n.op_type == "Conv" and len(n.input) > 1 and n.input[1] == "unfold"]
     quantize_static(
         str(fp32), str(tmp), Reader(), quant_format=QuantFormat.QDQ,
         activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8, per_channel=True,
-        # Only the convolutions (all the compute): the head's arithmetic
-        # (ranges in metres, the sigmoid, the grid) stays float, or one
-        # 8-bit scale would have to cover both probabilities and offsets.
+        # Only the network's convolutions (all the compute): the head's
+        # arithmetic (ranges in metres, the sigmoid, the grid) stays float,
+        # or one 8-bit scale would have to cover both probabilities and offsets.
         op_types_to_quantize=["Conv"],
+        nodes_to_exclude=gathers,
     )
     proto = onnx.load(str(tmp))
     fp = onnx.load(str(fp32))

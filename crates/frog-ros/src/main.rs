@@ -373,10 +373,8 @@ fn node(args: NodeArgs) -> i32 {
     use frog_ros::params::RosArgs;
     let config = RosArgs::parse(&args.ros_args).and_then(|ros| {
         for rule in &ros.ignored {
-            tracing::info!(
-                "{rule}: addressed to another node (this one is {}); ignored",
-                frog_ros::node::DEFAULT_NODE_NAME
-            );
+            // A misspelt node prefix drops what would otherwise be used.
+            tracing::warn!("{rule}; ignored");
         }
         NodeConfig::from_args(
             &ros,

@@ -217,14 +217,13 @@ impl NodeConfig {
 
     /// A topic name after remapping, as `ros2-client` takes it. Remaps
     /// match on fully qualified names, as in ROS 2 (`-r scan:=/front` and
-    /// `-r /robot1/scan:=/front` both remap `scan` in `/robot1`); the last
-    /// matching rule wins.
+    /// `-r /robot1/scan:=/front` both remap `scan` in `/robot1`); the first
+    /// matching rule wins, as in rcl.
     pub fn topic_name(&self, topic: &str) -> Result<Name, ParamError> {
         let resolved = self.resolve(topic);
         let remapped = self
             .remaps
             .iter()
-            .rev()
             .find(|(from, _)| self.resolve(from) == resolved)
             .map_or(topic, |(_, to)| to.as_str());
         // ROS 2 caps names (DDS discovery data must carry them).

@@ -101,20 +101,66 @@ pub struct RosArgs {
     pub remaps: Vec<(String, String)>,
     /// `--log-level LEVEL`.
     pub log_level: Option<String>,
-    /// Rules addressed to another node (`other:__ns:=/x`,
-    /// `-p other:name:=v`), as given: ROS 2 applies a `node:` prefix only
-    /// to the node of that (original) name, and this process is one node,
-    /// [`crate::node::DEFAULT_NODE_NAME`]. Kept so the node can say it
-    /// ignored them.
+    /// Rules this node does not apply, as given, with why: addressed to
+    /// another node (`other:__ns:=/x`, `-p other:name:=v`) or service
+    /// remaps (`rosservice://`; the node offers no services). Kept so the
+    /// node can say it ignored them.
     pub ignored: Vec<String>,
 }
 
-/// Splits a `node:name` rule target into its node and name (ROS names
-/// hold no `:`, so the first one ends a node prefix).
-fn addressed(target: &str) -> (Option<&str>, &str) {
-    match target.split_once(':') {
-        Some((node, name)) => (Some(node), name),
-        None => (None, target),
+/// A `-r` or `-p` target: an optional `node:` prefix, then (remaps) an
+/// optional `rostopic://` or `rosservice://` scheme, then the name.
+#[derive(Debug, PartialEq)]
+struct Target<'a> {
+    node: Option<&'a str>,
+    service: bool,
+    name: &'a str,
+}
+
+impl<'a> Target<'a> {
+    fn parse(flag: &str, text: &str, target: &'a str) -> Result<Self, ParamError> {
+        let bad = || ParamError::BadAssignment {
+            flag: flag.to_string(),
+            text: text.to_string(),
+        };
+        let (prefix, rest, service) = if let Some(at) = target.find("rostopic://") {
+            (&target[..at], &target[at + "rostopic://".len()..], false)
+        } else if let Some(at) = target.find("rosservice://") {
+            (&target[..at], &target[at + "rosservice://".len()..], true)
+        } else {
+            match target.split_once(':') {
+                Some((node, name)) => (&target[..node.len() + 1], name, false),
+                None => ("", target, false),
+            }
+        };
+        // `node:` before the name (or the scheme); ROS names hold no `:`.
+        let node = match prefix {
+            "" => None,
+            p => match p.strip_suffix(':') {
+                Some(n) if !n.is_empty() && !n.contains([':', '/']) => Some(n),
+                _ => return Err(bad()),
+            },
+        };
+        if rest.is_empty() || rest.contains(':') {
+            return Err(bad());
+        }
+        Ok(Self {
+            node,
+            service,
+            name: rest,
+        })
+    }
+}
+
+/// A node's fully qualified name (`/ns/name`, `/name` in the root).
+fn fully_qualified(namespace: &str, name: &str) -> String {
+    let ns = namespace.trim_end_matches('/');
+    if ns.is_empty() {
+        format!("/{name}")
+    } else if ns.starts_with('/') {
+        format!("{ns}/{name}")
+    } else {
+        format!("/{ns}/{name}")
     }
 }
 
@@ -123,6 +169,9 @@ impl RosArgs {
     /// `--ros-args` section (or after its `--`) are errors.
     pub fn parse<S: AsRef<str>>(args: &[S]) -> Result<Self, ParamError> {
         let mut out = RosArgs::default();
+        // Rules in order, resolved once the node's names are known.
+        let mut remap_rules: Vec<(Option<String>, bool, String, String, String)> = Vec::new();
+        let mut param_rules: Vec<(Option<String>, String, String, String)> = Vec::new();
         let mut in_ros = false;
         let mut i = 0;
         while i < args.len() {
@@ -159,27 +208,31 @@ impl RosArgs {
                 "-p" | "--param" => {
                     let text = value(flag)?;
                     let (target, v) = assignment(flag, &text)?;
-                    let (node, name) = addressed(&target);
-                    if node.is_some_and(|n| n != crate::node::DEFAULT_NODE_NAME) {
-                        out.ignored.push(format!("{flag} {text}"));
-                        continue;
+                    let t = Target::parse(flag, &text, &target)?;
+                    if t.service || target.contains("://") {
+                        return Err(ParamError::BadAssignment {
+                            flag: flag.to_string(),
+                            text,
+                        });
                     }
-                    out.params.insert(name.to_string(), ParamValue::parse(&v));
-                    out.raw.insert(name.to_string(), v);
+                    param_rules.push((
+                        t.node.map(str::to_string),
+                        t.name.to_string(),
+                        v,
+                        format!("{flag} {text}"),
+                    ));
                 }
                 "-r" | "--remap" => {
                     let text = value(flag)?;
                     let (target, to) = assignment(flag, &text)?;
-                    let (node, from) = addressed(&target);
-                    if node.is_some_and(|n| n != crate::node::DEFAULT_NODE_NAME) {
-                        out.ignored.push(format!("{flag} {text}"));
-                        continue;
-                    }
-                    match from {
-                        "__node" | "__name" => out.node_name = Some(to),
-                        "__ns" => out.namespace = Some(to),
-                        _ => out.remaps.push((from.to_string(), to)),
-                    }
+                    let t = Target::parse(flag, &text, &target)?;
+                    remap_rules.push((
+                        t.node.map(str::to_string),
+                        t.service,
+                        t.name.to_string(),
+                        to,
+                        format!("{flag} {text}"),
+                    ));
                 }
                 "--log-level" => {
                     let level = value(flag).map_err(|_| {
@@ -206,6 +259,58 @@ impl RosArgs {
                 | "--enable-stdout-logs"
                 | "--disable-external-lib-logs" => {}
                 other => return Err(ParamError::Unsupported(other.to_string())),
+            }
+        }
+        // As rcl resolves them: `__node` rules match the node's name in
+        // the code; `__ns` and topic rules the name after `__node`; node
+        // parameters the fully qualified name after both. The first
+        // matching remap rule wins; of parameters, the last assignment.
+        let default = crate::node::DEFAULT_NODE_NAME;
+        let special = |name: &str| matches!(name, "__node" | "__name" | "__ns");
+        out.node_name = remap_rules
+            .iter()
+            .find(|(node, service, from, _, _)| {
+                !service
+                    && matches!(from.as_str(), "__node" | "__name")
+                    && node.as_deref().is_none_or(|n| n == default)
+            })
+            .map(|r| r.3.clone());
+        let name = out.node_name.clone().unwrap_or_else(|| default.to_string());
+        out.namespace = remap_rules
+            .iter()
+            .find(|(node, service, from, _, _)| {
+                !service && from == "__ns" && node.as_deref().is_none_or(|n| n == name)
+            })
+            .map(|r| r.3.clone());
+        let fqn = fully_qualified(out.namespace.as_deref().unwrap_or("/"), &name);
+        for (node, service, from, to, text) in remap_rules {
+            let mine = match from.as_str() {
+                "__node" | "__name" => node.as_deref().is_none_or(|n| n == default),
+                _ => node.as_deref().is_none_or(|n| n == name),
+            };
+            if service {
+                out.ignored.push(format!(
+                    "{text}: a service remap (this node offers no services)"
+                ));
+            } else if !mine {
+                out.ignored.push(format!(
+                    "{text}: addressed to another node (this one is {fqn})"
+                ));
+            } else if !special(&from) {
+                out.remaps.push((from, to));
+            }
+        }
+        for (node, name_, v, text) in param_rules {
+            if node
+                .as_deref()
+                .is_none_or(|n| fully_qualified("/", n) == fqn)
+            {
+                out.params.insert(name_.clone(), ParamValue::parse(&v));
+                out.raw.insert(name_, v);
+            } else {
+                out.ignored.push(format!(
+                    "{text}: addressed to another node (this one is {fqn})"
+                ));
             }
         }
         Ok(out)
@@ -379,7 +484,6 @@ mod tests {
     fn rules_for_another_node_are_ignored() {
         let me = crate::node::DEFAULT_NODE_NAME;
         let mine_ns = format!("{me}:__ns:=/mine");
-        let mine_p = format!("{me}:laser_topic:=/front");
         let args = [
             "--ros-args",
             "-r",
@@ -392,29 +496,110 @@ mod tests {
             "other:/scan:=/rear",
             "-r",
             &mine_ns,
-            "-p",
-            &mine_p,
             "-r",
             "/people:=/robot/people",
+            "-r",
+            "rostopic:///scan:=/front/scan",
+            "-r",
+            "rosservice://list:=/x",
         ];
         let r = RosArgs::parse(&args).unwrap();
         assert_eq!(r.namespace.as_deref(), Some("/mine"));
         assert_eq!(r.node_name, None);
-        assert_eq!(r.params["laser_topic"], ParamValue::String("/front".into()));
-        assert_eq!(r.params.len(), 1);
+        assert!(r.params.is_empty());
         assert_eq!(
             r.remaps,
-            vec![("/people".to_string(), "/robot/people".to_string())]
+            vec![
+                ("/people".to_string(), "/robot/people".to_string()),
+                ("/scan".to_string(), "/front/scan".to_string())
+            ]
         );
+        let ignored: Vec<&str> = r
+            .ignored
+            .iter()
+            .map(|s| s.split(": ").next().unwrap())
+            .collect();
         assert_eq!(
-            r.ignored,
+            ignored,
             vec![
                 "-r other:__ns:=/elsewhere",
                 "-r other:__node:=x",
+                "-r other:/scan:=/rear",
+                "-r rosservice://list:=/x",
                 "-p other:laser_topic:=/rear",
-                "-r other:/scan:=/rear"
             ]
         );
+        assert!(r.ignored[0].ends_with(&format!("(this one is /mine/{me})")));
+    }
+
+    #[test]
+    fn node_prefixes_resolve_as_rcl_does() {
+        let me = crate::node::DEFAULT_NODE_NAME;
+        // `__ns` and topic rules are addressed by the name after `__node`.
+        let r = RosArgs::parse(&[
+            "--ros-args",
+            "-r",
+            "__node:=left",
+            "-r",
+            "left:__ns:=/front",
+            "-r",
+            "left:scan:=/front/scan",
+            "-p",
+            "left:laser_topic:=/x",
+        ])
+        .unwrap();
+        assert_eq!(r.node_name.as_deref(), Some("left"));
+        assert_eq!(r.namespace.as_deref(), Some("/front"));
+        assert_eq!(
+            r.remaps,
+            vec![("scan".to_string(), "/front/scan".to_string())]
+        );
+        // Parameters by the fully qualified name: /front/left is not /left.
+        assert!(
+            r.params.is_empty() && r.ignored.len() == 1,
+            "{:?}",
+            r.ignored
+        );
+        // `__node` rules by the name in the code; the first match wins.
+        let node_rule = format!("{me}:__node:=a");
+        let r = RosArgs::parse(&[
+            "--ros-args",
+            "-r",
+            &node_rule,
+            "-r",
+            "__node:=b",
+            "-r",
+            "a:__node:=c",
+        ])
+        .unwrap();
+        assert_eq!(r.node_name.as_deref(), Some("a"));
+        assert_eq!(r.ignored.len(), 1);
+        // In the root namespace, `-p name:param:=v` is this node's.
+        let p = format!("{me}:laser_topic:=/front");
+        let r = RosArgs::parse(&["--ros-args", "-p", &p]).unwrap();
+        assert_eq!(r.params["laser_topic"], ParamValue::String("/front".into()));
+        let r = RosArgs::parse(&["--ros-args", "-r", "__ns:=/r1", "-p", &p]).unwrap();
+        assert!(r.params.is_empty() && r.ignored.len() == 1);
+        // Malformed targets are errors, not silently someone else's.
+        for bad in [
+            ":__ns:=/a",
+            "a:b:c:=d",
+            "/ns/node:x:=1",
+            "a::=b",
+            "rostopic://:=x",
+        ] {
+            assert!(
+                matches!(
+                    RosArgs::parse(&["--ros-args", "-r", bad]),
+                    Err(ParamError::BadAssignment { .. })
+                ),
+                "{bad}"
+            );
+        }
+        assert!(matches!(
+            RosArgs::parse(&["--ros-args", "-p", ":x:=1"]),
+            Err(ParamError::BadAssignment { .. })
+        ));
     }
 
     #[test]
