@@ -196,12 +196,16 @@ def _load_files(paths: list[str], split: int, geometry, geometry_name: str):
     """The ``split`` scans of every file, each file read once. A file that
     records other beams than the geometry trained for (count, first angle,
     increment) is refused; other near/far limits (a recording's are its
-    scanner's, e.g. ``bag2h5`` of a 30 m scanner) or person radius are
-    only reported: scans are normalised with the training geometry."""
+    scanner's range_min/range_max, e.g. ``bag2h5`` of a 5 m scanner) or
+    person radius are reported, and readings outside the recorded
+    near/far become invalid (NaN, below) or no return (+inf, above), as
+    the ROS node reads the same scans live (REP 117); scans are then
+    normalised with the training geometry."""
     parts = []
     for path in paths:
         d = frog_py.read_dataset(path)
         recorded = d["geometry"]
+        scans, circles = frog_data.select(d, split)
         if recorded is not None:
             record = geometry_record(recorded)
             if differ := _same_geometry(record, geometry, BEAM_LAYOUT):
@@ -211,7 +215,12 @@ def _load_files(paths: list[str], split: int, geometry, geometry_name: str):
             if differ := _same_geometry(record, geometry):
                 print(f"{path}: recorded {', '.join(differ)}; its scans are normalised with --geometry "
                       f"{geometry_name}'s near and far", flush=True)
-        parts.append(frog_data.select(d, split))
+            # float32 bounds, as the node compares a message's range_min/max.
+            near, far = np.float32(recorded.near), np.float32(recorded.far)
+            if 0 <= near < far and (near > geometry.near or far < geometry.far):
+                scans = np.where(scans < near, np.float32(np.nan), scans)
+                scans = np.where(scans > far, np.float32(np.inf), scans).astype(np.float32)
+        parts.append((scans, circles))
     scans = np.concatenate([p[0] for p in parts])
     circles = [c for p in parts for c in p[1]]
     return scans, circles

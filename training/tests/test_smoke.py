@@ -212,6 +212,14 @@ def test_files_must_share_the_beams_not_the_range_limits(monkeypatch, capsys):
     assert scans.shape == (16, 720) and len(circles) == 16
     out = capsys.readouterr().out
     assert "far30.h5: recorded near 0.02" in out and "far 30.0" in out and "same.h5" not in out
+    # A 0.5-3 m scanner's file: readings outside read as the node reads them.
+    files["short.h5"] = frog_py.ScanGeometry.from_laser_scan(frog.angle_min, frog.angle_increment, 720, 0.5, 3.0, 0.4)
+    raw, _ = fit_module._load_files(["same.h5"], None, frog, "frog")
+    short, _ = fit_module._load_files(["short.h5"], None, frog, "frog")
+    assert (((raw < 0.5) | np.isnan(raw)) == np.isnan(short)).all() and (raw < 0.5).any()
+    assert ((raw > 3.0) == np.isposinf(short)).all() and (raw > 3.0).any()
+    inside = (raw >= 0.5) & (raw <= 3.0)
+    assert (short[inside] == raw[inside]).all() and short.dtype == np.float32
     for name, field in [("rotated.h5", "angle_min"), ("coarser.h5", "angle_increment"), ("fewer.h5", "num_beams")]:
         with pytest.raises(SystemExit, match=f"{name}: its scans' beams are not those of --geometry frog: {field}"):
             fit_module._load_files(["same.h5", name], None, frog, "frog")

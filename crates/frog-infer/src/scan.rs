@@ -34,32 +34,35 @@ pub enum ScanError {
 /// wall at 7.3 m.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RangeLimits {
-    min: f32,
-    max: f32,
+    min: Option<f32>,
+    max: Option<f32>,
 }
 
 impl RangeLimits {
-    /// The limits of a message, or `None` when they describe no usable
-    /// interval (either not finite, `min` negative, `max <= min`): the
-    /// ranges are then used as given, as before this check existed.
+    /// The limits of a message, each bound on its own (drivers send
+    /// `range_max = inf` for "no limit", which must not void a real
+    /// `range_min`): a bound is used when finite (`min >= 0`, `max > 0`);
+    /// `None` when neither is, or when both are and `max <= min` (an
+    /// empty interval describes no scanner): the ranges are then used as
+    /// given.
     pub fn from_laser_scan(range_min: f32, range_max: f32) -> Option<Self> {
-        (range_min.is_finite()
-            && range_max.is_finite()
-            && range_min >= 0.0
-            && range_max > range_min)
-            .then_some(Self {
-                min: range_min,
-                max: range_max,
-            })
+        let min = (range_min.is_finite() && range_min >= 0.0).then_some(range_min);
+        let max = (range_max.is_finite() && range_max > 0.0).then_some(range_max);
+        if let (Some(lo), Some(hi)) = (min, max) {
+            if hi <= lo {
+                return None;
+            }
+        }
+        (min.is_some() || max.is_some()).then_some(Self { min, max })
     }
 
-    /// Smallest valid reading (m).
-    pub fn min(&self) -> f32 {
+    /// Smallest valid reading (m), if bounded.
+    pub fn min(&self) -> Option<f32> {
         self.min
     }
 
-    /// Largest valid reading (m).
-    pub fn max(&self) -> f32 {
+    /// Largest valid reading (m), if bounded.
+    pub fn max(&self) -> Option<f32> {
         self.max
     }
 
@@ -67,15 +70,16 @@ impl RangeLimits {
     /// `far` sees: SPEC 1 clips to `[near, far]` and maps `NaN` to `near`
     /// and `+inf` to `far`, so limits at or outside the model's interval
     /// change nothing and the scan is used without a copy.
-    fn matter_for(&self, near: f64, far: f64) -> bool {
-        f64::from(self.min) > near || f64::from(self.max) < far
+    pub fn matter_for(&self, near: f64, far: f64) -> bool {
+        self.min.is_some_and(|m| f64::from(m) > near)
+            || self.max.is_some_and(|m| f64::from(m) < far)
     }
 
     /// One reading as the model should see it.
-    fn apply(&self, r: f32) -> f32 {
-        if r < self.min {
+    pub fn apply(&self, r: f32) -> f32 {
+        if self.min.is_some_and(|m| r < m) {
             f32::NAN
-        } else if r > self.max {
+        } else if self.max.is_some_and(|m| r > m) {
             f32::INFINITY
         } else {
             r
@@ -202,15 +206,24 @@ mod tests {
         assert!(RangeLimits::from_laser_scan(0.02, 30.0).is_some());
         assert!(RangeLimits::from_laser_scan(0.0, 0.5).is_some());
         for (min, max) in [
-            (f32::NAN, 30.0),
-            (0.1, f32::NAN),
-            (0.1, f32::INFINITY),
-            (f32::NEG_INFINITY, 30.0),
-            (-0.1, 30.0),
+            (f32::NAN, f32::NAN),
+            (-1.0, f32::INFINITY),
+            (f32::NEG_INFINITY, 0.0),
             (5.0, 5.0),
             (6.0, 5.0),
         ] {
             assert_eq!(RangeLimits::from_laser_scan(min, max), None, "{min} {max}");
+        }
+        // Each bound on its own: an unbounded `range_max` keeps `range_min`.
+        let only_min = RangeLimits::from_laser_scan(0.5, f32::INFINITY).unwrap();
+        assert_eq!((only_min.min(), only_min.max()), (Some(0.5), None));
+        assert!(only_min.apply(0.4).is_nan());
+        assert_eq!(only_min.apply(1e6), 1e6);
+        for min in [f32::NAN, -0.1, f32::NEG_INFINITY] {
+            let only_max = RangeLimits::from_laser_scan(min, 30.0).unwrap();
+            assert_eq!((only_max.min(), only_max.max()), (None, Some(30.0)));
+            assert_eq!(only_max.apply(0.0), 0.0);
+            assert_eq!(only_max.apply(31.0), f32::INFINITY);
         }
     }
 
@@ -240,6 +253,12 @@ mod tests {
             .unwrap()
             .matter_for(0.2, 10.0));
         assert!(RangeLimits::from_laser_scan(0.0, 8.0)
+            .unwrap()
+            .matter_for(0.2, 10.0));
+        assert!(!RangeLimits::from_laser_scan(0.1, f32::INFINITY)
+            .unwrap()
+            .matter_for(0.2, 10.0));
+        assert!(RangeLimits::from_laser_scan(f32::NAN, 8.0)
             .unwrap()
             .matter_for(0.2, 10.0));
     }

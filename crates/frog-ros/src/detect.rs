@@ -4,7 +4,7 @@
 
 use frog_core::{Detection, PerScan, ScanGeometry};
 use frog_eval::io::dataset::{read_dataset_arrays, recorded_geometry};
-use frog_infer::{DetectError, Detector, DetectorOptions};
+use frog_infer::{DetectError, Detector, DetectorOptions, RangeLimits};
 use std::path::{Path, PathBuf};
 
 /// What `detect` needs.
@@ -104,6 +104,7 @@ pub fn run_detect(
             expected: w,
         });
     }
+    let mut range_limits = None;
     if let Some(recorded) = recorded_geometry(&request.dataset)? {
         let m = detector.geometry();
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * (1.0 + a.abs().max(b.abs()));
@@ -128,11 +129,37 @@ pub fn run_detect(
                 detector.geometry()
             );
         }
+        // A recording's near/far are its scanner's range_min/range_max
+        // (bag2h5 writes them so): readings outside them are not
+        // measurements, exactly as the node and `replay` read the same
+        // scans live (REP 117, frog_infer::RangeLimits).
+        if let Some(limits) =
+            RangeLimits::from_laser_scan(recorded.near() as f32, recorded.far() as f32)
+        {
+            if limits.matter_for(m.near(), m.far()) {
+                tracing::info!(
+                    "{}: readings outside its recorded {}-{} m read as invalid / no return",
+                    request.dataset.display(),
+                    recorded.near(),
+                    recorded.far()
+                );
+                range_limits = Some(limits);
+            }
+        }
     }
     let started = std::time::Instant::now();
     let scans = data.scans.len() / w.max(1);
     let mut per_scan: Vec<Vec<Detection>> = Vec::with_capacity(scans);
+    let mut limited = Vec::new();
     for chunk in data.scans.chunks(request.batch * w) {
+        let chunk = match range_limits {
+            Some(limits) => {
+                limited.clear();
+                limited.extend(chunk.iter().map(|&r| limits.apply(r)));
+                &limited[..]
+            }
+            None => chunk,
+        };
         let dets = detector.detect_batch(chunk)?;
         per_scan.extend(dets.iter().map(|d| d.to_vec()));
         progress(per_scan.len(), scans);

@@ -233,3 +233,90 @@ fn range_limits_of_the_message_are_honoured() {
     // features are local but for the global max).
     assert!(changed > 10, "{changed} of 60 scans changed");
 }
+
+/// A scanner of 0.5-3 m recorded in a bag: `replay` (what the node does
+/// with each message) and `detect` on the bag's `bag2h5` dataset read the
+/// same readings as invalid / no return, so they give the same detections,
+/// and not those of the same scans without limits.
+#[test]
+fn replay_and_detect_of_a_bag_apply_the_same_range_limits() {
+    use frog_ros::bag::BagWriter;
+    use frog_ros::detect::{run_detect, DetectRequest};
+    use frog_ros::msg::{Header, LaserScan, Time};
+    use frog_ros::tools::{run_bag2h5, run_replay, ReplayRequest};
+
+    let g = ScanGeometry::frog();
+    let data = simulate(
+        &SimConfig {
+            scene_length: 5,
+            ..SimConfig::new(g)
+        },
+        30,
+        8,
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let write = |path: &std::path::Path, range_min: f32, range_max: f32| {
+        let mut w = BagWriter::create(path).unwrap();
+        for (i, ranges) in data.scans.chunks(720).enumerate() {
+            let stamp = Time::from_nanos(1_700_000_000_000_000_000 + i as u64 * 50_000_000);
+            let scan = LaserScan {
+                header: Header {
+                    stamp,
+                    frame_id: "laser".into(),
+                },
+                angle_min: g.angle_min() as f32,
+                angle_max: g.beam_angle(719) as f32,
+                angle_increment: g.angle_increment() as f32,
+                range_min,
+                range_max,
+                ranges: ranges.to_vec(),
+                ..LaserScan::default()
+            };
+            w.write("/scan", stamp.to_nanos(), &scan).unwrap();
+        }
+        w.finish().unwrap();
+    };
+    let replay = |bag: &std::path::Path, npz: &std::path::Path| {
+        run_replay(
+            &ReplayRequest {
+                bag: bag.to_path_buf(),
+                model: shipped(),
+                topic: None,
+                out: None,
+                npz: Some(npz.to_path_buf()),
+                threads: 1,
+                score_threshold: Some(0.01),
+            },
+            |_| {},
+        )
+        .unwrap();
+        frog_eval::io::detections::read_detections(npz)
+            .unwrap()
+            .detections
+    };
+    let (short, wide) = (dir.path().join("short.mcap"), dir.path().join("wide.mcap"));
+    write(&short, 0.5, 3.0);
+    write(&wide, 0.0, 30.0);
+    let replayed = replay(&short, &dir.path().join("replay.npz"));
+    let unlimited = replay(&wide, &dir.path().join("wide.npz"));
+    let h5 = dir.path().join("short.h5");
+    assert_eq!(run_bag2h5(&short, None, &h5, |_| {}).unwrap(), 30);
+    let npz = dir.path().join("detect.npz");
+    run_detect(
+        &DetectRequest {
+            dataset: h5,
+            model: Some(shipped()),
+            out: npz.clone(),
+            batch: 1,
+            threads: 1,
+            score_threshold: 0.01,
+        },
+        |_, _| {},
+    )
+    .unwrap();
+    let detected = frog_eval::io::detections::read_detections(&npz)
+        .unwrap()
+        .detections;
+    assert_eq!(detected, replayed);
+    assert_ne!(replayed, unlimited, "the limits changed nothing: vacuous");
+}
