@@ -20,6 +20,7 @@ model files get the faster graph without their checkpoint.
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 
@@ -38,13 +39,16 @@ def load_checkpoint(path: str | Path):
     try:
         saved = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # noqa: BLE001 - pickle and zip errors of many types
-        raise SystemExit(f"{path}: not a frog_train checkpoint (.pt) nor an .onnx model ({e})") from None
+        raise SystemExit(f"{path}: not a frog_train checkpoint (.pt) nor an .onnx model ({type(e).__name__})") from None
     if not isinstance(saved, dict) or not all(k in saved for k in ("config", "model", "state")):
         raise SystemExit(f"{path}: not a frog_train checkpoint (no config, model and state in it)")
-    config = FitConfig(**{**saved["config"], "channels": tuple(saved["config"]["channels"])})
-    geometry = geometry_from_text(config.geometry)
-    model = build_model(config, geometry)
-    model.load_state_dict(saved["model"])
+    try:
+        config = FitConfig(**{**saved["config"], "channels": tuple(saved["config"]["channels"])})
+        geometry = geometry_from_text(config.geometry)
+        model = build_model(config, geometry)
+        model.load_state_dict(saved["model"])
+    except (KeyError, TypeError, ValueError, RuntimeError) as e:
+        raise SystemExit(f"{path}: a checkpoint this version cannot rebuild (its config or weights: {e})") from None
     model.eval()
     return model, config, geometry, saved
 
@@ -80,6 +84,14 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
     return meta
 
 
+def _missing_folder(*paths) -> str | None:
+    """The first output whose folder does not exist (checked before any work)."""
+    for p in paths:
+        if p and not Path(p).resolve().parent.is_dir():
+            return str(Path(p).parent)
+    return None
+
+
 def load_onnx_model(path: str | Path):
     """The network of an fp32 ONNX file of ``frog_train export`` (kind,
     geometry and input features from its metadata, weights from its
@@ -92,11 +104,15 @@ def load_onnx_model(path: str | Path):
     path = Path(path)
     if not path.is_file():
         raise SystemExit(f"{path}: {'a directory, expected a file' if path.is_dir() else 'no such file'}")
+    if path.stat().st_size == 0:
+        raise SystemExit(f"{path}: an empty file, not an ONNX model")
     try:
         proto = onnx.load(str(path), load_external_data=False)
     except Exception as e:  # noqa: BLE001 - onnx raises several types for a bad file
         raise SystemExit(f"{path}: not an ONNX model ({e})") from None
     meta = {p.key: p.value for p in proto.metadata_props}
+    if "quantization" in meta or any(n.op_type in ("QuantizeLinear", "DequantizeLinear") for n in proto.graph.node):
+        raise SystemExit(f"{path}: a quantised model; export its fp32 original (and --int8 from that)")
     # The LFE's widths: each block's first pointwise convolution's outputs.
     dims = {t.name: list(t.dims) for t in proto.graph.initializer}
     channels = tuple(dims.get(f"lfe.block{i}.convs.0.pointwise.weight", [0])[0] for i in (1, 2, 3))
@@ -107,18 +123,20 @@ def load_onnx_model(path: str | Path):
         record["num_beams"] = int(meta["num_beams"])
         geometry = geometry_from_record(record)
         input_features = int(meta.get("input_features", "1"))
+        if input_features not in (1, 2):
+            raise ValueError(f"input_features {input_features}: expected 1 or 2")
     except (KeyError, ValueError) as e:
         raise SystemExit(f"{path}: its metadata does not describe a frog_train model (kind and sensor geometry): {e}") from None
     if meta.get("kind") not in OUTPUT_NAMES:
         raise SystemExit(f"{path}: metadata kind {meta.get('kind')!r}, expected lfe-ppn or lfe-peaks")
     config = FitConfig(model=meta["kind"], input_features=input_features, channels=channels, init=str(path))
     model = build_model(config, geometry)
-    print(load_initial_weights(model, config, geometry, path), flush=True)
+    print(load_initial_weights(model, config, geometry, path, context="export"), flush=True)
     model.eval()
     return model, config, geometry, meta
 
 
-def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: Path) -> None:
+def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: Path) -> dict[str, str]:
     """``model`` (eval mode) as ONNX in the planar layout, with ``meta``."""
     import onnx
 
@@ -129,7 +147,22 @@ def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: P
     batch = torch.export.Dim("batch", min=1, max=4096)
     sectors = torch.export.Dim("sectors", min=2, max=100_000)
     out = Path(out)
-    tmp = out.with_suffix(".tmp.onnx")
+    # Beside the output (same file system for the rename), never a name
+    # the source or another run could have.
+    tmp = out.with_name(f"{out.stem}.{os.getpid()}-{id(model):x}.tmp.onnx")
+    try:
+        meta = _write_planar(model, config, meta, example, batch, sectors, tmp)
+        _check_written(tmp, model, meta, w)
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+        model.planar = False
+    return meta
+
+
+def _write_planar(model, config: FitConfig, meta: dict[str, str], example, batch, sectors, tmp: Path) -> dict[str, str]:
+    import onnx
+
     torch.onnx.export(
         model,
         (example,),
@@ -142,12 +175,52 @@ def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: P
     )
     proto = onnx.load(str(tmp))
     _restore_weight_names(proto, model)
+    # Scalars the exporter folds into constants (LFE-PPN's sharpness) are
+    # kept exactly in the metadata, so the network can be rebuilt from the
+    # file bit for bit (``fit --init``, re-export) instead of fitted.
+    present = {t.name for t in proto.graph.initializer}
+    meta = dict(meta)
+    for name, p in model.named_parameters():
+        if p.numel() == 1 and name not in present:
+            meta[f"parameter:{name}"] = repr(float(p.detach()))
     del proto.metadata_props[:]
     for k, v in meta.items():
         entry = proto.metadata_props.add()
         entry.key, entry.value = k, v
     onnx.save(proto, str(tmp))
-    os.replace(tmp, out)
+    return meta
+
+
+def _check_written(path: Path, model, meta: dict[str, str], width: int) -> None:
+    """Refuses a written file that does not keep every weight under its
+    state-dict name (what ``fit --init`` and re-export read) or does not
+    compute what ``model`` computes (the 1D layout training runs)."""
+    import onnx
+    import onnxruntime as ort
+
+    proto = onnx.load(str(path))
+    init = {t.name: t for t in proto.graph.initializer}
+    missing = [
+        n for n in model.state_dict()
+        if n not in init and not n.endswith("num_batches_tracked") and f"parameter:{n}" not in meta
+    ]
+    loose = [n.name or n.op_type for n in proto.graph.node if n.op_type == "Conv" and n.input[1] not in init]
+    if missing or loose:
+        raise SystemExit(
+            f"{path}: the exported graph lost weight names (missing {missing[:4]}, convolutions reading no "
+            f"initializer {loose[:4]}): an exporter this code does not know; nothing written"
+        )
+    x = np.random.default_rng(0).uniform(0, 1, size=(3, width, 1)).astype(np.float32)
+    was_planar, model.planar = model.planar, False
+    try:
+        with torch.no_grad():
+            want = model(torch.from_numpy(x)).numpy()
+    finally:
+        model.planar = was_planar
+    got = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, {"scan": x})[0]
+    error = float(np.abs(got - want).max()) if got.shape == want.shape else math.inf
+    if not error <= 1e-4:
+        raise SystemExit(f"{path}: the exported graph differs from the network by {error:.3g}; nothing written")
 
 
 def _restore_weight_names(proto, model) -> None:
@@ -187,7 +260,10 @@ def _restore_weight_names(proto, model) -> None:
         if node.op_type != "Unsqueeze" or len(node.input) != 2 or node.input[0] not in model.state_dict():
             continue
         weight, axes = init.get(node.input[0]), init.get(node.input[1])
-        if weight is None or axes is None or len(weight.dims) != 3 or numpy_helper.to_array(axes).tolist() != [2]:
+        if weight is None or axes is None or len(weight.dims) != 3 or numpy_helper.to_array(axes).tolist() not in ([2], [-2]):
+            continue
+        # Folded in place only when this Unsqueeze is the weight's one reader.
+        if sum(name == weight.name for n in proto.graph.node for name in n.input) != 1:
             continue
         folded = numpy_helper.from_array(numpy_helper.to_array(weight)[:, :, None, :], weight.name)
         weight.CopyFrom(folded)
@@ -213,15 +289,38 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
     source = Path(checkpoint)
     if not source.is_file():
         raise SystemExit(f"{source}: {'a directory, expected a file' if source.is_dir() else 'no such file'}")
+    same = lambda a, b: Path(a).resolve() == Path(b).resolve()  # noqa: E731
+    # An .onnx source is read whole before anything is written: rewriting
+    # it in place is allowed; a checkpoint is never replaced by a model.
+    if same(out, source) and source.suffix.lower() != ".onnx":
+        raise SystemExit(f"--out {out}: that is the checkpoint being exported; write the model elsewhere")
+    if int8 and (same(int8, out) or same(int8, source)):
+        raise SystemExit(f"--int8 {int8}: the same file as {'--out' if same(int8, out) else 'the source'}; give the int8 copy its own name")
+    if missing := _missing_folder(out, int8):
+        raise SystemExit(f"{missing}: no such folder for the output")
+    for o in (out, int8):
+        if o and Path(o).is_dir():
+            raise SystemExit(f"{o}: a directory; expected the ONNX file to write")
+    if threshold is not None and not (0.0 <= threshold <= 1.0):
+        raise SystemExit(f"--score-threshold {threshold}: expected a probability in [0, 1]")
     if source.suffix.lower() == ".onnx":
         model, config, geometry, meta = load_onnx_model(checkpoint)
         if threshold is not None:
             meta["score_threshold"] = repr(float(threshold))
+        try:
+            kept = float(meta.get("score_threshold", "0.5"))
+        except ValueError:
+            kept = math.nan
+        if not 0.0 <= kept <= 1.0:
+            raise SystemExit(
+                f"{source}: metadata score_threshold {meta.get('score_threshold')!r} is not a probability in [0, 1]; "
+                "give --score-threshold"
+            )
         meta["producer"] = f"frog_train export (from {Path(checkpoint).name})"
     else:
         model, config, geometry, saved = load_checkpoint(checkpoint)
         meta = metadata(config, geometry, saved, threshold)
-    _write_onnx(model, config, geometry, meta, out)
+    meta = _write_onnx(model, config, geometry, meta, out)
     if int8:
         quantize(out, int8, geometry, config)
     return meta
@@ -245,7 +344,17 @@ def quantize(fp32: Path, out: str | Path, geometry, config: FitConfig, scans: in
             return None if start is None else {"scan": x[start : start + 32]}
 
     out = Path(out)
-    tmp = out.with_suffix(".tmp.onnx")
+    tmp = out.with_name(f"{out.stem}.{os.getpid()}-int8.tmp.onnx")
+    try:
+        _quantize_to(fp32, out, tmp, Reader, geometry, config)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _quantize_to(fp32: Path, out: Path, tmp: Path, Reader, geometry, config: FitConfig) -> None:
+    import onnx
+    from onnxruntime.quantization import QuantFormat, QuantType, quantize_static
+
     # LFE-PPN's window gathers (convolutions with the fixed `unfold`
     # identity kernel) carry measured ranges in metres into the head: at 8
     # bits over 0-10 m they would be 4 cm steps, so they stay float.

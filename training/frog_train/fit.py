@@ -276,22 +276,22 @@ def _widened(name: str, source: torch.Tensor, target: torch.Tensor) -> torch.Ten
     return source
 
 
-def _refuse_narrowing(path: Path, source, target) -> None:
+def _refuse_narrowing(label: str, source, target) -> None:
     """A model trained with more input features than this run's network
     takes: say which option to add (rather than a shape list)."""
     if source is None or target is None or len(source.shape) != 3 or len(target.shape) != 3:
         return
     if source.shape[1] > target.shape[1]:
         if source.shape[1] == 2:
-            raise SystemExit(f"--init {path}: trained with --input-features 2: add --input-features 2")
-        raise SystemExit(f"--init {path}: its first layer takes {source.shape[1]} inputs; frog_train models take 1 or 2")
+            raise SystemExit(f"{label}: trained with --input-features 2: add --input-features 2")
+        raise SystemExit(f"{label}: its first layer takes {source.shape[1]} inputs; frog_train models take 1 or 2")
 
 
-def _matched(path: Path, source: dict, own: dict) -> tuple[dict, list[str], list[str]]:
+def _matched(label: str, source: dict, own: dict) -> tuple[dict, list[str], list[str]]:
     """The ``source`` tensors that fit this network's (``own``), the input
     layer widened (``_widened``); also the names ``source`` lacks and those
     it has in another shape."""
-    _refuse_narrowing(path, source.get(_INPUT_LAYER[1]), own.get(_INPUT_LAYER[1]))
+    _refuse_narrowing(label, source.get(_INPUT_LAYER[1]), own.get(_INPUT_LAYER[1]))
     loaded, absent, shapes = {}, [], []
     for name, value in own.items():
         if name not in source:
@@ -305,14 +305,14 @@ def _matched(path: Path, source: dict, own: dict) -> tuple[dict, list[str], list
     return loaded, absent, shapes
 
 
-def _refuse_non_finite(path: Path, weights: dict) -> None:
+def _refuse_non_finite(label: str, weights: dict) -> None:
     """A diverged run's weights (NaN, inf) would train to NaN silently."""
     bad = [n for n, v in weights.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
     if bad:
-        raise SystemExit(f"--init {path}: non-finite weights (a diverged run?): {', '.join(bad[:6])}")
+        raise SystemExit(f"{label}: non-finite weights (a diverged run?): {', '.join(bad[:6])}")
 
 
-def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, path: str | Path) -> str:
+def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, path: str | Path, context: str = "--init") -> str:
     """Copy weights into ``model`` from a checkpoint or an exported fp32 ONNX
     model of the same kind, geometry and channels; returns what was done.
 
@@ -320,67 +320,81 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
     scalars the exporter folded into constants (LFE-PPN's ``sharpness``):
     those are fitted so that the model reproduces the file's outputs under
     ONNX Runtime, and the remaining difference is reported (and refused
-    above 1e-3)."""
+    above 1e-3). Errors name ``context`` (the option or command that
+    gave the file) and the file."""
     path = Path(path)
+    label = f"{context} {path}"
     if not path.is_file():
-        raise SystemExit(f"--init {path}: {'a directory, expected a file' if path.is_dir() else 'no such file'}")
+        raise SystemExit(f"{label}: {'a directory, expected a file' if path.is_dir() else 'no such file'}")
     own = _own_tensors(model)
     if path.suffix.lower() != ".onnx":
         try:
             saved = torch.load(path, map_location="cpu", weights_only=True)
         except Exception as e:  # noqa: BLE001 - pickle and zip errors of many types
-            raise SystemExit(f"--init {path}: not a frog_train checkpoint (.pt) nor an .onnx model ({e})") from None
+            raise SystemExit(f"{label}: not a frog_train checkpoint (.pt) nor an .onnx model ({e})") from None
         if not isinstance(saved, dict) or not isinstance(saved.get("model"), dict):
-            raise SystemExit(f"--init {path}: not a frog_train checkpoint (no 'model' weights in it)")
+            raise SystemExit(f"{label}: not a frog_train checkpoint (no 'model' weights in it)")
         if not isinstance(saved.get("config", {}), dict) or not isinstance(saved.get("geometry", {}), dict):
-            raise SystemExit(f"--init {path}: not a frog_train checkpoint ('config' and 'geometry' must be records)")
+            raise SystemExit(f"{label}: not a frog_train checkpoint ('config' and 'geometry' must be records)")
         if not all(isinstance(v, torch.Tensor) for v in saved["model"].values()):
-            raise SystemExit(f"--init {path}: not a frog_train checkpoint ('model' holds something other than tensors)")
+            raise SystemExit(f"{label}: not a frog_train checkpoint ('model' holds something other than tensors)")
         kind = saved.get("config", {}).get("model", config.model)
         if kind != config.model:
-            raise SystemExit(f"--init {path}: a {kind} checkpoint, but --model is {config.model}")
+            raise SystemExit(f"{label}: a {kind} checkpoint, but --model is {config.model}")
         if "geometry" in saved and (differ := _same_geometry(saved["geometry"], geometry)):
-            raise SystemExit(f"--init {path}: trained for another sensor: {'; '.join(differ)}")
-        weights, absent, shapes = _matched(path, saved["model"], own)
+            raise SystemExit(f"{label}: trained for another sensor: {'; '.join(differ)}")
+        weights, absent, shapes = _matched(label, saved["model"], own)
         if absent or shapes:
             raise SystemExit(
-                f"--init {path}: its weights do not fit this network (other --channels?): "
+                f"{label}: its weights do not fit this network (other --channels?): "
                 f"{'missing ' + ', '.join(absent[:6]) if absent else ''}{' other shapes ' + ', '.join(shapes[:6]) if shapes else ''}"
             )
-        _refuse_non_finite(path, weights)
+        _refuse_non_finite(label, weights)
         model.load_state_dict(weights, strict=False)
-        return f"initial weights: {path} (checkpoint, {len(weights)} tensors)"
+        return f"weights from {path} (checkpoint, {len(weights)} tensors)"
     import onnx
     from onnx import numpy_helper
 
     try:
         proto = onnx.load(str(path))
     except Exception as e:  # noqa: BLE001 - onnx raises several types for a bad file
-        raise SystemExit(f"--init {path}: not an ONNX model ({e})") from None
+        raise SystemExit(f"{label}: not an ONNX model ({e})") from None
     meta = {p.key: p.value for p in proto.metadata_props}
     if meta.get("kind") != config.model:
-        raise SystemExit(f"--init {path}: metadata kind {meta.get('kind')!r}, but --model is {config.model}")
+        raise SystemExit(f"{label}: metadata kind {meta.get('kind')!r}, but --model is {config.model}")
     if differ := _same_geometry(meta, geometry):
-        raise SystemExit(f"--init {path}: a model for another sensor (metadata): {'; '.join(differ)}")
+        raise SystemExit(f"{label}: a model for another sensor (metadata): {'; '.join(differ)}")
     if "quantization" in meta or any(n.op_type in ("QuantizeLinear", "DequantizeLinear") for n in proto.graph.node):
-        raise SystemExit(f"--init {path}: a quantised model; start from its fp32 original")
+        raise SystemExit(f"{label}: a quantised model; start from its fp32 original")
     tensors = {t.name: torch.from_numpy(numpy_helper.to_array(t).copy()) for t in proto.graph.initializer}
     # The planar layout (frog_train export) holds convolution weights as (O, I, 1, K).
     tensors = {
         n: v.squeeze(2) if v.dim() == 4 and v.shape[2] == 1 and n in own and own[n].dim() == 3 else v
         for n, v in tensors.items()
     }
-    loaded, absent, shapes = _matched(path, tensors, own)
+    loaded, absent, shapes = _matched(label, tensors, own)
     # The file has no batch counters; what else it lacks was folded or is missing.
     missing = [n for n in absent + shapes if not n.endswith("num_batches_tracked")]
     folded = {n for n, p in model.named_parameters() if n in missing and p.numel() == 1}
-    unfit = [n for n in missing if n not in folded]
+    # Folded scalars the file records exactly (frog_train export writes
+    # them as `parameter:<name>` metadata) need no fitting.
+    recorded = {}
+    shapes_of = {n: p.shape for n, p in model.named_parameters()}
+    for n in sorted(folded):
+        try:
+            value = float(meta[f"parameter:{n}"])
+        except (KeyError, ValueError):
+            continue
+        if math.isfinite(value):
+            recorded[n] = torch.tensor(value, dtype=torch.float32).reshape(shapes_of[n])
+    folded -= set(recorded)
+    unfit = [n for n in missing if n not in folded and n not in recorded]
     if unfit:
         raise SystemExit(
-            f"--init {path}: these weights are not in the file or have other shapes (other --channels?): {', '.join(unfit[:8])}"
+            f"{label}: these weights are not in the file or have other shapes (other --channels?): {', '.join(unfit[:8])}"
         )
-    _refuse_non_finite(path, loaded)
-    model.load_state_dict(loaded, strict=False)
+    _refuse_non_finite(label, loaded)
+    model.load_state_dict({**loaded, **recorded}, strict=False)
     import onnxruntime as ort
 
     scans = frog_py.simulate(16, seed=424_242, geometry=geometry, scene_length=8)["scans"]
@@ -389,7 +403,7 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
         session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
         want = torch.from_numpy(session.run(None, {"scan": x})[0])
     except Exception as e:  # noqa: BLE001 - onnxruntime's own exception types
-        raise SystemExit(f"--init {path}: ONNX Runtime cannot run it on {geometry.num_beams}-beam scans ({e})") from None
+        raise SystemExit(f"{label}: ONNX Runtime cannot run it on {geometry.num_beams}-beam scans ({e})") from None
     model.eval()
     model.probabilities = True
     params = [p for n, p in model.named_parameters() if n in folded]
@@ -418,9 +432,10 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
         model.probabilities = False
         model.train()
     if not error < 1e-3:
-        raise SystemExit(f"--init {path}: the network rebuilt from it differs from the file's outputs by {error:.3g}")
+        raise SystemExit(f"{label}: the network rebuilt from it differs from the file's outputs by {error:.3g}")
     fitted = f"; fitted {', '.join(sorted(folded))}" if folded else ""
-    return f"initial weights: {path} ({len(loaded)} tensors{fitted}; max output difference {error:.2e})"
+    fitted += f"; {', '.join(sorted(recorded))} from its metadata" if recorded else ""
+    return f"weights from {path} ({len(loaded)} tensors{fitted}; max output difference {error:.2e})"
 
 
 def _save(path: Path, state: dict) -> None:

@@ -97,9 +97,21 @@ def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):
     export(tmp_path / "run" / "best.pt", onnx_path)
     geometry = geometry_from_text("frog")
     net = build_model(config, geometry)
+    # The file records the folded scalar exactly (metadata) ...
     report = load_initial_weights(net, config, geometry, onnx_path)
-    assert "fitted sharpness" in report
-    assert abs(net.sharpness.item() - 1.3) < 1e-2
+    assert "sharpness from its metadata" in report and "fitted" not in report
+    assert abs(net.sharpness.item() - 1.3) < 1e-6
+    # ... and files without that record (earlier releases) get it fitted.
+    import onnx
+
+    older = onnx.load(str(onnx_path))
+    kept = [p for p in older.metadata_props if not p.key.startswith("parameter:")]
+    del older.metadata_props[:]
+    older.metadata_props.extend(kept)
+    onnx.save(older, str(tmp_path / "older.onnx"))
+    fitted_net = build_model(config, geometry)
+    assert "fitted sharpness" in load_initial_weights(fitted_net, config, geometry, tmp_path / "older.onnx")
+    assert abs(fitted_net.sharpness.item() - 1.3) < 1e-2
     net.eval()
     net.probabilities = True
     x = frog_py.normalize(frog_py.simulate(5, seed=3)["scans"])[:, :, None]
@@ -272,15 +284,32 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(tmp_path):
     first = tmp_path / "first.onnx"
     export(tmp_path / "run" / "best.pt", first)
     again = tmp_path / "again.onnx"
-    meta = export(first, again)
+    export(first, again)
+    third = tmp_path / "third.onnx"
+    export(again, third)  # a rewritten file keeps every name: it rewrites again
     before = {p.key: p.value for p in onnx.load(str(first)).metadata_props}
-    after = {p.key: p.value for p in onnx.load(str(again)).metadata_props}
-    assert after == meta and after["producer"] == "frog_train export (from first.onnx)"
+    after = {p.key: p.value for p in onnx.load(str(third)).metadata_props}
+    assert after["producer"] == "frog_train export (from again.onnx)"
     assert {k: v for k, v in after.items() if k != "producer"} == {k: v for k, v in before.items() if k != "producer"}
     x = np.random.default_rng(0).uniform(0, 1, size=(4, 720, 1)).astype(np.float32)
     a = ort.InferenceSession(str(first)).run(None, {"scan": x})[0]
-    b = ort.InferenceSession(str(again)).run(None, {"scan": x})[0]
-    np.testing.assert_allclose(b, a, rtol=0, atol=1e-5)
+    for path in (again, third):
+        np.testing.assert_allclose(ort.InferenceSession(str(path)).run(None, {"scan": x})[0], a, rtol=0, atol=1e-5)
+    # In place: the source is read whole first.
+    export(third, third)
+    np.testing.assert_allclose(ort.InferenceSession(str(third)).run(None, {"scan": x})[0], a, rtol=0, atol=1e-5)
+    # Outputs that would destroy an input, or land nowhere, are refused first.
+    pt = tmp_path / "run" / "best.pt"
+    for source, out, int8, why in [
+        (pt, pt, None, "the checkpoint being exported"),
+        (pt, tmp_path / "y.onnx", tmp_path / "y.onnx", "the same file as --out"),
+        (first, tmp_path / "y.onnx", first, "the same file as the source"),
+        (pt, tmp_path / "nowhere" / "y.onnx", None, "no such folder"),
+    ]:
+        with pytest.raises(SystemExit, match=why):
+            export(source, out, int8=int8)
+    assert pt.stat().st_size > 0 and not (tmp_path / "y.onnx").exists()
+    assert not list(tmp_path.glob("*.tmp.onnx"))
     for bad, why in [(tmp_path / "none.onnx", "no such file"), (tmp_path, "a directory")]:
         with pytest.raises(SystemExit, match=why):
             export(bad, tmp_path / "x.onnx")

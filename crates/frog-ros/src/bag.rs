@@ -254,7 +254,8 @@ impl Rosbag2Metadata {
     fn parse(text: &str) -> Result<Self, String> {
         // Lines without comments, with their indent (tabs count as one).
         let mut lines: Vec<(usize, &str)> = Vec::new();
-        for l in text.lines() {
+        // Lines end in LF, CRLF or a lone CR (all YAML line breaks).
+        for l in text.split(['\n', '\r']) {
             let l = strip_comment(l.trim_start_matches('\u{feff}'))?;
             // YAML whitespace is spaces and tabs: a name may end in U+00A0.
             let body = l.trim_matches([' ', '\t']);
@@ -293,6 +294,9 @@ impl Rosbag2Metadata {
                 "storage_identifier" if storage.is_some() => {
                     return Err("storage_identifier appears twice".into())
                 }
+                "storage_identifier" if value.is_empty() => {
+                    return Err("storage_identifier: expected its value on the same line".into())
+                }
                 "storage_identifier" => storage = Some(unquote(value)?),
                 "relative_file_paths" => {
                     if files.is_some() {
@@ -302,8 +306,17 @@ impl Rosbag2Metadata {
                         // A block sequence: `- item` lines, indented more
                         // than the key or at its indent (both are YAML).
                         let mut items = Vec::new();
+                        let item_indent = body.get(k).map(|l| l.0);
                         while k < body.len() && body[k].0 >= child {
                             let item = body[k].1;
+                            // A deeper line continues the item before it
+                            // (YAML: `- a.mcap` then `  - b.mcap` is the one
+                            // name "a.mcap - b.mcap"): refused, not misread.
+                            if Some(body[k].0) > item_indent && !items.is_empty() {
+                                return Err(format!(
+                                    "relative_file_paths: {item:?} is indented deeper than the items before it (YAML reads it as part of the previous name)"
+                                ));
+                            }
                             let Some(rest) = item
                                 .strip_prefix('-')
                                 .filter(|r| r.is_empty() || r.starts_with([' ', '\t']))
@@ -1008,6 +1021,24 @@ mod tests {
                 .unwrap_err(),
             "relative_file_paths lists no file (or an empty name)"
         );
+        // Lone CR line breaks are YAML line breaks too.
+        assert_eq!(
+            files("rosbag2_bagfile_information:\r  relative_file_paths:\r    - a.mcap\r").unwrap(),
+            vec!["a.mcap"]
+        );
+        for (text, why) in [
+            (
+                "rosbag2_bagfile_information:\n  relative_file_paths:\n    - a.mcap\n      - s.mcap\n",
+                "indented deeper",
+            ),
+            (
+                "rosbag2_bagfile_information:\n  storage_identifier:\n    mcap\n  relative_file_paths: [a.mcap]\n",
+                "on the same line",
+            ),
+        ] {
+            let err = files(text).unwrap_err();
+            assert!(err.contains(why), "{text:?}: {err}");
+        }
         for (text, why) in [
             ("note: \"a scalar\nrosbag2_bagfile_information:\n  relative_file_paths: [x.mcap]\n\"\n", "does not close on its line"),
             ("rosbag2_bagfile_information:\n  relative_file_paths: [\"a\\n.mcap\"]\n", "escape"),

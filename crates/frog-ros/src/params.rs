@@ -134,10 +134,18 @@ impl<'a> Target<'a> {
             }
         };
         // `node:` before the name (or the scheme); ROS names hold no `:`.
+        // A node name is one ROS name token: a letter or `_`, then
+        // letters, digits and `_` (rcl refuses anything else there).
+        let token = |n: &str| {
+            n.chars()
+                .next()
+                .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+                && n.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+        };
         let node = match prefix {
             "" => None,
             p => match p.strip_suffix(':') {
-                Some(n) if !n.is_empty() && !n.contains([':', '/']) => Some(n),
+                Some(n) if token(n) => Some(n),
                 _ => return Err(bad()),
             },
         };
@@ -587,6 +595,11 @@ mod tests {
             "/ns/node:x:=1",
             "a::=b",
             "rostopic://:=x",
+            "*:__ns:=/a",
+            " frog_people_detector:__ns:=/a",
+            "fr\u{f6}g:__ns:=/a",
+            "a=b:__ns:=/a",
+            "9a:__ns:=/a",
         ] {
             assert!(
                 matches!(
