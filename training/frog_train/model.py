@@ -22,7 +22,7 @@ Both models also run in a *planar* layout (``model.planar = True``, what
 ``frog_train export`` writes): the same weights and the same function, but
 features held as ``(B, C, 1, W)`` and every convolution a 2D one of kernel
 ``(1, k)``. ONNX Runtime's CPU kernels run those far faster than 1D
-convolutions (depthwise ones above all): LFE-PPN takes 0.6 times the time
+convolutions (depthwise ones above all): LFE-PPN takes 0.53 times the time
 per scan on one thread. Training keeps the 1D layout.
 """
 
