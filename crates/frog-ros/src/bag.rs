@@ -363,10 +363,13 @@ impl Rosbag2Metadata {
 /// scalar only where a scalar can begin (the line's start, or after `:`,
 /// `-`, `?`, `[`, `{` or `,` and any blanks): inside a plain scalar
 /// (`don't.mcap`, `note: it's fine`) it is an ordinary character.
-fn outside_quotes(line: &str) -> (Vec<(usize, char)>, bool) {
+fn outside_quotes(line: &str, in_flow: bool) -> (Vec<(usize, char)>, bool) {
     let mut out = Vec::new();
     let mut chars = line.char_indices().peekable();
     let mut quote = None;
+    // Open flow collections (`[`, `{`): only inside one do `,`, `[` and
+    // `{` end a scalar, so only there may a quote follow them.
+    let mut depth = usize::from(in_flow);
     while let Some((i, c)) = chars.next() {
         match quote {
             Some('"') if c == '\\' => {
@@ -377,19 +380,29 @@ fn outside_quotes(line: &str) -> (Vec<(usize, char)>, bool) {
             }
             Some(q) if c == q => quote = None,
             Some(_) => {}
-            None if (c == '"' || c == '\'') && scalar_may_begin(&line[..i]) => quote = Some(c),
-            None => out.push((i, c)),
+            None if (c == '"' || c == '\'') && scalar_may_begin(&line[..i], depth > 0) => {
+                quote = Some(c)
+            }
+            None => {
+                match c {
+                    '[' | '{' if scalar_may_begin(&line[..i], depth > 0) => depth += 1,
+                    ']' | '}' if depth > 0 => depth -= 1,
+                    _ => {}
+                }
+                out.push((i, c));
+            }
         }
     }
     (out, quote.is_some())
 }
 
-/// Whether a scalar may begin right after `before` (the line up to it).
-fn scalar_may_begin(before: &str) -> bool {
+/// Whether a scalar may begin right after `before` (the line up to it),
+/// in block context or inside a flow collection.
+fn scalar_may_begin(before: &str, in_flow: bool) -> bool {
     let blanks = before.len() - before.trim_end_matches([' ', '\t']).len();
     match before.trim_end_matches([' ', '\t']).chars().last() {
         None => true,
-        Some('[' | '{' | ',') => true,
+        Some('[' | '{' | ',') => in_flow,
         // `key:` and `-` need a blank before the value (`a:'b'` is one
         // plain scalar, `-'x'` too).
         Some(':' | '-' | '?') => blanks > 0,
@@ -399,7 +412,7 @@ fn scalar_may_begin(before: &str) -> bool {
 
 /// The line without a ` #` comment outside quotes.
 fn strip_comment(line: &str) -> Result<&str, String> {
-    let (outside, open) = outside_quotes(line);
+    let (outside, open) = outside_quotes(line, false);
     // YAML: `#` starts a comment at the line's start or after a space or
     // tab only (`run#1.mcap` is a name).
     if let Some(&(i, _)) = outside
@@ -474,7 +487,7 @@ fn yaml_quoted(name: &str) -> String {
 fn split_flow(inner: &str) -> Result<Vec<String>, String> {
     let mut items = Vec::new();
     let mut start = 0;
-    for (i, c) in outside_quotes(inner).0 {
+    for (i, c) in outside_quotes(inner, true).0 {
         if c == ',' {
             items.push(unquote(&inner[start..i])?);
             start = i + 1;
@@ -492,9 +505,249 @@ fn split_flow(inner: &str) -> Result<Vec<String>, String> {
 /// Every message of a bag in file order, safely.
 pub struct BagReader {
     files: std::vec::IntoIter<PathBuf>,
-    current: Option<(PathBuf, mcap::io::MessageReader<BufReader<File>>)>,
+    current: Option<(PathBuf, McapStream)>,
     read: usize,
     failed: bool,
+}
+
+/// One message as the file holds it.
+struct RawMessage {
+    topic: String,
+    schema: String,
+    message_encoding: String,
+    log_time: u64,
+    publish_time: u64,
+    data: Vec<u8>,
+}
+
+/// The messages of one MCAP file: `mcap`'s linear reader (chunk CRCs,
+/// decompression, the record size cap) for the records, and the three
+/// records a bag reader needs (schema, channel, message) parsed here with
+/// every length checked against its record. `mcap::parse_record` trusts a
+/// string's length prefix and reserves it before reading: a 60-byte
+/// crafted record claiming a 4 GiB topic made it allocate 4 GiB (found by
+/// the `bag` fuzz target), which aborts on a robot without that memory.
+/// Other records (headers, indexes, statistics) are not needed and not parsed.
+struct McapStream {
+    source: BufReader<File>,
+    reader: mcap::sans_io::LinearReader,
+    /// Schema id -> name.
+    schemas: std::collections::HashMap<u16, String>,
+    /// Channel id -> (topic, message encoding, schema id).
+    channels: std::collections::HashMap<u16, (String, String, u16)>,
+    done: bool,
+}
+
+/// A little-endian cursor over one record that never reads or reserves
+/// past it.
+struct RecordCursor<'a> {
+    data: &'a [u8],
+    at: usize,
+}
+
+impl<'a> RecordCursor<'a> {
+    fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], String> {
+        let end = self
+            .at
+            .checked_add(n)
+            .filter(|&e| e <= self.data.len())
+            .ok_or_else(|| {
+                format!(
+                    "{what}: {n} bytes claimed with {} left in its record",
+                    self.data.len() - self.at
+                )
+            })?;
+        let out = &self.data[self.at..end];
+        self.at = end;
+        Ok(out)
+    }
+
+    fn u16(&mut self, what: &str) -> Result<u16, String> {
+        Ok(u16::from_le_bytes(
+            self.take(2, what)?.try_into().expect("2 bytes"),
+        ))
+    }
+
+    fn u32(&mut self, what: &str) -> Result<u32, String> {
+        Ok(u32::from_le_bytes(
+            self.take(4, what)?.try_into().expect("4 bytes"),
+        ))
+    }
+
+    fn u64(&mut self, what: &str) -> Result<u64, String> {
+        Ok(u64::from_le_bytes(
+            self.take(8, what)?.try_into().expect("8 bytes"),
+        ))
+    }
+
+    /// A `u32`-prefixed UTF-8 string.
+    fn string(&mut self, what: &str) -> Result<String, String> {
+        let n = self.u32(what)? as usize;
+        let bytes = self.take(n, what)?;
+        String::from_utf8(bytes.to_vec()).map_err(|_| format!("{what}: not UTF-8"))
+    }
+
+    fn rest(&self) -> &'a [u8] {
+        &self.data[self.at..]
+    }
+}
+
+impl McapStream {
+    fn new(file: File) -> Self {
+        let options = LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_validate_chunk_crcs(true)
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(RECORD_LIMIT)
+            .with_emit_chunks(false);
+        Self {
+            source: BufReader::new(file),
+            reader: mcap::sans_io::LinearReader::new_with_options(options),
+            schemas: Default::default(),
+            channels: Default::default(),
+            done: false,
+        }
+    }
+
+    /// The next message, `None` at the data end (or the file's end), or
+    /// the first error (then `None` for ever).
+    fn next_message(&mut self) -> Option<Result<RawMessage, String>> {
+        if self.done {
+            return None;
+        }
+        let next = self.next_inner();
+        if !matches!(next, Some(Ok(_))) {
+            self.done = true;
+        }
+        next
+    }
+
+    fn next_inner(&mut self) -> Option<Result<RawMessage, String>> {
+        use mcap::records::op;
+        use mcap::sans_io::LinearReadEvent;
+        loop {
+            let event = match self.reader.next_event()? {
+                Ok(e) => e,
+                Err(e) => return Some(Err(e.to_string())),
+            };
+            match event {
+                LinearReadEvent::ReadRequest(need) => {
+                    let read = loop {
+                        match std::io::Read::read(&mut self.source, self.reader.insert(need)) {
+                            Ok(n) => break n,
+                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                            Err(e) => return Some(Err(e.to_string())),
+                        }
+                    };
+                    self.reader.notify_read(read);
+                }
+                // What follows the data end (the summary) repeats schemas
+                // and channels: the messages are all read.
+                LinearReadEvent::Record {
+                    opcode: op::DATA_END,
+                    ..
+                } => return None,
+                LinearReadEvent::Record {
+                    opcode: op::SCHEMA,
+                    data,
+                } => {
+                    let mut c = RecordCursor { data, at: 0 };
+                    let parsed = (|| {
+                        let id = c.u16("schema id")?;
+                        let name = c.string("schema name")?;
+                        c.string("schema encoding")?;
+                        let n = c.u32("schema data")? as usize;
+                        c.take(n, "schema data")?;
+                        Ok::<_, String>((id, name))
+                    })();
+                    match parsed {
+                        Ok((0, _)) => return Some(Err("a schema with id 0 (reserved)".into())),
+                        Ok((id, name)) => match self.schemas.get(&id) {
+                            Some(known) if *known != name => {
+                                return Some(Err(format!(
+                                    "schema {id} is {known:?} and then {name:?}"
+                                )))
+                            }
+                            _ => {
+                                self.schemas.insert(id, name);
+                            }
+                        },
+                        Err(e) => return Some(Err(e)),
+                    }
+                }
+                LinearReadEvent::Record {
+                    opcode: op::CHANNEL,
+                    data,
+                } => {
+                    let mut c = RecordCursor { data, at: 0 };
+                    let parsed = (|| {
+                        let id = c.u16("channel id")?;
+                        let schema = c.u16("channel schema id")?;
+                        let topic = c.string("channel topic")?;
+                        let encoding = c.string("channel message encoding")?;
+                        let n = c.u32("channel metadata")? as usize;
+                        c.take(n, "channel metadata")?;
+                        Ok::<_, String>((id, (topic, encoding, schema)))
+                    })();
+                    match parsed {
+                        Ok((id, channel)) => {
+                            if channel.2 != 0 && !self.schemas.contains_key(&channel.2) {
+                                return Some(Err(format!(
+                                    "channel {id} ({}) names schema {}, which no record before it defines",
+                                    channel.0, channel.2
+                                )));
+                            }
+                            match self.channels.get(&id) {
+                                Some(known) if *known != channel => {
+                                    return Some(Err(format!(
+                                        "channel {id} is {:?} and then {:?}",
+                                        known.0, channel.0
+                                    )))
+                                }
+                                _ => {
+                                    self.channels.insert(id, channel);
+                                }
+                            }
+                        }
+                        Err(e) => return Some(Err(e)),
+                    }
+                }
+                LinearReadEvent::Record {
+                    opcode: op::MESSAGE,
+                    data,
+                } => {
+                    let mut c = RecordCursor { data, at: 0 };
+                    let header = (|| {
+                        Ok::<_, String>((
+                            c.u16("message channel id")?,
+                            c.u32("message sequence")?,
+                            c.u64("message log time")?,
+                            c.u64("message publish time")?,
+                        ))
+                    })();
+                    let (channel_id, sequence, log_time, publish_time) = match header {
+                        Ok(h) => h,
+                        Err(e) => return Some(Err(e)),
+                    };
+                    let Some((topic, message_encoding, schema_id)) = self.channels.get(&channel_id)
+                    else {
+                        return Some(Err(format!(
+                            "message {sequence} on channel {channel_id}, which no record before it defines"
+                        )));
+                    };
+                    return Some(Ok(RawMessage {
+                        topic: topic.clone(),
+                        schema: self.schemas.get(schema_id).cloned().unwrap_or_default(),
+                        message_encoding: message_encoding.clone(),
+                        log_time,
+                        publish_time,
+                        data: c.rest().to_vec(),
+                    }));
+                }
+                LinearReadEvent::Record { .. } => {}
+            }
+        }
+    }
 }
 
 impl BagReader {
@@ -517,13 +770,7 @@ impl BagReader {
             path: file.clone(),
             reason: e.to_string(),
         })?;
-        let options = LinearReaderOptions::default()
-            .with_skip_end_magic(true)
-            .with_validate_chunk_crcs(true)
-            .with_prevalidate_chunk_crcs(true)
-            .with_record_length_limit(RECORD_LIMIT);
-        let reader = mcap::io::MessageReader::new_with_options(BufReader::new(f), options);
-        self.current = Some((file, reader));
+        self.current = Some((file, McapStream::new(f)));
         Ok(true)
     }
 }
@@ -547,36 +794,30 @@ impl Iterator for BagReader {
                 }
             }
             let (file, reader) = self.current.as_mut().expect("opened above");
-            match reader.next() {
+            match reader.next_message() {
                 None => {
                     self.current = None;
                 }
                 Some(Ok(m)) => {
                     let index = self.read;
                     self.read += 1;
-                    let schema = m
-                        .channel
-                        .schema
-                        .as_ref()
-                        .map(|s| s.name.clone())
-                        .unwrap_or_default();
                     return Some(Ok(BagMessage {
                         file: file.clone(),
                         index,
-                        topic: m.channel.topic.clone(),
-                        schema,
-                        message_encoding: m.channel.message_encoding.clone(),
+                        topic: m.topic,
+                        schema: m.schema,
+                        message_encoding: m.message_encoding,
                         log_time: m.log_time,
                         publish_time: m.publish_time,
-                        data: m.data.into_owned(),
+                        data: m.data,
                     }));
                 }
-                Some(Err(e)) => {
+                Some(Err(reason)) => {
                     self.failed = true;
                     return Some(Err(BagError::Damaged {
                         path: file.clone(),
                         messages: self.read,
-                        reason: e.to_string(),
+                        reason,
                     }));
                 }
             }
@@ -1006,7 +1247,7 @@ mod tests {
         // Quotes inside plain scalars are characters, wherever they stand
         // (in the bag's names or elsewhere in the file); a trailing comma
         // in a flow list is YAML.
-        let text = "rosbag2_bagfile_information:\n  custom_data:\n    note: it's the robot's bag \"v2\n    other: a:'b\n  relative_file_paths:\n    - don't.mcap\n    - say\"hi\".mcap\n    - x'\n";
+        let text = "rosbag2_bagfile_information:\n  custom_data:\n    note: it's the robot's bag \"v2\n    other: a:'b\n    more: a, 'tis [it's {x'\n    flow: [a, 'b c', {k: 'v'}]\n  relative_file_paths:\n    - don't.mcap\n    - say\"hi\".mcap\n    - x'\n";
         assert_eq!(
             files(text).unwrap(),
             vec!["don't.mcap", "say\"hi\".mcap", "x'"]

@@ -501,3 +501,44 @@ fn bag_tools_refuse_bad_input() {
     }
     assert!(!x.exists() && !d.join("r.npz").exists() && !d.join("y.mcap").exists());
 }
+
+/// A 107-byte MCAP whose channel record claims a 4 GiB topic (found by the
+/// `bag` fuzz target): `mcap::parse_record` reserved the claimed length
+/// before reading and, with 1 GiB of address space (a small robot), the
+/// process aborted. The bag reader now checks every length against its
+/// record: a clean exit 2 naming the file, under the same limit.
+#[test]
+fn a_bag_claiming_huge_strings_is_an_error_not_an_abort() {
+    const CRAFTED: [u8; 107] = [
+        0x89, 0x4d, 0x43, 0x41, 0x50, 0x30, 0x0d, 0x0a, 0x04, 0x3f, 0, 0, 0, 0, 0, 0, 0, 0xff,
+        0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0,
+        0x01, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0x2c, 0, 0, 0, 0, 0, 0, 0, 0x05, 0, 0, 0, 0, 0, 0, 0,
+        0, 0, 0, 0, 0, 0, 0, 0, 0x5c, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+        0, 0, 0, 0, 0, 0, 0, 0, 0, 0x89, 0x4d, 0x43, 0x41, 0x50, 0x36, 0x0d, 0x0a, 0xd3,
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("crafted.mcap");
+    std::fs::write(&bag, CRAFTED).unwrap();
+    let out = dir.path().join("x.h5");
+    // `ulimit -v` (KiB) caps the address space of the command it execs.
+    let script = format!("ulimit -v 1048576 && exec \"$0\" bag2h5 \"$1\" --out \"$2\" -q",);
+    let result = {
+        let _guard = HDF5_OR_SPAWN.lock().unwrap_or_else(|e| e.into_inner());
+        Command::new("sh")
+            .args(["-c", &script, env!("CARGO_BIN_EXE_frog-ros")])
+            .arg(&bag)
+            .arg(&out)
+            .stdin(std::process::Stdio::null())
+            .output()
+            .expect("sh runs")
+    };
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(result.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("crafted.mcap")
+            && stderr.contains("claimed")
+            && !stderr.contains("memory allocation"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+}
