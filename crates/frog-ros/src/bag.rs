@@ -488,6 +488,11 @@ fn split_flow(inner: &str) -> Result<Vec<String>, String> {
     let mut items = Vec::new();
     let mut start = 0;
     for (i, c) in outside_quotes(inner, true).0 {
+        if matches!(c, '[' | ']' | '{' | '}') {
+            return Err(format!(
+                "relative_file_paths: [{inner}]: a list of names, found a nested collection"
+            ));
+        }
         if c == ',' {
             items.push(unquote(&inner[start..i])?);
             start = i + 1;
@@ -536,6 +541,9 @@ struct McapStream {
     /// Channel id -> (topic, message encoding, schema id).
     channels: std::collections::HashMap<u16, (String, String, u16)>,
     done: bool,
+    /// A data end record was seen: what follows is the summary (or, in a
+    /// damaged file, a chunk that held one), which holds no messages.
+    past_data_end: bool,
 }
 
 /// A little-endian cursor over one record that never reads or reserves
@@ -606,6 +614,7 @@ impl McapStream {
             schemas: Default::default(),
             channels: Default::default(),
             done: false,
+            past_data_end: false,
         }
     }
 
@@ -626,12 +635,28 @@ impl McapStream {
         use mcap::records::op;
         use mcap::sans_io::LinearReadEvent;
         loop {
-            let event = match self.reader.next_event()? {
-                Ok(e) => e,
-                Err(e) => return Some(Err(e.to_string())),
+            // mcap 0.26's linear reader can panic on a crafted chunk (an
+            // unchecked subtraction when a record overruns an uncompressed
+            // chunk, with overflow checks on): a damaged file, not a crash.
+            let reader = &mut self.reader;
+            let event = match std::panic::catch_unwind(std::panic::AssertUnwindSafe(move || {
+                let reader = reader; // moved in: the event borrows it
+                reader.next_event()
+            })) {
+                Ok(None) => return None,
+                Ok(Some(Ok(e))) => e,
+                // After the data end (the summary, the end magic), what
+                // cannot be read holds no messages.
+                Ok(Some(Err(_))) if self.past_data_end => return None,
+                Ok(Some(Err(e))) => return Some(Err(e.to_string())),
+                Err(_) => return Some(Err("the MCAP reader failed on a malformed chunk".into())),
             };
             match event {
                 LinearReadEvent::ReadRequest(need) => {
+                    // Only what the file can give: a claimed length is not
+                    // zero-filled up front (a 100-byte file claiming a
+                    // 256 MiB record would otherwise cost 256 MiB).
+                    let need = need.min(1 << 20);
                     let read = loop {
                         match std::io::Read::read(&mut self.source, self.reader.insert(need)) {
                             Ok(n) => break n,
@@ -642,11 +667,23 @@ impl McapStream {
                     self.reader.notify_read(read);
                 }
                 // What follows the data end (the summary) repeats schemas
-                // and channels: the messages are all read.
+                // and channels: read on, but any message after it is an
+                // error (a data end inside a chunk of a damaged file must
+                // not end the bag silently).
                 LinearReadEvent::Record {
                     opcode: op::DATA_END,
                     ..
-                } => return None,
+                } => self.past_data_end = true,
+                LinearReadEvent::Record {
+                    opcode: op::SCHEMA | op::CHANNEL,
+                    ..
+                } if self.past_data_end => {}
+                LinearReadEvent::Record {
+                    opcode: op::MESSAGE,
+                    ..
+                } if self.past_data_end => {
+                    return Some(Err("a message after the data end record".into()))
+                }
                 LinearReadEvent::Record {
                     opcode: op::SCHEMA,
                     data,
@@ -700,8 +737,7 @@ impl McapStream {
                             match self.channels.get(&id) {
                                 Some(known) if *known != channel => {
                                     return Some(Err(format!(
-                                        "channel {id} is {:?} and then {:?}",
-                                        known.0, channel.0
+                                        "channel {id} is (topic, encoding, schema) {known:?} and then {channel:?}"
                                     )))
                                 }
                                 _ => {

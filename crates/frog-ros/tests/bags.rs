@@ -213,3 +213,79 @@ fn bag2h5_refuses_nanoseconds_beyond_a_second() {
         1
     );
 }
+
+/// Files `frog-ros` does not write itself: no chunks (records at the top
+/// level), lz4 chunks, a channel without a schema (id 0). Every message
+/// reads back with its topic, schema name (empty without one) and bytes.
+#[test]
+fn unchunked_lz4_and_schemaless_files_read_back() {
+    use std::collections::BTreeMap;
+    let dir = tempfile::tempdir().unwrap();
+    for (name, options) in [
+        ("plain.mcap", mcap::WriteOptions::new().use_chunks(false)),
+        (
+            "lz4.mcap",
+            mcap::WriteOptions::new().compression(Some(mcap::Compression::Lz4)),
+        ),
+    ] {
+        let path = dir.path().join(name);
+        let mut w = options
+            .create(std::io::BufWriter::new(
+                std::fs::File::create(&path).unwrap(),
+            ))
+            .unwrap();
+        let schema = w
+            .add_schema("sensor_msgs/msg/LaserScan", "ros2msg", b"float32[] ranges")
+            .unwrap();
+        let typed = w
+            .add_channel(schema, "/scan", "cdr", &BTreeMap::new())
+            .unwrap();
+        let bare = w.add_channel(0, "/raw", "json", &BTreeMap::new()).unwrap();
+        for i in 0..6u32 {
+            let channel_id = if i % 2 == 0 { typed } else { bare };
+            let header = mcap::records::MessageHeader {
+                channel_id,
+                sequence: i,
+                log_time: 1_000 + u64::from(i),
+                publish_time: 2_000 + u64::from(i),
+            };
+            w.write_to_known_channel(&header, &[i as u8; 5]).unwrap();
+        }
+        w.finish().unwrap();
+        drop(w);
+        let got: Vec<_> = BagReader::open(&path)
+            .unwrap()
+            .map(|m| m.unwrap())
+            .map(|m| {
+                (
+                    m.topic,
+                    m.schema,
+                    m.message_encoding,
+                    m.log_time,
+                    m.publish_time,
+                    m.data,
+                )
+            })
+            .collect();
+        assert_eq!(got.len(), 6, "{name}");
+        for (i, (topic, schema, encoding, log, publish, data)) in got.into_iter().enumerate() {
+            let i = i as u64;
+            if i % 2 == 0 {
+                assert_eq!(
+                    (topic.as_str(), schema.as_str(), encoding.as_str()),
+                    ("/scan", "sensor_msgs/msg/LaserScan", "cdr")
+                );
+            } else {
+                assert_eq!(
+                    (topic.as_str(), schema.as_str(), encoding.as_str()),
+                    ("/raw", "", "json")
+                );
+            }
+            assert_eq!(
+                (log, publish, data),
+                (1_000 + i, 2_000 + i, vec![i as u8; 5]),
+                "{name}"
+            );
+        }
+    }
+}

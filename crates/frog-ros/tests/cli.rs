@@ -508,6 +508,7 @@ fn bag_tools_refuse_bad_input() {
 /// process aborted. The bag reader now checks every length against its
 /// record: a clean exit 2 naming the file, under the same limit.
 #[test]
+#[cfg(target_os = "linux")]
 fn a_bag_claiming_huge_strings_is_an_error_not_an_abort() {
     const CRAFTED: [u8; 107] = [
         0x89, 0x4d, 0x43, 0x41, 0x50, 0x30, 0x0d, 0x0a, 0x04, 0x3f, 0, 0, 0, 0, 0, 0, 0, 0xff,
@@ -521,11 +522,11 @@ fn a_bag_claiming_huge_strings_is_an_error_not_an_abort() {
     std::fs::write(&bag, CRAFTED).unwrap();
     let out = dir.path().join("x.h5");
     // `ulimit -v` (KiB) caps the address space of the command it execs.
-    let script = format!("ulimit -v 1048576 && exec \"$0\" bag2h5 \"$1\" --out \"$2\" -q",);
+    let script = "ulimit -v 1048576 && exec \"$0\" bag2h5 \"$1\" --out \"$2\" -q";
     let result = {
         let _guard = HDF5_OR_SPAWN.lock().unwrap_or_else(|e| e.into_inner());
         Command::new("sh")
-            .args(["-c", &script, env!("CARGO_BIN_EXE_frog-ros")])
+            .args(["-c", script, env!("CARGO_BIN_EXE_frog-ros")])
             .arg(&bag)
             .arg(&out)
             .stdin(std::process::Stdio::null())
