@@ -289,3 +289,33 @@ fn unchunked_lz4_and_schemaless_files_read_back() {
         }
     }
 }
+
+/// An uncompressed chunk whose inner record overruns the chunk's claimed
+/// size: mcap 0.26's linear reader subtracts without a check (a panic with
+/// overflow checks on, as in tests and fuzzing). One clean error.
+#[test]
+fn a_chunk_overrun_by_its_record_is_an_error() {
+    let mut file = Vec::new();
+    file.extend_from_slice(b"\x89MCAP0\r\n");
+    let mut body = Vec::new();
+    body.extend_from_slice(&0u64.to_le_bytes()); // message start time
+    body.extend_from_slice(&0u64.to_le_bytes()); // message end time
+    body.extend_from_slice(&9u64.to_le_bytes()); // uncompressed size
+    body.extend_from_slice(&0u32.to_le_bytes()); // uncompressed crc: none
+    body.extend_from_slice(&0u32.to_le_bytes()); // compression: ""
+    body.extend_from_slice(&1u64.to_le_bytes()); // records: 1 byte claimed ...
+    body.push(0x05); // ... but a whole record header follows
+    body.extend_from_slice(&0u64.to_le_bytes());
+    file.push(0x06);
+    file.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    file.extend_from_slice(&body);
+    file.extend_from_slice(b"\x89MCAP0\r\n");
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("overrun.mcap");
+    std::fs::write(&path, &file).unwrap();
+    let items: Vec<_> = BagReader::open(&path).unwrap().collect();
+    assert!(items.len() <= 1, "{} items", items.len());
+    if let Some(item) = items.first() {
+        assert!(item.is_err());
+    }
+}
