@@ -115,7 +115,7 @@ def load_onnx_model(path: str | Path):
         raise SystemExit(f"{path}: a quantised model; export its fp32 original (and --int8 from that)")
     # The LFE's widths: each block's first pointwise convolution's outputs.
     dims = {t.name: list(t.dims) for t in proto.graph.initializer}
-    channels = tuple(dims.get(f"lfe.block{i}.convs.0.pointwise.weight", [0])[0] for i in (1, 2, 3))
+    channels = tuple((dims.get(f"lfe.block{i}.convs.0.pointwise.weight") or [0])[0] for i in (1, 2, 3))
     if not all(channels):
         raise SystemExit(f"{path}: no LFE weights under their names (lfe.block1.convs.0.pointwise.weight ...): not a frog_train model")
     try:
@@ -138,8 +138,6 @@ def load_onnx_model(path: str | Path):
 
 def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: Path) -> dict[str, str]:
     """``model`` (eval mode) as ONNX in the planar layout, with ``meta``."""
-    import onnx
-
     model.probabilities = True
     model.planar = True
     w = geometry.num_beams
