@@ -75,6 +75,13 @@ impl RangeLimits {
             || self.max.is_some_and(|m| f64::from(m) < far)
     }
 
+    /// `ranges` as the model should see them, into `out` (cleared first;
+    /// reused between scans so nothing is allocated per scan).
+    pub fn apply_all(&self, ranges: &[f32], out: &mut Vec<f32>) {
+        out.clear();
+        out.extend(ranges.iter().map(|&r| self.apply(r)));
+    }
+
     /// One reading as the model should see it.
     pub fn apply(&self, r: f32) -> f32 {
         if self.min.is_some_and(|m| r < m) {
@@ -139,8 +146,7 @@ impl LaserScanDetector {
         match limits {
             Some(limits) if limits.matter_for(geometry.near(), geometry.far()) => {
                 let mut limited = std::mem::take(&mut self.limited);
-                limited.clear();
-                limited.extend(ranges.iter().map(|&r| limits.apply(r)));
+                limits.apply_all(ranges, &mut limited);
                 let result = self.detect_layout(layout, &limited);
                 self.limited = limited;
                 result

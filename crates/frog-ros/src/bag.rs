@@ -148,6 +148,7 @@ pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
             }
         }
         let mut files = Vec::with_capacity(meta.files.len());
+        let mut seen = std::collections::HashSet::new();
         for name in &meta.files {
             let listed = Path::new(name);
             if listed.components().any(|c| {
@@ -183,14 +184,14 @@ pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
                 )));
             }
             let id = file_id(&real).map_err(|e| meta_err(e.to_string()))?;
-            if files.iter().any(|(r, _)| r == &id) {
+            if !seen.insert(id) {
                 return Err(meta_err(format!(
                     "relative_file_paths lists {name:?} twice: its messages would be read twice"
                 )));
             }
-            files.push((id, file));
+            files.push(file);
         }
-        return Ok(files.into_iter().map(|(_, f)| f).collect());
+        return Ok(files);
     }
     // No metadata: the folder's .mcap files in name order.
     let mut files: Vec<PathBuf> = std::fs::read_dir(path)
@@ -263,16 +264,15 @@ impl Rosbag2Metadata {
                 lines.push((l.len() - l.trim_start_matches([' ', '\t']).len(), body));
             }
         }
-        let Some(root) = lines.iter().position(|&(indent, l)| {
+        let is_root = |&(indent, l): &(usize, &str)| {
             indent == 0 && key_value(l).is_some_and(|(k, _)| k == "rosbag2_bagfile_information")
-        }) else {
+        };
+        let Some(root) = lines.iter().position(is_root) else {
             return Err(
                 "no top-level rosbag2_bagfile_information: not a rosbag2 metadata file".into(),
             );
         };
-        if lines[root + 1..].iter().any(|&(indent, l)| {
-            indent == 0 && key_value(l).is_some_and(|(k, _)| k == "rosbag2_bagfile_information")
-        }) {
+        if lines[root + 1..].iter().any(is_root) {
             return Err("rosbag2_bagfile_information appears twice".into());
         }
         let body = &lines[root + 1..];
@@ -536,10 +536,7 @@ struct RawMessage {
 struct McapStream {
     source: BufReader<File>,
     reader: mcap::sans_io::LinearReader,
-    /// Schema id -> name.
-    schemas: std::collections::HashMap<u16, String>,
-    /// Channel id -> (topic, message encoding, schema id).
-    channels: std::collections::HashMap<u16, (String, String, u16)>,
+    catalog: Catalog,
     done: bool,
     /// A data end record was seen: what follows is the summary (or, in a
     /// damaged file, a chunk that held one), which holds no messages.
@@ -600,6 +597,88 @@ impl<'a> RecordCursor<'a> {
     }
 }
 
+/// The schemas and channels of one file so far, and the three records
+/// that build and use them, parsed with every length bounded by the
+/// record. Apart from the reader, so a record borrowed from the reader's
+/// buffer can be handed to it.
+#[derive(Default)]
+struct Catalog {
+    /// Schema id -> name.
+    schemas: std::collections::HashMap<u16, String>,
+    /// Channel id -> (topic, message encoding, schema id).
+    channels: std::collections::HashMap<u16, (String, String, u16)>,
+}
+
+/// Adds `value` under `id`; the same `id` again must be the same value.
+fn remember<V: PartialEq + std::fmt::Debug>(
+    map: &mut std::collections::HashMap<u16, V>,
+    id: u16,
+    value: V,
+    what: &str,
+) -> Result<(), String> {
+    match map.get(&id) {
+        Some(known) if *known != value => {
+            Err(format!("{what} {id} is {known:?} and then {value:?}"))
+        }
+        _ => {
+            map.insert(id, value);
+            Ok(())
+        }
+    }
+}
+
+impl Catalog {
+    fn add_schema(&mut self, data: &[u8]) -> Result<(), String> {
+        let mut c = RecordCursor { data, at: 0 };
+        let id = c.u16("schema id")?;
+        let name = c.string("schema name")?;
+        c.string("schema encoding")?;
+        let n = c.u32("schema data")? as usize;
+        c.take(n, "schema data")?;
+        if id == 0 {
+            return Err("a schema with id 0 (reserved)".into());
+        }
+        remember(&mut self.schemas, id, name, "schema")
+    }
+
+    fn add_channel(&mut self, data: &[u8]) -> Result<(), String> {
+        let mut c = RecordCursor { data, at: 0 };
+        let id = c.u16("channel id")?;
+        let schema = c.u16("channel schema id")?;
+        let topic = c.string("channel topic")?;
+        let encoding = c.string("channel message encoding")?;
+        let n = c.u32("channel metadata")? as usize;
+        c.take(n, "channel metadata")?;
+        if schema != 0 && !self.schemas.contains_key(&schema) {
+            return Err(format!(
+                "channel {id} ({topic}) names schema {schema}, which no record before it defines"
+            ));
+        }
+        remember(&mut self.channels, id, (topic, encoding, schema), "channel")
+    }
+
+    fn message(&self, data: &[u8]) -> Result<RawMessage, String> {
+        let mut c = RecordCursor { data, at: 0 };
+        let channel_id = c.u16("message channel id")?;
+        let sequence = c.u32("message sequence")?;
+        let log_time = c.u64("message log time")?;
+        let publish_time = c.u64("message publish time")?;
+        let Some((topic, message_encoding, schema_id)) = self.channels.get(&channel_id) else {
+            return Err(format!(
+                "message {sequence} on channel {channel_id}, which no record before it defines"
+            ));
+        };
+        Ok(RawMessage {
+            topic: topic.clone(),
+            schema: self.schemas.get(schema_id).cloned().unwrap_or_default(),
+            message_encoding: message_encoding.clone(),
+            log_time,
+            publish_time,
+            data: c.rest().to_vec(),
+        })
+    }
+}
+
 impl McapStream {
     fn new(file: File) -> Self {
         let options = LinearReaderOptions::default()
@@ -611,8 +690,7 @@ impl McapStream {
         Self {
             source: BufReader::new(file),
             reader: mcap::sans_io::LinearReader::new_with_options(options),
-            schemas: Default::default(),
-            channels: Default::default(),
+            catalog: Catalog::default(),
             done: false,
             past_data_end: false,
         }
@@ -688,98 +766,22 @@ impl McapStream {
                     opcode: op::SCHEMA,
                     data,
                 } => {
-                    let mut c = RecordCursor { data, at: 0 };
-                    let parsed = (|| {
-                        let id = c.u16("schema id")?;
-                        let name = c.string("schema name")?;
-                        c.string("schema encoding")?;
-                        let n = c.u32("schema data")? as usize;
-                        c.take(n, "schema data")?;
-                        Ok::<_, String>((id, name))
-                    })();
-                    match parsed {
-                        Ok((0, _)) => return Some(Err("a schema with id 0 (reserved)".into())),
-                        Ok((id, name)) => match self.schemas.get(&id) {
-                            Some(known) if *known != name => {
-                                return Some(Err(format!(
-                                    "schema {id} is {known:?} and then {name:?}"
-                                )))
-                            }
-                            _ => {
-                                self.schemas.insert(id, name);
-                            }
-                        },
-                        Err(e) => return Some(Err(e)),
+                    if let Err(e) = self.catalog.add_schema(data) {
+                        return Some(Err(e));
                     }
                 }
                 LinearReadEvent::Record {
                     opcode: op::CHANNEL,
                     data,
                 } => {
-                    let mut c = RecordCursor { data, at: 0 };
-                    let parsed = (|| {
-                        let id = c.u16("channel id")?;
-                        let schema = c.u16("channel schema id")?;
-                        let topic = c.string("channel topic")?;
-                        let encoding = c.string("channel message encoding")?;
-                        let n = c.u32("channel metadata")? as usize;
-                        c.take(n, "channel metadata")?;
-                        Ok::<_, String>((id, (topic, encoding, schema)))
-                    })();
-                    match parsed {
-                        Ok((id, channel)) => {
-                            if channel.2 != 0 && !self.schemas.contains_key(&channel.2) {
-                                return Some(Err(format!(
-                                    "channel {id} ({}) names schema {}, which no record before it defines",
-                                    channel.0, channel.2
-                                )));
-                            }
-                            match self.channels.get(&id) {
-                                Some(known) if *known != channel => {
-                                    return Some(Err(format!(
-                                        "channel {id} is (topic, encoding, schema) {known:?} and then {channel:?}"
-                                    )))
-                                }
-                                _ => {
-                                    self.channels.insert(id, channel);
-                                }
-                            }
-                        }
-                        Err(e) => return Some(Err(e)),
+                    if let Err(e) = self.catalog.add_channel(data) {
+                        return Some(Err(e));
                     }
                 }
                 LinearReadEvent::Record {
                     opcode: op::MESSAGE,
                     data,
-                } => {
-                    let mut c = RecordCursor { data, at: 0 };
-                    let header = (|| {
-                        Ok::<_, String>((
-                            c.u16("message channel id")?,
-                            c.u32("message sequence")?,
-                            c.u64("message log time")?,
-                            c.u64("message publish time")?,
-                        ))
-                    })();
-                    let (channel_id, sequence, log_time, publish_time) = match header {
-                        Ok(h) => h,
-                        Err(e) => return Some(Err(e)),
-                    };
-                    let Some((topic, message_encoding, schema_id)) = self.channels.get(&channel_id)
-                    else {
-                        return Some(Err(format!(
-                            "message {sequence} on channel {channel_id}, which no record before it defines"
-                        )));
-                    };
-                    return Some(Ok(RawMessage {
-                        topic: topic.clone(),
-                        schema: self.schemas.get(schema_id).cloned().unwrap_or_default(),
-                        message_encoding: message_encoding.clone(),
-                        log_time,
-                        publish_time,
-                        data: c.rest().to_vec(),
-                    }));
-                }
+                } => return Some(self.catalog.message(data)),
                 LinearReadEvent::Record { .. } => {}
             }
         }

@@ -154,8 +154,7 @@ pub fn run_detect(
     for chunk in data.scans.chunks(request.batch * w) {
         let chunk = match range_limits {
             Some(limits) => {
-                limited.clear();
-                limited.extend(chunk.iter().map(|&r| limits.apply(r)));
+                limits.apply_all(chunk, &mut limited);
                 &limited[..]
             }
             None => chunk,

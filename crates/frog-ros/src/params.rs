@@ -160,6 +160,25 @@ impl<'a> Target<'a> {
     }
 }
 
+/// One `-r from:=to` rule as given, resolved once the node's names are known.
+struct RemapRule {
+    /// The `node:` prefix, if any.
+    node: Option<String>,
+    /// `rosservice://`.
+    service: bool,
+    from: String,
+    to: String,
+    /// The argument as given, for the log.
+    text: String,
+}
+
+impl RemapRule {
+    /// `__node` (or its old spelling `__name`): renames the node.
+    fn renames_node(&self) -> bool {
+        matches!(self.from.as_str(), "__node" | "__name")
+    }
+}
+
 /// A node's fully qualified name (`/ns/name`, `/name` in the root).
 fn fully_qualified(namespace: &str, name: &str) -> String {
     let ns = namespace.trim_end_matches('/');
@@ -178,7 +197,7 @@ impl RosArgs {
     pub fn parse<S: AsRef<str>>(args: &[S]) -> Result<Self, ParamError> {
         let mut out = RosArgs::default();
         // Rules in order, resolved once the node's names are known.
-        let mut remap_rules: Vec<(Option<String>, bool, String, String, String)> = Vec::new();
+        let mut remap_rules: Vec<RemapRule> = Vec::new();
         let mut param_rules: Vec<(Option<String>, String, String, String)> = Vec::new();
         let mut in_ros = false;
         let mut i = 0;
@@ -234,13 +253,13 @@ impl RosArgs {
                     let text = value(flag)?;
                     let (target, to) = assignment(flag, &text)?;
                     let t = Target::parse(flag, &text, &target)?;
-                    remap_rules.push((
-                        t.node.map(str::to_string),
-                        t.service,
-                        t.name.to_string(),
+                    remap_rules.push(RemapRule {
+                        node: t.node.map(str::to_string),
+                        service: t.service,
+                        from: t.name.to_string(),
                         to,
-                        format!("{flag} {text}"),
-                    ));
+                        text: format!("{flag} {text}"),
+                    });
                 }
                 "--log-level" => {
                     let level = value(flag).map_err(|_| {
@@ -274,38 +293,35 @@ impl RosArgs {
         // parameters the fully qualified name after both. The first
         // matching remap rule wins; of parameters, the last assignment.
         let default = crate::node::DEFAULT_NODE_NAME;
-        let special = |name: &str| matches!(name, "__node" | "__name" | "__ns");
+        // Whether `rule` is this node's, `name` being its name after
+        // `__node` rules (which themselves match the code's name).
+        let mine = |rule: &RemapRule, name: &str| {
+            let target = if rule.renames_node() { default } else { name };
+            !rule.service && rule.node.as_deref().is_none_or(|n| n == target)
+        };
         out.node_name = remap_rules
             .iter()
-            .find(|(node, service, from, _, _)| {
-                !service
-                    && matches!(from.as_str(), "__node" | "__name")
-                    && node.as_deref().is_none_or(|n| n == default)
-            })
-            .map(|r| r.3.clone());
+            .find(|r| r.renames_node() && mine(r, default))
+            .map(|r| r.to.clone());
         let name = out.node_name.clone().unwrap_or_else(|| default.to_string());
         out.namespace = remap_rules
             .iter()
-            .find(|(node, service, from, _, _)| {
-                !service && from == "__ns" && node.as_deref().is_none_or(|n| n == name)
-            })
-            .map(|r| r.3.clone());
+            .find(|r| r.from == "__ns" && mine(r, &name))
+            .map(|r| r.to.clone());
         let fqn = fully_qualified(out.namespace.as_deref().unwrap_or("/"), &name);
-        for (node, service, from, to, text) in remap_rules {
-            let mine = match from.as_str() {
-                "__node" | "__name" => node.as_deref().is_none_or(|n| n == default),
-                _ => node.as_deref().is_none_or(|n| n == name),
-            };
-            if service {
+        for rule in remap_rules {
+            if rule.service {
                 out.ignored.push(format!(
-                    "{text}: a service remap (this node offers no services)"
+                    "{}: a service remap (this node offers no services)",
+                    rule.text
                 ));
-            } else if !mine {
+            } else if !mine(&rule, &name) {
                 out.ignored.push(format!(
-                    "{text}: addressed to another node (this one is {fqn})"
+                    "{}: addressed to another node (this one is {fqn})",
+                    rule.text
                 ));
-            } else if !special(&from) {
-                out.remaps.push((from, to));
+            } else if !rule.renames_node() && rule.from != "__ns" {
+                out.remaps.push((rule.from, rule.to));
             }
         }
         for (node, name_, v, text) in param_rules {
