@@ -327,8 +327,7 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
 def quantize(fp32: Path, out: str | Path, geometry, config: FitConfig, scans: int = 512) -> None:
     """Static int8 QDQ quantisation calibrated on simulated scans (seed
     distinct from training and validation)."""
-    import onnx
-    from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
+    from onnxruntime.quantization import CalibrationDataReader
 
     calibration = frog_py.simulate(scans, seed=987_654_321, geometry=geometry, scene_length=8)["scans"]
     x = frog_py.normalize(calibration, geometry)[:, :, None]

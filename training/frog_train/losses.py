@@ -16,8 +16,9 @@ def dice_loss(logits: torch.Tensor, target: torch.Tensor, eps: float = 1.0) -> t
     return 1.0 - (2.0 * (p * target).sum() + eps) / (p.sum() + target.sum() + eps)
 
 
-def bce_dice(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    return F.binary_cross_entropy_with_logits(logits, target) + dice_loss(logits, target)
+def bce_dice(logits: torch.Tensor, target: torch.Tensor, bce_weight: torch.Tensor | None = None) -> torch.Tensor:
+    """BCE (each element weighted by ``bce_weight`` when given) + Dice."""
+    return F.binary_cross_entropy_with_logits(logits, target, weight=bce_weight) + dice_loss(logits, target)
 
 
 def ppn_loss(grid: torch.Tensor, target: torch.Tensor, regression_weight: float = 1.0,
@@ -35,11 +36,10 @@ def ppn_loss(grid: torch.Tensor, target: torch.Tensor, regression_weight: float 
     The Dice term stays unweighted (a set overlap: it already counts each
     positive cell once, whatever the range), and so does the regression."""
     logits, labels = grid[..., 0], target[..., 0]
-    if positive_weight is None:
-        objectness = bce_dice(logits, labels)
-    else:
+    weight = None
+    if positive_weight is not None:
         weight = torch.where(labels > 0.5, positive_weight.to(logits.dtype), torch.ones_like(logits))
-        objectness = F.binary_cross_entropy_with_logits(logits, labels, weight=weight) + dice_loss(logits, labels)
+    objectness = bce_dice(logits, labels, weight)
     positive = target[..., 0] > 0.5
     if positive.any():
         regression = F.smooth_l1_loss(grid[..., 1:][positive], target[..., 1:][positive], beta=SMOOTH_L1_BETA)
