@@ -74,6 +74,14 @@ class FitConfig:
     """LFE-PPN input channels: 1, the normalised scan (the paper); 2, also
     whether each beam returned (computed inside the network: the ONNX
     contract is unchanged)."""
+    objectness_target: str = "binary"
+    """LFE-PPN objectness targets: ``binary``, the paper's 0/1 labels of
+    ``AnchorGrid.encode``; ``overlap``, each positive anchor's label times
+    its overlap with the nearest person (1 at the person's centre, 0.25 at
+    the edge of the positive region), so the anchor that scores highest is
+    the one closest to the person, not any of the ~100 cells of a near
+    person's positive blob (the regression, and the positive set it is
+    trained on, stay the paper's)."""
     init: str = ""
     """Start from these weights (a ``.pt`` checkpoint or an exported
     ``.onnx`` model, e.g. a shipped one) instead of random ones: fine-tuning."""
@@ -126,9 +134,34 @@ def _network_input(scans: np.ndarray, geometry, device) -> torch.Tensor:
     return torch.from_numpy(x).unsqueeze(2).to(device)
 
 
+OBJECTNESS_TARGETS = ("binary", "overlap")
+
+
+def overlap_objectness(labels: np.ndarray, centres: np.ndarray, circles: list[np.ndarray], radius: float) -> np.ndarray:
+    """``labels`` ``(B, S, A)`` (0/1, from ``encode``) times each anchor's
+    best SPEC-6 overlap ``max(0, 1 - |c_anchor - c_gt| / (2 radius))``
+    with a person of its scan; ``centres`` ``(S, A, 2)`` (``AnchorGrid.centres``)."""
+    centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    out = np.zeros(labels.shape, dtype=np.float32)
+    flat = out.reshape(len(labels), -1)
+    for b, people in enumerate(circles):
+        if len(people) == 0:
+            continue
+        p = np.asarray(people, dtype=np.float64)
+        d = np.hypot(centres[:, None, 0] - p[None, :, 0], centres[:, None, 1] - p[None, :, 1]).min(axis=1)
+        flat[b] = np.maximum(0.0, 1.0 - d / (2.0 * radius))
+    return out * labels
+
+
 def _targets(config: FitConfig, batch: frog_data.Batch, geometry, grid, device) -> torch.Tensor:
     if config.model == "lfe-ppn":
-        t = grid.encode([c[:, :2].copy() for c in batch.circles], positive_overlap=config.positive_overlap)
+        people = [c[:, :2].copy() for c in batch.circles]
+        t = grid.encode(people, positive_overlap=config.positive_overlap)
+        if config.objectness_target == "overlap":
+            # Channel 3: the soft objectness; channel 0 keeps the 0/1
+            # labels that choose the anchors the regression trains on.
+            soft = overlap_objectness(t[..., 0], grid.centres(), people, geometry.person_radius)
+            t = np.concatenate([t, soft[..., None]], axis=-1)
     else:
         rows, idx, num = batch.flat_circles()
         t = frog_py.segmentation_labels(batch.scans, rows, idx, num, geometry).astype(np.float32)
@@ -446,6 +479,8 @@ def _save(path: Path, state: dict) -> None:
 
 def fit(config: FitConfig, resume: bool = False) -> dict:
     # Before any data is drawn or weights loaded.
+    if config.objectness_target not in OBJECTNESS_TARGETS:
+        raise SystemExit(f"--objectness-target {config.objectness_target!r}: expected one of {', '.join(OBJECTNESS_TARGETS)}")
     if not config.objectness_range_reference >= 0:
         raise SystemExit(f"--objectness-range-reference {config.objectness_range_reference}: expected metres >= 0 (0: unweighted)")
     world = int(os.environ.get("WORLD_SIZE", 1))
@@ -492,7 +527,7 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         # What decides the data order and the network must not change
         # under a resumed run (the batches skipped would be the wrong ones).
         fixed = ["model", "data", "geometry", "seed", "epoch_scans", "batch_size", "scene_length", "channels", "val_data",
-                 "input_features"]
+                 "input_features", "objectness_target"]
         before = saved["config"]
         changed = [k for k in fixed if k in before and list(np.atleast_1d(before[k])) != list(np.atleast_1d(asdict(config)[k]))]
         if changed:

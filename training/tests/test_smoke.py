@@ -78,6 +78,52 @@ def test_range_weighted_objectness_weighs_positives_only():
     torch.testing.assert_close(objectness, per_anchor.mean() + dice_loss(logits, labels))
 
 
+def test_overlap_objectness_peaks_at_the_person_and_keeps_the_regression_anchors():
+    from torch.nn import functional as F
+
+    from frog_train.fit import overlap_objectness
+    from frog_train.losses import dice_loss, ppn_loss
+
+    grid = frog_py.AnchorGrid()
+    radius = grid.geometry.person_radius
+    centres = grid.centres()
+    # One person exactly on an anchor, one between anchors; a scan with nobody.
+    people = [np.array([centres[40, 10], (centres[90, 20] + centres[91, 21]) / 2], dtype=np.float32),
+              np.zeros((0, 2), dtype=np.float32)]
+    t = grid.encode([p.copy() for p in people], positive_overlap=0.25)
+    soft = overlap_objectness(t[..., 0], centres, people, radius)
+    assert soft.shape == t.shape[:-1] and soft.dtype == np.float32
+    positive = t[..., 0] > 0.5
+    assert not soft[~positive].any() and not soft[1].any()
+    assert soft[0, 40, 10] == pytest.approx(1.0, abs=1e-6)
+    # The overlap of SPEC 6, brute force.
+    for s, a in zip(*np.nonzero(positive[0])):
+        d = min(np.hypot(*(centres[s, a] - p.astype(np.float64))) for p in people[0])
+        assert soft[0, s, a] == pytest.approx(max(0.0, 1.0 - d / (2 * radius)), abs=1e-6)
+    assert soft[0][positive[0]].min() >= 0.25 - 1e-6
+    # The loss learns the soft channel; the regression still uses channel
+    # 0's positives (an anchor of overlap 0.3 is trained to regress).
+    net = torch.randn(2, *t.shape[1:], generator=torch.Generator().manual_seed(3))
+    target = torch.from_numpy(np.concatenate([t, soft[..., None]], axis=-1))
+    _, objectness, regression = ppn_loss(net, target)
+    logits = net[..., 0]
+    want = F.binary_cross_entropy_with_logits(logits, target[..., 3]) + dice_loss(logits, target[..., 3])
+    torch.testing.assert_close(objectness, want)
+    _, _, binary_regression = ppn_loss(net, target[..., :3])
+    torch.testing.assert_close(regression, binary_regression)
+
+
+def test_fit_trains_on_overlap_objectness_and_refuses_unknown_targets(tmp_path):
+    small = dict(epochs=1, epoch_scans=64, val_scans=16, batch_size=16, threads=1, channels=(8, 16, 16))
+    state = fit(FitConfig(out=str(tmp_path / "soft"), objectness_target="overlap", **small))
+    assert state["epoch"] == 1 and np.isfinite(state["history"][0]["loss"])
+    with pytest.raises(SystemExit, match="--objectness-target 'soft'"):
+        fit(FitConfig(out=str(tmp_path / "x"), objectness_target="soft", **small))
+    # A resumed run keeps its objectness target.
+    with pytest.raises(SystemExit, match="objectness_target"):
+        fit(FitConfig(out=str(tmp_path / "soft"), objectness_target="binary", **{**small, "epochs": 2}), resume=True)
+
+
 def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):
     """``--init M.onnx`` (fine-tuning a shipped model): the network rebuilt
     from the file computes what the file computes, folded scalars fitted."""
