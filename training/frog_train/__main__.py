@@ -25,8 +25,15 @@ def _fit_parser(sub) -> None:
         if f.name in {"model", "data", "val_data", "geometry", "out", "channels"}:
             continue
         flag = "--" + f.name.replace("_", "-")
-        p.add_argument(flag, type=type(getattr(defaults, f.name)), default=getattr(defaults, f.name),
-                       help="a .pt checkpoint or an exported fp32 .onnx model to start from (fine-tuning)" if f.name == "init" else None)
+        extra = {}
+        if f.name == "init":
+            extra["help"] = "a .pt checkpoint or an exported fp32 .onnx model to start from (fine-tuning)"
+        elif f.name == "objectness_target":
+            from .fit import OBJECTNESS_TARGETS
+
+            extra = {"choices": OBJECTNESS_TARGETS,
+                     "help": "LFE-PPN: binary (the paper's labels, BCE + Dice) or overlap (each positive's overlap with its person, BCE)"}
+        p.add_argument(flag, type=type(getattr(defaults, f.name)), default=getattr(defaults, f.name), **extra)
     p.add_argument("--channels", type=int, nargs=3, default=list(defaults.channels))
 
 

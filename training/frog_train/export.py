@@ -81,6 +81,9 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
         "producer": "frog_train export",
         "input_features": str(config.input_features),
     }
+    if config.model == "lfe-ppn":
+        # Changes what the scores mean (and so the recommended threshold).
+        meta["objectness_target"] = config.objectness_target
     return meta
 
 

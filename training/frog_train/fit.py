@@ -76,12 +76,14 @@ class FitConfig:
     contract is unchanged)."""
     objectness_target: str = "binary"
     """LFE-PPN objectness targets: ``binary``, the paper's 0/1 labels of
-    ``AnchorGrid.encode``; ``overlap``, each positive anchor's label times
-    its overlap with the nearest person (1 at the person's centre, 0.25 at
-    the edge of the positive region), so the anchor that scores highest is
-    the one closest to the person, not any of the ~100 cells of a near
-    person's positive blob (the regression, and the positive set it is
-    trained on, stay the paper's)."""
+    ``AnchorGrid.encode`` (BCE + Dice); ``overlap``, each positive anchor's
+    SPEC-6 overlap with its nearest person (``1 - distance / (2 radius)``:
+    largest at the anchor nearest the person, ``--positive-overlap`` at the
+    edge of the positive region, less for a person's forced best anchor),
+    learned by the BCE alone, so that the anchor scoring highest is the
+    one closest to the person rather than any of the ~100 cells of a near
+    person's positive blob. The regression, and the positive anchors it
+    trains on, stay the paper's."""
     init: str = ""
     """Start from these weights (a ``.pt`` checkpoint or an exported
     ``.onnx`` model, e.g. a shipped one) instead of random ones: fine-tuning."""
@@ -115,6 +117,8 @@ def pick_device(name: str) -> torch.device:
 
 
 def build_model(config: FitConfig, geometry) -> torch.nn.Module:
+    if config.model == "lfe-peaks" and config.objectness_target != "binary":
+        raise SystemExit(f"--objectness-target {config.objectness_target}: LFE-Peaks has no anchors (only LFE-PPN takes it)")
     if config.input_features not in (1, 2):
         raise SystemExit(f"--input-features {config.input_features}: expected 1 (the scan) or 2 (the scan and its returns)")
     if config.model == "lfe-ppn":
@@ -529,6 +533,8 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         fixed = ["model", "data", "geometry", "seed", "epoch_scans", "batch_size", "scene_length", "channels", "val_data",
                  "input_features", "objectness_target"]
         before = saved["config"]
+        # Runs from before an option existed had its default then.
+        before = {"objectness_target": "binary", **before}
         changed = [k for k in fixed if k in before and list(np.atleast_1d(before[k])) != list(np.atleast_1d(asdict(config)[k]))]
         if changed:
             raise SystemExit(f"--resume: {', '.join(changed)} differ from the run in {last}; start a new --out instead")

@@ -24,9 +24,12 @@ def bce_dice(logits: torch.Tensor, target: torch.Tensor, bce_weight: torch.Tenso
 def ppn_loss(grid: torch.Tensor, target: torch.Tensor, regression_weight: float = 1.0,
              positive_weight: torch.Tensor | None = None):
     """``grid`` ``(B, S, A, 3)`` with an objectness logit, ``target`` from
-    ``AnchorGrid.encode``, optionally with a fourth channel: the objectness
-    to learn instead of channel 0's labels. Returns ``(total, objectness,
-    regression)``.
+    ``AnchorGrid.encode``, optionally with a fourth channel: a soft
+    objectness to learn instead of channel 0's labels, by the BCE alone
+    (whose optimum is the target itself; Dice's is not: it pushes every
+    cell above about half its coefficient to 1 and the rest to 0, which
+    would flatten the soft target back into a blob). Returns ``(total,
+    objectness, regression)``.
 
     ``positive_weight`` ``(A,)``: the BCE weight of a positive anchor at each
     anchor distance (negatives weigh 1). A person's positive anchors are the
@@ -38,14 +41,16 @@ def ppn_loss(grid: torch.Tensor, target: torch.Tensor, regression_weight: float 
     The Dice term stays unweighted (a set overlap: it already counts each
     positive cell once, whatever the range), and so does the regression."""
     logits, labels = grid[..., 0], target[..., 0]
-    # A fourth target channel, when present, is a soft objectness (the
-    # labels stay channel 0: they pick the regression's anchors).
-    wanted = target[..., 3] if target.shape[-1] > 3 else labels
     weight = None
     if positive_weight is not None:
         weight = torch.where(labels > 0.5, positive_weight.to(logits.dtype), torch.ones_like(logits))
-    objectness = bce_dice(logits, wanted, weight)
-    positive = target[..., 0] > 0.5
+    if target.shape[-1] > 3:
+        # Soft objectness: BCE only (the labels of channel 0 still choose
+        # the anchors the regression trains on).
+        objectness = F.binary_cross_entropy_with_logits(logits, target[..., 3], weight=weight)
+    else:
+        objectness = bce_dice(logits, labels, weight)
+    positive = labels > 0.5
     if positive.any():
         regression = F.smooth_l1_loss(grid[..., 1:][positive], target[..., 1:3][positive], beta=SMOOTH_L1_BETA)
     else:

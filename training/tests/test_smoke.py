@@ -78,11 +78,11 @@ def test_range_weighted_objectness_weighs_positives_only():
     torch.testing.assert_close(objectness, per_anchor.mean() + dice_loss(logits, labels))
 
 
-def test_overlap_objectness_peaks_at_the_person_and_keeps_the_regression_anchors():
+def test_overlap_objectness_is_spec_overlap_on_positives_and_keeps_the_regression_anchors():
     from torch.nn import functional as F
 
     from frog_train.fit import overlap_objectness
-    from frog_train.losses import dice_loss, ppn_loss
+    from frog_train.losses import ppn_loss
 
     grid = frog_py.AnchorGrid()
     radius = grid.geometry.person_radius
@@ -90,38 +90,84 @@ def test_overlap_objectness_peaks_at_the_person_and_keeps_the_regression_anchors
     # One person exactly on an anchor, one between anchors; a scan with nobody.
     people = [np.array([centres[40, 10], (centres[90, 20] + centres[91, 21]) / 2], dtype=np.float32),
               np.zeros((0, 2), dtype=np.float32)]
+    for positive_overlap in (0.25, 0.9):
+        t = grid.encode([p.copy() for p in people], positive_overlap=positive_overlap)
+        soft = overlap_objectness(t[..., 0], centres, people, radius)
+        assert soft.shape == t.shape[:-1] and soft.dtype == np.float32
+        positive = t[..., 0] > 0.5
+        assert not soft[~positive].any() and not soft[1].any()
+        assert soft[0, 40, 10] == pytest.approx(1.0, abs=1e-6)
+        # The overlap of SPEC 6, brute force, on every positive.
+        for s, a in zip(*np.nonzero(positive[0])):
+            d = min(np.hypot(*(centres[s, a] - p.astype(np.float64))) for p in people[0])
+            assert soft[0, s, a] == pytest.approx(max(0.0, 1.0 - d / (2 * radius)), abs=1e-6)
+        # The person between anchors: at 0.9 only its forced best anchors
+        # are positive, and their target is their overlap, below 0.9.
+        if positive_overlap == 0.9:
+            between = soft[0, 88:94]
+            assert 0.0 < between.max() < 0.9
     t = grid.encode([p.copy() for p in people], positive_overlap=0.25)
     soft = overlap_objectness(t[..., 0], centres, people, radius)
-    assert soft.shape == t.shape[:-1] and soft.dtype == np.float32
     positive = t[..., 0] > 0.5
-    assert not soft[~positive].any() and not soft[1].any()
-    assert soft[0, 40, 10] == pytest.approx(1.0, abs=1e-6)
-    # The overlap of SPEC 6, brute force.
-    for s, a in zip(*np.nonzero(positive[0])):
-        d = min(np.hypot(*(centres[s, a] - p.astype(np.float64))) for p in people[0])
-        assert soft[0, s, a] == pytest.approx(max(0.0, 1.0 - d / (2 * radius)), abs=1e-6)
-    assert soft[0][positive[0]].min() >= 0.25 - 1e-6
-    # The loss learns the soft channel; the regression still uses channel
-    # 0's positives (an anchor of overlap 0.3 is trained to regress).
+    assert ((soft > 0.25) & (soft < 0.35) & positive).any()
+    # The loss learns the soft channel by BCE alone (its optimum is the
+    # target); the regression still trains on channel 0's positives,
+    # those of overlap 0.25-0.35 included.
     net = torch.randn(2, *t.shape[1:], generator=torch.Generator().manual_seed(3))
     target = torch.from_numpy(np.concatenate([t, soft[..., None]], axis=-1))
-    _, objectness, regression = ppn_loss(net, target)
+    weights = torch.linspace(0.5, 3.0, t.shape[2])
+    _, objectness, regression = ppn_loss(net, target, positive_weight=weights)
     logits = net[..., 0]
-    want = F.binary_cross_entropy_with_logits(logits, target[..., 3]) + dice_loss(logits, target[..., 3])
-    torch.testing.assert_close(objectness, want)
+    w = torch.where(target[..., 0] > 0.5, weights, torch.ones_like(logits))
+    torch.testing.assert_close(objectness, F.binary_cross_entropy_with_logits(logits, target[..., 3], weight=w))
     _, _, binary_regression = ppn_loss(net, target[..., :3])
     torch.testing.assert_close(regression, binary_regression)
+    # Free logits fitted to the loss end at the soft targets.
+    free = torch.zeros(t.shape[:-1], requires_grad=True)
+    optimizer = torch.optim.Adam([free], lr=0.1)
+    for _ in range(400):
+        optimizer.zero_grad()
+        ppn_loss(torch.stack([free, free * 0, free * 0], dim=-1), target)[1].backward()
+        optimizer.step()
+    np.testing.assert_allclose(torch.sigmoid(free).detach().numpy()[positive], soft[positive], atol=0.02)
 
 
-def test_fit_trains_on_overlap_objectness_and_refuses_unknown_targets(tmp_path):
+def test_fit_trains_on_overlap_objectness_and_refuses_misuse(tmp_path):
+    from frog_train import data as frog_data
+    from frog_train.fit import _targets, overlap_objectness
+
     small = dict(epochs=1, epoch_scans=64, val_scans=16, batch_size=16, threads=1, channels=(8, 16, 16))
-    state = fit(FitConfig(out=str(tmp_path / "soft"), objectness_target="overlap", **small))
+    config = FitConfig(out=str(tmp_path / "soft"), objectness_target="overlap", **small)
+    # What fit trains on: encode's four channels plus the soft objectness.
+    d = frog_py.simulate(8, seed=3, scene_length=4)
+    scans, circles = frog_data.select(d, None)
+    batch = next(frog_data.batches(scans, circles, 8, None))
+    grid = frog_py.AnchorGrid()
+    t = _targets(config, batch, grid.geometry, grid, "cpu").numpy()
+    people = [c[:, :2].copy() for c in batch.circles]
+    want = grid.encode(people, positive_overlap=config.positive_overlap)
+    assert t.shape == (*want.shape[:-1], 4)
+    np.testing.assert_array_equal(t[..., :3], want)
+    np.testing.assert_array_equal(t[..., 3], overlap_objectness(want[..., 0], grid.centres(), people, 0.4))
+    assert _targets(FitConfig(**{**config.__dict__, "objectness_target": "binary"}), batch, grid.geometry, grid, "cpu").shape == want.shape
+    state = fit(config)
     assert state["epoch"] == 1 and np.isfinite(state["history"][0]["loss"])
     with pytest.raises(SystemExit, match="--objectness-target 'soft'"):
         fit(FitConfig(out=str(tmp_path / "x"), objectness_target="soft", **small))
-    # A resumed run keeps its objectness target.
+    with pytest.raises(SystemExit, match="LFE-Peaks has no anchors"):
+        fit(FitConfig(out=str(tmp_path / "y"), model="lfe-peaks", objectness_target="overlap", **small))
+    # A resumed run keeps its objectness target; a run from before the
+    # option existed had binary targets.
     with pytest.raises(SystemExit, match="objectness_target"):
         fit(FitConfig(out=str(tmp_path / "soft"), objectness_target="binary", **{**small, "epochs": 2}), resume=True)
+    old = torch.load(tmp_path / "soft" / "last.pt", weights_only=True)
+    del old["config"]["objectness_target"]
+    torch.save(old, tmp_path / "soft" / "last.pt")
+    with pytest.raises(SystemExit, match="objectness_target"):
+        fit(FitConfig(out=str(tmp_path / "soft"), objectness_target="overlap", **{**small, "epochs": 2}), resume=True)
+    # The exported file says which targets made its scores.
+    meta = export(tmp_path / "soft" / "best.pt", tmp_path / "soft.onnx")
+    assert meta["objectness_target"] == "overlap"
 
 
 def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):
