@@ -3,13 +3,17 @@ its code or settings), to see how models trained on that simulator do on
 scenes drawn by other assumptions: ``python -m frog_train.second_sim
 --scans 2000 MODEL.onnx ... legs``.
 
-What differs on purpose: every scan is its own scene (no motion, no
-scenes); rooms are rectangles with doorways; clutter is boxes, poles and
-four-legged chairs; people are two legs that may touch (one blob, as legs
-in trousers often read) or, for one in eight, a single wide blob (a coat
-or a dress at knee height); range noise is Gaussian with a per-scan sigma;
-no mixed pixels. A person is annotated, at the midpoint of its legs, when
-at least three returned beams end on it within ``far``.
+What differs on purpose: every scan is its own scene (no motion: the
+timestamps are 0.1 s apart only to be increasing); rooms are rectangles
+with doorways; clutter is boxes, poles and four-legged chairs, none
+around the sensor and none touching a person; people are two legs that
+touch in a quarter of them (one blob, as legs in trousers often read) or
+stand up to 0.44 m apart, or, for one in eight, a single wide blob (a
+coat or a dress at knee height: ``frog_core::sim`` has none of these, and
+a blob that size is also what a bin looks like); range noise is Gaussian
+with a per-scan sigma; no mixed pixels. A person is annotated, at the
+midpoint of its legs, when at least ``min_beams`` returned beams end on
+it and it stands within ``far``.
 
 numpy only (no torch): tests and users without the training extra run it.
 """
@@ -68,20 +72,34 @@ def _scene(rng: np.random.Generator, lo: float, hi: float, far: float):
         for p, q in zip(cuts[::2], cuts[1::2]):
             segments.append((ax + p * (bx - ax), ay + p * (by - ay), ax + q * (bx - ax), ay + q * (by - ay)))
 
-    def inside():
-        return rng.uniform(x0 + 0.3, x0 + w - 0.3), rng.uniform(y0 + 0.3, y0 + h - 0.3)
+    clutter = []  # (centre, reach): what people keep clear of
+
+    def inside(reach):
+        # In the room, and not around or against the sensor.
+        for _ in range(50):
+            p = rng.uniform(x0 + 0.3, x0 + w - 0.3), rng.uniform(y0 + 0.3, y0 + h - 0.3)
+            if np.hypot(*p) > reach + 0.3:
+                clutter.append((p, reach))
+                return p
+        return None
 
     for _ in range(rng.integers(0, 5)):  # boxes: cabinets, bins, crates
         bw, bd = rng.uniform(0.2, 1.6), rng.uniform(0.2, 0.8)
-        pts = _rotate([(-bw / 2, -bd / 2), (bw / 2, -bd / 2), (bw / 2, bd / 2), (-bw / 2, bd / 2)], inside(), rng.uniform(0, np.pi))
+        if (centre := inside(np.hypot(bw, bd) / 2)) is None:
+            continue
+        pts = _rotate([(-bw / 2, -bd / 2), (bw / 2, -bd / 2), (bw / 2, bd / 2), (-bw / 2, bd / 2)], centre, rng.uniform(0, np.pi))
         segments.extend((*pts[k], *pts[(k + 1) % 4]) for k in range(4))
     for _ in range(rng.integers(0, 8)):
-        centre = inside()
         if rng.random() < 0.5:  # a pole, a bin, a pillar
-            circles.append((*centre, rng.uniform(0.02, 0.3)))
+            r = rng.uniform(0.02, 0.3)
+            if (centre := inside(r)) is None:
+                continue
+            circles.append((*centre, r))
             owners.append(-1)
         else:  # a chair: four thin legs
             side, r = rng.uniform(0.3, 0.6), rng.uniform(0.01, 0.035)
+            if (centre := inside(side / np.sqrt(2) + r)) is None:
+                continue
             for p in _rotate([(-side / 2, -side / 2), (side / 2, -side / 2), (side / 2, side / 2), (-side / 2, side / 2)],
                              centre, rng.uniform(0, np.pi)):
                 circles.append((*p, r))
@@ -91,6 +109,7 @@ def _scene(rng: np.random.Generator, lo: float, hi: float, far: float):
             dist, angle = rng.uniform(0.6, 1.05 * far), rng.uniform(lo, hi)
             px, py = dist * np.cos(angle), dist * np.sin(angle)
             free = all(np.hypot(px - q[0], py - q[1]) > 0.7 for q in people)
+            free = free and all(np.hypot(px - c[0], py - c[1]) > reach + 0.35 for c, reach in clutter)
             if x0 + 0.3 < px < x0 + w - 0.3 and y0 + 0.3 < py < y0 + h - 0.3 and free:
                 break
         else:
@@ -102,7 +121,8 @@ def _scene(rng: np.random.Generator, lo: float, hi: float, far: float):
             owners.append(k)
             continue
         leg = rng.uniform(0.045, 0.08)
-        half = rng.uniform(leg, 0.22)  # half the stance: legs touch at `leg`
+        # Half the stance: the legs touch at `leg`.
+        half = leg if rng.random() < 0.25 else rng.uniform(leg, 0.22)
         for p in _rotate([(-half, 0.0), (half, 0.0)], (px, py), rng.uniform(0, np.pi)):
             circles.append((*p, leg))
             owners.append(k)
@@ -110,12 +130,49 @@ def _scene(rng: np.random.Generator, lo: float, hi: float, far: float):
             np.array(owners, dtype=np.int64), np.array(people, dtype=np.float64).reshape(-1, 2))
 
 
+def cast(angles: np.ndarray, segments: np.ndarray, circles: np.ndarray, owners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Noise-free range of each beam (``inf``: nothing hit) and what it hit
+    (the owner of the circle, ``-1`` for a segment, clutter or nothing)."""
+    ranges = ray_segments(angles, segments).min(axis=1) if len(segments) else np.full(len(angles), np.inf)
+    hit = np.full(len(angles), -1, dtype=np.int64)
+    if len(circles):
+        t = ray_circles(angles, circles)
+        nearest = t.argmin(axis=1)
+        best = t[np.arange(len(angles)), nearest]
+        closer = best < ranges
+        ranges = np.where(closer, best, ranges)
+        hit = np.where(closer, owners[nearest], -1)
+    return ranges, hit
+
+
+def annotations(ranges: np.ndarray, hit: np.ndarray, people: np.ndarray, far: float, radius: float,
+                min_beams: int) -> list[tuple]:
+    """The ``circles`` rows (SPEC 2: x, y, radius, distance, angle,
+    half-angle) of the people at most ``far`` away on whom at least
+    ``min_beams`` beams with a return (a finite range) end."""
+    returned = np.isfinite(ranges)
+    rows = []
+    for k, (px, py) in enumerate(people):
+        dist = float(np.hypot(px, py))
+        if dist <= far and int(np.count_nonzero(returned & (hit == k))) >= min_beams:
+            rows.append((px, py, radius, dist, float(np.arctan2(py, px)), float(np.arctan2(radius, dist))))
+    return rows
+
+
 def simulate(n: int, seed: int = 0, geometry: "frog_py.ScanGeometry | None" = None, min_beams: int = 3) -> dict:
-    """``n`` scans of independent scenes, as the dict ``frog_py.simulate``
-    returns (``scans``, ``timestamps``, ``circles`` (M, 6), ``circle_idx``,
-    ``circle_num``, ``split`` all 0). Deterministic for a seed."""
-    if n < 1:
-        raise ValueError(f"n {n}: expected at least one scan")
+    """``n`` scans of independent scenes, with the keys of ``frog_py.simulate``
+    (``scans``, ``timestamps``, ``circles`` (M, 6), ``circle_idx``,
+    ``circle_num``, ``split`` all 0, ``geometry``, ``settings``: a line
+    naming this generator). Deterministic for a seed (any integer >= 0).
+
+    Raises ``ValueError`` for ``n`` outside 1..=1,000,000 or not an
+    integer, a negative seed, ``min_beams`` below 1."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= 1_000_000:
+        raise ValueError(f"n {n!r}: expected a whole number of scans, 1 to 1,000,000")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed {seed!r}: expected an integer >= 0")
+    if isinstance(min_beams, bool) or not isinstance(min_beams, (int, np.integer)) or min_beams < 1:
+        raise ValueError(f"min_beams {min_beams!r}: expected an integer >= 1 (0 would annotate people nobody can see)")
     geometry = geometry or frog_py.AnchorGrid().geometry
     angles = np.asarray(geometry.beam_angles(), dtype=np.float64)
     near, far, radius = geometry.near, geometry.far, geometry.person_radius
@@ -124,27 +181,14 @@ def simulate(n: int, seed: int = 0, geometry: "frog_py.ScanGeometry | None" = No
     rows, idx, num = [], np.zeros(n, dtype=np.uint32), np.zeros(n, dtype=np.uint32)
     for i in range(n):
         segments, circles, owners, people = _scene(rng, angles.min(), angles.max(), far)
-        ranges = ray_segments(angles, segments).min(axis=1) if len(segments) else np.full(len(angles), np.inf)
-        hit = np.full(len(angles), -1)
-        if len(circles):
-            t = ray_circles(angles, circles)
-            nearest = t.argmin(axis=1)
-            best = t[np.arange(len(angles)), nearest]
-            closer = best < ranges
-            ranges = np.where(closer, best, ranges)
-            hit = np.where(closer, owners[nearest], -1)
+        ranges, hit = cast(angles, segments, circles, owners)
         ranges = ranges + rng.normal(0.0, rng.uniform(0.005, 0.03), len(ranges))
         ranges[rng.random(len(ranges)) < rng.uniform(0.0, 0.03)] = np.inf
         ranges = np.where(ranges > far, np.inf, ranges)
         ranges = np.where(ranges < near, np.nan, ranges)
         scans[i] = ranges
-        returned = np.isfinite(ranges)
         idx[i] = len(rows)
-        for k, (px, py) in enumerate(people):
-            dist = float(np.hypot(px, py))
-            if dist <= far and int(np.count_nonzero(returned & (hit == k))) >= min_beams:
-                angle = float(np.arctan2(py, px))
-                rows.append((px, py, radius, dist, angle, np.arctan2(radius, dist)))
+        rows.extend(annotations(ranges, hit, people, far, radius, min_beams))
         num[i] = len(rows) - idx[i]
     return {
         "scans": scans,
@@ -153,22 +197,43 @@ def simulate(n: int, seed: int = 0, geometry: "frog_py.ScanGeometry | None" = No
         "circle_idx": idx,
         "circle_num": num,
         "split": np.zeros(n, dtype=np.uint8),
+        "geometry": geometry,
+        "settings": f"frog_train.second_sim seed {seed}, min_beams {min_beams}",
     }
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .geometry import geometry_from_text
+
     p = argparse.ArgumentParser(prog="python -m frog_train.second_sim", description=__doc__.split("\n\n")[0])
     p.add_argument("models", nargs="+", help="ONNX models, or 'legs' for the classical baseline")
     p.add_argument("--scans", type=int, default=2000)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--geometry", default=None,
+                   help="frog, drow, 360 or W,FOV_DEG,NEAR,FAR (default: the first model's, from its metadata; FROG for legs)")
     args = p.parse_args(argv)
-    d = simulate(args.scans, args.seed)
-    print(f"{args.scans} scans, {d['circle_num'].mean():.2f} people per scan, {np.mean(d['circle_num'] == 0):.0%} without")
+    if not 1 <= args.scans <= 1_000_000:
+        p.error(f"--scans {args.scans}: expected 1 to 1,000,000")
+    if args.seed < 0:
+        p.error(f"--seed {args.seed}: expected an integer >= 0")
+    try:
+        if args.geometry is not None:
+            geometry = geometry_from_text(args.geometry)
+        elif args.models[0] != "legs":
+            geometry = frog_py.Detector(args.models[0]).geometry
+        else:
+            geometry = frog_py.AnchorGrid().geometry
+        detectors = {m: frog_py.Detector(m, geometry=geometry, score_threshold=0.01) for m in args.models if m != "legs"}
+    except (ValueError, OSError, RuntimeError) as e:
+        p.error(str(e))
+    d = simulate(args.scans, args.seed, geometry)
+    print(f"{args.scans} scans of {geometry.num_beams} beams, {d['circle_num'].mean():.2f} people per scan, "
+          f"{np.mean(d['circle_num'] == 0):.0%} without")
     gt = np.ascontiguousarray(d["circles"][:, :2])
     print("| model | mAP | AP@0.3 | AP@0.5 | mPeak-F1 |")
     print("|---|---|---|---|---|")
     for m in args.models:
-        det = frog_py.legs(d["scans"]) if m == "legs" else frog_py.Detector(m, score_threshold=0.01).detect(d["scans"])
+        det = frog_py.legs(d["scans"], geometry) if m == "legs" else detectors[m].detect(d["scans"])
         r = frog_py.evaluate(gt, d["circle_idx"], d["circle_num"], *det)
         print(f"| {m} | {r['mean']['ap']:.3f} | {r['ap'][0]:.3f} | {r['ap'][-1]:.3f} | {r['mean']['peak_f1']:.3f} |", flush=True)
     return 0

@@ -38,8 +38,10 @@ def test_rays_hit_circles_and_segments_where_geometry_says():
 def test_scenes_are_deterministic_and_annotations_follow_the_rule():
     d = second_sim.simulate(120, seed=5)
     again = second_sim.simulate(120, seed=5)
-    for key in d:
+    assert set(d) == set(frog_py.simulate(1))
+    for key in ("scans", "timestamps", "circles", "circle_idx", "circle_num", "split"):
         np.testing.assert_array_equal(d[key], again[key])
+    assert d["geometry"].num_beams == 720 and "second_sim" in d["settings"]
     assert not np.array_equal(d["scans"], second_sim.simulate(120, seed=6)["scans"])
     geometry = frog_py.AnchorGrid().geometry
     assert d["scans"].shape == (120, 720) and d["scans"].dtype == np.float32
@@ -62,6 +64,36 @@ def test_scenes_are_deterministic_and_annotations_follow_the_rule():
             assert np.count_nonzero(np.hypot(px - row[0], py - row[1]) < 0.4) >= 3, (i, row)
 
 
+def test_annotations_follow_the_rule_in_both_directions():
+    # A wall at x = 5, one person in front of it, one behind it, one
+    # beyond far, one at the edge of the view with too few beams.
+    angles = frog_py.AnchorGrid().geometry.beam_angles()
+    segments = np.array([[5.0, -20.0, 5.0, 20.0]])
+    people = np.array([[3.0, 0.0], [6.0, 1.0], [10.4, 0.5], [0.05, 3.0]])
+    legs = [(3.0, 0.1, 0), (3.0, -0.1, 0), (6.0, 1.1, 1), (6.0, 0.9, 1), (10.4, 0.6, 2), (10.4, 0.4, 2), (0.02, 3.0, 3)]
+    circles = np.array([(x, y, 0.06 if k < 3 else 0.008) for x, y, k in legs])
+    owners = np.array([k for _, _, k in legs])
+    ranges, hit = second_sim.cast(angles, segments, circles, owners)
+    assert np.isfinite(ranges[np.abs(angles) < 1.3]).all()  # the wall, ahead
+    assert (hit == 0).sum() >= 3 and (hit == 1).sum() == 0 and (hit == 2).sum() == 0
+    front = hit == 0
+    np.testing.assert_allclose(np.hypot(ranges[front] * np.cos(angles[front]) - 3.0,
+                                        np.abs(ranges[front] * np.sin(angles[front])) - 0.1), 0.06, atol=1e-9)
+    rows = second_sim.annotations(ranges, hit, people, 10.0, 0.4, 3)
+    assert [r[:2] for r in rows] == [(3.0, 0.0)]
+    assert rows[0][3] == pytest.approx(3.0) and rows[0][4] == pytest.approx(0.0)
+    # Without the wall the one behind it is seen; the one beyond far never.
+    ranges, hit = second_sim.cast(angles, segments[:0], circles, owners)
+    got = {r[:2] for r in second_sim.annotations(ranges, hit, people, 10.0, 0.4, 3)}
+    assert got == {(3.0, 0.0), (6.0, 1.0)}
+    # The thin leg at the view's edge gets a beam or two: annotated only at min_beams 1.
+    assert 1 <= (hit == 3).sum() < 3
+    assert (0.05, 3.0) in {r[:2] for r in second_sim.annotations(ranges, hit, people, 10.0, 0.4, 1)}
+    # Missed beams (no return) do not count.
+    ranges[hit == 0] = np.inf
+    assert (3.0, 0.0) not in {r[:2] for r in second_sim.annotations(ranges, hit, people, 10.0, 0.4, 1)}
+
+
 def test_other_scanners_get_their_own_beams():
     geometry = frog_py.ScanGeometry.from_laser_scan(-np.pi, 2 * np.pi / 360, 360, 0.15, 12.0)
     d = second_sim.simulate(20, seed=2, geometry=geometry)
@@ -71,14 +103,35 @@ def test_other_scanners_get_their_own_beams():
 
 
 def test_bad_requests_are_refused():
-    with pytest.raises(ValueError, match="n 0"):
-        second_sim.simulate(0)
+    for bad in (0, 2.5, True, 10**7):
+        with pytest.raises(ValueError, match="expected a whole number of scans"):
+            second_sim.simulate(bad)
+    with pytest.raises(ValueError, match="seed -1"):
+        second_sim.simulate(1, seed=-1)
+    with pytest.raises(ValueError, match="min_beams 0"):
+        second_sim.simulate(1, min_beams=0)
 
 
-@pytest.mark.parametrize("name,floor", [("lfe-ppn.onnx", 0.45), ("lfe-peaks.onnx", 0.6)])
+SCENES = second_sim.simulate(300, seed=77)
+
+
+def _map(detections) -> float:
+    gt = np.ascontiguousarray(SCENES["circles"][:, :2])
+    return frog_py.evaluate(gt, SCENES["circle_idx"], SCENES["circle_num"], *detections)["mean"]["ap"]
+
+
+def test_the_classical_baseline_finds_people_in_the_second_simulators_scenes():
+    assert _map(frog_py.legs(SCENES["scans"])) >= 0.55  # models/README.md: 0.686
+
+
+# Floors well under models/README.md's numbers on these 300 scans (its
+# "Second simulator" table), so a broken export or decoder fails here.
+@pytest.mark.parametrize("name,floor", [("lfe-ppn.onnx", 0.45), ("lfe-ppn-int8.onnx", 0.35), ("lfe-peaks.onnx", 0.6)])
 def test_shipped_models_find_people_in_the_second_simulators_scenes(name, floor):
-    d = second_sim.simulate(300, seed=77)
     det = frog_py.Detector(ROOT / "models" / name, score_threshold=0.01)
-    result = frog_py.evaluate(np.ascontiguousarray(d["circles"][:, :2]), d["circle_idx"], d["circle_num"], *det.detect(d["scans"]))
-    legs = frog_py.evaluate(np.ascontiguousarray(d["circles"][:, :2]), d["circle_idx"], d["circle_num"], *frog_py.legs(d["scans"]))
-    assert result["mean"]["ap"] >= floor, (name, result["mean"], legs["mean"])
+    assert _map(det.detect(SCENES["scans"])) >= floor
+
+
+def test_lfe_peaks_beats_the_classical_baseline_on_the_second_simulators_scenes():
+    peaks = frog_py.Detector(ROOT / "models" / "lfe-peaks.onnx", score_threshold=0.01)
+    assert _map(peaks.detect(SCENES["scans"])) >= _map(frog_py.legs(SCENES["scans"])) + 0.03
