@@ -117,8 +117,6 @@ def pick_device(name: str) -> torch.device:
 
 
 def build_model(config: FitConfig, geometry) -> torch.nn.Module:
-    if config.model == "lfe-peaks" and config.objectness_target != "binary":
-        raise SystemExit(f"--objectness-target {config.objectness_target}: LFE-Peaks has no anchors (only LFE-PPN takes it)")
     if config.input_features not in (1, 2):
         raise SystemExit(f"--input-features {config.input_features}: expected 1 (the scan) or 2 (the scan and its returns)")
     if config.model == "lfe-ppn":
@@ -485,6 +483,8 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
     # Before any data is drawn or weights loaded.
     if config.objectness_target not in OBJECTNESS_TARGETS:
         raise SystemExit(f"--objectness-target {config.objectness_target!r}: expected one of {', '.join(OBJECTNESS_TARGETS)}")
+    if config.model == "lfe-peaks" and config.objectness_target != "binary":
+        raise SystemExit(f"--objectness-target {config.objectness_target}: LFE-Peaks has no anchors (only LFE-PPN takes it)")
     if not config.objectness_range_reference >= 0:
         raise SystemExit(f"--objectness-range-reference {config.objectness_range_reference}: expected metres >= 0 (0: unweighted)")
     world = int(os.environ.get("WORLD_SIZE", 1))

@@ -53,6 +53,15 @@ def ray_segments(angles: np.ndarray, segments: np.ndarray) -> np.ndarray:
     return np.where(hit, t, np.inf)
 
 
+def _array(name: str, value, ndim: int, columns: int | None = None) -> np.ndarray:
+    """``value`` as float64 of ``ndim`` dimensions (and ``columns`` columns)."""
+    a = np.asarray(value, dtype=np.float64)
+    if a.ndim != ndim or (columns is not None and a.shape[1] != columns):
+        want = f"(N, {columns})" if columns is not None else "(N,)"
+        raise ValueError(f"{name}: expected an array of shape {want}, got {a.shape}")
+    return a
+
+
 def _rotate(points, centre, turn):
     co, si = np.cos(turn), np.sin(turn)
     return [(centre[0] + co * x - si * y, centre[1] + si * x + co * y) for x, y in points]
@@ -62,7 +71,9 @@ def _scene(rng: np.random.Generator, lo: float, hi: float, far: float):
     """Walls and boxes (segments), round things (circles, with the person
     each belongs to or -1) and the people's centres, for beams in ``[lo, hi]``."""
     segments, circles, owners, people = [], [], [], []
-    w, h = rng.uniform(4.0, 24.0), rng.uniform(3.0, 24.0)
+    # Rooms up to 24 m or 2.4 far across, so people can stand out to far.
+    big = max(24.0, 2.4 * far)
+    w, h = rng.uniform(4.0, big), rng.uniform(3.0, big)
     x0, y0 = -rng.uniform(0.4, w - 0.4), -rng.uniform(0.4, h - 0.4)
     corners = [(x0, y0), (x0 + w, y0), (x0 + w, y0 + h), (x0, y0 + h)]
     for k in range(4):
@@ -106,7 +117,7 @@ def _scene(rng: np.random.Generator, lo: float, hi: float, far: float):
                 owners.append(-1)
     for _ in range(rng.integers(0, 9)):
         for _ in range(20):
-            dist, angle = rng.uniform(0.6, 1.05 * far), rng.uniform(lo, hi)
+            dist, angle = rng.uniform(min(0.6, far / 2), 1.05 * far), rng.uniform(lo, hi)
             px, py = dist * np.cos(angle), dist * np.sin(angle)
             free = all(np.hypot(px - q[0], py - q[1]) > 0.7 for q in people)
             free = free and all(np.hypot(px - c[0], py - c[1]) > reach + 0.35 for c, reach in clutter)
@@ -132,7 +143,18 @@ def _scene(rng: np.random.Generator, lo: float, hi: float, far: float):
 
 def cast(angles: np.ndarray, segments: np.ndarray, circles: np.ndarray, owners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Noise-free range of each beam (``inf``: nothing hit) and what it hit
-    (the owner of the circle, ``-1`` for a segment, clutter or nothing)."""
+    (the owner of the circle, ``-1`` for a segment, clutter or nothing).
+    ``angles`` ``(W,)``, ``segments`` ``(K, 4)``, ``circles`` ``(L, 3)``
+    (radius > 0), ``owners`` ``(L,)`` integers (-1: no person)."""
+    angles = _array("angles", angles, 1)
+    segments = _array("segments", segments, 2, 4)
+    circles = _array("circles", circles, 2, 3)
+    owners = np.asarray(owners)
+    if owners.shape != (len(circles),) or (owners.size and not np.issubdtype(owners.dtype, np.integer)):
+        raise ValueError(f"owners: expected {len(circles)} integers (one per circle), got {owners.dtype} {owners.shape}")
+    owners = owners.astype(np.int64)
+    if (circles[:, 2] <= 0).any():
+        raise ValueError("circles: every radius (column 2) must be > 0")
     ranges = ray_segments(angles, segments).min(axis=1) if len(segments) else np.full(len(angles), np.inf)
     hit = np.full(len(angles), -1, dtype=np.int64)
     if len(circles):
@@ -149,7 +171,17 @@ def annotations(ranges: np.ndarray, hit: np.ndarray, people: np.ndarray, far: fl
                 min_beams: int) -> list[tuple]:
     """The ``circles`` rows (SPEC 2: x, y, radius, distance, angle,
     half-angle) of the people at most ``far`` away on whom at least
-    ``min_beams`` beams with a return (a finite range) end."""
+    ``min_beams`` beams with a return (a finite range) end. Column 2 is
+    the geometry's person radius for everyone, as FROG's files have it
+    (``frog_core::sim`` writes each person's own extent there instead; no
+    metric reads it)."""
+    ranges = _array("ranges", ranges, 1)
+    people = _array("people", people, 2, 2)
+    hit = np.asarray(hit)
+    if hit.shape != ranges.shape:
+        raise ValueError(f"hit: expected one owner per beam {ranges.shape}, got {hit.shape}")
+    if min_beams < 1:
+        raise ValueError(f"min_beams {min_beams}: expected >= 1 (0 would annotate people nobody can see)")
     returned = np.isfinite(ranges)
     rows = []
     for k, (px, py) in enumerate(people):
@@ -173,7 +205,10 @@ def simulate(n: int, seed: int = 0, geometry: "frog_py.ScanGeometry | None" = No
         raise ValueError(f"seed {seed!r}: expected an integer >= 0")
     if isinstance(min_beams, bool) or not isinstance(min_beams, (int, np.integer)) or min_beams < 1:
         raise ValueError(f"min_beams {min_beams!r}: expected an integer >= 1 (0 would annotate people nobody can see)")
-    geometry = geometry or frog_py.AnchorGrid().geometry
+    if geometry is None:
+        geometry = frog_py.AnchorGrid().geometry
+    elif not isinstance(geometry, frog_py.ScanGeometry):
+        raise TypeError(f"geometry: expected a frog_py.ScanGeometry or None, got {type(geometry).__name__}")
     angles = np.asarray(geometry.beam_angles(), dtype=np.float64)
     near, far, radius = geometry.near, geometry.far, geometry.person_radius
     rng = np.random.default_rng(seed)
@@ -224,9 +259,12 @@ def main(argv: list[str] | None = None) -> int:
         else:
             geometry = frog_py.AnchorGrid().geometry
         detectors = {m: frog_py.Detector(m, geometry=geometry, score_threshold=0.01) for m in args.models if m != "legs"}
+        d = simulate(args.scans, args.seed, geometry)
     except (ValueError, OSError, RuntimeError) as e:
         p.error(str(e))
-    d = simulate(args.scans, args.seed, geometry)
+    if d["circle_num"].sum() == 0:
+        p.error(f"no person annotated in {args.scans} scans (fewer than 3 beams reach anyone with this geometry?): "
+                "the metrics are undefined")
     print(f"{args.scans} scans of {geometry.num_beams} beams, {d['circle_num'].mean():.2f} people per scan, "
           f"{np.mean(d['circle_num'] == 0):.0%} without")
     gt = np.ascontiguousarray(d["circles"][:, :2])
@@ -234,7 +272,8 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---|---|---|---|")
     for m in args.models:
         det = frog_py.legs(d["scans"], geometry) if m == "legs" else detectors[m].detect(d["scans"])
-        r = frog_py.evaluate(gt, d["circle_idx"], d["circle_num"], *det)
+        # People stand out to far: count detections as far out.
+        r = frog_py.evaluate(gt, d["circle_idx"], d["circle_num"], *det, max_range=max(10.0, geometry.far))
         print(f"| {m} | {r['mean']['ap']:.3f} | {r['ap'][0]:.3f} | {r['ap'][-1]:.3f} | {r['mean']['peak_f1']:.3f} |", flush=True)
     return 0
 
