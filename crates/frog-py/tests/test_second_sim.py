@@ -110,6 +110,26 @@ def test_bad_requests_are_refused():
         second_sim.simulate(1, seed=-1)
     with pytest.raises(ValueError, match="min_beams 0"):
         second_sim.simulate(1, min_beams=0)
+    with pytest.raises(TypeError, match="geometry: expected a frog_py.ScanGeometry"):
+        second_sim.simulate(1, geometry=720)
+    angles, none = np.zeros(3), np.zeros((0, 4))
+    for args, message in [
+        ((angles[:, None], none, np.zeros((0, 3)), []), "angles: expected an array of shape"),
+        ((angles, none, np.ones((1, 4)), [0]), "circles: expected an array of shape"),
+        ((angles, none, np.array([[1.0, 1.0, -0.1]]), [0]), "every radius"),
+        ((angles, none, np.ones((2, 3)), [0]), "owners: expected 2 integers"),
+        ((angles, none, np.ones((1, 3)), [0.5]), "owners: expected 1 integers"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            second_sim.cast(*args)
+    # Owners of any integer type; -1 stays "no person" (no unsigned wrap).
+    _, hit = second_sim.cast(np.array([0.0, 1.0]), none, np.array([[2.0, 0.0, 0.1]]), np.array([200], np.uint8))
+    assert hit.tolist() == [200, -1]
+    with pytest.raises(ValueError, match="min_beams 0"):
+        second_sim.annotations(angles, np.zeros(3, int), np.zeros((1, 2)), 10.0, 0.4, 0)
+    # A scanner that reaches 0.5 m still gets people (nearer than 0.6 m).
+    tiny = frog_py.ScanGeometry(720, near=0.05, far=0.5)
+    assert second_sim.simulate(30, seed=1, geometry=tiny)["circle_num"].sum() > 0
 
 
 SCENES = second_sim.simulate(300, seed=77)
