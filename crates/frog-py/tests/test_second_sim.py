@@ -141,7 +141,7 @@ def _map(detections) -> float:
 
 
 def test_the_classical_baseline_finds_people_in_the_second_simulators_scenes():
-    assert _map(frog_py.legs(SCENES["scans"])) >= 0.55  # models/README.md: 0.686
+    assert _map(frog_py.legs(SCENES["scans"])) >= 0.55  # models/README.md: 0.647
 
 
 # Floors well under models/README.md's numbers on these 300 scans (its
