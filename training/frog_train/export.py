@@ -29,7 +29,7 @@ import torch
 
 import frog_py
 
-from .fit import FitConfig, build_model
+from .fit import FitConfig, build_model, validation_range
 from .geometry import geometry_from_text, geometry_record
 
 OUTPUT_NAMES = {"lfe-ppn": "grid", "lfe-peaks": "confidence"}
@@ -396,7 +396,8 @@ def validate_onnx(path: Path, geometry, config: FitConfig) -> dict:
     scenes = frog_py.simulate(config.val_scans, seed=config.val_seed, geometry=geometry, scene_length=50, val_fraction=0.0)
     det = frog_py.Detector(path, score_threshold=0.01)
     rows, idx, num = det.detect(scenes["scans"])
-    result = frog_py.evaluate(scenes["circles"], scenes["circle_idx"], scenes["circle_num"], rows, idx, num)
+    result = frog_py.evaluate(scenes["circles"], scenes["circle_idx"], scenes["circle_num"], rows, idx, num,
+                              max_range=validation_range(geometry))
     d05 = int(np.argmin(np.abs(result["distances"] - 0.5)))
     return {
         "map": float(result["mean"]["ap"]),

@@ -178,9 +178,17 @@ def detections(kind: str, outputs: np.ndarray, scans: np.ndarray, geometry, grid
     return frog_py.peaks(scans, outputs, geometry, score="mean")
 
 
+def validation_range(geometry) -> float:
+    """How far detections count in validation: the benchmark's 10 m, or
+    the sensor's far when it reaches beyond (annotations go out to far: a
+    15 m DROW model's people at 12 m would otherwise count as missed
+    whatever it finds)."""
+    return max(10.0, float(geometry.far))
+
+
 def validate(model, config: FitConfig, geometry, grid, scans, circles, device) -> dict:
     """FROG-protocol metrics of the model on validation scans."""
-    evaluator = frog_py.Evaluator("frog")
+    evaluator = frog_py.Evaluator("frog", max_range=validation_range(geometry))
     net = model.module if isinstance(model, DistributedDataParallel) else model
     net.eval()
     net.probabilities = True

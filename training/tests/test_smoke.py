@@ -170,6 +170,23 @@ def test_fit_trains_on_overlap_objectness_and_refuses_misuse(tmp_path):
     assert meta["objectness_target"] == "overlap"
 
 
+def test_validation_counts_detections_out_to_the_sensors_far(monkeypatch, tmp_path):
+    from frog_train import fit as fit_module
+
+    assert fit_module.validation_range(frog_py.ScanGeometry(720)) == 10.0
+    seen = []
+    real = frog_py.Evaluator
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs.get("max_range"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(fit_module.frog_py, "Evaluator", spy)
+    fit(FitConfig(out=str(tmp_path / "drow"), geometry="drow", epochs=1, epoch_scans=32, val_scans=8, batch_size=16,
+                  threads=1, channels=(8, 16, 16)))
+    assert seen == [15.0]
+
+
 def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):
     """``--init M.onnx`` (fine-tuning a shipped model): the network rebuilt
     from the file computes what the file computes, folded scalars fitted."""
