@@ -32,7 +32,7 @@ def _fit_parser(sub) -> None:
             from .fit import OBJECTNESS_TARGETS
 
             extra = {"choices": OBJECTNESS_TARGETS,
-                     "help": "LFE-PPN: binary (the paper's labels, BCE + Dice) or overlap (each positive's overlap with its person, BCE)"}
+                     "help": "LFE-PPN: binary (the paper's labels, BCE + Dice), overlap (each positive's overlap with its person, BCE) or overlap-dice (the same by BCE + Dice: sharpened)"}
         p.add_argument(flag, type=type(getattr(defaults, f.name)), default=getattr(defaults, f.name), **extra)
     p.add_argument("--channels", type=int, nargs=3, default=list(defaults.channels))
 

@@ -82,8 +82,10 @@ class FitConfig:
     edge of the positive region, less for a person's forced best anchor),
     learned by the BCE alone, so that the anchor scoring highest is the
     one closest to the person rather than any of the ~100 cells of a near
-    person's positive blob. The regression, and the positive anchors it
-    trains on, stay the paper's."""
+    person's positive blob; ``overlap-dice``, the same targets learned by
+    BCE + Dice, which sharpens them into a tighter positive region (see
+    ``losses.ppn_loss``; the shipped LFE-PPN's last fine-tuning). The
+    regression, and the positive anchors it trains on, stay the paper's."""
     init: str = ""
     """Start from these weights (a ``.pt`` checkpoint or an exported
     ``.onnx`` model, e.g. a shipped one) instead of random ones: fine-tuning."""
@@ -136,7 +138,7 @@ def _network_input(scans: np.ndarray, geometry, device) -> torch.Tensor:
     return torch.from_numpy(x).unsqueeze(2).to(device)
 
 
-OBJECTNESS_TARGETS = ("binary", "overlap")
+OBJECTNESS_TARGETS = ("binary", "overlap", "overlap-dice")
 
 
 def overlap_objectness(labels: np.ndarray, centres: np.ndarray, circles: list[np.ndarray], radius: float) -> np.ndarray:
@@ -159,7 +161,7 @@ def _targets(config: FitConfig, batch: frog_data.Batch, geometry, grid, device) 
     if config.model == "lfe-ppn":
         people = [c[:, :2].copy() for c in batch.circles]
         t = grid.encode(people, positive_overlap=config.positive_overlap)
-        if config.objectness_target == "overlap":
+        if config.objectness_target in ("overlap", "overlap-dice"):
             # Channel 3: the soft objectness; channel 0 keeps the 0/1
             # labels that choose the anchors the regression trains on.
             soft = overlap_objectness(t[..., 0], grid.centres(), people, geometry.person_radius)
@@ -620,7 +622,8 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
             target = _targets(config, batch, geometry, grid, device)
             y = net(x)
             if config.model == "lfe-ppn":
-                loss, _, _ = ppn_loss(y, target, config.regression_weight, positive_weight)
+                loss, _, _ = ppn_loss(y, target, config.regression_weight, positive_weight,
+                                      soft_dice=config.objectness_target == "overlap-dice")
             else:
                 loss = segmentation_loss(y, target)
             optimizer.zero_grad(set_to_none=True)

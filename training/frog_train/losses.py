@@ -22,14 +22,18 @@ def bce_dice(logits: torch.Tensor, target: torch.Tensor, bce_weight: torch.Tenso
 
 
 def ppn_loss(grid: torch.Tensor, target: torch.Tensor, regression_weight: float = 1.0,
-             positive_weight: torch.Tensor | None = None):
+             positive_weight: torch.Tensor | None = None, soft_dice: bool = False):
     """``grid`` ``(B, S, A, 3)`` with an objectness logit, ``target`` from
     ``AnchorGrid.encode``, optionally with a fourth channel: a soft
     objectness to learn instead of channel 0's labels, by the BCE alone
     (whose optimum is the target itself; Dice's is not: it pushes every
     cell above about half its coefficient to 1 and the rest to 0, which
     would flatten the soft target back into a blob). Returns ``(total,
-    objectness, regression)``.
+    objectness, regression)``. ``soft_dice``: BCE + Dice on the soft
+    target all the same (``--objectness-target overlap-dice``): Dice then
+    sharpens it, towards 1 above an overlap of about 0.4 (within about
+    0.5 m of the person) and 0 below, the BCE keeping the order at the
+    edge: in effect a tighter positive region than the labels'.
 
     ``positive_weight`` ``(A,)``: the BCE weight of a positive anchor at each
     anchor distance (negatives weigh 1). A person's positive anchors are the
@@ -44,7 +48,9 @@ def ppn_loss(grid: torch.Tensor, target: torch.Tensor, regression_weight: float 
     weight = None
     if positive_weight is not None:
         weight = torch.where(labels > 0.5, positive_weight.to(logits.dtype), torch.ones_like(logits))
-    if target.shape[-1] > 3:
+    if target.shape[-1] > 3 and soft_dice:
+        objectness = bce_dice(logits, target[..., 3], weight)
+    elif target.shape[-1] > 3:
         # Soft objectness: BCE only (the labels of channel 0 still choose
         # the anchors the regression trains on).
         objectness = F.binary_cross_entropy_with_logits(logits, target[..., 3], weight=weight)

@@ -122,6 +122,12 @@ def test_overlap_objectness_is_spec_overlap_on_positives_and_keeps_the_regressio
     torch.testing.assert_close(objectness, F.binary_cross_entropy_with_logits(logits, target[..., 3], weight=w))
     _, _, binary_regression = ppn_loss(net, target[..., :3])
     torch.testing.assert_close(regression, binary_regression)
+    # overlap-dice: BCE + Dice on the same soft channel, same regression.
+    from frog_train.losses import bce_dice
+
+    _, sharpened, dice_regression = ppn_loss(net, target, positive_weight=weights, soft_dice=True)
+    torch.testing.assert_close(sharpened, bce_dice(logits, target[..., 3], w))
+    torch.testing.assert_close(dice_regression, regression)
     # Free logits fitted to the loss end at the soft targets.
     free = torch.zeros(t.shape[:-1], requires_grad=True)
     optimizer = torch.optim.Adam([free], lr=0.1)
@@ -150,6 +156,8 @@ def test_fit_trains_on_overlap_objectness_and_refuses_misuse(tmp_path):
     np.testing.assert_array_equal(t[..., :3], want)
     np.testing.assert_array_equal(t[..., 3], overlap_objectness(want[..., 0], grid.centres(), people, 0.4))
     assert _targets(FitConfig(**{**config.__dict__, "objectness_target": "binary"}), batch, grid.geometry, grid, "cpu").shape == want.shape
+    sharpened = _targets(FitConfig(**{**config.__dict__, "objectness_target": "overlap-dice"}), batch, grid.geometry, grid, "cpu")
+    np.testing.assert_array_equal(sharpened.numpy(), t)
     state = fit(config)
     assert state["epoch"] == 1 and np.isfinite(state["history"][0]["loss"])
     with pytest.raises(SystemExit, match="--objectness-target 'soft'"):
