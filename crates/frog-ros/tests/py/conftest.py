@@ -32,7 +32,8 @@ def frog_eval() -> pathlib.Path:
 
 @pytest.fixture(scope="session")
 def sim_dataset(tmp_path_factory, frog_eval) -> pathlib.Path:
-    """A small simulated FROG dataset (people in view)."""
+    """A small simulated FROG dataset with people in view (seed 2024's
+    four scenes had none: the DDS test then compared false positives only)."""
     out = tmp_path_factory.mktemp("sim") / "sim.h5"
-    run(frog_eval, "sim", "--scans", "120", "--seed", "2024", "--scene-length", "30", "--out", out, "-q")
+    run(frog_eval, "sim", "--scans", "120", "--seed", "2026", "--scene-length", "30", "--out", out, "-q")
     return out

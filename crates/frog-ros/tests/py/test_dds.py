@@ -102,7 +102,11 @@ def test_cyclone_peer_gets_the_detections_of_detect(tmp_path, frog_ros, sim_data
         assert len(markers["xy"]) == len(w) == len(poses["xy"])
         np.testing.assert_array_equal(np.array(poses["xy"]).reshape(-1, 2).astype(np.float32), w[:, 1:])
         assert all(abs(dm - 0.8) < 1e-9 for dm in markers["diameter"])
-    assert total > 20, "the scans should hold people"
+    import h5py
+
+    with h5py.File(sim_dataset, "r") as f:
+        people = int(np.asarray(f["circle_num"][:scans]).sum())
+    assert people > 20 and total > 20, f"the scans should hold people: {people} annotated, {total} detections"
 
 
 def test_malformed_scans_never_kill_the_node(tmp_path, frog_ros, sim_dataset):
