@@ -180,17 +180,19 @@ def detections(kind: str, outputs: np.ndarray, scans: np.ndarray, geometry, grid
     return frog_py.peaks(scans, outputs, geometry, score="mean")
 
 
-def validation_range(geometry) -> float:
-    """How far detections count in validation: the benchmark's 10 m, or
-    the sensor's far when it reaches beyond (annotations go out to far: a
-    15 m DROW model's people at 12 m would otherwise count as missed
-    whatever it finds)."""
-    return max(10.0, float(geometry.far))
+def validation_range(geometry, simulated: bool = True) -> float:
+    """How far detections count in validation: the benchmark's 10 m, or,
+    on simulated scenes, the sensor's far when it reaches beyond (the
+    simulator annotates people out to far: a 15 m DROW model's people at
+    12 m would otherwise count as missed whatever it finds). Files keep
+    the benchmark's rule: how far their annotations go is theirs."""
+    return max(10.0, float(geometry.far)) if simulated else 10.0
 
 
 def validate(model, config: FitConfig, geometry, grid, scans, circles, device) -> dict:
     """FROG-protocol metrics of the model on validation scans."""
-    evaluator = frog_py.Evaluator("frog", max_range=validation_range(geometry))
+    simulated = config.data == ["sim"] and not config.val_data
+    evaluator = frog_py.Evaluator("frog", max_range=validation_range(geometry, simulated))
     net = model.module if isinstance(model, DistributedDataParallel) else model
     net.eval()
     net.probabilities = True

@@ -45,6 +45,8 @@ def ppn_loss(grid: torch.Tensor, target: torch.Tensor, regression_weight: float 
     The Dice term stays unweighted (a set overlap: it already counts each
     positive cell once, whatever the range), and so does the regression."""
     logits, labels = grid[..., 0], target[..., 0]
+    if soft_dice and target.shape[-1] <= 3:
+        raise ValueError("soft_dice: the target has no soft objectness channel (expected (B, S, A, 4))")
     weight = None
     if positive_weight is not None:
         weight = torch.where(labels > 0.5, positive_weight.to(logits.dtype), torch.ones_like(logits))

@@ -193,6 +193,37 @@ def test_validation_counts_detections_out_to_the_sensors_far(monkeypatch, tmp_pa
     fit(FitConfig(out=str(tmp_path / "drow"), geometry="drow", epochs=1, epoch_scans=32, val_scans=8, batch_size=16,
                   threads=1, channels=(8, 16, 16)))
     assert seen == [15.0]
+    # Files keep the benchmark's 10 m (their annotations are theirs).
+    assert fit_module.validation_range(frog_py.ScanGeometry(450), simulated=False) == 10.0
+    # The int8 copy is validated on simulated scenes the same way.
+    from frog_train import export as export_module
+
+    ranges = []
+    real_evaluate = frog_py.evaluate
+    monkeypatch.setattr(export_module.frog_py, "evaluate",
+                        lambda *a, **k: ranges.append(k.get("max_range")) or real_evaluate(*a, **k))
+    export(tmp_path / "drow" / "best.pt", tmp_path / "drow.onnx", None, tmp_path / "drow-int8.onnx")
+    assert ranges == [15.0]
+
+
+def test_each_objectness_target_trains_with_its_own_loss(monkeypatch, tmp_path):
+    from frog_train import fit as fit_module
+    from frog_train.losses import ppn_loss
+
+    calls = []
+
+    def spy(*args, **kwargs):
+        calls.append((args[1].shape[-1], kwargs.get("soft_dice", False)))
+        return ppn_loss(*args, **kwargs)
+
+    monkeypatch.setattr(fit_module, "ppn_loss", spy)
+    small = dict(epochs=1, epoch_scans=16, val_scans=8, batch_size=16, threads=1, channels=(8, 16, 16), max_batches=1)
+    for target, want in [("binary", (3, False)), ("overlap", (4, False)), ("overlap-dice", (4, True))]:
+        calls.clear()
+        fit(FitConfig(out=str(tmp_path / target), objectness_target=target, **small))
+        assert calls == [want], target
+    with pytest.raises(ValueError, match="no soft objectness channel"):
+        ppn_loss(torch.zeros(1, 2, 3, 3), torch.zeros(1, 2, 3, 3), soft_dice=True)
 
 
 def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):

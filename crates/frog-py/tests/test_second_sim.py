@@ -144,8 +144,9 @@ def test_the_classical_baseline_finds_people_in_the_second_simulators_scenes():
     assert _map(frog_py.legs(SCENES["scans"])) >= 0.55  # models/README.md: 0.647
 
 
-# Floors well under models/README.md's numbers on these 300 scans (its
-# "Second simulator" table), so a broken export or decoder fails here.
+# Floors well under models/README.md's numbers on these 300 scans (the
+# prose under its "Second simulator" table), so a broken export or
+# decoder fails here.
 @pytest.mark.parametrize("name,floor", [("lfe-ppn.onnx", 0.45), ("lfe-ppn-int8.onnx", 0.35), ("lfe-peaks.onnx", 0.6)])
 def test_shipped_models_find_people_in_the_second_simulators_scenes(name, floor):
     det = frog_py.Detector(ROOT / "models" / name, score_threshold=0.01)
@@ -155,3 +156,24 @@ def test_shipped_models_find_people_in_the_second_simulators_scenes(name, floor)
 def test_lfe_peaks_beats_the_classical_baseline_on_the_second_simulators_scenes():
     peaks = frog_py.Detector(ROOT / "models" / "lfe-peaks.onnx", score_threshold=0.01)
     assert _map(peaks.detect(SCENES["scans"])) >= _map(frog_py.legs(SCENES["scans"])) + 0.03
+
+
+def test_the_command_line_prints_the_table_and_refuses_what_it_cannot_score(capsys):
+    assert second_sim.main(["--scans", "40", "--seed", "3", str(ROOT / "models" / "lfe-ppn.onnx"), "legs"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("40 scans of 720 beams")
+    rows = [l.split("|")[1:-1] for l in lines[3:]]
+    assert [r[0].strip() for r in rows] == [str(ROOT / "models" / "lfe-ppn.onnx"), "legs"]
+    # The columns are the FROG protocol's mAP, AP at 0.3 and 0.5 m, mPeak-F1.
+    d = second_sim.simulate(40, 3)
+    r = frog_py.evaluate(np.ascontiguousarray(d["circles"][:, :2]), d["circle_idx"], d["circle_num"], *frog_py.legs(d["scans"]))
+    assert list(r["distances"][[0, -1]]) == pytest.approx([0.3, 0.5])
+    want = [r["mean"]["ap"], r["ap"][0], r["ap"][-1], r["mean"]["peak_f1"]]
+    assert [float(v) for v in rows[1][1:]] == pytest.approx(want, abs=5e-4)
+    for args, message in [(["--scans", "0", "legs"], "--scans 0"), (["--seed", "-1", "legs"], "--seed -1"),
+                          (["--scans", "5", "--geometry", "6,60,0.2,10", "legs"], "no person annotated"),
+                          (["--scans", "5", "missing.onnx"], "missing.onnx")]:
+        with pytest.raises(SystemExit) as stop:
+            second_sim.main(args)
+        assert stop.value.code == 2
+        assert message in capsys.readouterr().err
