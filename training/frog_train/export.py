@@ -370,7 +370,7 @@ def _quantize_to(fp32: Path, out: Path, tmp: Path, Reader, geometry, config: Fit
         nodes_to_exclude=gathers,
         # Activation ranges from the 99.99th percentile, not the extremes:
         # with min-max a few outlying activations of the calibration scans
-        # set the 8-bit steps of every scan (this release's LFE-PPN:
+        # set the 8-bit steps of every scan (the 17 Dec LFE-PPN:
         # validation mAP 0.429 with min-max, 0.520 with the percentile;
         # fp32 0.592).
         calibrate_method=CalibrationMethod.Percentile,
