@@ -5,13 +5,26 @@
 //! too, and a scan of the model's own geometry gives exactly `detect`'s
 //! detections.
 
-use frog_core::sim::{simulate, SimConfig};
+use frog_core::sim::{simulate, SimConfig, SimData};
 use frog_core::{Detection, ScanGeometry};
 use frog_infer::{Detector, DetectorOptions, LaserScanDetector, RangeLimits};
 use std::f64::consts::{PI, TAU};
 
 fn shipped() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/lfe-ppn.onnx")
+}
+
+fn shipped_detector() -> Detector {
+    Detector::load(&shipped(), &DetectorOptions::default()).unwrap()
+}
+
+/// `scans` simulated scans of `geometry` in scenes of `scene_length`.
+fn scenes(geometry: ScanGeometry, scene_length: usize, scans: usize, seed: u64) -> SimData {
+    let config = SimConfig {
+        scene_length,
+        ..SimConfig::new(geometry)
+    };
+    simulate(&config, scans, seed)
 }
 
 struct Counts {
@@ -24,12 +37,8 @@ struct Counts {
 }
 
 fn evaluate(geometry: ScanGeometry, scans: usize, seed: u64) -> Counts {
-    let config = SimConfig {
-        scene_length: 20,
-        ..SimConfig::new(geometry)
-    };
-    let data = simulate(&config, scans, seed);
-    let detector = Detector::load(&shipped(), &DetectorOptions::default()).unwrap();
+    let data = scenes(geometry, 20, scans, seed);
+    let detector = shipped_detector();
     let mut detector = LaserScanDetector::new(detector);
     let w = geometry.num_beams();
     let mut c = Counts {
@@ -119,17 +128,9 @@ fn full_turn_and_wide_scanners_find_people_where_they_are() {
 #[test]
 fn the_model_geometry_gives_detect_bits() {
     let g = ScanGeometry::frog();
-    let data = simulate(
-        &SimConfig {
-            scene_length: 20,
-            ..SimConfig::new(g)
-        },
-        60,
-        5,
-    );
-    let mut plain = Detector::load(&shipped(), &DetectorOptions::default()).unwrap();
-    let mut any =
-        LaserScanDetector::new(Detector::load(&shipped(), &DetectorOptions::default()).unwrap());
+    let data = scenes(g, 20, 60, 5);
+    let mut plain = shipped_detector();
+    let mut any = LaserScanDetector::new(shipped_detector());
     for ranges in data.scans.chunks(720) {
         let want = plain.detect(ranges).unwrap();
         // As a driver sends it: f32 angles.
@@ -168,16 +169,8 @@ fn the_model_geometry_gives_detect_bits() {
 #[test]
 fn range_limits_of_the_message_are_honoured() {
     let g = ScanGeometry::frog();
-    let data = simulate(
-        &SimConfig {
-            scene_length: 5,
-            ..SimConfig::new(g)
-        },
-        60,
-        6,
-    );
-    let mut any =
-        LaserScanDetector::new(Detector::load(&shipped(), &DetectorOptions::default()).unwrap());
+    let data = scenes(g, 5, 60, 6);
+    let mut any = LaserScanDetector::new(shipped_detector());
     let (a0, a1, inc) = (
         g.angle_min() as f32,
         g.beam_angle(719) as f32,
@@ -246,14 +239,7 @@ fn replay_and_detect_of_a_bag_apply_the_same_range_limits() {
     use frog_ros::tools::{run_bag2h5, run_replay, ReplayRequest};
 
     let g = ScanGeometry::frog();
-    let data = simulate(
-        &SimConfig {
-            scene_length: 5,
-            ..SimConfig::new(g)
-        },
-        30,
-        8,
-    );
+    let data = scenes(g, 5, 30, 8);
     let dir = tempfile::tempdir().unwrap();
     let write = |path: &std::path::Path, range_min: f32, range_max: f32| {
         let mut w = BagWriter::create(path).unwrap();
