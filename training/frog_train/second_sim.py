@@ -62,6 +62,11 @@ def _array(name: str, value, ndim: int, columns: int | None = None) -> np.ndarra
     return a
 
 
+def _corners(width: float, depth: float) -> list[tuple[float, float]]:
+    """The corners of a ``width`` x ``depth`` rectangle centred on the origin, in order."""
+    return [(-width / 2, -depth / 2), (width / 2, -depth / 2), (width / 2, depth / 2), (-width / 2, depth / 2)]
+
+
 def _rotate(points, centre, turn):
     co, si = np.cos(turn), np.sin(turn)
     return [(centre[0] + co * x - si * y, centre[1] + si * x + co * y) for x, y in points]
@@ -98,7 +103,7 @@ def _scene(rng: np.random.Generator, lo: float, hi: float, far: float):
         bw, bd = rng.uniform(0.2, 1.6), rng.uniform(0.2, 0.8)
         if (centre := inside(np.hypot(bw, bd) / 2)) is None:
             continue
-        pts = _rotate([(-bw / 2, -bd / 2), (bw / 2, -bd / 2), (bw / 2, bd / 2), (-bw / 2, bd / 2)], centre, rng.uniform(0, np.pi))
+        pts = _rotate(_corners(bw, bd), centre, rng.uniform(0, np.pi))
         segments.extend((*pts[k], *pts[(k + 1) % 4]) for k in range(4))
     for _ in range(rng.integers(0, 8)):
         if rng.random() < 0.5:  # a pole, a bin, a pillar
@@ -111,8 +116,7 @@ def _scene(rng: np.random.Generator, lo: float, hi: float, far: float):
             side, r = rng.uniform(0.3, 0.6), rng.uniform(0.01, 0.035)
             if (centre := inside(side / np.sqrt(2) + r)) is None:
                 continue
-            for p in _rotate([(-side / 2, -side / 2), (side / 2, -side / 2), (side / 2, side / 2), (-side / 2, side / 2)],
-                             centre, rng.uniform(0, np.pi)):
+            for p in _rotate(_corners(side, side), centre, rng.uniform(0, np.pi)):
                 circles.append((*p, r))
                 owners.append(-1)
     for _ in range(rng.integers(0, 9)):
@@ -252,13 +256,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.seed < 0:
         p.error(f"--seed {args.seed}: expected an integer >= 0")
     try:
+        detectors = {}
         if args.geometry is not None:
             geometry = geometry_from_text(args.geometry)
         elif args.models[0] != "legs":
-            geometry = frog_py.Detector(args.models[0]).geometry
+            # The first model's own geometry: loaded once, used as it is.
+            detectors[args.models[0]] = frog_py.Detector(args.models[0], score_threshold=0.01)
+            geometry = detectors[args.models[0]].geometry
         else:
             geometry = frog_py.AnchorGrid().geometry
-        detectors = {m: frog_py.Detector(m, geometry=geometry, score_threshold=0.01) for m in args.models if m != "legs"}
+        for m in args.models:
+            if m != "legs" and m not in detectors:
+                detectors[m] = frog_py.Detector(m, geometry=geometry, score_threshold=0.01)
         d = simulate(args.scans, args.seed, geometry)
     except (ValueError, OSError, RuntimeError) as e:
         p.error(str(e))
