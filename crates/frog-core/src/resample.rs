@@ -183,6 +183,37 @@ impl ScanLayout {
         self.fov() >= TAU - 0.5 * self.increment.abs()
     }
 
+    /// The beam nearest `direction` (radians, any turn), or `None` when
+    /// no beam lies within half an increment of it (outside a partial
+    /// scan; a full turn always has one).
+    pub fn nearest_beam(&self, direction: f64) -> Option<usize> {
+        // Position in beams from the first, one turn being `beams_per_turn`
+        // (directions a turn apart are the same direction).
+        let beams_per_turn = TAU / self.increment.abs();
+        let offset = ((direction - self.angle_min) / self.increment).rem_euclid(beams_per_turn);
+        let i = offset.round();
+        if i < self.count as f64 {
+            return Some(i as usize);
+        }
+        // Past the last beam: the last beam, or the first a turn on. A full
+        // turn's last sector may be short of a whole increment (`count *
+        // |increment|` up to half an increment under 2π), so "round and
+        // wrap" would hand the first beam directions nearer the last.
+        let to_last = offset - (self.count - 1) as f64;
+        let to_first = beams_per_turn - offset;
+        if self.is_full_turn() {
+            Some(if to_first <= to_last {
+                0
+            } else {
+                self.count - 1
+            })
+        } else if to_first < 0.5 {
+            Some(0)
+        } else {
+            None
+        }
+    }
+
     /// The scanner's axis: halfway between the first and last beams.
     fn centre(&self) -> f64 {
         self.angle_min + (self.count - 1) as f64 * self.increment / 2.0
@@ -262,27 +293,10 @@ impl ResamplePlan {
             })
             .collect();
         let mut source = Vec::with_capacity(rotations.len() * w);
-        let count = layout.count as i64;
         for &rotation in &rotations {
             for j in 0..w {
                 let direction = model.beam_angle(j) + rotation;
-                let mut offset = (direction - layout.angle_min) / layout.increment;
-                if full_turn {
-                    // Directions a turn away are the same direction.
-                    let beams_per_turn = TAU / layout.increment.abs();
-                    offset = offset.rem_euclid(beams_per_turn);
-                }
-                let i = offset.round() as i64;
-                let i = if full_turn && i >= count {
-                    i - count
-                } else {
-                    i
-                };
-                source.push(if (0..count).contains(&i) {
-                    i as u32
-                } else {
-                    NO_BEAM
-                });
+                source.push(layout.nearest_beam(direction).map_or(NO_BEAM, |i| i as u32));
             }
         }
         Self {
@@ -489,6 +503,35 @@ mod tests {
                 assert!(diff <= 0.5 * TAU / 360.0 + 1e-9, "{k} {j}: {diff}");
             }
         }
+    }
+
+    #[test]
+    fn short_last_sector_of_a_full_turn_reads_the_nearer_beam() {
+        // 100 beams covering 2π less 0.4 of a beam: still a full turn, but
+        // the gap between the last beam and the first (a turn on) is 1.4
+        // increments, so "round and wrap" would give the first beam
+        // directions 0.5-0.7 beams past the last.
+        let inc = TAU / 100.4;
+        let layout = ScanLayout::new(100, 0.0, inc).unwrap();
+        assert!(layout.is_full_turn());
+        assert_eq!(layout.nearest_beam(99.6 * inc), Some(99));
+        assert_eq!(layout.nearest_beam(99.75 * inc), Some(0));
+        assert_eq!(layout.nearest_beam(-0.3 * inc), Some(0));
+        assert_eq!(layout.nearest_beam(-0.75 * inc), Some(99));
+        assert_eq!(layout.nearest_beam(TAU + 3.2 * inc), Some(3));
+        // A partial scan: past either end by less than half a beam reads the
+        // end beam; further, nothing; a turn away counts as the same place.
+        let layout = ScanLayout::new(10, 0.0, 0.1).unwrap();
+        assert_eq!(layout.nearest_beam(0.94), Some(9));
+        assert_eq!(layout.nearest_beam(0.96), None);
+        assert_eq!(layout.nearest_beam(-0.04), Some(0));
+        assert_eq!(layout.nearest_beam(-0.06), None);
+        assert_eq!(layout.nearest_beam(0.51 - TAU), Some(5));
+        // Clockwise: beam i at -0.1 i.
+        let layout = ScanLayout::new(10, 0.0, -0.1).unwrap();
+        assert_eq!(layout.nearest_beam(-0.31), Some(3));
+        assert_eq!(layout.nearest_beam(0.04), Some(0));
+        assert_eq!(layout.nearest_beam(0.06), None);
     }
 
     #[test]

@@ -37,33 +37,73 @@ fn layouts() -> impl Strategy<Value = ScanLayout> {
         )
 }
 
+/// The obviously right nearest beam: every beam's direction wrapped into
+/// one turn and sorted; a direction's nearest beam is one of the two it
+/// falls between (cyclically).
+struct NearestByAngle {
+    angle_min: f64,
+    increment: f64,
+    sorted: Vec<f64>,
+}
+
+impl NearestByAngle {
+    fn new(layout: &ScanLayout) -> Self {
+        let mut sorted: Vec<f64> = (0..layout.count())
+            .map(|i| (layout.angle_min() + i as f64 * layout.increment()).rem_euclid(TAU))
+            .collect();
+        sorted.sort_by(f64::total_cmp);
+        Self {
+            angle_min: layout.angle_min(),
+            increment: layout.increment(),
+            sorted,
+        }
+    }
+
+    /// Angle (radians, along the circle) from `direction` to beam `i`.
+    fn distance_to(&self, i: usize, direction: f64) -> f64 {
+        wrap_angle(direction - (self.angle_min + i as f64 * self.increment)).abs()
+    }
+
+    /// Angle from `direction` to the nearest beam.
+    fn distance(&self, direction: f64) -> f64 {
+        let d = direction.rem_euclid(TAU);
+        let n = self.sorted.len();
+        let above = self.sorted.partition_point(|&a| a < d);
+        [above % n, (above + n - 1) % n]
+            .iter()
+            .map(|&k| wrap_angle(d - self.sorted[k]).abs())
+            .fold(f64::INFINITY, f64::min)
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(300))]
 
     #[test]
     fn each_model_beam_reads_the_nearest_scan_beam(layout in layouts(), model in models()) {
         let plan = ResamplePlan::new(layout, &model);
-        let inc = layout.increment();
+        let oracle = NearestByAngle::new(&layout);
+        let half = 0.5 * layout.increment().abs();
         for k in 0..plan.windows() {
             for j in 0..model.num_beams() {
                 let direction = model.beam_angle(j) + plan.rotation(k);
+                let nearest = oracle.distance(direction);
                 match plan.source_beam(k, j) {
                     Some(i) => {
                         prop_assert!(i < layout.count());
-                        let beam = layout.angle_min() + i as f64 * inc;
-                        let off = if layout.is_full_turn() {
-                            wrap_angle(direction - beam).abs()
-                        } else {
-                            (direction - beam).abs()
-                        };
-                        prop_assert!(off <= 0.5 * inc.abs() * (1.0 + 1e-9) + 1e-12,
-                            "window {} beam {}: {} rad from scan beam {}", k, j, off, i);
+                        let off = oracle.distance_to(i, direction);
+                        prop_assert!(off <= nearest + 1e-9,
+                            "window {} beam {}: {} rad from scan beam {}, but a beam is {} away", k, j, off, i, nearest);
+                        if !layout.is_full_turn() {
+                            prop_assert!(off <= half * (1.0 + 1e-9) + 1e-12,
+                                "window {} beam {}: {} rad from scan beam {} (partial scan)", k, j, off, i);
+                        }
                     }
                     None => {
                         // No beam within half an increment: outside the scan.
                         prop_assert!(!layout.is_full_turn());
-                        let offset = (direction - layout.angle_min()) / inc;
-                        prop_assert!(offset.round() < 0.0 || offset.round() >= layout.count() as f64);
+                        prop_assert!(nearest >= half * (1.0 - 1e-9) - 1e-12,
+                            "window {} beam {}: no beam read, but one is {} rad away", k, j, nearest);
                     }
                 }
             }
