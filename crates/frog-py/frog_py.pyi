@@ -341,16 +341,19 @@ def simulate(
     geometry: ScanGeometry | None = None,
     scene_length: int = 50,
     val_fraction: float = 0.2,
+    touching_legs: float = 0.0,
 ) -> Dataset:
     """``n`` simulated scans (ray-cast scenes with walking people) as the
     same dict ``read_dataset`` returns: ``scans`` (N, W) float32,
     ``timestamps``, ``circles`` (M, 6), ``circle_idx``, ``circle_num`` and
     ``split``. Deterministic for a seed (whatever the thread count); the
-    GIL is released. Default geometry: FROG's sensor.
+    GIL is released. Default geometry: FROG's sensor. ``touching_legs``:
+    the share of people whose legs touch (feet together); 0 draws the
+    scenes of earlier releases, bit for bit.
 
     Raises:
         ValueError: ``n`` outside 1..=10_000_000, ``scene_length`` outside
-            1..=100_000, ``val_fraction`` outside [0, 1].
+            1..=100_000, ``val_fraction`` or ``touching_legs`` outside [0, 1].
     """
 
 def segmentation_labels(

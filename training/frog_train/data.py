@@ -55,9 +55,14 @@ def select(data: dict, split: int | None) -> tuple[np.ndarray, list[np.ndarray]]
     return scans[rows], [circles[i] for i in rows]
 
 
-def simulated(geometry: "frog_py.ScanGeometry", scans: int, seed: int, scene_length: int = 10) -> dict:
-    """``scans`` fresh simulated scans; short scenes for variety per batch."""
-    return frog_py.simulate(scans, seed=seed, geometry=geometry, scene_length=scene_length, val_fraction=0.0)
+def simulated(
+    geometry: "frog_py.ScanGeometry", scans: int, seed: int, scene_length: int = 10, touching_legs: float = 0.0
+) -> dict:
+    """``scans`` fresh simulated scans; short scenes for variety per batch;
+    ``touching_legs`` of the people with their legs together."""
+    return frog_py.simulate(
+        scans, seed=seed, geometry=geometry, scene_length=scene_length, val_fraction=0.0, touching_legs=touching_legs
+    )
 
 
 def is_symmetric(geometry: "frog_py.ScanGeometry") -> bool:

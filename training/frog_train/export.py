@@ -64,6 +64,8 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
             # No usable Peak-F1 point (a model that found nobody yet).
             threshold = 0.5
     data = "simulated (frog_py.simulate, fresh scenes every epoch)" if config.data == ["sim"] else ", ".join(config.data)
+    if config.touching_legs > 0.0:
+        data += f", legs touching for {config.touching_legs:g} of the people"
     g = geometry_record(geometry)
     meta = {
         "kind": config.model,

@@ -57,6 +57,11 @@ class FitConfig:
     val_seed: int = 7
     seed: int = 1
     scene_length: int = 10
+    touching_legs: float = 0.0
+    """Simulated training scenes: the share of people whose legs touch
+    (``frog_py.simulate(touching_legs=...)``; FROG's recordings have them,
+    standing people with feet together). Validation scenes keep 0, so
+    validation compares with runs from before the option."""
     positive_overlap: float = 0.25
     regression_weight: float = 1.0
     objectness_range_reference: float = 2.0
@@ -223,7 +228,7 @@ def _epoch_data(config: FitConfig, geometry, epoch: int, rank: int, world: int, 
     seed, epoch and rank) or its share of the files' training split."""
     if files is None:
         seed = int(np.random.SeedSequence([config.seed, epoch, rank]).generate_state(1, np.uint64)[0] >> 1)
-        d = frog_data.simulated(geometry, config.epoch_scans, seed, config.scene_length)
+        d = frog_data.simulated(geometry, config.epoch_scans, seed, config.scene_length, config.touching_legs)
         return frog_data.select(d, None)
     scans, circles = files
     # Equal shares (the remainder is dropped this epoch; the shuffle moves
@@ -497,6 +502,10 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         raise SystemExit(f"--objectness-target {config.objectness_target!r}: expected one of {', '.join(OBJECTNESS_TARGETS)}")
     if config.model == "lfe-peaks" and config.objectness_target != "binary":
         raise SystemExit(f"--objectness-target {config.objectness_target}: LFE-Peaks has no anchors (only LFE-PPN takes it)")
+    if not 0.0 <= config.touching_legs <= 1.0:
+        raise SystemExit(f"--touching-legs {config.touching_legs}: expected a share of people in [0, 1]")
+    if config.touching_legs > 0.0 and config.data != ["sim"]:
+        raise SystemExit(f"--touching-legs {config.touching_legs}: only simulated training scenes (--data sim) are drawn; files are what they are")
     if not config.objectness_range_reference >= 0:
         raise SystemExit(f"--objectness-range-reference {config.objectness_range_reference}: expected metres >= 0 (0: unweighted)")
     world = int(os.environ.get("WORLD_SIZE", 1))
@@ -543,10 +552,10 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         # What decides the data order and the network must not change
         # under a resumed run (the batches skipped would be the wrong ones).
         fixed = ["model", "data", "geometry", "seed", "epoch_scans", "batch_size", "scene_length", "channels", "val_data",
-                 "input_features", "objectness_target"]
+                 "input_features", "objectness_target", "touching_legs"]
         before = saved["config"]
         # Runs from before an option existed had its default then.
-        before = {"objectness_target": "binary", **before}
+        before = {"objectness_target": "binary", "touching_legs": 0.0, **before}
         changed = [k for k in fixed if k in before and list(np.atleast_1d(before[k])) != list(np.atleast_1d(asdict(config)[k]))]
         if changed:
             raise SystemExit(f"--resume: {', '.join(changed)} differ from the run in {last}; start a new --out instead")

@@ -178,6 +178,35 @@ def test_fit_trains_on_overlap_objectness_and_refuses_misuse(tmp_path):
     assert meta["objectness_target"] == "overlap"
 
 
+def test_touching_legs_reach_training_scenes_only_and_stay_with_the_run(monkeypatch, tmp_path):
+    from frog_train import data as frog_data
+    from frog_train import fit as fit_module
+
+    small = dict(epochs=1, epoch_scans=64, val_scans=16, batch_size=16, threads=1, channels=(8, 16, 16))
+    drawn = []
+    real = frog_data.simulated
+
+    def spy(geometry, scans, seed, scene_length=10, touching_legs=0.0):
+        drawn.append((scans, touching_legs))
+        return real(geometry, scans, seed, scene_length, touching_legs)
+
+    monkeypatch.setattr(fit_module.frog_data, "simulated", spy)
+    config = FitConfig(out=str(tmp_path / "touch"), touching_legs=0.5, **small)
+    fit(config)
+    # Validation (16 scans) keeps the scenes of runs before the option;
+    # each epoch's training scenes (64) have touching legs.
+    assert sorted(drawn) == [(16, 0.0), (64, 0.5)]
+    with pytest.raises(SystemExit, match="touching_legs"):
+        fit(FitConfig(**{**config.__dict__, "epochs": 2, "touching_legs": 0.0}), resume=True)
+    meta = export(tmp_path / "touch" / "best.pt", tmp_path / "touch.onnx")
+    assert "legs touching for 0.5 of the people" in meta["training_data"]
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(SystemExit, match="--touching-legs"):
+            fit(FitConfig(out=str(tmp_path / "bad"), touching_legs=bad, **small))
+    with pytest.raises(SystemExit, match="--data sim"):
+        fit(FitConfig(out=str(tmp_path / "files"), data=["x.h5"], touching_legs=0.2, **small))
+
+
 def test_validation_counts_detections_out_to_the_sensors_far(monkeypatch, tmp_path):
     from frog_train import fit as fit_module
 

@@ -73,6 +73,12 @@ pub struct SimConfig {
     /// (m/s), gait frequency (steps/s) and swing amplitude (m).
     pub leg_radius: (f64, f64),
     pub stance: (f64, f64),
+    /// Share of people whose legs touch (feet together, trousers
+    /// brushing): their stance is two leg radii, from 2 cm less (the
+    /// outlines merge) to 1 cm more, instead of drawn from `stance` with
+    /// at least a 2 cm gap. 0 in [`SimConfig::new`], which keeps the
+    /// scenes of the releases before it (no person's legs touch).
+    pub touching_legs: f64,
     pub speed: (f64, f64),
     pub gait_frequency: (f64, f64),
     pub swing: (f64, f64),
@@ -122,6 +128,7 @@ impl SimConfig {
             in_room: 0.85,
             leg_radius: (0.04, 0.09),
             stance: (0.15, 0.35),
+            touching_legs: 0.0,
             speed: (0.3, 1.8),
             gait_frequency: (0.7, 1.2),
             swing: (0.05, 0.3),
@@ -184,9 +191,16 @@ impl Person {
         [at(1.0), at(-1.0)]
     }
 
-    /// Legs never overlap: the stance is at least two legs and 2 cm wide.
-    fn legs_apart(mut self) -> Self {
-        self.stance = self.stance.max(2.0 * self.leg_radius + 0.02);
+    /// The stance as `config` draws it: legs touching for a
+    /// `touching_legs` share of people, otherwise at least two legs and
+    /// 2 cm wide (never overlapping). Nothing is drawn from `rng` when the
+    /// share is 0, so such configs keep their scenes bit for bit.
+    fn posture(mut self, config: &SimConfig, rng: &mut SimRng) -> Self {
+        if config.touching_legs > 0.0 && rng.chance(config.touching_legs) {
+            self.stance = 2.0 * self.leg_radius + rng.range((-0.02, 0.01));
+        } else {
+            self.stance = self.stance.max(2.0 * self.leg_radius + 0.02);
+        }
         self
     }
 
@@ -581,7 +595,7 @@ fn people(
             frequency: rng.range(config.gait_frequency),
             phase: rng.range((0.0, TAU)),
         }
-        .legs_apart();
+        .posture(config, rng);
         // Sometimes a group: companions side by side or behind, at the
         // leader's speed and heading, with their own legs and gait.
         let group = if rng.chance(config.groups) {
@@ -614,7 +628,7 @@ fn people(
                 phase: rng.range((0.0, TAU)),
                 ..leader.clone()
             }
-            .legs_apart();
+            .posture(config, rng);
             // A companion who would overlap someone or something stays home.
             if walks_free(&companion, &out, world, track, duration) {
                 out.push(companion);

@@ -29,8 +29,19 @@ fn same_seed_same_bits_other_seed_other_scans() {
 
 #[test]
 fn layout_and_annotation_rules_hold_on_every_geometry() {
-    for (k, g) in geometries().into_iter().enumerate() {
-        let config = SimConfig::new(g);
+    // Also with touching legs: the circle still bounds both legs and
+    // enough beams still end on them.
+    let configs = geometries().into_iter().flat_map(|g| {
+        [
+            SimConfig::new(g),
+            SimConfig {
+                touching_legs: 0.5,
+                ..SimConfig::new(g)
+            },
+        ]
+    });
+    for (k, config) in configs.enumerate() {
+        let g = config.geometry;
         let n = 300;
         let d = simulate(&config, n, 100 + k as u64);
         let w = g.num_beams();
@@ -111,6 +122,58 @@ fn layout_and_annotation_rules_hold_on_every_geometry() {
             }
         }
     }
+}
+
+#[test]
+fn touching_legs_touch_for_their_share_and_others_keep_a_gap() {
+    // Standing people (no swing): the gap between the legs' outlines is
+    // the stance less two radii.
+    let g = ScanGeometry::frog();
+    for share in [0.0, 0.3, 1.0] {
+        let config = SimConfig {
+            touching_legs: share,
+            standing: 1.0,
+            ..SimConfig::new(g)
+        };
+        let d = simulate(&config, 2000, 4242);
+        let gaps: Vec<f64> = d
+            .legs
+            .iter()
+            .map(|l| {
+                let [x0, y0, x1, y1, r] = l.map(|v| v as f64);
+                (x0 - x1).hypot(y0 - y1) - 2.0 * r
+            })
+            .collect();
+        assert!(gaps.len() > 300, "{} people annotated", gaps.len());
+        let touching = gaps.iter().filter(|&&gap| gap < 0.02 - 1e-5).count();
+        for &gap in &gaps {
+            // Touching: 2 cm overlap to 1 cm apart; otherwise at least 2 cm.
+            assert!(gap >= -0.02 - 1e-5, "legs overlap by {} m", -gap);
+            assert!(gap >= 0.02 - 1e-5 || gap <= 0.01 + 1e-5, "gap {gap}");
+        }
+        let seen = touching as f64 / gaps.len() as f64;
+        // (Touching legs are annotated a little less often: fewer beams
+        // end on a narrower pair.)
+        assert!(
+            (seen - share).abs() < 0.08,
+            "share {share}: {seen} of the annotated people touch"
+        );
+    }
+    // A share of 0 draws nothing extra: the scenes of SimConfig::new.
+    let base = simulate(&SimConfig::new(g), 200, 9);
+    let zero = simulate(
+        &SimConfig {
+            touching_legs: 0.0,
+            ..SimConfig::new(g)
+        },
+        200,
+        9,
+    );
+    // (Bits: the scans hold NaN beams, which `==` never equates.)
+    let bits =
+        |d: &frog_core::sim::SimData| d.scans.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&base), bits(&zero));
+    assert_eq!((&base.circles, &base.legs), (&zero.circles, &zero.legs));
 }
 
 #[test]

@@ -1148,6 +1148,8 @@ fn sim_writes_deterministic_frog_datasets() {
         (&["--geometry", "720,400,0.2,10"][..], "more than one turn"),
         (&["--val-fraction", "1.5"][..], "--val-fraction"),
         (&["--scene-length", "0"][..], "--scene-length"),
+        (&["--touching-legs", "1.5"][..], "--touching-legs"),
+        (&["--touching-legs", "-0.1"][..], "--touching-legs"),
     ] {
         let (out, path) = sim("bad.h5", extra);
         assert_bad_input(&out, &[needle]);

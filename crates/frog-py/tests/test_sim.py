@@ -81,6 +81,19 @@ def test_segmentation_labels_follow_the_rule():
     assert labels.sum() >= 3 * len(d["circles"]) * 0.5
 
 
+def test_touching_legs_change_people_not_the_rest():
+    """A share of 0 is the default's scenes bit for bit; a share of 1 draws
+    the same worlds with narrower people (circle radius = half the leg
+    gap + leg radius, and touching legs have no gap)."""
+    base = frog_py.simulate(600, seed=11, scene_length=20)
+    zero = frog_py.simulate(600, seed=11, scene_length=20, touching_legs=0.0)
+    for k in ("scans", "circles", "circle_idx", "circle_num", "timestamps", "split"):
+        np.testing.assert_array_equal(base[k], zero[k])
+    touching = frog_py.simulate(600, seed=11, scene_length=20, touching_legs=1.0)
+    assert len(touching["circles"]) > 100
+    assert np.median(touching["circles"][:, 2]) < np.median(base["circles"][:, 2]) - 0.03
+
+
 def test_simulate_and_labels_reject_bad_arguments():
     with pytest.raises(ValueError, match="expected 1 to 10000000 scans"):
         frog_py.simulate(0)
@@ -88,6 +101,9 @@ def test_simulate_and_labels_reject_bad_arguments():
         frog_py.simulate(10, val_fraction=2.0)
     with pytest.raises(ValueError, match="scene_length"):
         frog_py.simulate(10, scene_length=0)
+    for share in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="touching_legs"):
+            frog_py.simulate(10, touching_legs=share)
     huge = frog_py.ScanGeometry(16_777_216, fov=2 * math.pi, near=0.1, far=10.0, person_radius=0.4)
     with pytest.raises(ValueError, match="exceed 1073741824 ranges"):
         frog_py.simulate(100_000, geometry=huge)
@@ -143,6 +159,14 @@ def test_files_and_simulations_carry_their_sensor(tmp_path):
     r = frog_py.read_dataset(out)
     assert r["geometry"].fov == pytest.approx(2 * np.pi) and r["geometry"].far == 8.0
     assert '"generator_revision"' in r["settings"]
+    import json
+
+    assert json.loads(r["settings"])["touching_legs"] == 0.0
+    touch = tmp_path / "touch.h5"
+    subprocess.run([frog_eval_binary(), "sim", "--scans", "30", "--geometry", "720,360,0.1,8", "-q", "--touching-legs", "0.5", "--out", str(touch)], check=True)
+    t = frog_py.read_dataset(touch)
+    assert json.loads(t["settings"])["touching_legs"] == 0.5
+    assert not np.array_equal(t["circles"], r["circles"])
     # With the recorded geometry the labels are right; guessing FROG's from
     # the width would not be.
     right = frog_py.segmentation_labels(r["scans"], r["circles"], r["circle_idx"], r["circle_num"], r["geometry"])
