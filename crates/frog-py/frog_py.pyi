@@ -377,8 +377,11 @@ class Detector:
     it is checked on loading (names, shapes, anchors for the geometry) and
     every output shape again after each run. The geometry and the
     recommended ``score_threshold`` come from the model's metadata unless
-    given. ONNX Runtime is found through ``ORT_DYLIB_PATH``, the active
-    virtual environment or ``python3 -c "import onnxruntime"``.
+    given. ``min_support``: detections with fewer of the scan's returns
+    within a person's radius of them are dropped (3, the beams a person
+    needs to be annotated; 0 keeps SPEC section 6's decoding alone). ONNX
+    Runtime is found through ``ORT_DYLIB_PATH``, the active virtual
+    environment or ``python3 -c "import onnxruntime"``.
 
     Raises:
         FileNotFoundError: no such model file.
@@ -395,6 +398,7 @@ class Detector:
         geometry: ScanGeometry | None = None,
         nms_distance: float | None = None,
         peak_score: Literal["peak", "mean"] | None = None,
+        min_support: int = 3,
     ) -> None: ...
     @property
     def kind(self) -> Literal["lfe-ppn", "lfe-peaks"]: ...

@@ -1,6 +1,7 @@
 //! Fitting any LaserScan (any f32 angle bits, any length) to the FROG
 //! model's beams: no panic; a usable scan's plan reads, for every model
-//! beam, one of the scan's own ranges (bit for bit) or +inf.
+//! beam, one of the scan's own ranges (bit for bit) or +inf, from the beam
+//! nearest its direction (checked against every beam for short scans).
 #![no_main]
 use frog_core::resample::{ResamplePlan, ScanLayout};
 use frog_core::ScanGeometry;
@@ -32,6 +33,19 @@ fuzz_target!(|data: &[u8]| {
             match plan.source_beam(k, j) {
                 Some(i) => assert_eq!(v.to_bits(), ranges[i].to_bits()),
                 None => assert_eq!(v, f32::INFINITY),
+            }
+            if layout.count() <= 2048 {
+                let direction = model.beam_angle(j) + plan.rotation(k);
+                let off = |i: usize| {
+                    let beam = layout.angle_min() + i as f64 * layout.increment();
+                    frog_core::geometry::wrap_angle(direction - beam).abs()
+                };
+                let nearest = (0..layout.count()).map(off).fold(f64::INFINITY, f64::min);
+                let half = 0.5 * layout.increment().abs();
+                match plan.source_beam(k, j) {
+                    Some(i) => assert!(off(i) <= nearest + 1e-9),
+                    None => assert!(nearest >= half * (1.0 - 1e-9) - 1e-12),
+                }
             }
         }
     }

@@ -30,6 +30,7 @@ pub mod raycast;
 pub mod resample;
 pub mod scans;
 pub mod sim;
+pub mod support;
 
 pub use geometry::ScanGeometry;
 pub use matching::Protocol;

@@ -101,7 +101,11 @@ impl ScanLayout {
         }
         // A last beam repeating the first's direction is allowed (some
         // 360-degree drivers publish `increment = 2π / (count - 1)`).
-        if (count - 1) as f64 * increment.abs() > TAU * (1.0 + 1e-6) {
+        // An increment of more than a turn is no scanner (one beam whose
+        // sector would wrap round itself).
+        if (count - 1) as f64 * increment.abs() > TAU * (1.0 + 1e-6)
+            || increment.abs() > TAU * (1.0 + 1e-6)
+        {
             return Err(ScanLayoutError::MoreThanOneTurn { count, increment });
         }
         Ok(Self {
@@ -185,33 +189,48 @@ impl ScanLayout {
 
     /// The beam nearest `direction` (radians, any turn), or `None` when
     /// no beam lies within half an increment of it (outside a partial
-    /// scan; a full turn always has one).
+    /// scan). A full turn always gives its nearest beam, up to three
+    /// quarters of an increment away where its last sector is short.
     pub fn nearest_beam(&self, direction: f64) -> Option<usize> {
         // Position in beams from the first, one turn being `beams_per_turn`
         // (directions a turn apart are the same direction).
         let beams_per_turn = TAU / self.increment.abs();
         let offset = ((direction - self.angle_min) / self.increment).rem_euclid(beams_per_turn);
-        let i = offset.round();
-        if i < self.count as f64 {
-            return Some(i as usize);
-        }
-        // Past the last beam: the last beam, or the first a turn on. A full
-        // turn's last sector may be short of a whole increment (`count *
-        // |increment|` up to half an increment under 2π), so "round and
-        // wrap" would hand the first beam directions nearer the last.
-        let to_last = offset - (self.count - 1) as f64;
-        let to_first = beams_per_turn - offset;
-        if self.is_full_turn() {
-            Some(if to_first <= to_last {
-                0
+        let count = self.count as f64;
+        if !self.is_full_turn() {
+            // Beams within half an increment, or the first a turn on.
+            let i = offset.round();
+            return if i < count {
+                Some(i as usize)
+            } else if beams_per_turn - offset < 0.5 {
+                Some(0)
             } else {
-                self.count - 1
-            })
-        } else if to_first < 0.5 {
-            Some(0)
-        } else {
-            None
+                None
+            };
         }
+        // A full turn's last beam and the first a turn on are a little
+        // more or a little less than an increment apart (`count *
+        // |increment|` within an increment of 2π either way; overlapping
+        // drivers publish 2π / (count - 1)), so "round and wrap" hands
+        // directions by the seam to the farther of the two. The nearest of
+        // the beams around `offset` (this turn's and the next's), by
+        // distance around the circle; ties to the first listed.
+        let around = |k: f64| {
+            let d = (offset - k).rem_euclid(beams_per_turn);
+            d.min(beams_per_turn - d)
+        };
+        let mut best = (f64::INFINITY, 0usize);
+        for k in [
+            offset.round(),
+            0.0,
+            count - 1.0,
+            (offset + beams_per_turn).round(),
+        ] {
+            if (0.0..count).contains(&k) && around(k) < best.0 {
+                best = (around(k), k as usize);
+            }
+        }
+        Some(best.1)
     }
 
     /// The scanner's axis: halfway between the first and last beams.
@@ -450,6 +469,12 @@ mod tests {
             ScanLayout::new(1000, 0.0, 0.1),
             Err(ScanLayoutError::MoreThanOneTurn { .. })
         ));
+        // One beam "100 rad wide" is no scanner either.
+        assert!(matches!(
+            ScanLayout::new(1, 0.0, 100.0),
+            Err(ScanLayoutError::MoreThanOneTurn { .. })
+        ));
+        assert!(ScanLayout::new(1, 0.0, TAU).is_ok());
         assert!(matches!(
             ScanLayout::new(MAX_SCAN_BEAMS + 1, 0.0, 1e-9),
             Err(ScanLayoutError::TooManyBeams(_))
@@ -519,6 +544,19 @@ mod tests {
         assert_eq!(layout.nearest_beam(-0.3 * inc), Some(0));
         assert_eq!(layout.nearest_beam(-0.75 * inc), Some(99));
         assert_eq!(layout.nearest_beam(TAU + 3.2 * inc), Some(3));
+        // Overlapping: 100 beams over 2π and half a beam (the last beam's
+        // successor, a turn on, is beam 0 half an increment later).
+        let inc = TAU / 99.5;
+        let layout = ScanLayout::new(100, 0.0, inc).unwrap();
+        assert_eq!(layout.nearest_beam(99.2 * inc), Some(99));
+        assert_eq!(layout.nearest_beam(99.4 * inc), Some(0));
+        assert_eq!(layout.nearest_beam(-0.2 * inc), Some(0));
+        // Two beams 4 rad apart (8 rad: more than a turn, less than a
+        // turn and an increment): 5.6 rad is 1.6 from beam 1, 0.68 from 0.
+        let layout = ScanLayout::new(2, 0.0, 4.0).unwrap();
+        assert!(layout.is_full_turn());
+        assert_eq!(layout.nearest_beam(5.6), Some(0));
+        assert_eq!(layout.nearest_beam(4.5), Some(1));
         // A partial scan: past either end by less than half a beam reads the
         // end beam; further, nothing; a turn away counts as the same place.
         let layout = ScanLayout::new(10, 0.0, 0.1).unwrap();

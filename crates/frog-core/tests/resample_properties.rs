@@ -20,7 +20,7 @@ fn models() -> impl Strategy<Value = ScanGeometry> {
 
 /// A scanner: beam count, first angle, signed increment (within one turn).
 fn layouts() -> impl Strategy<Value = ScanLayout> {
-    (
+    let partial_or_exact = (
         1usize..5000,
         -PI..PI,
         0.05f64..1.0,
@@ -34,7 +34,20 @@ fn layouts() -> impl Strategy<Value = ScanLayout> {
                 let inc = fov / count as f64 * if clockwise { -1.0 } else { 1.0 };
                 ScanLayout::new(count, angle_min, inc).ok()
             },
-        )
+        );
+    // Full turns whose seam is not one increment: `count * |inc|` from
+    // half an increment short of 2π (a short last sector) to one increment
+    // over (overlapping beams, as drivers that publish 2π / (count - 1)).
+    let near_full = (1usize..5000, -PI..PI, -0.5f64..1.0, any::<bool>()).prop_filter_map(
+        "a full turn",
+        |(count, angle_min, over, clockwise)| {
+            let inc = TAU / (count as f64 - over) * if clockwise { -1.0 } else { 1.0 };
+            ScanLayout::new(count, angle_min, inc)
+                .ok()
+                .filter(ScanLayout::is_full_turn)
+        },
+    );
+    prop_oneof![partial_or_exact, near_full]
 }
 
 /// The obviously right nearest beam: every beam's direction wrapped into

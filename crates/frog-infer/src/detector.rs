@@ -84,7 +84,15 @@ pub struct DetectorOptions {
     pub nms_distance: Option<f64>,
     /// LFE-Peaks scoring; `None`: the paper's mean over the person's points.
     pub peak_score: Option<PeakScore>,
+    /// Fewest returns of the scan within a person's radius of a detection
+    /// for it to be kept ([`frog_core::support`]): a person is annotated
+    /// only where 3 beams end on their legs, so by default 3 (0 keeps all:
+    /// SPEC 6's decoding alone).
+    pub min_support: usize,
 }
+
+/// [`DetectorOptions::min_support`]'s default: the annotation rule's beams.
+pub const DEFAULT_MIN_SUPPORT: usize = 3;
 
 impl Default for DetectorOptions {
     fn default() -> Self {
@@ -94,6 +102,7 @@ impl Default for DetectorOptions {
             geometry: None,
             nms_distance: None,
             peak_score: None,
+            min_support: DEFAULT_MIN_SUPPORT,
         }
     }
 }
@@ -110,6 +119,7 @@ pub struct Detector {
     metadata: ModelMetadata,
     threshold: f32,
     nms_distance: f64,
+    min_support: usize,
     peaks: PeakParams,
     input: Vec<f32>,
     output: Vec<f32>,
@@ -267,6 +277,7 @@ impl Detector {
             nms_distance: options
                 .nms_distance
                 .unwrap_or(2.0 * geometry.person_radius()),
+            min_support: options.min_support,
             metadata,
             peaks,
             input: Vec::new(),
@@ -290,6 +301,10 @@ impl Detector {
     /// LFE-PPN's NMS distance (metres), also used to merge windows.
     pub fn nms_distance(&self) -> f64 {
         self.nms_distance
+    }
+    /// Fewest returns within a person's radius of a kept detection.
+    pub fn min_support(&self) -> usize {
+        self.min_support
     }
 
     /// Detections below this score are dropped.
@@ -420,6 +435,20 @@ impl Detector {
     }
 
     fn post_process(&self, ranges: &[f32], b: usize) -> Result<Vec<Detection>, DetectError> {
+        let mut dets = self.decode(ranges, b)?;
+        frog_core::support::retain_supported(
+            &self.geometry,
+            ranges,
+            &mut dets,
+            self.geometry.person_radius(),
+            self.min_support,
+        );
+        Ok(dets)
+    }
+
+    /// Detections of scan `b` of the last inference: SPEC 6's decoding and
+    /// NMS, or LFE-Peaks.
+    fn decode(&self, ranges: &[f32], b: usize) -> Result<Vec<Detection>, DetectError> {
         let n = self.output_len();
         let out = &self.output[b * n..(b + 1) * n];
         match &self.grid {

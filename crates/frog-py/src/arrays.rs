@@ -226,6 +226,9 @@ pub fn output<'py, T: Element>(
     shape: &[usize],
     data: Vec<T>,
 ) -> PyResult<Bound<'py, PyArrayDyn<T>>> {
+    // A Ctrl-C during the work (done without the GIL) is a
+    // KeyboardInterrupt now, before the result is built.
+    py.check_signals()?;
     let array = ArrayD::from_shape_vec(IxDyn(shape), data)
         .map_err(|e| PyValueError::new_err(format!("internal shape error: {e}")))?;
     Ok(array.into_pyarray(py))

@@ -76,7 +76,8 @@ impl Detector {
 #[pymethods]
 impl Detector {
     #[new]
-    #[pyo3(signature = (model, *, threads=1, score_threshold=None, geometry=None, nms_distance=None, peak_score=None))]
+    #[pyo3(signature = (model, *, threads=1, score_threshold=None, geometry=None, nms_distance=None, peak_score=None, min_support=frog_infer::DEFAULT_MIN_SUPPORT))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         model: PathBuf,
@@ -85,6 +86,7 @@ impl Detector {
         geometry: Option<&ScanGeometry>,
         nms_distance: Option<f64>,
         peak_score: Option<&str>,
+        min_support: usize,
     ) -> PyResult<Self> {
         let peak_score = match peak_score {
             None => None,
@@ -102,6 +104,7 @@ impl Detector {
             geometry: geometry.map(|g| g.inner),
             nms_distance,
             peak_score,
+            min_support,
         };
         let hint = onnxruntime_capi(py);
         let inner = py

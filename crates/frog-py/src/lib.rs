@@ -27,6 +27,10 @@ use pyo3::prelude::*;
 
 #[pymodule]
 fn frog_py(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // NumPy's C API is looked up on first use; looked up while a Ctrl-C is
+    // pending (the first call returning arrays, after long work without
+    // the GIL), the lookup fails and the numpy crate panics. Once, here.
+    numpy::PyArray1::<f32>::zeros(m.py(), 0, false);
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     // Benchmarks refuse to report numbers of an unoptimised build.
     m.add(

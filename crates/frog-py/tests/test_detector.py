@@ -42,8 +42,25 @@ def test_rust_inference_equals_python_onnxruntime(model, batch):
     np.testing.assert_allclose(det.infer(x[0]), expected[:1], rtol=1e-5, atol=1e-5)
 
 
+def supported(x, rows, idx, num, min_points, radius=0.4):
+    """The support rule by brute force: keep a detection when at least
+    ``min_points`` finite, positive returns of its scan lie within
+    ``radius`` of it (every beam tested)."""
+    angles = G.angle_min + np.arange(G.num_beams) * G.angle_increment
+    keep = np.zeros(len(rows), bool)
+    for s in range(len(num)):
+        r = x[s].astype(np.float64)
+        ok = np.isfinite(r) & (r > 0)
+        px, py = r[ok] * np.cos(angles[ok]), r[ok] * np.sin(angles[ok])
+        for k in range(idx[s], idx[s] + num[s]):
+            d = np.hypot(px - float(rows[k, 1]), py - float(rows[k, 2]))
+            keep[k] = (d <= radius).sum() >= min_points
+    counts = np.array([keep[idx[s] : idx[s] + num[s]].sum() for s in range(len(num))], dtype=np.int64)
+    return rows[keep], np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64), counts
+
+
 def test_ppn_detections_equal_python_decode():
-    det = frog_py.Detector(MODELS / "tiny-ppn.onnx", score_threshold=0.05)
+    det = frog_py.Detector(MODELS / "tiny-ppn.onnx", score_threshold=0.05, min_support=0)
     assert det.kind == "lfe-ppn" and det.score_threshold == pytest.approx(0.05)
     x = scans(9, seed=3)
     rows, idx, num = det.detect(x)
@@ -52,10 +69,27 @@ def test_ppn_detections_equal_python_decode():
     for a, b in zip((rows, idx, num), want):
         np.testing.assert_array_equal(a, b)
     assert len(rows) > 0
+    # By default, decoding then the support rule (3 returns within 0.4 m).
+    for min_points in (3, 1, 8):
+        kw = {} if min_points == 3 else {"min_support": min_points}
+        got = frog_py.Detector(MODELS / "tiny-ppn.onnx", score_threshold=0.05, **kw).detect(x)
+        for a, b in zip(got, supported(x, *want, min_points)):
+            np.testing.assert_array_equal(a, b)
+    assert len(supported(x, *want, 3)[0]) < len(rows), "the rule drops something here"
+
+
+def test_a_blinded_sensor_gives_no_people():
+    """Every beam NaN, +inf or 0: no return supports any detection, whatever
+    the network makes of it (the shipped LFE-PPN made 71 of an all-NaN scan
+    before the rule)."""
+    blind = np.stack([np.full(720, v, np.float32) for v in (np.nan, np.inf, 0.0)])
+    for model in ("tiny-ppn.onnx", "tiny-peaks.onnx"):
+        rows, idx, num = frog_py.Detector(MODELS / model, score_threshold=0.0).detect(blind)
+        assert list(num) == [0, 0, 0]
 
 
 def test_peaks_detections_equal_python_peaks_with_the_mean_score():
-    det = frog_py.Detector(MODELS / "tiny-peaks.onnx", score_threshold=0.0)
+    det = frog_py.Detector(MODELS / "tiny-peaks.onnx", score_threshold=0.0, min_support=0)
     assert det.kind == "lfe-peaks"
     x = scans(9, seed=4)
     conf = onnx_outputs("tiny-peaks.onnx", x)

@@ -70,3 +70,33 @@ def test_simulate_releases_the_gil():
 def test_segmentation_labels_release_the_gil():
     d = frog_py.simulate(3000, seed=2)
     assert ticks_during(lambda: frog_py.segmentation_labels(d["scans"], d["circles"], d["circle_idx"], d["circle_num"])) > RELEASED
+
+
+def test_ctrl_c_during_long_work_is_a_keyboard_interrupt():
+    """A SIGINT while the work runs without the GIL surfaces as
+    KeyboardInterrupt when it returns, not as a panic (the first call that
+    returned arrays once looked NumPy's C API up then, and the pending
+    interrupt made the numpy crate panic)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = (
+        "import frog_py, sys\n"
+        "g = frog_py.ScanGeometry(1, fov=0.01, near=0.1, far=10, person_radius=0.4)\n"
+        "print('ready', flush=True)\n"
+        "try:\n"
+        "    frog_py.simulate(100_000, geometry=g)\n"
+        "    print('finished')\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted')\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "ready"
+    time.sleep(0.3)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert "PanicException" not in err, err
+    assert out.strip() in ("interrupted", "finished"), (out, err)
+    assert out.strip() == "interrupted", "simulate ended before the signal: make the work longer"

@@ -21,6 +21,8 @@ pub struct DetectRequest {
     pub threads: usize,
     /// Lowest score kept (0.01: everything the benchmark counts).
     pub score_threshold: f32,
+    /// Fewest scan returns within a person's radius of a model's detection.
+    pub min_support: usize,
 }
 
 /// Why `detect` failed.
@@ -91,6 +93,7 @@ pub fn run_detect(
     let options = DetectorOptions {
         intra_threads: request.threads,
         score_threshold: Some(request.score_threshold),
+        min_support: request.min_support,
         ..DetectorOptions::default()
     };
     let mut detector = Detector::load(model, &options)?;

@@ -57,6 +57,7 @@ Parameters (-p name:=value):
   person_radius    NMS distance / 2 and marker radius (default: the model's)
   reliable_scan    subscribe reliable instead of best effort (false)
   intra_threads    ONNX Runtime threads (1)
+  min_support      fewest scan returns within person_radius of a detection (3; 0: all kept)
   output_frame     publish in this frame (default: the scan's own)
   laser_x, laser_y, laser_yaw  the laser's pose in output_frame (0; FROG: laser_x 0.22)
   queue_size       scans waiting at most; beyond, the oldest is dropped (2)
@@ -97,6 +98,11 @@ struct ReplayArgs {
     /// keeps everything the benchmark counts).
     #[arg(long, allow_negative_numbers = true)]
     score_threshold: Option<f32>,
+    /// Fewest scan returns within a person's radius of a detection for it
+    /// to be kept (a person is annotated where 3 beams end on the legs; 0
+    /// keeps every decoded detection).
+    #[arg(long, default_value_t = frog_infer::DEFAULT_MIN_SUPPORT)]
+    min_support: usize,
 }
 
 #[derive(clap::Args)]
@@ -188,6 +194,11 @@ struct DetectArgs {
     /// Lowest score kept; 0.01 keeps everything the benchmark counts.
     #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
     score_threshold: f32,
+    /// Fewest scan returns within a person's radius of a detection for it
+    /// to be kept (a person is annotated where 3 beams end on the legs; 0
+    /// keeps every decoded detection). Models only (not `legs`).
+    #[arg(long, default_value_t = frog_infer::DEFAULT_MIN_SUPPORT)]
+    min_support: usize,
 }
 
 /// Set by SIGINT/SIGTERM for the commands that shut down cleanly.
@@ -252,6 +263,7 @@ fn detect(args: DetectArgs, quiet: bool) -> i32 {
         batch: args.batch,
         threads,
         score_threshold: args.score_threshold,
+        min_support: args.min_support,
     };
     let bar = if quiet {
         ProgressBar::hidden()
@@ -432,6 +444,7 @@ fn replay(args: ReplayArgs, quiet: bool) -> i32 {
         npz: args.npz,
         threads: args.threads,
         score_threshold: args.score_threshold,
+        min_support: args.min_support,
     };
     if !(1..=64).contains(&request.threads) {
         eprintln!(

@@ -42,6 +42,7 @@ pub const PARAMETERS: &[&str] = &[
     "person_radius",
     "reliable_scan",
     "intra_threads",
+    "min_support",
     "output_frame",
     "laser_x",
     "laser_y",
@@ -68,6 +69,9 @@ pub struct NodeConfig {
     pub person_radius: Option<f64>,
     pub reliable_scan: bool,
     pub intra_threads: usize,
+    /// Fewest scan returns within a person's radius of a published
+    /// detection (`frog_infer::DetectorOptions::min_support`).
+    pub min_support: usize,
     pub output_frame: OutputFrame,
     /// Scans waiting for inference at most (the oldest is dropped beyond).
     pub queue_size: usize,
@@ -170,6 +174,10 @@ impl NodeConfig {
             intra_threads: p
                 .integer("intra_threads", 1..=64, "1 to 64 threads")?
                 .unwrap_or(1) as usize,
+            min_support: p
+                .integer("min_support", 0..=1000, "0 to 1000 returns")?
+                .unwrap_or(frog_infer::DEFAULT_MIN_SUPPORT as i64)
+                as usize,
             output_frame,
             queue_size: p
                 .integer("queue_size", 1..=1000, "1 to 1000 scans")?
@@ -416,6 +424,7 @@ pub fn load_detector(config: &NodeConfig) -> Result<LaserScanDetector, NodeError
         intra_threads: config.intra_threads,
         score_threshold: config.score_threshold,
         nms_distance: config.person_radius.map(|r| 2.0 * r),
+        min_support: config.min_support,
         ..DetectorOptions::default()
     };
     let detector = Detector::load(&config.model_file, &options)?;
@@ -699,6 +708,7 @@ mod tests {
         assert_eq!(c.pose_topic, "detected_people_poses");
         assert!(!c.reliable_scan);
         assert_eq!(c.intra_threads, 1);
+        assert_eq!(c.min_support, 3);
         assert_eq!(c.output_frame, OutputFrame::default());
         assert_eq!(c.model_file, PathBuf::from("m.onnx"));
         assert_eq!(c.namespace, "/");
@@ -752,6 +762,14 @@ mod tests {
             vec!["scanfront:=/x".to_string(), "typo:=/y".to_string()]
         );
         assert!(config(&["--ros-args", "-p", "intra_threads:=0"]).is_err());
+        assert!(config(&["--ros-args", "-p", "min_support:=-1"]).is_err());
+        assert!(config(&["--ros-args", "-p", "min_support:=2.5"]).is_err());
+        assert_eq!(
+            config(&["--ros-args", "-p", "min_support:=0"])
+                .unwrap()
+                .min_support,
+            0
+        );
         assert!(config(&["--ros-args", "-p", "score_threshold:=1.5"]).is_err());
         assert!(config(&["--ros-args", "-p", "laser_topic:=/bad topic"]).is_err());
         assert!(config(&["--ros-args", "-r", "__ns:=//x"]).is_err());

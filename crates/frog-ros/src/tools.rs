@@ -171,6 +171,8 @@ pub struct ReplayRequest {
     pub threads: usize,
     /// `None`: the model's recommended threshold.
     pub score_threshold: Option<f32>,
+    /// Fewest scan returns within a person's radius of a detection.
+    pub min_support: usize,
 }
 
 /// What `replay` did.
@@ -207,6 +209,7 @@ pub fn run_replay(
     let options = DetectorOptions {
         intra_threads: request.threads,
         score_threshold: request.score_threshold,
+        min_support: request.min_support,
         ..DetectorOptions::default()
     };
     let mut detector = LaserScanDetector::new(Detector::load(&request.model, &options)?);

@@ -339,6 +339,11 @@ fn node_and_latency_refuse_bad_configuration() {
             &["intra_threads", "1 to 64"],
         ),
         (
+            &["node", "--ros-args", "-p", "min_support:=-3"],
+            &[],
+            &["min_support", "0 to 1000"],
+        ),
+        (
             &["node", "--ros-args", "-p", "reliable_scan:=maybe"],
             &[],
             &["reliable_scan", "true or false"],

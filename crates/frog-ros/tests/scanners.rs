@@ -272,6 +272,7 @@ fn replay_and_detect_of_a_bag_apply_the_same_range_limits() {
                 npz: Some(npz.to_path_buf()),
                 threads: 1,
                 score_threshold: Some(0.01),
+                min_support: frog_infer::DEFAULT_MIN_SUPPORT,
             },
             |_| {},
         )
@@ -296,6 +297,7 @@ fn replay_and_detect_of_a_bag_apply_the_same_range_limits() {
             batch: 1,
             threads: 1,
             score_threshold: 0.01,
+            min_support: frog_infer::DEFAULT_MIN_SUPPORT,
         },
         |_, _| {},
     )
