@@ -162,7 +162,7 @@ pub struct SimArgs {
     pub scene_length: usize,
     /// Share of people whose legs touch (feet together), in [0, 1]; 0 keeps
     /// the scenes of earlier releases.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub touching_legs: f64,
     /// Print nothing but errors (no progress bar).
     #[arg(short, long)]
