@@ -58,9 +58,10 @@ class FitConfig:
     seed: int = 1
     scene_length: int = 10
     touching_legs: float = 0.0
-    """Simulated training scenes: the share of people whose legs touch
-    (``frog_py.simulate(touching_legs=...)``; FROG's recordings have them,
-    standing people with feet together). Validation scenes keep 0, so
+    """Simulated training scenes: the share of people whose legs are side
+    by side, touching (``frog_py.simulate(touching_legs=...)``; FROG's
+    recordings have standing people with feet together; walking, such legs
+    touch as they pass). Validation scenes keep 0, so
     validation compares with runs from before the option."""
     positive_overlap: float = 0.25
     regression_weight: float = 1.0

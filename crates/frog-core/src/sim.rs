@@ -73,11 +73,13 @@ pub struct SimConfig {
     /// (m/s), gait frequency (steps/s) and swing amplitude (m).
     pub leg_radius: (f64, f64),
     pub stance: (f64, f64),
-    /// Share of people whose legs touch (feet together, trousers
-    /// brushing): their stance is two leg radii, from 2 cm less (the
+    /// Share of people whose legs are side by side, touching: their
+    /// stance (across the heading) is two leg radii, from 2 cm less (the
     /// outlines merge) to 1 cm more, instead of drawn from `stance` with
-    /// at least a 2 cm gap. 0 in [`SimConfig::new`], which keeps the
-    /// scenes of the releases before it (no person's legs touch).
+    /// at least a 2 cm gap. Standing, the legs touch (feet together);
+    /// walking, the swing parts them and they touch as they pass. 0 in
+    /// [`SimConfig::new`], which keeps the scenes of the releases before
+    /// it (no person's legs touch).
     pub touching_legs: f64,
     pub speed: (f64, f64),
     pub gait_frequency: (f64, f64),

@@ -31,19 +31,23 @@ fn same_seed_same_bits_other_seed_other_scans() {
 fn layout_and_annotation_rules_hold_on_every_geometry() {
     // Also with touching legs: the circle still bounds both legs and
     // enough beams still end on them.
-    let configs = geometries().into_iter().flat_map(|g| {
+    // (Seeds: 100 + k for the plain scenes as before, 200 + k touching.)
+    let configs = geometries().into_iter().enumerate().flat_map(|(k, g)| {
         [
-            SimConfig::new(g),
-            SimConfig {
-                touching_legs: 0.5,
-                ..SimConfig::new(g)
-            },
+            (SimConfig::new(g), 100 + k as u64),
+            (
+                SimConfig {
+                    touching_legs: 0.5,
+                    ..SimConfig::new(g)
+                },
+                200 + k as u64,
+            ),
         ]
     });
-    for (k, config) in configs.enumerate() {
+    for (config, seed) in configs {
         let g = config.geometry;
         let n = 300;
-        let d = simulate(&config, n, 100 + k as u64);
+        let d = simulate(&config, n, seed);
         let w = g.num_beams();
         assert_eq!((d.scans.len(), d.num_beams), (n * w, w));
         assert_eq!(
@@ -159,21 +163,8 @@ fn touching_legs_touch_for_their_share_and_others_keep_a_gap() {
             "share {share}: {seen} of the annotated people touch"
         );
     }
-    // A share of 0 draws nothing extra: the scenes of SimConfig::new.
-    let base = simulate(&SimConfig::new(g), 200, 9);
-    let zero = simulate(
-        &SimConfig {
-            touching_legs: 0.0,
-            ..SimConfig::new(g)
-        },
-        200,
-        9,
-    );
-    // (Bits: the scans hold NaN beams, which `==` never equates.)
-    let bits =
-        |d: &frog_core::sim::SimData| d.scans.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
-    assert_eq!(bits(&base), bits(&zero));
-    assert_eq!((&base.circles, &base.legs), (&zero.circles, &zero.legs));
+    // (That a share of 0 draws the scenes of earlier releases, nothing
+    // extra from the generator, is what the pinned hash below checks.)
 }
 
 #[test]

@@ -81,14 +81,12 @@ def test_segmentation_labels_follow_the_rule():
     assert labels.sum() >= 3 * len(d["circles"]) * 0.5
 
 
-def test_touching_legs_change_people_not_the_rest():
-    """A share of 0 is the default's scenes bit for bit; a share of 1 draws
-    the same worlds with narrower people (circle radius = half the leg
-    gap + leg radius, and touching legs have no gap)."""
+def test_touching_legs_make_people_narrower():
+    """A share of 1: narrower people (circle radius = half the distance
+    between the legs + leg radius, and touching legs have no gap). (That a
+    share of 0 draws the scenes of earlier releases is pinned by the
+    generator's hash in crates/frog-core/tests/sim_properties.rs.)"""
     base = frog_py.simulate(600, seed=11, scene_length=20)
-    zero = frog_py.simulate(600, seed=11, scene_length=20, touching_legs=0.0)
-    for k in ("scans", "circles", "circle_idx", "circle_num", "timestamps", "split"):
-        np.testing.assert_array_equal(base[k], zero[k])
     touching = frog_py.simulate(600, seed=11, scene_length=20, touching_legs=1.0)
     assert len(touching["circles"]) > 100
     assert np.median(touching["circles"][:, 2]) < np.median(base["circles"][:, 2]) - 0.03
