@@ -408,6 +408,9 @@ class Detector:
     def score_threshold(self) -> float:
         """Detections below it are dropped (the model's recommendation by default)."""
     @property
+    def min_support(self) -> int:
+        """Fewest scan returns within a person's radius of a kept detection."""
+    @property
     def metadata(self) -> dict[str, str]:
         """The model's ``metadata_props``."""
     @property

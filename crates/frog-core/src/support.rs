@@ -14,77 +14,139 @@ use crate::scans::Detection;
 use crate::ScanGeometry;
 use std::f64::consts::TAU;
 
-/// Returns of the scan `ranges` (finite, positive ranges of `geometry`'s
-/// beams) within `radius` metres of `(x, y)`, counting each beam once.
-///
-/// Visits only the beams whose direction can reach the disc (its angular
-/// half-width `asin(radius / distance)` plus a beam either side); equal to
-/// testing every beam (property test).
-pub fn support(geometry: &ScanGeometry, ranges: &[f32], x: f64, y: f64, radius: f64) -> usize {
-    let w = geometry.num_beams().min(ranges.len());
-    let within = |i: usize| {
-        let r = ranges[i] as f64;
-        if !(r.is_finite() && r > 0.0) {
-            return false;
-        }
-        let a = geometry.beam_angle(i);
-        (r * a.cos() - x).hypot(r * a.sin() - y) <= radius
-    };
-    let distance = x.hypot(y);
-    if !(radius >= 0.0) || !distance.is_finite() {
-        return 0;
-    }
-    let inc = geometry.angle_increment();
-    // The disc holds the sensor, or spans half a turn or more, or the
-    // window would cover every beam: test them all.
-    if distance <= radius || w < 8 {
-        return (0..w).filter(|&i| within(i)).count();
-    }
-    let half = (radius / distance).asin();
-    let full_turn = geometry.fov() >= TAU - 0.5 * inc;
-    // Beam position of the detection's direction, within one turn after
-    // the first beam.
-    let rel = wrap_angle(y.atan2(x) - geometry.angle_min()).rem_euclid(TAU) / inc;
-    let span = |centre: f64| {
-        (
-            (centre - half / inc).floor() as i64 - 1,
-            (centre + half / inc).ceil() as i64 + 1,
-        )
-    };
-    let (first, last) = span(rel);
-    if last - first + 1 >= w as i64 {
-        return (0..w).filter(|&i| within(i)).count();
-    }
-    let n = w as i64;
-    if full_turn {
-        // Past the last beam is the first again (the window is shorter
-        // than the turn, so no beam comes twice).
-        return (first..=last)
-            .filter(|&k| within(k.rem_euclid(n) as usize))
-            .count();
-    }
-    // A partial scan: the window, and the same window a turn either way
-    // (the disc can reach beams on both sides of the gap in the turn);
-    // each beam counted once.
-    let turn = TAU / inc;
-    let mut windows =
-        [span(rel - turn), span(rel), span(rel + turn)].map(|(a, b)| (a.max(0), b.min(n - 1)));
-    windows.sort_unstable();
-    let mut next = 0;
-    let mut count = 0;
-    for (a, b) in windows {
-        let a = a.max(next);
-        if a > b {
-            continue;
-        }
-        count += (a..=b).filter(|&k| within(k as usize)).count();
-        next = b + 1;
-    }
-    count
+/// The beams of one scan as support counts them: beam `i` points at
+/// `angle_min + i * increment` (the increment may be negative, a clockwise
+/// scanner) and returns `ranges[i]`; only finite ranges of at least `near`
+/// count (shorter ones are what the network reads as no return: a covered
+/// sensor's 1 mm readings support nothing).
+#[derive(Debug, Clone, Copy)]
+pub struct Beams<'a> {
+    pub angle_min: f64,
+    pub increment: f64,
+    pub ranges: &'a [f32],
+    pub near: f64,
 }
 
-/// Keeps the detections with at least `min_points` returns of `ranges`
-/// within `radius` of them (order kept; `min_points` 0 keeps all).
+impl<'a> Beams<'a> {
+    /// A scan of `geometry` (its beams, its `near`).
+    pub fn of(geometry: &ScanGeometry, ranges: &'a [f32]) -> Self {
+        Self {
+            angle_min: geometry.angle_min(),
+            increment: geometry.angle_increment(),
+            ranges: &ranges[..geometry.num_beams().min(ranges.len())],
+            near: geometry.near(),
+        }
+    }
+
+    /// Whether beam `i` returned from within `radius` of `(x, y)`.
+    fn within(&self, i: usize, x: f64, y: f64, radius: f64) -> bool {
+        let r = self.ranges[i] as f64;
+        if !(r.is_finite() && r >= self.near && r > 0.0) {
+            return false;
+        }
+        let a = self.angle_min + i as f64 * self.increment;
+        (r * a.cos() - x).hypot(r * a.sin() - y) <= radius
+    }
+
+    /// Returns within `radius` metres of `(x, y)`, each beam counted once.
+    ///
+    /// Visits only the beams whose direction can reach the disc (its
+    /// angular half-width `asin(radius / distance)` plus a beam either
+    /// side); equal to testing every beam (property test).
+    pub fn support(&self, x: f64, y: f64, radius: f64) -> usize {
+        let w = self.ranges.len();
+        let distance = x.hypot(y);
+        if !(radius >= 0.0)
+            || !distance.is_finite()
+            || w == 0
+            || !self.increment.is_finite()
+            || self.increment == 0.0
+        {
+            return 0;
+        }
+        let all = || (0..w).filter(|&i| self.within(i, x, y, radius)).count();
+        // The disc holds the sensor, or the scan is tiny: every beam.
+        if distance <= radius || w < 8 {
+            return all();
+        }
+        // Beam `i` of a clockwise scan is beam `w - 1 - i` of the same
+        // beams listed counter-clockwise from the last one: the set of
+        // points, all that counts here, is the same.
+        let (first_angle, inc) = if self.increment > 0.0 {
+            (self.angle_min, self.increment)
+        } else {
+            (
+                self.angle_min + (w - 1) as f64 * self.increment,
+                -self.increment,
+            )
+        };
+        let beam = |k: usize| if self.increment > 0.0 { k } else { w - 1 - k };
+        let half = (radius / distance).asin();
+        let full_turn = w as f64 * inc >= TAU - 0.5 * inc;
+        // Beam position of the detection's direction, within one turn after
+        // the first beam.
+        let rel = wrap_angle(y.atan2(x) - first_angle).rem_euclid(TAU) / inc;
+        let span = |centre: f64| {
+            (
+                (centre - half / inc).floor() as i64 - 1,
+                (centre + half / inc).ceil() as i64 + 1,
+            )
+        };
+        let (first, last) = span(rel);
+        if last - first + 1 >= w as i64 {
+            return all();
+        }
+        let n = w as i64;
+        if full_turn {
+            // Past the last beam is the first again (the window is shorter
+            // than the turn, so no beam comes twice).
+            return (first..=last)
+                .filter(|&k| self.within(beam(k.rem_euclid(n) as usize), x, y, radius))
+                .count();
+        }
+        // A partial scan: the window, and the same window a turn either way
+        // (the disc can reach beams on both sides of the gap in the turn);
+        // each beam counted once.
+        let turn = TAU / inc;
+        let mut windows =
+            [span(rel - turn), span(rel), span(rel + turn)].map(|(a, b)| (a.max(0), b.min(n - 1)));
+        windows.sort_unstable();
+        let mut next = 0;
+        let mut count = 0;
+        for (a, b) in windows {
+            let a = a.max(next);
+            if a > b {
+                continue;
+            }
+            count += (a..=b)
+                .filter(|&k| self.within(beam(k as usize), x, y, radius))
+                .count();
+            next = b + 1;
+        }
+        count
+    }
+
+    /// Keeps the detections with at least `min_points` returns within
+    /// `radius` of them (order kept; `min_points` 0 keeps all).
+    pub fn retain_supported(
+        &self,
+        detections: &mut Vec<Detection>,
+        radius: f64,
+        min_points: usize,
+    ) {
+        if min_points == 0 {
+            return;
+        }
+        detections.retain(|d| self.support(d.x as f64, d.y as f64, radius) >= min_points);
+    }
+}
+
+/// [`Beams::support`] of a scan of `geometry`.
+pub fn support(geometry: &ScanGeometry, ranges: &[f32], x: f64, y: f64, radius: f64) -> usize {
+    Beams::of(geometry, ranges).support(x, y, radius)
+}
+
+/// [`Beams::retain_supported`] of a scan of `geometry`.
 pub fn retain_supported(
     geometry: &ScanGeometry,
     ranges: &[f32],
@@ -92,10 +154,7 @@ pub fn retain_supported(
     radius: f64,
     min_points: usize,
 ) {
-    if min_points == 0 {
-        return;
-    }
-    detections.retain(|d| support(geometry, ranges, d.x as f64, d.y as f64, radius) >= min_points);
+    Beams::of(geometry, ranges).retain_supported(detections, radius, min_points);
 }
 
 #[cfg(test)]
@@ -107,7 +166,7 @@ mod tests {
             .filter(|&i| {
                 let r = ranges[i] as f64;
                 let a = g.beam_angle(i);
-                r.is_finite() && r > 0.0 && (r * a.cos() - x).hypot(r * a.sin() - y) <= radius
+                r.is_finite() && r >= g.near() && (r * a.cos() - x).hypot(r * a.sin() - y) <= radius
             })
             .count()
     }

@@ -1,7 +1,7 @@
 //! `frog_core::support` over random sensors, scans and detections: the
 //! windowed count equals testing every beam.
 
-use frog_core::support::{retain_supported, support};
+use frog_core::support::{retain_supported, support, Beams};
 use frog_core::{Detection, ScanGeometry};
 use proptest::prelude::*;
 use std::f64::consts::{PI, TAU};
@@ -28,7 +28,7 @@ fn brute(g: &ScanGeometry, ranges: &[f32], x: f64, y: f64, radius: f64) -> usize
         .filter(|&i| {
             let r = ranges[i] as f64;
             let a = g.beam_angle(i);
-            r.is_finite() && r > 0.0 && (r * a.cos() - x).hypot(r * a.sin() - y) <= radius
+            r.is_finite() && r >= g.near() && (r * a.cos() - x).hypot(r * a.sin() - y) <= radius
         })
         .count()
 }
@@ -65,6 +65,26 @@ proptest! {
                 prop_assert_eq!(support(&g, &ranges, px, py, radius), brute(&g, &ranges, px, py, radius), "on beam {} at ({}, {})", i, px, py);
             }
             dets.push(Detection { score: 0.5, x: x as f32, y: y as f32 });
+        }
+        // The same beams listed clockwise (from the last one, negative
+        // increment), and with another `near`: counted the same way.
+        let reversed: Vec<f32> = ranges.iter().rev().copied().collect();
+        let clockwise = Beams {
+            angle_min: g.beam_angle(w - 1),
+            increment: -g.angle_increment(),
+            ranges: &reversed,
+            near: g.near(),
+        };
+        let far_near = Beams { near: 2.0, ..Beams::of(&g, &ranges) };
+        for d in &dets {
+            let (x, y) = (d.x as f64, d.y as f64);
+            prop_assert_eq!(clockwise.support(x, y, radius), brute(&g, &ranges, x, y, radius));
+            let want = (0..w).filter(|&i| {
+                let r = ranges[i] as f64;
+                let a = g.beam_angle(i);
+                r.is_finite() && r >= 2.0 && (r * a.cos() - x).hypot(r * a.sin() - y) <= radius
+            }).count();
+            prop_assert_eq!(far_near.support(x, y, radius), want);
         }
         let mut kept = dets.clone();
         retain_supported(&g, &ranges, &mut kept, radius, 3);

@@ -419,29 +419,67 @@ impl Detector {
             });
         }
         self.infer(ranges)?;
-        self.post_process(ranges, 0)
+        self.post_process(ranges, 0, self.min_support)
+    }
+
+    /// [`Detector::detect`] without the support rule, for callers that
+    /// check support against another scan (the original of a resampled
+    /// window: [`crate::LaserScanDetector`]).
+    pub fn detect_unsupported(&mut self, ranges: &[f32]) -> Result<Vec<Detection>, DetectError> {
+        let w = self.geometry.num_beams();
+        if ranges.len() != w {
+            return Err(DetectError::ScanWidth {
+                found: ranges.len(),
+                expected: w,
+                what: "one scan",
+            });
+        }
+        self.infer(ranges)?;
+        self.post_process(ranges, 0, 0)
     }
 
     /// Detections of `B` scans (`B * W` ranges) in one inference call.
     pub fn detect_batch(&mut self, scans: &[f32]) -> Result<PerScan<Detection>, DetectError> {
+        self.detect_batch_with(scans, self.min_support)
+    }
+
+    /// [`Detector::detect_batch`] without the support rule (see
+    /// [`Detector::detect_unsupported`]).
+    pub fn detect_batch_unsupported(
+        &mut self,
+        scans: &[f32],
+    ) -> Result<PerScan<Detection>, DetectError> {
+        self.detect_batch_with(scans, 0)
+    }
+
+    fn detect_batch_with(
+        &mut self,
+        scans: &[f32],
+        min_support: usize,
+    ) -> Result<PerScan<Detection>, DetectError> {
         self.infer(scans)?;
         let batch = scans.len() / self.geometry.num_beams();
         let w = self.geometry.num_beams();
         let mut per_scan = Vec::with_capacity(batch);
         for b in 0..batch {
-            per_scan.push(self.post_process(&scans[b * w..(b + 1) * w], b)?);
+            per_scan.push(self.post_process(&scans[b * w..(b + 1) * w], b, min_support)?);
         }
         Ok(PerScan::from_scans(per_scan))
     }
 
-    fn post_process(&self, ranges: &[f32], b: usize) -> Result<Vec<Detection>, DetectError> {
+    fn post_process(
+        &self,
+        ranges: &[f32],
+        b: usize,
+        min_support: usize,
+    ) -> Result<Vec<Detection>, DetectError> {
         let mut dets = self.decode(ranges, b)?;
         frog_core::support::retain_supported(
             &self.geometry,
             ranges,
             &mut dets,
             self.geometry.person_radius(),
-            self.min_support,
+            min_support,
         );
         Ok(dets)
     }

@@ -8,6 +8,7 @@
 
 use crate::detector::{DetectError, Detector};
 use frog_core::resample::{ResamplePlan, ScanLayout, ScanLayoutError};
+use frog_core::support::Beams;
 use frog_core::Detection;
 
 /// Layouts remembered at once (one scanner needs one; a stream of ever
@@ -193,13 +194,25 @@ impl LaserScanDetector {
             return Ok(self.detector.detect(ranges)?);
         }
         plan.fill(ranges, &mut self.windows)?;
+        // Support is counted in the scan itself, not in its resampled
+        // windows: a coarse scanner's one return fills several model beams
+        // there (nearest beam), which would support anything.
         let per_window = if plan.windows() == 1 {
-            vec![self.detector.detect(&self.windows)?]
+            vec![self.detector.detect_unsupported(&self.windows)?]
         } else {
-            let batch = self.detector.detect_batch(&self.windows)?;
+            let batch = self.detector.detect_batch_unsupported(&self.windows)?;
             batch.iter().map(<[Detection]>::to_vec).collect()
         };
-        Ok(plan.merge(&per_window, self.detector.nms_distance()))
+        let mut merged = plan.merge(&per_window, self.detector.nms_distance());
+        let g = self.detector.geometry();
+        let scan = Beams {
+            angle_min: layout.angle_min(),
+            increment: layout.increment(),
+            ranges,
+            near: g.near(),
+        };
+        scan.retain_supported(&mut merged, g.person_radius(), self.detector.min_support());
+        Ok(merged)
     }
 }
 

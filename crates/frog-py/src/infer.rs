@@ -47,6 +47,7 @@ pub struct Detector {
     kind: &'static str,
     geometry: frog_core::ScanGeometry,
     threshold: f32,
+    min_support: usize,
     metadata: HashMap<String, String>,
     path: PathBuf,
     library: PathBuf,
@@ -117,6 +118,7 @@ impl Detector {
             kind: inner.kind().name(),
             geometry: *inner.geometry(),
             threshold: inner.score_threshold(),
+            min_support: inner.min_support(),
             metadata: inner.metadata().raw.clone(),
             path: model,
             library,
@@ -138,6 +140,10 @@ impl Detector {
     #[getter]
     fn score_threshold(&self) -> f32 {
         self.threshold
+    }
+    #[getter]
+    fn min_support(&self) -> usize {
+        self.min_support
     }
     #[getter]
     fn metadata(&self) -> HashMap<String, String> {

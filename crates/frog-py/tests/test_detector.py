@@ -76,16 +76,22 @@ def test_ppn_detections_equal_python_decode():
         for a, b in zip(got, supported(x, *want, min_points)):
             np.testing.assert_array_equal(a, b)
     assert len(supported(x, *want, 3)[0]) < len(rows), "the rule drops something here"
+    assert det.min_support == 0 and frog_py.Detector(MODELS / "tiny-ppn.onnx").min_support == 3
 
 
 def test_a_blinded_sensor_gives_no_people():
     """Every beam NaN, +inf or 0: no return supports any detection, whatever
     the network makes of it (the shipped LFE-PPN made 71 of an all-NaN scan
     before the rule)."""
-    blind = np.stack([np.full(720, v, np.float32) for v in (np.nan, np.inf, 0.0)])
-    for model in ("tiny-ppn.onnx", "tiny-peaks.onnx"):
-        rows, idx, num = frog_py.Detector(MODELS / model, score_threshold=0.0).detect(blind)
-        assert list(num) == [0, 0, 0]
+    # Also covered: readings below the sensor's near (0.2 m), which the
+    # network reads as no return (the shipped LFE-PPN scored 1.0 on a scan
+    # of 1e-30 m before such readings stopped counting as support).
+    values = (np.nan, np.inf, 0.0, 1e-30, 0.05, 0.19)
+    blind = np.stack([np.full(720, v, np.float32) for v in values])
+    shipped = MODELS.parents[1] / "models" / "lfe-ppn.onnx"
+    for model in (MODELS / "tiny-ppn.onnx", MODELS / "tiny-peaks.onnx", shipped):
+        rows, idx, num = frog_py.Detector(model, score_threshold=0.0).detect(blind)
+        assert list(num) == [0] * len(values), (model.name, list(num))
 
 
 def test_peaks_detections_equal_python_peaks_with_the_mean_score():

@@ -101,8 +101,9 @@ struct ReplayArgs {
     /// Fewest scan returns within a person's radius of a detection for it
     /// to be kept (a person is annotated where 3 beams end on the legs; 0
     /// keeps every decoded detection).
-    #[arg(long, default_value_t = frog_infer::DEFAULT_MIN_SUPPORT)]
-    min_support: usize,
+    #[arg(long, default_value_t = frog_infer::DEFAULT_MIN_SUPPORT as u64,
+          value_parser = clap::value_parser!(u64).range(0..=1000))]
+    min_support: u64,
 }
 
 #[derive(clap::Args)]
@@ -197,8 +198,9 @@ struct DetectArgs {
     /// Fewest scan returns within a person's radius of a detection for it
     /// to be kept (a person is annotated where 3 beams end on the legs; 0
     /// keeps every decoded detection). Models only (not `legs`).
-    #[arg(long, default_value_t = frog_infer::DEFAULT_MIN_SUPPORT)]
-    min_support: usize,
+    #[arg(long, default_value_t = frog_infer::DEFAULT_MIN_SUPPORT as u64,
+          value_parser = clap::value_parser!(u64).range(0..=1000))]
+    min_support: u64,
 }
 
 /// Set by SIGINT/SIGTERM for the commands that shut down cleanly.
@@ -263,7 +265,7 @@ fn detect(args: DetectArgs, quiet: bool) -> i32 {
         batch: args.batch,
         threads,
         score_threshold: args.score_threshold,
-        min_support: args.min_support,
+        min_support: args.min_support as usize,
     };
     let bar = if quiet {
         ProgressBar::hidden()
@@ -444,7 +446,7 @@ fn replay(args: ReplayArgs, quiet: bool) -> i32 {
         npz: args.npz,
         threads: args.threads,
         score_threshold: args.score_threshold,
-        min_support: args.min_support,
+        min_support: args.min_support as usize,
     };
     if !(1..=64).contains(&request.threads) {
         eprintln!(

@@ -308,3 +308,53 @@ fn replay_and_detect_of_a_bag_apply_the_same_range_limits() {
     assert_eq!(detected, replayed);
     assert_ne!(replayed, unlimited, "the limits changed nothing: vacuous");
 }
+
+/// Support is counted in the scan as the scanner sent it, not in the
+/// model-sized windows it is resampled into (where nearest-beam copies of
+/// one coarse return fill several model beams): every detection of a
+/// coarse full-turn scanner has 3 returns of its own scan within 0.4 m,
+/// and a lone return supports nothing.
+#[test]
+fn support_is_counted_in_the_original_scan() {
+    let coarse = ScanGeometry::new(90, -PI, TAU / 90.0, 0.2, 10.0, 0.4).unwrap();
+    let data = scenes(coarse, 10, 60, 21);
+    let mut any = LaserScanDetector::new(shipped_detector());
+    let inc = coarse.angle_increment();
+    let detect = |any: &mut LaserScanDetector, ranges: &[f32]| {
+        any.detect_laser_scan(
+            coarse.angle_min() as f32,
+            coarse.beam_angle(89) as f32,
+            inc as f32,
+            None,
+            ranges,
+        )
+        .unwrap()
+    };
+    let returns_near = |ranges: &[f32], x: f64, y: f64| {
+        (0..90)
+            .filter(|&i| {
+                let (r, a) = (ranges[i] as f64, coarse.beam_angle(i));
+                r.is_finite() && r >= 0.2 && (r * a.cos() - x).hypot(r * a.sin() - y) <= 0.4
+            })
+            .count()
+    };
+    let mut kept = 0;
+    for ranges in data.scans.chunks(90) {
+        for d in detect(&mut any, ranges) {
+            kept += 1;
+            let n = returns_near(ranges, d.x as f64, d.y as f64);
+            assert!(
+                n >= 3,
+                "a detection at ({}, {}) with {n} returns near it",
+                d.x,
+                d.y
+            );
+        }
+    }
+    assert!(kept > 0, "the coarse scanner still finds people");
+    for r in [1.0f32, 2.0, 5.0] {
+        let mut lone = vec![f32::INFINITY; 90];
+        lone[45] = r;
+        assert_eq!(detect(&mut any, &lone), vec![], "one return at {r} m");
+    }
+}
