@@ -20,6 +20,11 @@ fn geometries() -> impl Strategy<Value = ScanGeometry> {
                 let fov = if full { TAU } else { share * TAU };
                 ScanGeometry::new(w, angle_min, fov / w as f64, 0.1, 12.0, 0.4).ok()
             }),
+        // Full turns whose seam is not one increment: half a beam short to
+        // a beam over (drivers that publish 2π / (count - 1)).
+        (8usize..1500, -0.5f64..1.0, -PI..PI).prop_filter_map("valid", |(w, over, angle_min)| {
+            ScanGeometry::new(w, angle_min, TAU / (w as f64 - over), 0.1, 12.0, 0.4).ok()
+        }),
     ]
 }
 

@@ -410,22 +410,21 @@ impl Detector {
 
     /// Detections of one scan (`W` ranges), by descending score.
     pub fn detect(&mut self, ranges: &[f32]) -> Result<Vec<Detection>, DetectError> {
-        let w = self.geometry.num_beams();
-        if ranges.len() != w {
-            return Err(DetectError::ScanWidth {
-                found: ranges.len(),
-                expected: w,
-                what: "one scan",
-            });
-        }
-        self.infer(ranges)?;
-        self.post_process(ranges, 0, self.min_support)
+        self.detect_with(ranges, self.min_support)
     }
 
     /// [`Detector::detect`] without the support rule, for callers that
     /// check support against another scan (the original of a resampled
     /// window: [`crate::LaserScanDetector`]).
     pub fn detect_unsupported(&mut self, ranges: &[f32]) -> Result<Vec<Detection>, DetectError> {
+        self.detect_with(ranges, 0)
+    }
+
+    fn detect_with(
+        &mut self,
+        ranges: &[f32],
+        min_support: usize,
+    ) -> Result<Vec<Detection>, DetectError> {
         let w = self.geometry.num_beams();
         if ranges.len() != w {
             return Err(DetectError::ScanWidth {
@@ -435,7 +434,7 @@ impl Detector {
             });
         }
         self.infer(ranges)?;
-        self.post_process(ranges, 0, 0)
+        self.post_process(ranges, 0, min_support)
     }
 
     /// Detections of `B` scans (`B * W` ranges) in one inference call.

@@ -30,6 +30,8 @@ fn frog_py(m: &Bound<'_, PyModule>) -> PyResult<()> {
     // NumPy's C API is looked up on first use; looked up while a Ctrl-C is
     // pending (the first call returning arrays, after long work without
     // the GIL), the lookup fails and the numpy crate panics. Once, here.
+    // (NumPy imported first: a missing or broken one is an ImportError.)
+    m.py().import("numpy")?;
     numpy::PyArray1::<f32>::zeros(m.py(), 0, false);
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     // Benchmarks refuse to report numbers of an unoptimised build.

@@ -44,13 +44,13 @@ def test_rust_inference_equals_python_onnxruntime(model, batch):
 
 def supported(x, rows, idx, num, min_points, radius=0.4):
     """The support rule by brute force: keep a detection when at least
-    ``min_points`` finite, positive returns of its scan lie within
+    ``min_points`` finite returns (at least ``near``) of its scan lie within
     ``radius`` of it (every beam tested)."""
     angles = G.angle_min + np.arange(G.num_beams) * G.angle_increment
     keep = np.zeros(len(rows), bool)
     for s in range(len(num)):
         r = x[s].astype(np.float64)
-        ok = np.isfinite(r) & (r > 0)
+        ok = np.isfinite(r) & (r >= G.near)
         px, py = r[ok] * np.cos(angles[ok]), r[ok] * np.sin(angles[ok])
         for k in range(idx[s], idx[s] + num[s]):
             d = np.hypot(px - float(rows[k, 1]), py - float(rows[k, 2]))

@@ -84,10 +84,14 @@ def test_ctrl_c_during_long_work_is_a_keyboard_interrupt():
 
     script = (
         "import frog_py, sys\n"
+        "import time\n"
         "g = frog_py.ScanGeometry(1, fov=0.01, near=0.1, far=10, person_radius=0.4)\n"
+        # Long enough on any machine: about 3 s at this machine's speed.
+        "t = time.perf_counter(); frog_py.simulate(20_000, geometry=g); t = time.perf_counter() - t\n"
+        "n = min(10_000_000, max(20_000, int(20_000 * 3.0 / max(t, 1e-6))))\n"
         "print('ready', flush=True)\n"
         "try:\n"
-        "    frog_py.simulate(100_000, geometry=g)\n"
+        "    frog_py.simulate(n, geometry=g)\n"
         "    print('finished')\n"
         "except KeyboardInterrupt:\n"
         "    print('interrupted')\n"

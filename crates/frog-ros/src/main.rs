@@ -57,7 +57,8 @@ Parameters (-p name:=value):
   person_radius    NMS distance / 2 and marker radius (default: the model's)
   reliable_scan    subscribe reliable instead of best effort (false)
   intra_threads    ONNX Runtime threads (1)
-  min_support      fewest scan returns within person_radius of a detection (3; 0: all kept)
+  min_support      fewest scan returns (at or beyond the model's near) within the model's
+                   person radius of a detection (3; 0: all kept)
   output_frame     publish in this frame (default: the scan's own)
   laser_x, laser_y, laser_yaw  the laser's pose in output_frame (0; FROG: laser_x 0.22)
   queue_size       scans waiting at most; beyond, the oldest is dropped (2)
