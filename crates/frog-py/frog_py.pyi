@@ -356,6 +356,26 @@ def simulate(
             1..=100_000, ``val_fraction`` or ``touching_legs`` outside [0, 1].
     """
 
+def support(
+    scans: F32,
+    det: F32,
+    det_idx: IntArray,
+    det_num: IntArray,
+    geometry: ScanGeometry | None = None,
+    radius: float | None = None,
+) -> npt.NDArray[np.int64]:
+    """Per detection row (``det`` rows ``score, x, y``, scan ``s`` owning
+    rows ``det_idx[s] : det_idx[s] + det_num[s]``), how many returns of its
+    scan (``scans`` ``(B, W)`` ranges; finite, at least ``near``) lie within
+    ``radius`` metres of it (default: the geometry's person radius): the
+    support rule of ``Detector(min_support=...)``. Rows in their given
+    order (0 for a row no scan names). The GIL is released.
+
+    Raises:
+        ValueError: shapes that disagree, idx/num out of bounds or
+            overlapping, a negative or non-finite ``radius``.
+    """
+
 def segmentation_labels(
     scans: F32,
     circles: F32,

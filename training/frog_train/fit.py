@@ -178,12 +178,31 @@ def _targets(config: FitConfig, batch: frog_data.Batch, geometry, grid, device) 
     return torch.from_numpy(t).to(device)
 
 
+MIN_SUPPORT = 3
+"""The detector's support rule (``frog_py.Detector``'s default
+``min_support``): validation scores what the shipped detector keeps."""
+
+
 def detections(kind: str, outputs: np.ndarray, scans: np.ndarray, geometry, grid):
     """Scored detections ``(rows, idx, num)`` from network outputs that are
-    already probabilities (the exported graph's outputs)."""
+    already probabilities (the exported graph's outputs), as the detector
+    keeps them: decoded (or LFE-Peaks), then with support."""
     if kind == "lfe-ppn":
-        return grid.decode(outputs, threshold=0.01)
-    return frog_py.peaks(scans, outputs, geometry, score="mean")
+        rows, idx, num = grid.decode(outputs, threshold=0.01)
+    else:
+        rows, idx, num = frog_py.peaks(scans, outputs, geometry, score="mean")
+    return supported(scans, rows, idx, num, geometry)
+
+
+def supported(scans, rows, idx, num, geometry, min_support: int = MIN_SUPPORT):
+    """The detections with at least ``min_support`` returns of their scan
+    within the person radius (``frog_py.support``), scans in order."""
+    scans = np.ascontiguousarray(scans, dtype=np.float32).reshape(len(num), -1)
+    keep = frog_py.support(scans, rows, idx, num, geometry) >= min_support
+    kept_num = np.array([keep[i : i + n].sum() for i, n in zip(idx, num)], dtype=np.int64)
+    kept_idx = np.concatenate([[0], np.cumsum(kept_num)[:-1]]).astype(np.int64)
+    order = np.concatenate([np.arange(i, i + n) for i, n in zip(idx, num)] + [np.zeros(0, np.int64)]).astype(np.int64)
+    return rows[order][keep[order]], kept_idx, kept_num
 
 
 def validation_range(geometry, simulated: bool = True) -> float:

@@ -314,11 +314,10 @@ def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):
     with pytest.raises(SystemExit, match="only LFE-PPN"):
         build_model(FitConfig(model="lfe-peaks", input_features=2), geometry)
     # fit --init: the starting weights are validated first (epoch 0), as
-    # the exported model scores them (decoded as SPEC 6 says: training's
-    # validation has no support rule, so neither does the detector here).
+    # the exported model's detector scores them (support rule included).
     tuned = fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "tuned"), "init": str(onnx_path), "lr": 1e-9}))
     assert [h["epoch"] for h in tuned["history"]] == [0, 1]
-    det = frog_py.Detector(onnx_path, score_threshold=0.01, min_support=0)
+    det = frog_py.Detector(onnx_path, score_threshold=0.01)
     val = frog_py.simulate(config.val_scans, seed=config.val_seed, scene_length=50, val_fraction=0.0)
     r = frog_py.evaluate(val["circles"], val["circle_idx"], val["circle_num"], *det.detect(val["scans"]))
     assert r["ground_truth"] > 0 and np.isfinite(r["mean"]["ap"])

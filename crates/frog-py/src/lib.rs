@@ -22,6 +22,7 @@ mod io;
 mod peaks;
 mod ppn;
 mod sim;
+mod support;
 
 use pyo3::prelude::*;
 
@@ -50,6 +51,7 @@ fn frog_py(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(infer::legs, m)?)?;
     m.add_function(wrap_pyfunction!(geometry::normalize, m)?)?;
     m.add_function(wrap_pyfunction!(peaks::peaks, m)?)?;
+    m.add_function(wrap_pyfunction!(support::support, m)?)?;
     m.add_function(wrap_pyfunction!(peaks::find_peaks, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate::evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(io::read_dataset, m)?)?;

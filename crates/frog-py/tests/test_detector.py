@@ -79,6 +79,28 @@ def test_ppn_detections_equal_python_decode():
     assert det.min_support == 0 and frog_py.Detector(MODELS / "tiny-ppn.onnx").min_support == 3
 
 
+def test_support_counts_equal_every_beam_and_refuse_bad_input():
+    x = scans(9, seed=3)
+    rows, idx, num = frog_py.AnchorGrid(G).decode(onnx_outputs("tiny-ppn.onnx", x), threshold=0.05)
+    counts = frog_py.support(x, rows, idx, num, G)
+    assert counts.dtype == np.int64 and counts.shape == (len(rows),)
+    angles = G.angle_min + np.arange(720) * G.angle_increment
+    for s in range(len(num)):
+        r = x[s].astype(np.float64)
+        ok = np.isfinite(r) & (r >= G.near)
+        px, py = r[ok] * np.cos(angles[ok]), r[ok] * np.sin(angles[ok])
+        for k in range(idx[s], idx[s] + num[s]):
+            want = (np.hypot(px - float(rows[k, 1]), py - float(rows[k, 2])) <= 0.4).sum()
+            assert counts[k] == want
+    assert (frog_py.support(x, rows, idx, num, G, radius=0.0) <= 1).all()
+    with pytest.raises(ValueError, match="radius"):
+        frog_py.support(x, rows, idx, num, G, radius=-1.0)
+    with pytest.raises(ValueError, match="describe 9 scans but `scans` has 8"):
+        frog_py.support(x[:8], rows, idx, num, G)
+    with pytest.raises(ValueError, match="det_idx"):
+        frog_py.support(x, rows[:1], idx, num, G)
+
+
 def test_a_blinded_sensor_gives_no_people():
     """Every beam NaN, +inf or 0: no return supports any detection, whatever
     the network makes of it (the shipped LFE-PPN made 71 of an all-NaN scan

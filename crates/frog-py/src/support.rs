@@ -1,0 +1,64 @@
+//! `frog_py.support`, over `frog_core::support`.
+
+use crate::arrays::{self, value_error};
+use crate::geometry::{resolve, ScanGeometry};
+use numpy::PyArrayDyn;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+/// Per detection row, the returns of its scan within `radius` of it.
+#[pyfunction]
+#[pyo3(signature = (scans, det, det_idx, det_num, geometry=None, radius=None))]
+pub fn support<'py>(
+    py: Python<'py>,
+    scans: &Bound<'py, PyAny>,
+    det: &Bound<'py, PyAny>,
+    det_idx: &Bound<'py, PyAny>,
+    det_num: &Bound<'py, PyAny>,
+    geometry: Option<&ScanGeometry>,
+    radius: Option<f64>,
+) -> PyResult<Bound<'py, PyArrayDyn<i64>>> {
+    let ranges = arrays::float32(scans, "scans")?;
+    arrays::expect_ndim("scans", &ranges.shape, &[2], "(B, W)")?;
+    let (b, w) = (ranges.shape[0], ranges.shape[1]);
+    let g = resolve(geometry, w)?;
+    if g.num_beams() != w {
+        return Err(PyValueError::new_err(format!(
+            "`scans` has {w} beams, the geometry {}",
+            g.num_beams()
+        )));
+    }
+    let radius = radius.unwrap_or(g.person_radius());
+    if !(radius.is_finite() && radius >= 0.0) {
+        return Err(PyValueError::new_err(format!(
+            "`radius` = {radius}: expected metres >= 0"
+        )));
+    }
+    let rows = arrays::detections(det, "det")?;
+    let idx = arrays::indices(det_idx, "det_idx")?;
+    let num = arrays::indices(det_num, "det_num")?;
+    // The readers' checks (lengths, bounds), with the arguments named.
+    frog_core::PerScan::from_idx_num(rows.clone(), &idx, &num)
+        .map_err(|e| PyValueError::new_err(format!("det_idx/det_num: {e}")))?;
+    if idx.len() != b {
+        return Err(value_error(format!(
+            "`det_idx`/`det_num` describe {} scans but `scans` has {b}",
+            idx.len()
+        )));
+    }
+    let r = ranges.data();
+    // Counts in the rows' own order (a row no scan names supports 0).
+    let counts: Vec<i64> = py.detach(|| {
+        let mut counts = vec![0i64; rows.len()];
+        for s in 0..b {
+            let beams = frog_core::support::Beams::of(&g, &r[s * w..(s + 1) * w]);
+            for k in idx[s] as usize..(idx[s] + num[s]) as usize {
+                let d = rows[k];
+                counts[k] = beams.support(d.x as f64, d.y as f64, radius) as i64;
+            }
+        }
+        counts
+    });
+    let n = counts.len();
+    arrays::output(py, &[n], counts)
+}
