@@ -93,6 +93,12 @@ impl<'a> Beams<'a> {
         // Beam position of the detection's direction, within one turn after
         // the first beam.
         let rel = wrap_angle(y.atan2(x) - first_angle).rem_euclid(TAU) / inc;
+        // A window as wide as the scan (or beyond what integers hold, for
+        // increments of no real scanner): every beam.
+        let reach = half / inc;
+        if !(rel.is_finite() && reach.is_finite()) || 2.0 * reach + 3.0 >= w as f64 {
+            return all();
+        }
         let span = |centre: f64| {
             (
                 (centre - half / inc).floor() as i64 - 1,
@@ -200,6 +206,21 @@ mod tests {
         assert_eq!(dets[0].x, 3.0);
         retain_supported(&g, &blind, &mut dets, 0.4, 0);
         assert_eq!(dets.len(), 1, "0 keeps everything");
+    }
+
+    #[test]
+    fn beams_of_no_real_scanner_are_all_tested() {
+        // A denormal increment (fuzzing found it): the window's width in
+        // beams overflows; every beam is tested instead.
+        let mut ranges = vec![-1e-12f32; 67];
+        ranges[58] = 5.86e19;
+        let beams = Beams {
+            angle_min: 1.39e-308,
+            increment: 2.12e-314,
+            ranges: &ranges,
+            near: 0.1,
+        };
+        assert_eq!(beams.support(7.665e20, 130960.0, 7.44e20), 1);
     }
 
     #[test]
