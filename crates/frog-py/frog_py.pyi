@@ -372,9 +372,15 @@ def support(
     order (0 for a row no scan names). The GIL is released.
 
     Raises:
+        TypeError: arrays that are not float32 (``scans``, ``det``) or
+            integers (``det_idx``, ``det_num``).
         ValueError: shapes that disagree, idx/num out of bounds or
             overlapping, a negative or non-finite ``radius``.
     """
+
+DEFAULT_MIN_SUPPORT: int
+"""``Detector``'s default ``min_support`` (3: the beams a person needs to
+be annotated)."""
 
 def segmentation_labels(
     scans: F32,

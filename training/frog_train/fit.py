@@ -178,7 +178,7 @@ def _targets(config: FitConfig, batch: frog_data.Batch, geometry, grid, device) 
     return torch.from_numpy(t).to(device)
 
 
-MIN_SUPPORT = 3
+MIN_SUPPORT = frog_py.DEFAULT_MIN_SUPPORT
 """The detector's support rule (``frog_py.Detector``'s default
 ``min_support``): validation scores what the shipped detector keeps."""
 
@@ -197,10 +197,10 @@ def detections(kind: str, outputs: np.ndarray, scans: np.ndarray, geometry, grid
 def supported(scans, rows, idx, num, geometry, min_support: int = MIN_SUPPORT):
     """The detections with at least ``min_support`` returns of their scan
     within the person radius (``frog_py.support``), scans in order."""
-    scans = np.ascontiguousarray(scans, dtype=np.float32).reshape(len(num), -1)
+    scans = np.ascontiguousarray(scans, dtype=np.float32)
     keep = frog_py.support(scans, rows, idx, num, geometry) >= min_support
     kept_num = np.array([keep[i : i + n].sum() for i, n in zip(idx, num)], dtype=np.int64)
-    kept_idx = np.concatenate([[0], np.cumsum(kept_num)[:-1]]).astype(np.int64)
+    kept_idx = (np.cumsum(kept_num) - kept_num).astype(np.int64)
     order = np.concatenate([np.arange(i, i + n) for i, n in zip(idx, num)] + [np.zeros(0, np.int64)]).astype(np.int64)
     return rows[order][keep[order]], kept_idx, kept_num
 

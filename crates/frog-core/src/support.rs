@@ -56,15 +56,18 @@ impl<'a> Beams<'a> {
     pub fn support(&self, x: f64, y: f64, radius: f64) -> usize {
         let w = self.ranges.len();
         let distance = x.hypot(y);
-        if !(radius >= 0.0)
-            || !distance.is_finite()
-            || w == 0
-            || !self.increment.is_finite()
-            || self.increment == 0.0
-        {
+        if !(radius >= 0.0) || w == 0 || !self.increment.is_finite() || self.increment == 0.0 {
             return 0;
         }
         let all = || (0..w).filter(|&i| self.within(i, x, y, radius)).count();
+        // An infinite disc holds every return; a detection at infinity
+        // (or NaN) none.
+        if radius == f64::INFINITY {
+            return all();
+        }
+        if !distance.is_finite() {
+            return 0;
+        }
         // The disc holds the sensor, the scan is tiny, or its beams are
         // not one scanner's turn (overlapping by more than half a beam, an
         // increment of a turn, an angle far outside any turn): every beam.
@@ -96,7 +99,7 @@ impl<'a> Beams<'a> {
         // A window as wide as the scan (or beyond what integers hold, for
         // increments of no real scanner): every beam.
         let reach = half / inc;
-        if !(rel.is_finite() && reach.is_finite()) || 2.0 * reach + 3.0 >= w as f64 {
+        if !(rel.is_finite() && reach.is_finite()) || 2.0 * reach + 3.0 >= w as f64 || rel > 1e15 {
             return all();
         }
         let span = |centre: f64| {
@@ -206,6 +209,22 @@ mod tests {
         assert_eq!(dets[0].x, 3.0);
         retain_supported(&g, &blind, &mut dets, 0.4, 0);
         assert_eq!(dets.len(), 1, "0 keeps everything");
+    }
+
+    #[test]
+    fn far_windows_and_infinite_discs_do_not_overflow() {
+        let ranges = [2.0f32; 8];
+        let tiny = Beams {
+            angle_min: 0.0,
+            increment: 1e-300,
+            ranges: &ranges,
+            near: 0.1,
+        };
+        assert_eq!(tiny.support(1.0, 1.0, 0.0), 0);
+        let frog = ScanGeometry::frog();
+        let wall = vec![3.0f32; 720];
+        assert_eq!(support(&frog, &wall, 1.5e308, 1.5e308, f64::INFINITY), 720);
+        assert_eq!(support(&frog, &wall, f64::INFINITY, 0.0, 1.0), 0);
     }
 
     #[test]

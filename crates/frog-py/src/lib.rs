@@ -35,6 +35,7 @@ fn frog_py(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.py().import("numpy")?;
     numpy::PyArray1::<f32>::zeros(m.py(), 0, false);
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("DEFAULT_MIN_SUPPORT", frog_infer::DEFAULT_MIN_SUPPORT)?;
     // Benchmarks refuse to report numbers of an unoptimised build.
     m.add(
         "__build__",

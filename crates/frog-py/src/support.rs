@@ -22,12 +22,6 @@ pub fn support<'py>(
     arrays::expect_ndim("scans", &ranges.shape, &[2], "(B, W)")?;
     let (b, w) = (ranges.shape[0], ranges.shape[1]);
     let g = resolve(geometry, w)?;
-    if g.num_beams() != w {
-        return Err(PyValueError::new_err(format!(
-            "`scans` has {w} beams, the geometry {}",
-            g.num_beams()
-        )));
-    }
     let radius = radius.unwrap_or(g.person_radius());
     if !(radius.is_finite() && radius >= 0.0) {
         return Err(PyValueError::new_err(format!(
@@ -35,30 +29,27 @@ pub fn support<'py>(
         )));
     }
     let rows = arrays::detections(det, "det")?;
+    let n = rows.len();
     let idx = arrays::indices(det_idx, "det_idx")?;
-    let num = arrays::indices(det_num, "det_num")?;
-    // The readers' checks (lengths, bounds), with the arguments named.
-    frog_core::PerScan::from_idx_num(rows.clone(), &idx, &num)
-        .map_err(|e| PyValueError::new_err(format!("det_idx/det_num: {e}")))?;
-    if idx.len() != b {
+    // The readers' checks (lengths, bounds, overlaps), arguments named.
+    let per_scan = arrays::per_scan(rows, det_idx, det_num, "det")?;
+    if per_scan.num_scans() != b {
         return Err(value_error(format!(
             "`det_idx`/`det_num` describe {} scans but `scans` has {b}",
-            idx.len()
+            per_scan.num_scans()
         )));
     }
     let r = ranges.data();
     // Counts in the rows' own order (a row no scan names supports 0).
     let counts: Vec<i64> = py.detach(|| {
-        let mut counts = vec![0i64; rows.len()];
-        for s in 0..b {
+        let mut counts = vec![0i64; n];
+        for (s, scan) in per_scan.iter().enumerate() {
             let beams = frog_core::support::Beams::of(&g, &r[s * w..(s + 1) * w]);
-            for k in idx[s] as usize..(idx[s] + num[s]) as usize {
-                let d = rows[k];
-                counts[k] = beams.support(d.x as f64, d.y as f64, radius) as i64;
+            for (k, d) in scan.iter().enumerate() {
+                counts[idx[s] as usize + k] = beams.support(d.x as f64, d.y as f64, radius) as i64;
             }
         }
         counts
     });
-    let n = counts.len();
     arrays::output(py, &[n], counts)
 }
