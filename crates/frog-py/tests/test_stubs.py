@@ -21,6 +21,9 @@ def stub_items():
     for node in tree.body:
         if isinstance(node, ast.FunctionDef):
             yield node.name, None, params(node)
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and not node.target.id.startswith("_"):
+            # A module constant (`NAME: int`).
+            yield node.target.id, None, None
         elif isinstance(node, ast.ClassDef) and node.name not in TYPING_ONLY:
             yield node.name, None, None
             for item in node.body:
