@@ -245,6 +245,12 @@ impl<T> PerScan<T> {
         &self.count
     }
 
+    /// Where each scan's items start in the flat array (`idx` of the
+    /// dataset layout).
+    pub fn starts(&self) -> &[usize] {
+        &self.start
+    }
+
     /// Keeps only the scans for which `keep(scan_index)` is true, in order.
     pub fn select_scans(&self, mut keep: impl FnMut(usize) -> bool) -> Self
     where

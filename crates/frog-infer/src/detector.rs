@@ -94,6 +94,9 @@ pub struct DetectorOptions {
 /// [`DetectorOptions::min_support`]'s default: the annotation rule's beams.
 pub const DEFAULT_MIN_SUPPORT: usize = 3;
 
+/// The largest `min_support` the command line and the node take.
+pub const MAX_MIN_SUPPORT: usize = 1000;
+
 impl Default for DetectorOptions {
     fn default() -> Self {
         Self {

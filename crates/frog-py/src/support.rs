@@ -30,7 +30,6 @@ pub fn support<'py>(
     }
     let rows = arrays::detections(det, "det")?;
     let n = rows.len();
-    let idx = arrays::indices(det_idx, "det_idx")?;
     // The readers' checks (lengths, bounds, overlaps), arguments named.
     let per_scan = arrays::per_scan(rows, det_idx, det_num, "det")?;
     if per_scan.num_scans() != b {
@@ -46,7 +45,8 @@ pub fn support<'py>(
         for (s, scan) in per_scan.iter().enumerate() {
             let beams = frog_core::support::Beams::of(&g, &r[s * w..(s + 1) * w]);
             for (k, d) in scan.iter().enumerate() {
-                counts[idx[s] as usize + k] = beams.support(d.x as f64, d.y as f64, radius) as i64;
+                counts[per_scan.starts()[s] + k] =
+                    beams.support(d.x as f64, d.y as f64, radius) as i64;
             }
         }
         counts

@@ -103,7 +103,7 @@ struct ReplayArgs {
     /// to be kept (a person is annotated where 3 beams end on the legs; 0
     /// keeps every decoded detection).
     #[arg(long, default_value_t = frog_infer::DEFAULT_MIN_SUPPORT as u64,
-          value_parser = clap::value_parser!(u64).range(0..=1000))]
+          value_parser = clap::value_parser!(u64).range(0..=frog_infer::MAX_MIN_SUPPORT as u64))]
     min_support: u64,
 }
 
@@ -200,7 +200,7 @@ struct DetectArgs {
     /// to be kept (a person is annotated where 3 beams end on the legs; 0
     /// keeps every decoded detection). Models only (not `legs`).
     #[arg(long, default_value_t = frog_infer::DEFAULT_MIN_SUPPORT as u64,
-          value_parser = clap::value_parser!(u64).range(0..=1000))]
+          value_parser = clap::value_parser!(u64).range(0..=frog_infer::MAX_MIN_SUPPORT as u64))]
     min_support: u64,
 }
 

@@ -175,7 +175,11 @@ impl NodeConfig {
                 .integer("intra_threads", 1..=64, "1 to 64 threads")?
                 .unwrap_or(1) as usize,
             min_support: p
-                .integer("min_support", 0..=1000, "0 to 1000 returns")?
+                .integer(
+                    "min_support",
+                    0..=frog_infer::MAX_MIN_SUPPORT as i64,
+                    "0 to 1000 returns",
+                )?
                 .unwrap_or(frog_infer::DEFAULT_MIN_SUPPORT as i64)
                 as usize,
             output_frame,
