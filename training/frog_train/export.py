@@ -78,7 +78,8 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
         "person_radius": repr(g["person_radius"]),
         "score_threshold": repr(float(threshold)),
         "training_data": f"{data}; seed {config.seed}; {state['epoch']} epochs of {config.epoch_scans} scans"
-        + (f"; fine-tuned from {Path(config.init).name}" if config.init else ""),
+        + (f"; fine-tuned from {Path(config.init).name}" if config.init else "")
+        + (f"; weights averaged (EMA, decay {config.ema:g} per step)" if config.ema > 0.0 else ""),
         "validation": json.dumps(best) if best else "{}",
         "producer": "frog_train export",
         "input_features": str(config.input_features),

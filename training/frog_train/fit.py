@@ -14,6 +14,7 @@ own scenes or its share of a file's scans; rank 0 validates and writes.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -92,6 +93,13 @@ class FitConfig:
     BCE + Dice, which sharpens them into a tighter positive region (see
     ``losses.ppn_loss``; the shipped LFE-PPN's last fine-tuning). The
     regression, and the positive anchors it trains on, stay the paper's."""
+    ema: float = 0.0
+    """Decay per optimiser step of an exponential moving average of the
+    weights (parameters and batch-norm statistics), e.g. 0.998; 0: none.
+    With it, validation, ``best.pt`` (and so ``export``) hold the average,
+    and ``last.pt`` both, so a resumed run keeps averaging. The average
+    follows the raw weights faster at first (``min(ema, (1 + t) / (10 + t))``
+    after ``t`` steps of this run), so it never holds much of the start."""
     init: str = ""
     """Start from these weights (a ``.pt`` checkpoint or an exported
     ``.onnx`` model, e.g. a shipped one) instead of random ones: fine-tuning."""
@@ -516,6 +524,41 @@ def _save(path: Path, state: dict) -> None:
     os.replace(tmp, path)
 
 
+class WeightAverage:
+    """An exponential moving average of a model's weights: a copy of the
+    network whose floating-point tensors (parameters and batch-norm
+    statistics) move towards the trained ones after every optimiser step;
+    integer buffers (batch counters) are copied. Averaging smooths the
+    epoch-to-epoch noise of small-batch training (validation of one run
+    moves by 0.03-0.06 mAP from epoch to epoch here), at no cost to the
+    trained weights themselves."""
+
+    def __init__(self, model: torch.nn.Module, decay: float, steps: int = 0):
+        if not 0.0 < decay < 1.0:
+            raise SystemExit(f"--ema {decay}: expected a decay in (0, 1), e.g. 0.998 (0: no average)")
+        self.decay = decay
+        self.steps = steps
+        self.model = copy.deepcopy(model)
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+
+    def rate(self) -> float:
+        """This step's decay: the warm-up keeps the start from lingering."""
+        return min(self.decay, (1.0 + self.steps) / (10.0 + self.steps))
+
+    @torch.no_grad()
+    def update(self, model: torch.nn.Module) -> None:
+        decay = self.rate()
+        trained = model.state_dict()
+        for name, value in self.model.state_dict().items():
+            source = trained[name]
+            if value.is_floating_point():
+                value.mul_(decay).add_(source.detach(), alpha=1.0 - decay)
+            else:
+                value.copy_(source)
+        self.steps += 1
+
+
 def fit(config: FitConfig, resume: bool = False) -> dict:
     # Before any data is drawn or weights loaded.
     if config.objectness_target not in OBJECTNESS_TARGETS:
@@ -526,6 +569,8 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         raise SystemExit(f"--touching-legs {config.touching_legs}: expected a share of people in [0, 1]")
     if config.touching_legs > 0.0 and config.data != ["sim"]:
         raise SystemExit(f"--touching-legs {config.touching_legs}: only simulated training scenes (--data sim) are drawn; files are what they are")
+    if config.ema != 0.0 and not 0.0 < config.ema < 1.0:
+        raise SystemExit(f"--ema {config.ema}: expected a decay in (0, 1), e.g. 0.998 (0: no average)")
     if not config.objectness_range_reference >= 0:
         raise SystemExit(f"--objectness-range-reference {config.objectness_range_reference}: expected metres >= 0 (0: unweighted)")
     world = int(os.environ.get("WORLD_SIZE", 1))
@@ -564,6 +609,7 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     scheduler = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=config.lr_decay)
     state = {"epoch": 0, "batch": 0, "best_map": -1.0, "best_epoch": -1, "history": [], "stopped": False}
+    resumed_average = None
     last = out / "last.pt"
     if resume:
         if not last.exists():
@@ -591,11 +637,22 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         if "torch_rng" in saved:
             torch.set_rng_state(saved["torch_rng"])
         state = saved["state"]
+        resumed_average = saved.get("ema")
         if state.get("stopped"):
             print(f"the run in {last} stopped early at epoch {state['epoch']}: nothing to resume", flush=True)
             return state
         if lead:
             print(f"resuming at epoch {state['epoch'] + 1}, batch {state['batch']}", flush=True)
+    # Copied before SyncBatchNorm's conversion: the average is a plain
+    # network (the same state-dict names), validated and saved on its own.
+    average = None
+    if config.ema > 0.0:
+        average = WeightAverage(model, config.ema)
+        if resumed_average is not None:
+            average.model.load_state_dict(resumed_average["model"])
+            average.steps = int(resumed_average["steps"])
+        elif resume and lead:
+            print(f"--resume: the run in {last} kept no weight average; it starts from the current weights", flush=True)
     if world > 1 and device.type == "cuda":
         # One batch-norm statistic across GPUs, as one big batch would give
         # (SyncBatchNorm is CUDA-only; CPU ranks keep their own statistics).
@@ -612,12 +669,22 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
     if config.model == "lfe-ppn" and config.objectness_range_reference > 0:
         positive_weight = torch.from_numpy(grid.anchor_distances() / config.objectness_range_reference).float().to(device)
 
-    def checkpoint(path: Path) -> None:
+    def validated() -> torch.nn.Module:
+        """The network validation scores and best.pt keeps."""
+        return average.model if average is not None else model
+
+    def checkpoint(path: Path, best: bool = False) -> None:
         if lead:
+            extra = {}
+            if average is not None and not best:
+                extra["ema"] = {"model": average.model.state_dict(), "steps": average.steps}
             _save(
                 path,
                 {
-                    "model": model.state_dict(),
+                    # best.pt: the validated weights (the average, with --ema),
+                    # what export and --init read; last.pt: the trained ones.
+                    "model": (validated() if best else model).state_dict(),
+                    **extra,
                     "optimizer": optimizer.state_dict(),
                     "scheduler": scheduler.state_dict(),
                     "state": state,
@@ -631,12 +698,12 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         # The starting weights are the first candidate: fine-tuning that
         # never beats them leaves them as best.pt, and patience counts
         # from them.
-        metrics = validate(model, config, geometry, grid, *val, device)
+        metrics = validate(validated(), config, geometry, grid, *val, device)
         metrics.update(epoch=0, loss=None, scans_per_s=None, lr=optimizer.param_groups[0]["lr"], init=str(config.init))
         state["history"].append(metrics)
         state["best_map"] = 0.0 if math.isnan(metrics["map"]) else metrics["map"]
         state["best_epoch"] = 0
-        checkpoint(out / "best.pt")
+        checkpoint(out / "best.pt", best=True)
         (out / "history.json").write_text(json.dumps(state["history"], indent=1))
         print(f"epoch 0 (--init {config.init}): val mAP {metrics['map']:.4f} (AP@0.5 {metrics['ap_05']:.4f})", flush=True)
     while state["epoch"] < config.epochs:
@@ -660,6 +727,8 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
+            if average is not None:
+                average.update(model)
             losses.append(float(loss.detach()))
             seen += len(batch.scans)
             state["batch"] = k + 1
@@ -683,7 +752,7 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         # On the device: NCCL has no CPU tensors.
         stop = torch.zeros(1, device=device)
         if lead:
-            metrics = validate(model, config, geometry, grid, *val, device)
+            metrics = validate(validated(), config, geometry, grid, *val, device)
             metrics.update(
                 epoch=epoch + 1,
                 loss=float(np.mean(losses)) if losses else math.nan,
@@ -697,7 +766,7 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
             improved = state["best_epoch"] < 0 or metrics["map"] > state["best_map"]
             if improved:
                 state["best_map"], state["best_epoch"] = metrics["map"], epoch + 1
-                checkpoint(out / "best.pt")
+                checkpoint(out / "best.pt", best=True)
             checkpoint(last)
             (out / "history.json").write_text(json.dumps(state["history"], indent=1))
             print(

@@ -499,3 +499,50 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(tmp_path):
     with pytest.raises(SystemExit, match="not a frog_train checkpoint"):
         export(junk, tmp_path / "x.onnx")
     assert not (tmp_path / "x.onnx").exists()
+
+
+def test_weight_average_is_what_validation_and_best_pt_see_and_survives_resume(monkeypatch, tmp_path):
+    from frog_train import fit as fit_module
+    from frog_train.fit import WeightAverage
+
+    # The average: warm-up rate, floating tensors averaged, counters copied.
+    a = torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.BatchNorm1d(2))
+    average = WeightAverage(a, 0.9)
+    assert average.rate() == pytest.approx(0.1) and WeightAverage(a, 0.9, steps=1000).rate() == 0.9
+    before = average.model[0].weight.clone()
+    with torch.no_grad():
+        a[0].weight.add_(1.0)
+        a[1].num_batches_tracked.fill_(7)
+    average.update(a)
+    np.testing.assert_allclose(average.model[0].weight.numpy(), (before + 0.9).numpy(), rtol=1e-6)
+    assert int(average.model[1].num_batches_tracked) == 7 and average.steps == 1
+    assert not any(p.requires_grad for p in average.model.parameters())
+    for bad in (1.0, -0.5, 1.5):
+        with pytest.raises(SystemExit, match="--ema"):
+            WeightAverage(a, bad)
+
+    validated = []
+    real = fit_module.validate
+    monkeypatch.setattr(fit_module, "validate", lambda model, *a, **k: validated.append(model) or real(model, *a, **k))
+    small = dict(epoch_scans=64, val_scans=16, batch_size=16, threads=1, channels=(8, 16, 16), max_batches=2)
+    config = FitConfig(out=str(tmp_path / "ema"), epochs=1, ema=0.99, **small)
+    fit(config)
+    last = torch.load(tmp_path / "ema" / "last.pt", weights_only=True)
+    best = torch.load(tmp_path / "ema" / "best.pt", weights_only=True)
+    assert last["ema"]["steps"] == 2 and "ema" not in best
+    key = "lfe.block1.convs.0.pointwise.weight"
+    # best.pt holds the average (validated), last.pt the trained weights too.
+    torch.testing.assert_close(best["model"][key], last["ema"]["model"][key], rtol=0, atol=0)
+    assert not torch.equal(last["model"][key], last["ema"]["model"][key])
+    torch.testing.assert_close(validated[-1].state_dict()[key], last["ema"]["model"][key], rtol=0, atol=0)
+    # Resumed, the average goes on from where it was (not from the weights).
+    fit(FitConfig(**{**config.__dict__, "epochs": 2}), resume=True)
+    again = torch.load(tmp_path / "ema" / "last.pt", weights_only=True)
+    assert again["ema"]["steps"] == 4
+    meta = export(tmp_path / "ema" / "best.pt", tmp_path / "ema.onnx")
+    assert "weights averaged (EMA, decay 0.99 per step)" in meta["training_data"]
+    with pytest.raises(SystemExit, match="--ema"):
+        fit(FitConfig(out=str(tmp_path / "bad"), epochs=1, ema=1.0, **small))
+    # Without --ema nothing is averaged and last.pt has no average.
+    fit(FitConfig(out=str(tmp_path / "plain"), epochs=1, **small))
+    assert "ema" not in torch.load(tmp_path / "plain" / "last.pt", weights_only=True)

@@ -161,6 +161,15 @@ impl Detector {
                 expected: "1 to 256 threads",
             });
         }
+        if options.min_support > MAX_MIN_SUPPORT {
+            return Err(DetectError::Option {
+                name: "min_support",
+                value: options.min_support.to_string(),
+                expected: "0 to 1000 returns",
+            });
+        }
+        // The message above spells the bound out.
+        const _: () = assert!(MAX_MIN_SUPPORT == 1000);
         if let Some(t) = options.score_threshold {
             if !(0.0..=1.0).contains(&t) {
                 return Err(DetectError::Option {

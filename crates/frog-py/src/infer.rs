@@ -77,18 +77,31 @@ impl Detector {
 #[pymethods]
 impl Detector {
     #[new]
-    #[pyo3(signature = (model, *, threads=1, score_threshold=None, geometry=None, nms_distance=None, peak_score=None, min_support=frog_infer::DEFAULT_MIN_SUPPORT))]
+    #[pyo3(signature = (model, *, threads=1, score_threshold=None, geometry=None, nms_distance=None, peak_score=None, min_support=frog_infer::DEFAULT_MIN_SUPPORT as i64))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         model: PathBuf,
-        threads: usize,
+        threads: i64,
         score_threshold: Option<f32>,
         geometry: Option<&ScanGeometry>,
         nms_distance: Option<f64>,
         peak_score: Option<&str>,
-        min_support: usize,
+        min_support: i64,
     ) -> PyResult<Self> {
+        // Taken as Python ints of any sign, so that a negative one is a
+        // ValueError naming the option (not an OverflowError from the
+        // conversion); the upper bounds are the core's.
+        let count = |name: &str, value: i64, what: &str| {
+            usize::try_from(value)
+                .map_err(|_| PyValueError::new_err(format!("`{name}` = {value}: expected {what}")))
+        };
+        let threads = count("threads", threads, "1 to 256 threads")?;
+        let min_support = count(
+            "min_support",
+            min_support,
+            &format!("0 to {} returns", frog_infer::MAX_MIN_SUPPORT),
+        )?;
         let peak_score = match peak_score {
             None => None,
             Some("peak") => Some(PeakScore::Strongest),

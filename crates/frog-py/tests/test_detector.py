@@ -172,6 +172,11 @@ def test_missing_corrupt_and_mismatched_inputs(tmp_path):
         det.detect(np.zeros((0, 720), np.float32))
     with pytest.raises(ValueError, match="threads"):
         frog_py.Detector(MODELS / "tiny-ppn.onnx", threads=0)
+    # Negative counts are ValueErrors naming the option, not OverflowErrors.
+    for name, value in [("threads", -1), ("min_support", -1), ("min_support", 1001), ("threads", 257)]:
+        with pytest.raises(ValueError, match=rf"{name}`? = {value}"):
+            frog_py.Detector(MODELS / "tiny-ppn.onnx", **{name: value})
+    assert frog_py.Detector(MODELS / "tiny-ppn.onnx", min_support=1000).min_support == 1000
     with pytest.raises(ValueError, match="score_threshold"):
         frog_py.Detector(MODELS / "tiny-ppn.onnx", score_threshold=1.5)
     with pytest.raises(ValueError, match="peak_score"):
