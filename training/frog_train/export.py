@@ -46,11 +46,21 @@ def load_checkpoint(path: str | Path):
         config = FitConfig(**{**saved["config"], "channels": tuple(saved["config"]["channels"])})
         geometry = geometry_from_text(config.geometry)
         model = build_model(config, geometry)
-        model.load_state_dict(saved["model"])
+        # A last.pt of an --ema run holds the trained weights and their
+        # average; its history validated the average: that is the model.
+        model.load_state_dict(saved["ema"]["model"] if isinstance(saved.get("ema"), dict) else saved["model"])
     except (KeyError, TypeError, ValueError, RuntimeError) as e:
         raise SystemExit(f"{path}: a checkpoint this version cannot rebuild (its config or weights: {e})") from None
     model.eval()
     return model, config, geometry, saved
+
+
+def averaged_steps(saved: dict) -> int:
+    """How many optimiser steps the weights ``load_checkpoint`` takes from
+    ``saved`` average (``fit --ema``; 0 for plain weights)."""
+    if isinstance(saved.get("ema"), dict):
+        return int(saved["ema"].get("steps", 0))
+    return int(saved.get("averaged_steps", 0))
 
 
 def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) -> dict[str, str]:
@@ -79,7 +89,7 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
         "score_threshold": repr(float(threshold)),
         "training_data": f"{data}; seed {config.seed}; {state['epoch']} epochs of {config.epoch_scans} scans"
         + (f"; fine-tuned from {Path(config.init).name}" if config.init else "")
-        + (f"; weights averaged (EMA, decay {config.ema:g} per step)" if config.ema > 0.0 else ""),
+        + (f"; weights averaged (EMA, decay {config.ema:g} per step)" if averaged_steps(saved) > 0 else ""),
         "validation": json.dumps(best) if best else "{}",
         "producer": "frog_train export",
         "input_features": str(config.input_features),

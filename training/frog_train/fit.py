@@ -550,9 +550,13 @@ class WeightAverage:
     def update(self, model: torch.nn.Module) -> None:
         decay = self.rate()
         trained = model.state_dict()
+        # Buffers computed from the geometry (anchor distances, beam
+        # offsets) are copied: averaged with themselves they would drift by
+        # float rounding.
+        own = _own_tensors(self.model)
         for name, value in self.model.state_dict().items():
             source = trained[name]
-            if value.is_floating_point():
+            if value.is_floating_point() and name in own:
                 value.mul_(decay).add_(source.detach(), alpha=1.0 - decay)
             else:
                 value.copy_(source)
@@ -627,6 +631,10 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
             raise SystemExit(f"--resume: {', '.join(changed)} differ from the run in {last}; start a new --out instead")
         # The loss of the run, not of this command line's defaults (runs from
         # before the option existed had the unweighted loss).
+        average_decay = float(before.get("ema", 0.0))
+        if average_decay != config.ema and lead:
+            print(f"--resume: ema {average_decay:g} as the run in {last} had it", flush=True)
+        config.ema = average_decay
         reference = float(before.get("objectness_range_reference", 0.0))
         if reference != config.objectness_range_reference and lead:
             print(f"--resume: objectness_range_reference {reference} as the run in {last} had it", flush=True)
@@ -651,8 +659,6 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         if resumed_average is not None:
             average.model.load_state_dict(resumed_average["model"])
             average.steps = int(resumed_average["steps"])
-        elif resume and lead:
-            print(f"--resume: the run in {last} kept no weight average; it starts from the current weights", flush=True)
     if world > 1 and device.type == "cuda":
         # One batch-norm statistic across GPUs, as one big batch would give
         # (SyncBatchNorm is CUDA-only; CPU ranks keep their own statistics).
@@ -678,6 +684,10 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
             extra = {}
             if average is not None and not best:
                 extra["ema"] = {"model": average.model.state_dict(), "steps": average.steps}
+            elif average is not None:
+                # How many steps the saved weights average (0: the --init
+                # weights of epoch 0, nothing averaged yet).
+                extra["averaged_steps"] = average.steps
             _save(
                 path,
                 {

@@ -535,12 +535,42 @@ def test_weight_average_is_what_validation_and_best_pt_see_and_survives_resume(m
     torch.testing.assert_close(best["model"][key], last["ema"]["model"][key], rtol=0, atol=0)
     assert not torch.equal(last["model"][key], last["ema"]["model"][key])
     torch.testing.assert_close(validated[-1].state_dict()[key], last["ema"]["model"][key], rtol=0, atol=0)
-    # Resumed, the average goes on from where it was (not from the weights).
+    # Resumed, the average goes on from where it was (not from the
+    # weights): a run stopped after epoch 1 and resumed ends bit for bit
+    # where the same run without the stop does.
     fit(FitConfig(**{**config.__dict__, "epochs": 2}), resume=True)
     again = torch.load(tmp_path / "ema" / "last.pt", weights_only=True)
     assert again["ema"]["steps"] == 4
-    meta = export(tmp_path / "ema" / "best.pt", tmp_path / "ema.onnx")
-    assert "weights averaged (EMA, decay 0.99 per step)" in meta["training_data"]
+    fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "straight"), "epochs": 2}))
+    straight = torch.load(tmp_path / "straight" / "last.pt", weights_only=True)
+    for name, value in straight["ema"]["model"].items():
+        torch.testing.assert_close(again["ema"]["model"][name], value, rtol=0, atol=0, msg=name)
+    # Geometry buffers are copied, not averaged with themselves.
+    torch.testing.assert_close(again["ema"]["model"]["anchor_distance"], again["model"]["anchor_distance"], rtol=0, atol=0)
+    # Resumed without --ema, the run keeps its own average.
+    fit(FitConfig(**{**config.__dict__, "epochs": 3, "ema": 0.0}), resume=True)
+    assert torch.load(tmp_path / "ema" / "last.pt", weights_only=True)["ema"]["steps"] == 6
+    # Exported from best.pt or last.pt: the averaged weights, said so.
+    from frog_train.export import load_checkpoint
+
+    for name in ("best.pt", "last.pt"):
+        meta = export(tmp_path / "ema" / name, tmp_path / f"ema-{name}.onnx")
+        assert "weights averaged (EMA, decay 0.99 per step)" in meta["training_data"], name
+    net = load_checkpoint(tmp_path / "ema" / "last.pt")[0]
+    final = torch.load(tmp_path / "ema" / "last.pt", weights_only=True)
+    torch.testing.assert_close(net.state_dict()[key], final["ema"]["model"][key], rtol=0, atol=0)
+    # Fine-tuning that never averaged (best.pt of epoch 0 is the --init
+    # weights) is not labelled averaged.
+    fit(FitConfig(out=str(tmp_path / "init"), epochs=1, ema=0.99, init=str(tmp_path / "ema" / "best.pt"),
+                  **{**small, "max_batches": 1}))
+    best0 = torch.load(tmp_path / "init" / "best.pt", weights_only=True)
+    assert best0["averaged_steps"] == {0: 0, 1: 1}[best0["state"]["best_epoch"]]
+    labelled = "weights averaged" in export(tmp_path / "init" / "best.pt", tmp_path / "init.onnx")["training_data"]
+    assert labelled == (best0["averaged_steps"] > 0)
+    # Epoch 0's best.pt (written before any step) says nothing was averaged.
+    import frog_train.export as export_module
+
+    assert export_module.averaged_steps({"averaged_steps": 0}) == 0 and export_module.averaged_steps({}) == 0
     with pytest.raises(SystemExit, match="--ema"):
         fit(FitConfig(out=str(tmp_path / "bad"), epochs=1, ema=1.0, **small))
     # Without --ema nothing is averaged and last.pt has no average.

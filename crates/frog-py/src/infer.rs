@@ -97,6 +97,12 @@ impl Detector {
                 .map_err(|_| PyValueError::new_err(format!("`{name}` = {value}: expected {what}")))
         };
         let threads = count("threads", threads, "1 to 256 threads")?;
+        // The core checks the same bounds, but names its own field.
+        if !(1..=256).contains(&threads) {
+            return Err(PyValueError::new_err(format!(
+                "`threads` = {threads}: expected 1 to 256 threads"
+            )));
+        }
         let min_support = count(
             "min_support",
             min_support,

@@ -173,8 +173,11 @@ def test_missing_corrupt_and_mismatched_inputs(tmp_path):
     with pytest.raises(ValueError, match="threads"):
         frog_py.Detector(MODELS / "tiny-ppn.onnx", threads=0)
     # Negative counts are ValueErrors naming the option, not OverflowErrors.
-    for name, value in [("threads", -1), ("min_support", -1), ("min_support", 1001), ("threads", 257)]:
-        with pytest.raises(ValueError, match=rf"{name}`? = {value}"):
+    for name, value in [("threads", -1), ("min_support", -1), ("threads", 0), ("threads", 257)]:
+        with pytest.raises(ValueError, match=rf"`{name}` = {value}: expected"):
+            frog_py.Detector(MODELS / "tiny-ppn.onnx", **{name: value})
+    for name, value in [("min_support", 1001)]:
+        with pytest.raises(ValueError, match=rf"{name} = {value}: 0 to 1000"):
             frog_py.Detector(MODELS / "tiny-ppn.onnx", **{name: value})
     assert frog_py.Detector(MODELS / "tiny-ppn.onnx", min_support=1000).min_support == 1000
     with pytest.raises(ValueError, match="score_threshold"):
