@@ -29,7 +29,7 @@ import torch
 
 import frog_py
 
-from .fit import FitConfig, build_model, validation_range
+from .fit import TRAINING_ONLY, FitConfig, build_model, validation_range
 from .geometry import geometry_from_text, geometry_record
 
 OUTPUT_NAMES = {"lfe-ppn": "grid", "lfe-peaks": "confidence"}
@@ -76,6 +76,8 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
     data = "simulated (frog_py.simulate, fresh scenes every epoch)" if config.data == ["sim"] else ", ".join(config.data)
     if config.touching_legs > 0.0:
         data += f", legs touching for {config.touching_legs:g} of the people"
+    if config.segmentation_weight > 0.0:
+        data += f", auxiliary beam labels (weight {config.segmentation_weight:g})"
     g = geometry_record(geometry)
     meta = {
         "kind": config.model,
@@ -217,6 +219,7 @@ def _check_written(path: Path, model, meta: dict[str, str], width: int) -> None:
     missing = [
         n for n in model.state_dict()
         if n not in init and not n.endswith("num_batches_tracked") and f"parameter:{n}" not in meta
+        and not n.startswith(TRAINING_ONLY)  # heads only training uses: never in the graph
     ]
     loose = [n.name or n.op_type for n in proto.graph.node if n.op_type == "Conv" and n.input[1] not in init]
     if missing or loose:

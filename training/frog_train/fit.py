@@ -100,6 +100,12 @@ class FitConfig:
     and ``last.pt`` both, so a resumed run keeps averaging. The average
     follows the raw weights faster at first (``min(ema, (1 + t) / (10 + t))``
     after ``t`` steps of this run), so it never holds much of the start."""
+    segmentation_weight: float = 0.0
+    """LFE-PPN: weight of an auxiliary per-beam segmentation loss (BCE +
+    Dice on ``frog_py.segmentation_labels``, what LFE-Peaks learns),
+    predicted from each sector's head features for its 6 beams. Training
+    only: the head is not in the exported graph (0: none, the paper's
+    loss)."""
     init: str = ""
     """Start from these weights (a ``.pt`` checkpoint or an exported
     ``.onnx`` model, e.g. a shipped one) instead of random ones: fine-tuning."""
@@ -139,7 +145,8 @@ def build_model(config: FitConfig, geometry) -> torch.nn.Module:
         grid = frog_py.AnchorGrid(geometry)
         return LfePpn(grid.anchors, tuple(config.channels), dropout=config.dropout,
                       near=geometry.near, far=geometry.far, depth=grid.depth,
-                      angle_increment=geometry.angle_increment, input_features=config.input_features)
+                      angle_increment=geometry.angle_increment, input_features=config.input_features,
+                      beam_labels=config.segmentation_weight > 0.0)
     if config.model == "lfe-peaks":
         if config.input_features != 1:
             raise SystemExit(f"--input-features {config.input_features}: only LFE-PPN takes a second input feature")
@@ -181,9 +188,14 @@ def _targets(config: FitConfig, batch: frog_data.Batch, geometry, grid, device) 
             soft = overlap_objectness(t[..., 0], grid.centres(), people, geometry.person_radius)
             t = np.concatenate([t, soft[..., None]], axis=-1)
     else:
-        rows, idx, num = batch.flat_circles()
-        t = frog_py.segmentation_labels(batch.scans, rows, idx, num, geometry).astype(np.float32)
+        t = _beam_labels(batch, geometry)
     return torch.from_numpy(t).to(device)
+
+
+def _beam_labels(batch: frog_data.Batch, geometry) -> np.ndarray:
+    """``(B, W)`` float32: 1 where a beam ends on an annotated person."""
+    rows, idx, num = batch.flat_circles()
+    return frog_py.segmentation_labels(batch.scans, rows, idx, num, geometry).astype(np.float32)
 
 
 MIN_SUPPORT = frog_py.DEFAULT_MIN_SUPPORT
@@ -332,6 +344,9 @@ def _own_tensors(model: torch.nn.Module) -> dict:
     return {n: v for n, v in model.state_dict().items() if n not in derived}
 
 
+TRAINING_ONLY = ("aux_",)
+"""Name prefixes of modules only training uses (never exported)."""
+
 _INPUT_LAYER = ("lfe.block1.convs.0.depthwise.weight", "lfe.block1.convs.0.pointwise.weight", "lfe.block1.skip.weight")
 
 
@@ -407,6 +422,9 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
     if not path.is_file():
         raise SystemExit(f"{label}: {'a directory, expected a file' if path.is_dir() else 'no such file'}")
     own = _own_tensors(model)
+    # Training-only heads (--segmentation-weight) start afresh when the
+    # source has none (an exported file never has them).
+    training_only = {n for n in own if n.startswith(TRAINING_ONLY)}
     if path.suffix.lower() != ".onnx":
         try:
             saved = torch.load(path, map_location="cpu", weights_only=True)
@@ -424,6 +442,7 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
         if "geometry" in saved and (differ := _same_geometry(saved["geometry"], geometry)):
             raise SystemExit(f"{label}: trained for another sensor: {'; '.join(differ)}")
         weights, absent, shapes = _matched(label, saved["model"], own)
+        absent = [n for n in absent if n not in training_only]
         if absent or shapes:
             raise SystemExit(
                 f"{label}: its weights do not fit this network (other --channels?): "
@@ -454,7 +473,7 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
     }
     loaded, absent, shapes = _matched(label, tensors, own)
     # The file has no batch counters; what else it lacks was folded or is missing.
-    missing = [n for n in absent + shapes if not n.endswith("num_batches_tracked")]
+    missing = [n for n in absent + shapes if not n.endswith("num_batches_tracked") and n not in training_only]
     folded = {n for n, p in model.named_parameters() if n in missing and p.numel() == 1}
     # Folded scalars the file records exactly (frog_train export writes
     # them as `parameter:<name>` metadata) need no fitting.
@@ -575,6 +594,10 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         raise SystemExit(f"--touching-legs {config.touching_legs}: only simulated training scenes (--data sim) are drawn; files are what they are")
     if config.ema != 0.0 and not 0.0 < config.ema < 1.0:
         raise SystemExit(f"--ema {config.ema}: expected a decay in (0, 1), e.g. 0.998 (0: no average)")
+    if not config.segmentation_weight >= 0 or not math.isfinite(config.segmentation_weight):
+        raise SystemExit(f"--segmentation-weight {config.segmentation_weight}: expected a finite weight >= 0 (0: none)")
+    if config.model == "lfe-peaks" and config.segmentation_weight > 0.0:
+        raise SystemExit(f"--segmentation-weight {config.segmentation_weight}: LFE-Peaks is a segmentation already (only LFE-PPN takes it)")
     if not config.objectness_range_reference >= 0:
         raise SystemExit(f"--objectness-range-reference {config.objectness_range_reference}: expected metres >= 0 (0: unweighted)")
     world = int(os.environ.get("WORLD_SIZE", 1))
@@ -622,10 +645,10 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         # What decides the data order and the network must not change
         # under a resumed run (the batches skipped would be the wrong ones).
         fixed = ["model", "data", "geometry", "seed", "epoch_scans", "batch_size", "scene_length", "channels", "val_data",
-                 "input_features", "objectness_target", "touching_legs"]
+                 "input_features", "objectness_target", "touching_legs", "segmentation_weight"]
         before = saved["config"]
         # Runs from before an option existed had its default then.
-        before = {"objectness_target": "binary", "touching_legs": 0.0, **before}
+        before = {"objectness_target": "binary", "touching_legs": 0.0, "segmentation_weight": 0.0, **before}
         changed = [k for k in fixed if k in before and list(np.atleast_1d(before[k])) != list(np.atleast_1d(asdict(config)[k]))]
         if changed:
             raise SystemExit(f"--resume: {', '.join(changed)} differ from the run in {last}; start a new --out instead")
@@ -729,9 +752,15 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
             x = _network_input(batch.scans, geometry, device)
             target = _targets(config, batch, geometry, grid, device)
             y = net(x)
+            beam_logits = None
+            if isinstance(y, tuple):
+                y, beam_logits = y
             if config.model == "lfe-ppn":
                 loss, _, _ = ppn_loss(y, target, config.regression_weight, positive_weight,
                                       soft_dice=config.objectness_target == "overlap-dice")
+                if beam_logits is not None:
+                    labels = torch.from_numpy(_beam_labels(batch, geometry)).to(device)
+                    loss = loss + config.segmentation_weight * segmentation_loss(beam_logits, labels)
             else:
                 loss = segmentation_loss(y, target)
             optimizer.zero_grad(set_to_none=True)

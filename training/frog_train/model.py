@@ -167,7 +167,8 @@ class LfePpn(nn.Module):
 
     def __init__(self, anchors: int, channels=(32, 64, 128), head_channels: int = 128, dropout: float = 0.1,
                  near: float = 0.2, far: float = 10.0, depth: float | None = None,
-                 angle_increment: float = math.pi / 720, window: int = 30, input_features: int = 1):
+                 angle_increment: float = math.pi / 720, window: int = 30, input_features: int = 1,
+                 beam_labels: bool = False):
         super().__init__()
         if input_features not in (1, 2):
             raise ValueError(f"input_features {input_features}: expected 1 (the scan) or 2 (the scan and its returns)")
@@ -185,6 +186,13 @@ class LfePpn(nn.Module):
         self.attend = nn.Conv1d(head_channels, window, 1)
         # range correction (m), angle correction (sector widths), presence logit
         self.sector = nn.Conv1d(head_channels, 3, 1)
+        # Training only (``fit --segmentation-weight``): each sector's head
+        # features also say which of its beams end on a person, a dense
+        # label for every beam (as LFE-Peaks learns) where the anchors give
+        # the head a few dozen positives per scan. In training mode the
+        # network then returns ``(grid, beam_logits (B, W))``; evaluated or
+        # exported, the grid alone: the ONNX graph never holds this head.
+        self.aux_beams = nn.Conv1d(head_channels, POINTS_PER_SECTOR, 1) if beam_labels else None
         depth = (far - near) / anchors if depth is None else depth
         self.register_buffer("anchor_distance", near + (torch.arange(anchors, dtype=torch.float32) + 0.5) * depth)
         pad = (window - POINTS_PER_SECTOR) // 2
@@ -240,7 +248,14 @@ class LfePpn(nn.Module):
         delta_d = offset + e[..., 1]
         delta_l = phi.unsqueeze(2) * d / self.depth + e[..., 2]
         obj = torch.sigmoid(logit) if self.probabilities else logit
-        return torch.stack([obj, delta_d, delta_l], dim=3)
+        grid = torch.stack([obj, delta_d, delta_l], dim=3)
+        if self.aux_beams is not None and self.training:
+            beams = _conv(self.aux_beams, h)
+            if self.planar:
+                beams = beams.squeeze(2)
+            # (B, 6, S) -> (B, S, 6) -> (B, W): beam s * 6 + k.
+            return grid, beams.transpose(1, 2).reshape(b, -1)
+        return grid
 
 
 class LfePeaks(nn.Module):
@@ -270,4 +285,6 @@ class LfePeaks(nn.Module):
 
 
 def parameter_count(model: nn.Module) -> int:
-    return sum(p.numel() for p in model.parameters())
+    """Trainable parameters of the network as exported (training-only
+    heads, ``aux_*``, not counted)."""
+    return sum(p.numel() for n, p in model.named_parameters() if not n.startswith("aux_"))

@@ -576,3 +576,54 @@ def test_weight_average_is_what_validation_and_best_pt_see_and_survives_resume(m
     # Without --ema nothing is averaged and last.pt has no average.
     fit(FitConfig(out=str(tmp_path / "plain"), epochs=1, **small))
     assert "ema" not in torch.load(tmp_path / "plain" / "last.pt", weights_only=True)
+
+
+def test_auxiliary_beam_labels_train_lfe_ppn_and_never_reach_the_graph(monkeypatch, tmp_path):
+    from frog_train import fit as fit_module
+    from frog_train.model import LfePpn, parameter_count
+
+    # The head's layout: beam s * 6 + k is sector s's output k.
+    net = LfePpn(30, (8, 16, 16), beam_labels=True)
+    with torch.no_grad():
+        net.aux_beams.weight.zero_()
+        net.aux_beams.bias.copy_(torch.arange(6, dtype=torch.float32))
+    net.train()
+    grid, beams = net(torch.zeros(2, 720, 1))
+    assert grid.shape == (2, 120, 30, 3) and beams.shape == (2, 720)
+    np.testing.assert_array_equal(beams[0].detach().numpy(), np.tile(np.arange(6, dtype=np.float32), 120))
+    net.eval()
+    assert isinstance(net(torch.zeros(1, 720, 1)), torch.Tensor)
+    assert parameter_count(net) == parameter_count(LfePpn(30, (8, 16, 16)))
+
+    seen = []
+    real = fit_module.segmentation_loss
+    monkeypatch.setattr(fit_module, "segmentation_loss", lambda logits, labels: seen.append((logits.shape, labels)) or real(logits, labels))
+    small = dict(epoch_scans=32, val_scans=16, batch_size=16, threads=1, channels=(8, 16, 16), max_batches=2)
+    config = FitConfig(out=str(tmp_path / "seg"), epochs=1, segmentation_weight=0.5, **small)
+    fit(config)
+    assert [s for s, _ in seen] == [(16, 720), (16, 720)]
+    # The labels are frog_py.segmentation_labels of the batch: people's beams.
+    assert all(set(np.unique(lab.numpy())) <= {0.0, 1.0} for _, lab in seen) and any(lab.sum() > 0 for _, lab in seen)
+    saved = torch.load(tmp_path / "seg" / "best.pt", weights_only=True)
+    assert "aux_beams.weight" in saved["model"]
+    meta = export(tmp_path / "seg" / "best.pt", tmp_path / "seg.onnx")
+    import onnx
+
+    assert not [t.name for t in onnx.load(str(tmp_path / "seg.onnx")).graph.initializer if "aux" in t.name]
+    assert frog_py.Detector(tmp_path / "seg.onnx").kind == "lfe-ppn" and meta["kind"] == "lfe-ppn"
+    assert "auxiliary beam labels (weight 0.5)" in meta["training_data"]
+    # Fine-tuning from a file without the head starts it afresh; from a
+    # checkpoint with it, keeps it.
+    fit(FitConfig(out=str(tmp_path / "from-onnx"), epochs=1, segmentation_weight=0.5, init=str(tmp_path / "seg.onnx"), **small))
+    fit(FitConfig(out=str(tmp_path / "from-pt"), epochs=1, segmentation_weight=0.5, init=str(tmp_path / "seg" / "best.pt"), **small))
+    # Without the option the loss is the paper's (no head, no call).
+    seen.clear()
+    fit(FitConfig(out=str(tmp_path / "plain"), epochs=1, **small))
+    assert seen == []
+    with pytest.raises(SystemExit, match="segmentation_weight"):
+        fit(FitConfig(**{**config.__dict__, "epochs": 2, "segmentation_weight": 1.0}), resume=True)
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(SystemExit, match="--segmentation-weight"):
+            fit(FitConfig(out=str(tmp_path / "bad"), epochs=1, segmentation_weight=bad, **small))
+    with pytest.raises(SystemExit, match="only LFE-PPN"):
+        fit(FitConfig(out=str(tmp_path / "peaks"), model="lfe-peaks", epochs=1, segmentation_weight=0.5, **small))
