@@ -29,7 +29,8 @@ import torch
 
 import frog_py
 
-from .fit import TRAINING_ONLY, FitConfig, build_model, validation_range
+from .fit import FitConfig, build_model, validation_range
+from .model import TRAINING_ONLY
 from .geometry import geometry_from_text, geometry_record
 
 OUTPUT_NAMES = {"lfe-ppn": "grid", "lfe-peaks": "confidence"}

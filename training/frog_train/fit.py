@@ -34,7 +34,7 @@ import frog_py
 from . import data as frog_data
 from .geometry import geometry_from_text, geometry_record
 from .losses import ppn_loss, segmentation_loss
-from .model import LfePeaks, LfePpn, parameter_count
+from .model import POINTS_PER_SECTOR, TRAINING_ONLY, LfePeaks, LfePpn, parameter_count
 
 KINDS = ("lfe-ppn", "lfe-peaks")
 
@@ -344,9 +344,6 @@ def _own_tensors(model: torch.nn.Module) -> dict:
     return {n: v for n, v in model.state_dict().items() if n not in derived}
 
 
-TRAINING_ONLY = ("aux_",)
-"""Name prefixes of modules only training uses (never exported)."""
-
 _INPUT_LAYER = ("lfe.block1.convs.0.depthwise.weight", "lfe.block1.convs.0.pointwise.weight", "lfe.block1.skip.weight")
 
 
@@ -615,6 +612,13 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
     if lead:
         out.mkdir(parents=True, exist_ok=True)
     geometry = geometry_from_text(config.geometry)
+    if config.model == "lfe-ppn" and geometry.num_beams % POINTS_PER_SECTOR:
+        # The grid's sectors are 6 beams (SPEC 6); the exported model and
+        # the detector refuse other widths, so refuse before any training.
+        raise SystemExit(
+            f"--geometry {config.geometry}: {geometry.num_beams} beams; LFE-PPN takes a multiple of "
+            f"{POINTS_PER_SECTOR} (one sector per {POINTS_PER_SECTOR} beams)"
+        )
     grid = frog_py.AnchorGrid(geometry) if config.model == "lfe-ppn" else None
     simulated = config.data == ["sim"]
     files = None if simulated else _load_files(config.data, None if config.val_data else frog_data.TRAIN, geometry, config.geometry)
@@ -743,7 +747,7 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         epoch = state["epoch"]
         scans, circles = _epoch_data(config, geometry, epoch, rank, world, files)
         rng = np.random.default_rng([config.seed, epoch, rank])
-        started, seen, losses = time.perf_counter(), 0, []
+        started, seen, losses, segmentation_losses = time.perf_counter(), 0, [], []
         for k, batch in enumerate(frog_data.batches(scans, circles, config.batch_size, rng, geometry, True, config.range_dropout)):
             if k < state["batch"]:
                 continue  # done before the interruption (same order: same rng)
@@ -760,7 +764,9 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
                                       soft_dice=config.objectness_target == "overlap-dice")
                 if beam_logits is not None:
                     labels = torch.from_numpy(_beam_labels(batch, geometry)).to(device)
-                    loss = loss + config.segmentation_weight * segmentation_loss(beam_logits, labels)
+                    auxiliary = segmentation_loss(beam_logits, labels)
+                    segmentation_losses.append(float(auxiliary.detach()))
+                    loss = loss + config.segmentation_weight * auxiliary
             else:
                 loss = segmentation_loss(y, target)
             optimizer.zero_grad(set_to_none=True)
@@ -795,6 +801,9 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
             metrics.update(
                 epoch=epoch + 1,
                 loss=float(np.mean(losses)) if losses else math.nan,
+                # With --segmentation-weight the loss above includes W times
+                # this (so it compares only with runs of the same W).
+                **({"segmentation_loss": float(np.mean(segmentation_losses))} if segmentation_losses else {}),
                 scans_per_s=seen * world / (time.perf_counter() - started),
                 lr=optimizer.param_groups[0]["lr"],
             )

@@ -35,6 +35,9 @@ from torch import nn
 from torch.nn import functional as F
 
 POINTS_PER_SECTOR = 6
+
+TRAINING_ONLY = ("aux_",)
+"""Name prefixes of modules only training uses (never exported)."""
 """The LFE downsampling; the anchor grid's sectors are this many beams."""
 
 
@@ -287,4 +290,4 @@ class LfePeaks(nn.Module):
 def parameter_count(model: nn.Module) -> int:
     """Trainable parameters of the network as exported (training-only
     heads, ``aux_*``, not counted)."""
-    return sum(p.numel() for n, p in model.named_parameters() if not n.startswith("aux_"))
+    return sum(p.numel() for n, p in model.named_parameters() if not n.startswith(TRAINING_ONLY))

@@ -579,6 +579,8 @@ def test_weight_average_is_what_validation_and_best_pt_see_and_survives_resume(m
 
 
 def test_auxiliary_beam_labels_train_lfe_ppn_and_never_reach_the_graph(monkeypatch, tmp_path):
+    import json
+
     from frog_train import fit as fit_module
     from frog_train.model import LfePpn, parameter_count
 
@@ -616,10 +618,17 @@ def test_auxiliary_beam_labels_train_lfe_ppn_and_never_reach_the_graph(monkeypat
     # checkpoint with it, keeps it.
     fit(FitConfig(out=str(tmp_path / "from-onnx"), epochs=1, segmentation_weight=0.5, init=str(tmp_path / "seg.onnx"), **small))
     fit(FitConfig(out=str(tmp_path / "from-pt"), epochs=1, segmentation_weight=0.5, init=str(tmp_path / "seg" / "best.pt"), **small))
+    history = json.loads((tmp_path / "seg" / "history.json").read_text())
+    assert history[-1]["segmentation_loss"] > 0
     # Without the option the loss is the paper's (no head, no call).
     seen.clear()
     fit(FitConfig(out=str(tmp_path / "plain"), epochs=1, **small))
-    assert seen == []
+    assert seen == [] and "segmentation_loss" not in json.loads((tmp_path / "plain" / "history.json").read_text())[-1]
+    # A checkpoint without the head: the head starts afresh.
+    fit(FitConfig(out=str(tmp_path / "from-plain"), epochs=1, segmentation_weight=0.5,
+                  init=str(tmp_path / "plain" / "best.pt"), **small))
+    with pytest.raises(SystemExit, match="725 beams; LFE-PPN takes a multiple of 6"):
+        fit(FitConfig(out=str(tmp_path / "odd"), epochs=1, geometry="725,180,0.2,10", **small))
     with pytest.raises(SystemExit, match="segmentation_weight"):
         fit(FitConfig(**{**config.__dict__, "epochs": 2, "segmentation_weight": 1.0}), resume=True)
     for bad in (-1.0, float("nan"), float("inf")):
