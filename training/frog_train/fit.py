@@ -546,7 +546,7 @@ class WeightAverage:
     statistics) move towards the trained ones after every optimiser step;
     integer buffers (batch counters) are copied. Averaging smooths the
     epoch-to-epoch noise of small-batch training (validation of one run
-    moves by 0.03-0.06 mAP from epoch to epoch here), at no cost to the
+    moves by 0.02-0.04 mAP from epoch to epoch here), at no cost to the
     trained weights themselves."""
 
     def __init__(self, model: torch.nn.Module, decay: float, steps: int = 0):
