@@ -438,7 +438,12 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
             raise SystemExit(f"{label}: a {kind} checkpoint, but --model is {config.model}")
         if "geometry" in saved and (differ := _same_geometry(saved["geometry"], geometry)):
             raise SystemExit(f"{label}: trained for another sensor: {'; '.join(differ)}")
-        weights, absent, shapes = _matched(label, saved["model"], own)
+        # A last.pt of an --ema run: its average, what its history
+        # validated and what export writes from it.
+        source = saved["ema"]["model"] if isinstance(saved.get("ema"), dict) and isinstance(saved["ema"].get("model"), dict) else saved["model"]
+        if not all(isinstance(v, torch.Tensor) for v in source.values()):
+            raise SystemExit(f"{label}: not a frog_train checkpoint ('ema' holds something other than tensors)")
+        weights, absent, shapes = _matched(label, source, own)
         absent = [n for n in absent if n not in training_only]
         if absent or shapes:
             raise SystemExit(
@@ -557,6 +562,10 @@ class WeightAverage:
         self.model = copy.deepcopy(model)
         for p in self.model.parameters():
             p.requires_grad_(False)
+        # Buffers computed from the geometry (anchor distances, beam
+        # offsets) are copied, not averaged: averaged with themselves they
+        # would drift by float rounding.
+        self.averaged = set(_own_tensors(self.model))
 
     def rate(self) -> float:
         """This step's decay: the warm-up keeps the start from lingering."""
@@ -566,13 +575,9 @@ class WeightAverage:
     def update(self, model: torch.nn.Module) -> None:
         decay = self.rate()
         trained = model.state_dict()
-        # Buffers computed from the geometry (anchor distances, beam
-        # offsets) are copied: averaged with themselves they would drift by
-        # float rounding.
-        own = _own_tensors(self.model)
         for name, value in self.model.state_dict().items():
             source = trained[name]
-            if value.is_floating_point() and name in own:
+            if value.is_floating_point() and name in self.averaged:
                 value.mul_(decay).add_(source.detach(), alpha=1.0 - decay)
             else:
                 value.copy_(source)

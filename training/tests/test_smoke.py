@@ -559,6 +559,12 @@ def test_weight_average_is_what_validation_and_best_pt_see_and_survives_resume(m
     net = load_checkpoint(tmp_path / "ema" / "last.pt")[0]
     final = torch.load(tmp_path / "ema" / "last.pt", weights_only=True)
     torch.testing.assert_close(net.state_dict()[key], final["ema"]["model"][key], rtol=0, atol=0)
+    # --init from it takes the same weights export does.
+    from frog_train.fit import build_model, load_initial_weights
+
+    fresh = build_model(FitConfig(**{**config.__dict__}), frog_py.ScanGeometry(720))
+    load_initial_weights(fresh, config, frog_py.ScanGeometry(720), tmp_path / "ema" / "last.pt")
+    torch.testing.assert_close(fresh.state_dict()[key], final["ema"]["model"][key], rtol=0, atol=0)
     # Fine-tuning that never averaged (best.pt of epoch 0 is the --init
     # weights) is not labelled averaged.
     fit(FitConfig(out=str(tmp_path / "init"), epochs=1, ema=0.99, init=str(tmp_path / "ema" / "best.pt"),
