@@ -29,7 +29,7 @@ import torch
 
 import frog_py
 
-from .fit import FitConfig, build_model, validation_range
+from .fit import FitConfig, build_model, checkpoint_weights, validation_range
 from .model import TRAINING_ONLY
 from .geometry import geometry_from_text, geometry_record
 
@@ -49,7 +49,7 @@ def load_checkpoint(path: str | Path):
         model = build_model(config, geometry)
         # A last.pt of an --ema run holds the trained weights and their
         # average; its history validated the average: that is the model.
-        model.load_state_dict(saved["ema"]["model"] if isinstance(saved.get("ema"), dict) else saved["model"])
+        model.load_state_dict(checkpoint_weights(saved, str(path))[0])
     except (KeyError, TypeError, ValueError, RuntimeError) as e:
         raise SystemExit(f"{path}: a checkpoint this version cannot rebuild (its config or weights: {e})") from None
     model.eval()
@@ -57,11 +57,10 @@ def load_checkpoint(path: str | Path):
 
 
 def averaged_steps(saved: dict) -> int:
-    """How many optimiser steps the weights ``load_checkpoint`` takes from
-    ``saved`` average (``fit --ema``; 0 for plain weights)."""
-    if isinstance(saved.get("ema"), dict):
-        return int(saved["ema"].get("steps", 0))
-    return int(saved.get("averaged_steps", 0))
+    """How many optimiser steps the weights ``load_checkpoint`` took from
+    ``saved`` average (``fit --ema``; 0 for plain weights; ``saved`` was
+    checked by ``load_checkpoint``)."""
+    return checkpoint_weights(saved, "checkpoint")[1]
 
 
 def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) -> dict[str, str]:

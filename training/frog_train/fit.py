@@ -440,9 +440,7 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
             raise SystemExit(f"{label}: trained for another sensor: {'; '.join(differ)}")
         # A last.pt of an --ema run: its average, what its history
         # validated and what export writes from it.
-        source = saved["ema"]["model"] if isinstance(saved.get("ema"), dict) and isinstance(saved["ema"].get("model"), dict) else saved["model"]
-        if not all(isinstance(v, torch.Tensor) for v in source.values()):
-            raise SystemExit(f"{label}: not a frog_train checkpoint ('ema' holds something other than tensors)")
+        source, _ = checkpoint_weights(saved, label)
         weights, absent, shapes = _matched(label, source, own)
         absent = [n for n in absent if n not in training_only]
         if absent or shapes:
@@ -537,6 +535,31 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
     fitted = f"; fitted {', '.join(sorted(folded))}" if folded else ""
     fitted += f"; {', '.join(sorted(recorded))} from its metadata" if recorded else ""
     return f"weights from {path} ({len(loaded)} tensors{fitted}; max output difference {error:.2e})"
+
+
+def checkpoint_weights(saved: dict, label: str) -> tuple[dict, int]:
+    """The weights a checkpoint stands for and how many optimiser steps
+    they average: a ``last.pt`` of an ``--ema`` run, its average (what its
+    history validated); otherwise ``model`` (a ``best.pt`` of such a run
+    says how many steps it averages in ``averaged_steps``). Anything
+    malformed is refused naming ``label`` (export, ``--init`` and
+    ``--resume`` read one checkpoint the same way)."""
+    def tensors(value, what: str) -> dict:
+        if not isinstance(value, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in value.items()):
+            raise SystemExit(f"{label}: not a frog_train checkpoint ({what} must map names to tensors)")
+        return value
+
+    def steps(value, what: str) -> int:
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise SystemExit(f"{label}: not a frog_train checkpoint ({what} must be a step count, found {value!r})")
+        return value
+
+    if "ema" in saved:
+        average = saved["ema"]
+        if not isinstance(average, dict) or "model" not in average or "steps" not in average:
+            raise SystemExit(f"{label}: not a frog_train checkpoint ('ema' must hold 'model' and 'steps')")
+        return tensors(average["model"], "'ema' 'model'"), steps(average["steps"], "'ema' 'steps'")
+    return tensors(saved.get("model"), "'model'"), steps(saved.get("averaged_steps", 0), "'averaged_steps'")
 
 
 def _save(path: Path, state: dict) -> None:
@@ -677,7 +700,9 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         if "torch_rng" in saved:
             torch.set_rng_state(saved["torch_rng"])
         state = saved["state"]
-        resumed_average = saved.get("ema")
+        if "ema" in saved:
+            weights, steps = checkpoint_weights(saved, f"--resume {last}")
+            resumed_average = {"model": weights, "steps": steps}
         if state.get("stopped"):
             print(f"the run in {last} stopped early at epoch {state['epoch']}: nothing to resume", flush=True)
             return state

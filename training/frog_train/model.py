@@ -35,10 +35,10 @@ from torch import nn
 from torch.nn import functional as F
 
 POINTS_PER_SECTOR = 6
+"""The LFE downsampling; the anchor grid's sectors are this many beams."""
 
 TRAINING_ONLY = ("aux_",)
 """Name prefixes of modules only training uses (never exported)."""
-"""The LFE downsampling; the anchor grid's sectors are this many beams."""
 
 
 def _pool(x: torch.Tensor, k: int) -> torch.Tensor:

@@ -570,13 +570,25 @@ def test_weight_average_is_what_validation_and_best_pt_see_and_survives_resume(m
     fit(FitConfig(out=str(tmp_path / "init"), epochs=1, ema=0.99, init=str(tmp_path / "ema" / "best.pt"),
                   **{**small, "max_batches": 1}))
     best0 = torch.load(tmp_path / "init" / "best.pt", weights_only=True)
-    assert best0["averaged_steps"] == {0: 0, 1: 1}[best0["state"]["best_epoch"]]
     labelled = "weights averaged" in export(tmp_path / "init" / "best.pt", tmp_path / "init.onnx")["training_data"]
-    assert labelled == (best0["averaged_steps"] > 0)
-    # Epoch 0's best.pt (written before any step) says nothing was averaged.
-    import frog_train.export as export_module
-
-    assert export_module.averaged_steps({"averaged_steps": 0}) == 0 and export_module.averaged_steps({}) == 0
+    # Epoch 0's best.pt (written before any step; its 16 validation scans
+    # score nobody, so epoch 1 never beats it) says nothing was averaged.
+    assert best0["state"]["best_epoch"] == 0 and best0["averaged_steps"] == 0 and not labelled
+    # A malformed average is refused, naming the file, by export, --init
+    # and --resume alike (never read as the raw weights, never a traceback).
+    good = torch.load(tmp_path / "ema" / "last.pt", weights_only=True)
+    for bad in ({}, {"model": "junk", "steps": 1}, {"model": good["ema"]["model"], "steps": "x"},
+                {"model": good["ema"]["model"], "steps": None}, {"model": {1: torch.zeros(1)}, "steps": 1}):
+        broken = tmp_path / "broken" / "last.pt"
+        broken.parent.mkdir(exist_ok=True)
+        torch.save({**good, "ema": bad}, broken)
+        with pytest.raises(SystemExit, match=r"broken/last.pt.*'ema'"):
+            export(broken, tmp_path / "broken.onnx")
+        with pytest.raises(SystemExit, match=r"broken/last.pt.*'ema'"):
+            load_initial_weights(build_model(config, frog_py.ScanGeometry(720)), config, frog_py.ScanGeometry(720), broken)
+        with pytest.raises(SystemExit, match=r"broken/last.pt.*'ema'"):
+            fit(FitConfig(**{**config.__dict__, "out": str(broken.parent), "epochs": 9}), resume=True)
+    assert not (tmp_path / "broken.onnx").exists()
     with pytest.raises(SystemExit, match="--ema"):
         fit(FitConfig(out=str(tmp_path / "bad"), epochs=1, ema=1.0, **small))
     # Without --ema nothing is averaged and last.pt has no average.
@@ -614,23 +626,39 @@ def test_auxiliary_beam_labels_train_lfe_ppn_and_never_reach_the_graph(monkeypat
     assert all(set(np.unique(lab.numpy())) <= {0.0, 1.0} for _, lab in seen) and any(lab.sum() > 0 for _, lab in seen)
     saved = torch.load(tmp_path / "seg" / "best.pt", weights_only=True)
     assert "aux_beams.weight" in saved["model"]
+    key = "lfe.block1.convs.0.pointwise.weight"
     meta = export(tmp_path / "seg" / "best.pt", tmp_path / "seg.onnx")
     import onnx
 
     assert not [t.name for t in onnx.load(str(tmp_path / "seg.onnx")).graph.initializer if "aux" in t.name]
     assert frog_py.Detector(tmp_path / "seg.onnx").kind == "lfe-ppn" and meta["kind"] == "lfe-ppn"
     assert "auxiliary beam labels (weight 0.5)" in meta["training_data"]
-    # Fine-tuning from a file without the head starts it afresh; from a
-    # checkpoint with it, keeps it.
-    fit(FitConfig(out=str(tmp_path / "from-onnx"), epochs=1, segmentation_weight=0.5, init=str(tmp_path / "seg.onnx"), **small))
-    fit(FitConfig(out=str(tmp_path / "from-pt"), epochs=1, segmentation_weight=0.5, init=str(tmp_path / "seg" / "best.pt"), **small))
     history = json.loads((tmp_path / "seg" / "history.json").read_text())
     assert history[-1]["segmentation_loss"] > 0
     # Without the option the loss is the paper's (no head, no call).
     seen.clear()
     fit(FitConfig(out=str(tmp_path / "plain"), epochs=1, **small))
     assert seen == [] and "segmentation_loss" not in json.loads((tmp_path / "plain" / "history.json").read_text())[-1]
-    # A checkpoint without the head: the head starts afresh.
+    # Fine-tuning from a file without the head (an exported file, a run
+    # without the option) starts it afresh; from a checkpoint with it,
+    # keeps it; the rest of the network is the source's either way.
+    from frog_train.fit import build_model, load_initial_weights
+
+    geometry = frog_py.ScanGeometry(720)
+    trained = saved["model"]
+    for source, keeps_head in [(tmp_path / "seg.onnx", False), (tmp_path / "plain" / "best.pt", False),
+                               (tmp_path / "seg" / "best.pt", True)]:
+        net = build_model(config, geometry)
+        fresh = net.aux_beams.weight.detach().clone()
+        load_initial_weights(net, config, geometry, source)
+        head = net.aux_beams.weight.detach()
+        if keeps_head:
+            torch.testing.assert_close(head, trained["aux_beams.weight"], rtol=0, atol=0)
+        else:
+            torch.testing.assert_close(head, fresh, rtol=0, atol=0)
+        plain = torch.load(tmp_path / "plain" / "best.pt", weights_only=True)["model"] if source.name == "best.pt" and not keeps_head else trained
+        torch.testing.assert_close(net.state_dict()[key], plain[key], rtol=0, atol=1e-6, msg=str(source))
+    # And through fit itself.
     fit(FitConfig(out=str(tmp_path / "from-plain"), epochs=1, segmentation_weight=0.5,
                   init=str(tmp_path / "plain" / "best.pt"), **small))
     with pytest.raises(SystemExit, match="725 beams; LFE-PPN takes a multiple of 6"):

@@ -89,7 +89,7 @@ impl Detector {
         peak_score: Option<&str>,
         min_support: i64,
     ) -> PyResult<Self> {
-        // Taken as Python ints of any sign, so that a negative one is a
+        // Taken as signed 64-bit Python ints, so that a negative one is a
         // ValueError naming the option (not an OverflowError from the
         // conversion); the upper bounds are the core's.
         let count = |name: &str, value: i64, what: &str| {
