@@ -342,18 +342,22 @@ def simulate(
     scene_length: int = 50,
     val_fraction: float = 0.2,
     touching_legs: float = 0.0,
+    blob_people: float = 0.0,
 ) -> Dataset:
     """``n`` simulated scans (ray-cast scenes with walking people) as the
     same dict ``read_dataset`` returns: ``scans`` (N, W) float32,
     ``timestamps``, ``circles`` (M, 6), ``circle_idx``, ``circle_num`` and
     ``split``. Deterministic for a seed (whatever the thread count); the
     GIL is released. Default geometry: FROG's sensor. ``touching_legs``:
-    the share of people whose legs touch (feet together); 0 draws the
-    scenes of earlier releases, bit for bit.
+    the share of people whose legs touch (feet together); ``blob_people``:
+    the share seen as one wide blob at knee height (a coat, a dress: one
+    circle of 0.12-0.25 m); 0 for either draws the scenes of earlier
+    releases, bit for bit.
 
     Raises:
         ValueError: ``n`` outside 1..=10_000_000, ``scene_length`` outside
-            1..=100_000, ``val_fraction`` or ``touching_legs`` outside [0, 1].
+            1..=100_000, ``val_fraction``, ``touching_legs`` or
+            ``blob_people`` outside [0, 1].
     """
 
 def support(

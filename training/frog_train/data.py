@@ -56,12 +56,15 @@ def select(data: dict, split: int | None) -> tuple[np.ndarray, list[np.ndarray]]
 
 
 def simulated(
-    geometry: "frog_py.ScanGeometry", scans: int, seed: int, scene_length: int = 10, touching_legs: float = 0.0
+    geometry: "frog_py.ScanGeometry", scans: int, seed: int, scene_length: int = 10, touching_legs: float = 0.0,
+    blob_people: float = 0.0,
 ) -> dict:
     """``scans`` fresh simulated scans; short scenes for variety per batch;
-    ``touching_legs`` of the people with their legs together."""
+    ``touching_legs`` of the people with their legs together, ``blob_people``
+    seen as one wide blob."""
     return frog_py.simulate(
-        scans, seed=seed, geometry=geometry, scene_length=scene_length, val_fraction=0.0, touching_legs=touching_legs
+        scans, seed=seed, geometry=geometry, scene_length=scene_length, val_fraction=0.0, touching_legs=touching_legs,
+        blob_people=blob_people,
     )
 
 

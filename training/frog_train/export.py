@@ -76,6 +76,8 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
     data = "simulated (frog_py.simulate, fresh scenes every epoch)" if config.data == ["sim"] else ", ".join(config.data)
     if config.touching_legs > 0.0:
         data += f", legs touching for {config.touching_legs:g} of the people"
+    if config.blob_people > 0.0:
+        data += f", one blob for {config.blob_people:g} of the people"
     if config.segmentation_weight > 0.0:
         data += f", auxiliary beam labels (weight {config.segmentation_weight:g})"
     g = geometry_record(geometry)

@@ -64,6 +64,11 @@ class FitConfig:
     recordings have standing people with feet together; walking, such legs
     touch as they pass). Validation scenes keep 0, so
     validation compares with runs from before the option."""
+    blob_people: float = 0.0
+    """Simulated training scenes: the share of people seen as one wide
+    blob at knee height (``frog_py.simulate(blob_people=...)``: a coat, a
+    dress; legs are all ``frog_core::sim`` drew before it). Validation
+    scenes keep 0, as for ``touching_legs``."""
     positive_overlap: float = 0.25
     regression_weight: float = 1.0
     objectness_range_reference: float = 2.0
@@ -268,7 +273,8 @@ def _epoch_data(config: FitConfig, geometry, epoch: int, rank: int, world: int, 
     seed, epoch and rank) or its share of the files' training split."""
     if files is None:
         seed = int(np.random.SeedSequence([config.seed, epoch, rank]).generate_state(1, np.uint64)[0] >> 1)
-        d = frog_data.simulated(geometry, config.epoch_scans, seed, config.scene_length, config.touching_legs)
+        d = frog_data.simulated(geometry, config.epoch_scans, seed, config.scene_length, config.touching_legs,
+                                config.blob_people)
         return frog_data.select(d, None)
     scans, circles = files
     # Equal shares (the remainder is dropped this epoch; the shuffle moves
@@ -617,6 +623,10 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         raise SystemExit(f"--touching-legs {config.touching_legs}: expected a share of people in [0, 1]")
     if config.touching_legs > 0.0 and config.data != ["sim"]:
         raise SystemExit(f"--touching-legs {config.touching_legs}: only simulated training scenes (--data sim) are drawn; files are what they are")
+    if not 0.0 <= config.blob_people <= 1.0:
+        raise SystemExit(f"--blob-people {config.blob_people}: expected a share of people in [0, 1]")
+    if config.blob_people > 0.0 and config.data != ["sim"]:
+        raise SystemExit(f"--blob-people {config.blob_people}: only simulated training scenes (--data sim) are drawn; files are what they are")
     if config.ema != 0.0 and not 0.0 < config.ema < 1.0:
         raise SystemExit(f"--ema {config.ema}: expected a decay in (0, 1), e.g. 0.998 (0: no average)")
     if not config.segmentation_weight >= 0 or not math.isfinite(config.segmentation_weight):
@@ -677,10 +687,11 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         # What decides the data order and the network must not change
         # under a resumed run (the batches skipped would be the wrong ones).
         fixed = ["model", "data", "geometry", "seed", "epoch_scans", "batch_size", "scene_length", "channels", "val_data",
-                 "input_features", "objectness_target", "touching_legs", "segmentation_weight"]
+                 "input_features", "objectness_target", "touching_legs", "segmentation_weight", "blob_people"]
         before = saved["config"]
         # Runs from before an option existed had its default then.
-        before = {"objectness_target": "binary", "touching_legs": 0.0, "segmentation_weight": 0.0, **before}
+        before = {"objectness_target": "binary", "touching_legs": 0.0, "segmentation_weight": 0.0, "blob_people": 0.0,
+                  **before}
         changed = [k for k in fixed if k in before and list(np.atleast_1d(before[k])) != list(np.atleast_1d(asdict(config)[k]))]
         if changed:
             raise SystemExit(f"--resume: {', '.join(changed)} differ from the run in {last}; start a new --out instead")

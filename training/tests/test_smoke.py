@@ -186,20 +186,27 @@ def test_touching_legs_reach_training_scenes_only_and_stay_with_the_run(monkeypa
     drawn = []
     real = frog_data.simulated
 
-    def spy(geometry, scans, seed, scene_length=10, touching_legs=0.0):
-        drawn.append((scans, touching_legs))
-        return real(geometry, scans, seed, scene_length, touching_legs)
+    def spy(geometry, scans, seed, scene_length=10, touching_legs=0.0, blob_people=0.0):
+        drawn.append((scans, touching_legs, blob_people))
+        return real(geometry, scans, seed, scene_length, touching_legs, blob_people)
 
     monkeypatch.setattr(fit_module.frog_data, "simulated", spy)
-    config = FitConfig(out=str(tmp_path / "touch"), touching_legs=0.5, **small)
+    config = FitConfig(out=str(tmp_path / "touch"), touching_legs=0.5, blob_people=0.25, **small)
     fit(config)
-    # Validation (16 scans) keeps the scenes of runs before the option;
-    # each epoch's training scenes (64) have touching legs.
-    assert sorted(drawn) == [(16, 0.0), (64, 0.5)]
+    # Validation (16 scans) keeps the scenes of runs before the options;
+    # each epoch's training scenes (64) have touching legs and blobs.
+    assert sorted(drawn) == [(16, 0.0, 0.0), (64, 0.5, 0.25)]
     with pytest.raises(SystemExit, match="touching_legs"):
         fit(FitConfig(**{**config.__dict__, "epochs": 2, "touching_legs": 0.0}), resume=True)
+    with pytest.raises(SystemExit, match="blob_people"):
+        fit(FitConfig(**{**config.__dict__, "epochs": 2, "blob_people": 0.0}), resume=True)
     meta = export(tmp_path / "touch" / "best.pt", tmp_path / "touch.onnx")
-    assert "legs touching for 0.5 of the people" in meta["training_data"]
+    assert "legs touching for 0.5 of the people, one blob for 0.25 of the people" in meta["training_data"]
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(SystemExit, match="--blob-people"):
+            fit(FitConfig(out=str(tmp_path / "bad"), blob_people=bad, **small))
+    with pytest.raises(SystemExit, match="--data sim"):
+        fit(FitConfig(out=str(tmp_path / "files"), data=["x.h5"], blob_people=0.2, **small))
     for bad in (-0.1, 1.5, float("nan")):
         with pytest.raises(SystemExit, match="--touching-legs"):
             fit(FitConfig(out=str(tmp_path / "bad"), touching_legs=bad, **small))

@@ -81,6 +81,12 @@ pub struct SimConfig {
     /// [`SimConfig::new`], which keeps the scenes of the releases before
     /// it (no person's legs touch).
     pub touching_legs: f64,
+    /// Share of people seen as one wide blob at knee height (a coat, a
+    /// dress, legs in a wide skirt): a single circle of radius
+    /// [`BLOB_RADIUS`] at the person's centre, no gait. 0 in
+    /// [`SimConfig::new`] (no extra draws: the scenes of the releases
+    /// before it).
+    pub blob_people: f64,
     pub speed: (f64, f64),
     pub gait_frequency: (f64, f64),
     pub swing: (f64, f64),
@@ -131,6 +137,7 @@ impl SimConfig {
             leg_radius: (0.04, 0.09),
             stance: (0.15, 0.35),
             touching_legs: 0.0,
+            blob_people: 0.0,
             speed: (0.3, 1.8),
             gait_frequency: (0.7, 1.2),
             swing: (0.05, 0.3),
@@ -193,12 +200,19 @@ impl Person {
         [at(1.0), at(-1.0)]
     }
 
-    /// The stance as `config` draws it: legs touching for a
-    /// `touching_legs` share of people, otherwise at least two legs and
-    /// 2 cm wide (never overlapping). Nothing is drawn from `rng` when the
-    /// share is 0, so such configs keep their scenes bit for bit.
+    /// The stance as `config` draws it: one blob for a `blob_people`
+    /// share of people, legs touching for a `touching_legs` share of the
+    /// rest, otherwise at least two legs and 2 cm wide (never
+    /// overlapping). Nothing is drawn from `rng` for a share of 0, so such
+    /// configs keep their scenes bit for bit.
     fn posture(mut self, config: &SimConfig, rng: &mut SimRng) -> Self {
-        if config.touching_legs > 0.0 && rng.chance(config.touching_legs) {
+        if config.blob_people > 0.0 && rng.chance(config.blob_people) {
+            // Both "legs" are one circle at the centre: the caster and
+            // the annotation (centre, radius, beams on it) need nothing else.
+            self.leg_radius = rng.range(BLOB_RADIUS);
+            self.stance = 0.0;
+            self.swing = 0.0;
+        } else if config.touching_legs > 0.0 && rng.chance(config.touching_legs) {
             self.stance = 2.0 * self.leg_radius + rng.range((-0.02, 0.01));
         } else {
             self.stance = self.stance.max(2.0 * self.leg_radius + 0.02);
@@ -316,6 +330,9 @@ fn path_clearance(a: Vec2, b: Vec2, shape: &Shape) -> f64 {
         Shape::Circle { centre, radius } => point_segment_distance(centre, a, b) - radius,
     }
 }
+
+/// Radius range (m) of [`SimConfig::blob_people`]'s blobs.
+pub const BLOB_RADIUS: (f64, f64) = (0.12, 0.25);
 
 /// Clearance kept between a driving sensor (a robot's body) and the world.
 pub const ROBOT_RADIUS: f64 = 0.35;

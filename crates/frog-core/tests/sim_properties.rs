@@ -42,6 +42,14 @@ fn layout_and_annotation_rules_hold_on_every_geometry() {
                 },
                 200 + k as u64,
             ),
+            (
+                SimConfig {
+                    blob_people: 0.5,
+                    touching_legs: 0.3,
+                    ..SimConfig::new(g)
+                },
+                300 + k as u64,
+            ),
         ]
     });
     for (config, seed) in configs {
@@ -165,6 +173,45 @@ fn touching_legs_touch_for_their_share_and_others_keep_a_gap() {
     }
     // (That a share of 0 draws the scenes of earlier releases, nothing
     // extra from the generator, is what the pinned hash below checks.)
+}
+
+#[test]
+fn blob_people_are_one_circle_for_their_share() {
+    // A blob is both "legs" at the centre with a radius from BLOB_RADIUS,
+    // annotated at its centre with its own radius; the others keep legs.
+    let g = ScanGeometry::frog();
+    for share in [0.0, 0.4, 1.0] {
+        let config = SimConfig {
+            blob_people: share,
+            ..SimConfig::new(g)
+        };
+        let d = simulate(&config, 2000, 4343);
+        assert!(d.legs.len() > 300, "{} people annotated", d.legs.len());
+        let mut blobs = 0;
+        for (legs, circle) in d.legs.iter().zip(&d.circles) {
+            let [x0, y0, x1, y1, r] = *legs;
+            if x0 == x1 && y0 == y1 {
+                blobs += 1;
+                let r = r as f64;
+                assert!(
+                    (frog_core::sim::BLOB_RADIUS.0 - 1e-6..=frog_core::sim::BLOB_RADIUS.1 + 1e-6)
+                        .contains(&r),
+                    "blob radius {r}"
+                );
+                assert_eq!((circle[0], circle[1], circle[2]), (x0, y0, legs[4]));
+            } else {
+                // Legs: apart by at least 2 cm (no touching legs here).
+                assert!((x0 - x1).hypot(y0 - y1) - 2.0 * r >= 0.02 - 1e-4);
+            }
+        }
+        let seen = blobs as f64 / d.legs.len() as f64;
+        // (Blobs are wider than legs: seen, and so annotated, a little
+        // more often.)
+        assert!(
+            (seen - share).abs() < 0.1,
+            "share {share}: {seen} of the annotated people are blobs"
+        );
+    }
 }
 
 #[test]

@@ -164,6 +164,10 @@ pub struct SimArgs {
     /// the scenes of earlier releases.
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub touching_legs: f64,
+    /// Share of people seen as one wide blob at knee height (a coat, a
+    /// dress), in [0, 1]; 0 keeps the scenes of earlier releases.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub blob_people: f64,
     /// Print nothing but errors (no progress bar).
     #[arg(short, long)]
     pub quiet: bool,
@@ -332,7 +336,8 @@ fn sim_settings(config: &frog_core::sim::SimConfig, args: &SimArgs) -> serde_jso
         "geometry": {"num_beams": g.num_beams(), "angle_min": g.angle_min(), "angle_increment": g.angle_increment(),
                      "near": g.near(), "far": g.far(), "person_radius": g.person_radius()},
         "scan_period": config.scan_period, "people": count(config.people), "in_room": config.in_room,
-        "leg_radius": pair(config.leg_radius), "stance": pair(config.stance), "touching_legs": config.touching_legs, "speed": pair(config.speed),
+        "leg_radius": pair(config.leg_radius), "stance": pair(config.stance), "touching_legs": config.touching_legs,
+        "blob_people": config.blob_people, "speed": pair(config.speed),
         "gait_frequency": pair(config.gait_frequency), "swing": pair(config.swing), "standing": config.standing, "groups": config.groups,
         "room_size": pair(config.room_size), "furniture": count(config.furniture), "pillars": count(config.pillars),
         "plants": count(config.plants), "benches": count(config.benches), "fences": count(config.fences),
@@ -369,10 +374,18 @@ fn sim_command(args: &SimArgs) -> anyhow::Result<()> {
         ))
         .into());
     }
+    if !(0.0..=1.0).contains(&args.blob_people) {
+        return Err(UsageError(format!(
+            "--blob-people {}: expected a share of people in [0, 1]",
+            args.blob_people
+        ))
+        .into());
+    }
     let config = SimConfig {
         scene_length: args.scene_length,
         validation_fraction: args.val_fraction,
         touching_legs: args.touching_legs,
+        blob_people: args.blob_people,
         ..SimConfig::new(parse_geometry(&args.geometry)?)
     };
     let values = args.scans.saturating_mul(config.geometry.num_beams());

@@ -1150,6 +1150,8 @@ fn sim_writes_deterministic_frog_datasets() {
         (&["--scene-length", "0"][..], "--scene-length"),
         (&["--touching-legs", "1.5"][..], "--touching-legs"),
         (&["--touching-legs", "-0.1"][..], "--touching-legs"),
+        (&["--blob-people", "1.5"][..], "--blob-people"),
+        (&["--blob-people", "-0.1"][..], "--blob-people"),
     ] {
         let (out, path) = sim("bad.h5", extra);
         assert_bad_input(&out, &[needle]);

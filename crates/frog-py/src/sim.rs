@@ -10,7 +10,7 @@ use pyo3::types::PyDict;
 
 /// `n` simulated scans as `read_dataset` returns a file's arrays.
 #[pyfunction]
-#[pyo3(signature = (n, *, seed=0, geometry=None, scene_length=50, val_fraction=0.2, touching_legs=0.0))]
+#[pyo3(signature = (n, *, seed=0, geometry=None, scene_length=50, val_fraction=0.2, touching_legs=0.0, blob_people=0.0))]
 pub fn simulate<'py>(
     py: Python<'py>,
     n: usize,
@@ -19,6 +19,7 @@ pub fn simulate<'py>(
     scene_length: usize,
     val_fraction: f64,
     touching_legs: f64,
+    blob_people: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     if !(1..=10_000_000).contains(&n) {
         return Err(PyValueError::new_err(format!(
@@ -40,6 +41,11 @@ pub fn simulate<'py>(
             "`touching_legs` = {touching_legs}: expected a share of people in [0, 1]"
         )));
     }
+    if !(0.0..=1.0).contains(&blob_people) {
+        return Err(PyValueError::new_err(format!(
+            "`blob_people` = {blob_people}: expected a share of people in [0, 1]"
+        )));
+    }
     let geometry = match geometry {
         Some(g) => g.inner,
         None => resolve(None, 720)?,
@@ -48,6 +54,7 @@ pub fn simulate<'py>(
         scene_length,
         validation_fraction: val_fraction,
         touching_legs,
+        blob_people,
         ..SimConfig::new(geometry)
     };
     if n.saturating_mul(geometry.num_beams()) > frog_core::sim::MAX_VALUES {

@@ -92,6 +92,16 @@ def test_touching_legs_make_people_narrower():
     assert np.median(touching["circles"][:, 2]) < np.median(base["circles"][:, 2]) - 0.03
 
 
+def test_blob_people_are_one_circle_from_the_python_side_too():
+    """A share of 1: every annotated person is a blob, whose circle is the
+    blob (0.12-0.25 m) at its centre; frog_core's tests check the rest."""
+    blobs = frog_py.simulate(600, seed=12, scene_length=20, blob_people=1.0)
+    r = blobs["circles"][:, 2]
+    assert len(r) > 100 and r.min() >= 0.12 - 1e-6 and r.max() <= 0.25 + 1e-6
+    base = frog_py.simulate(600, seed=12, scene_length=20)
+    assert not np.array_equal(base["scans"], blobs["scans"])
+
+
 def test_simulate_and_labels_reject_bad_arguments():
     with pytest.raises(ValueError, match="expected 1 to 10000000 scans"):
         frog_py.simulate(0)
@@ -102,6 +112,8 @@ def test_simulate_and_labels_reject_bad_arguments():
     for share in (-0.1, 1.5, float("nan")):
         with pytest.raises(ValueError, match="touching_legs"):
             frog_py.simulate(10, touching_legs=share)
+        with pytest.raises(ValueError, match="blob_people"):
+            frog_py.simulate(10, blob_people=share)
     huge = frog_py.ScanGeometry(16_777_216, fov=2 * math.pi, near=0.1, far=10.0, person_radius=0.4)
     with pytest.raises(ValueError, match="exceed 1073741824 ranges"):
         frog_py.simulate(100_000, geometry=huge)
@@ -164,6 +176,14 @@ def test_files_and_simulations_carry_their_sensor(tmp_path):
     subprocess.run([frog_eval_binary(), "sim", "--scans", "30", "--geometry", "720,360,0.1,8", "-q", "--touching-legs", "0.5", "--out", str(touch)], check=True)
     t = frog_py.read_dataset(touch)
     assert json.loads(t["settings"])["touching_legs"] == 0.5
+    assert json.loads(r["settings"])["blob_people"] == 0.0
+    blob = tmp_path / "blob.h5"
+    subprocess.run([frog_eval_binary(), "sim", "--scans", "300", "--scene-length", "10", "-q", "--blob-people", "1", "--out", str(blob)], check=True)
+    b = frog_py.read_dataset(blob)
+    assert json.loads(b["settings"])["blob_people"] == 1.0 and len(b["circles"]) > 50 and b["circles"][:, 2].max() <= 0.25 + 1e-6
+    bad = subprocess.run([frog_eval_binary(), "sim", "--scans", "3", "-q", "--blob-people", "-0.5", "--out", str(tmp_path / "x.h5")],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "--blob-people -0.5: expected a share of people in [0, 1]" in bad.stderr
     assert not np.array_equal(t["circles"], r["circles"])
     # With the recorded geometry the labels are right; guessing FROG's from
     # the width would not be.
