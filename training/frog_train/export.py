@@ -74,10 +74,12 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
             # No usable Peak-F1 point (a model that found nobody yet).
             threshold = 0.5
     data = "simulated (frog_py.simulate, fresh scenes every epoch)" if config.data == ["sim"] else ", ".join(config.data)
-    if config.touching_legs > 0.0:
-        data += f", legs touching for {config.touching_legs:g} of the people"
     if config.blob_people > 0.0:
         data += f", one blob for {config.blob_people:g} of the people"
+    if config.touching_legs > 0.0:
+        # With blobs, the share is of the people not drawn as blobs.
+        others = "others" if config.blob_people > 0.0 else "people"
+        data += f", legs touching for {config.touching_legs:g} of the {others}"
     if config.segmentation_weight > 0.0:
         data += f", auxiliary beam labels (weight {config.segmentation_weight:g})"
     g = geometry_record(geometry)

@@ -201,7 +201,7 @@ def test_touching_legs_reach_training_scenes_only_and_stay_with_the_run(monkeypa
     with pytest.raises(SystemExit, match="blob_people"):
         fit(FitConfig(**{**config.__dict__, "epochs": 2, "blob_people": 0.0}), resume=True)
     meta = export(tmp_path / "touch" / "best.pt", tmp_path / "touch.onnx")
-    assert "legs touching for 0.5 of the people, one blob for 0.25 of the people" in meta["training_data"]
+    assert "one blob for 0.25 of the people, legs touching for 0.5 of the others" in meta["training_data"]
     for bad in (-0.1, 1.5, float("nan")):
         with pytest.raises(SystemExit, match="--blob-people"):
             fit(FitConfig(out=str(tmp_path / "bad"), blob_people=bad, **small))

@@ -73,7 +73,8 @@ pub struct SimConfig {
     /// (m/s), gait frequency (steps/s) and swing amplitude (m).
     pub leg_radius: (f64, f64),
     pub stance: (f64, f64),
-    /// Share of people whose legs are side by side, touching: their
+    /// Share of people (of those not drawn as blobs, `blob_people`)
+    /// whose legs are side by side, touching: their
     /// stance (across the heading) is two leg radii, from 2 cm less (the
     /// outlines merge) to 1 cm more, instead of drawn from `stance` with
     /// at least a 2 cm gap. Standing, the legs touch (feet together);
@@ -993,10 +994,12 @@ mod tests {
     /// of the world, checked pose by pose (not by the placement's algebra).
     #[test]
     fn people_and_robot_stay_in_free_space() {
+        // Blobs too: up to 0.25 m wide, they need the most room.
         let config = SimConfig {
             people: (4, 12),
             groups: 0.6,
             moving_sensor: 0.7,
+            blob_people: 0.3,
             ..SimConfig::new(ScanGeometry::frog())
         };
         let len = 40;

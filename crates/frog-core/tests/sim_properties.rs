@@ -205,8 +205,8 @@ fn blob_people_are_one_circle_for_their_share() {
             }
         }
         let seen = blobs as f64 / d.legs.len() as f64;
-        // (Blobs are wider than legs: seen, and so annotated, a little
-        // more often.)
+        // (Within 0.1: a blob and a pair of legs are not annotated
+        // equally often, and the crowds differ from share to share.)
         assert!(
             (seen - share).abs() < 0.1,
             "share {share}: {seen} of the annotated people are blobs"

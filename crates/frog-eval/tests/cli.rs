@@ -1152,6 +1152,7 @@ fn sim_writes_deterministic_frog_datasets() {
         (&["--touching-legs", "-0.1"][..], "--touching-legs"),
         (&["--blob-people", "1.5"][..], "--blob-people"),
         (&["--blob-people", "-0.1"][..], "--blob-people"),
+        (&["--blob-people", "nan"][..], "--blob-people"),
     ] {
         let (out, path) = sim("bad.h5", extra);
         assert_bad_input(&out, &[needle]);
