@@ -203,6 +203,10 @@ def _write_planar(model, config: FitConfig, meta: dict[str, str], example, batch
     for name, p in model.named_parameters():
         if p.numel() == 1 and name not in present:
             meta[f"parameter:{name}"] = repr(float(p.detach()))
+    # The exporter annotates every node with its Python stack trace (this
+    # machine's paths) and class hierarchy: nothing a runtime reads.
+    for node in proto.graph.node:
+        del node.metadata_props[:]
     del proto.metadata_props[:]
     for k, v in meta.items():
         entry = proto.metadata_props.add()

@@ -49,8 +49,17 @@ def _pool(x: torch.Tensor, k: int) -> torch.Tensor:
 
 
 def _upsample(x: torch.Tensor, k: int) -> torch.Tensor:
-    """Nearest upsampling by ``k`` along the width (export-friendly), of
-    ``(B, C, W)`` or planar ``(B, C, 1, W)``."""
+    """Nearest upsampling by ``k`` along the width, of ``(B, C, W)`` or
+    planar ``(B, C, 1, W)``: each value repeated ``k`` times.
+
+    Planar (the exported graph) it is ONNX ``Resize`` (nearest, asymmetric,
+    floor: output ``i`` reads input ``i // k``, a copy, bit for bit the 1D
+    path's). The 1D path's broadcast (``Expand`` of a trailing axis of 1 to
+    ``k``, then a reshape) is what the first planar export of LFE-Peaks
+    held: ONNX Runtime's CPU ``Expand`` ran it element by element, 70% of
+    that model's time per scan (9.9 ms against 1.8 ms with ``Resize``)."""
+    if x.dim() == 4:
+        return F.interpolate(x, scale_factor=(1.0, float(k)), mode="nearest")
     *lead, w = x.shape
     return x.unsqueeze(-1).expand(*lead, w, k).reshape(*lead, w * k)
 

@@ -471,6 +471,14 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(tmp_path):
     export(first, again)
     third = tmp_path / "third.onnx"
     export(again, third)  # a rewritten file keeps every name: it rewrites again
+    graph = onnx.load(str(first)).graph
+    ops = [n.op_type for n in graph.node]
+    # Both upsamplings are Resize: ONNX Runtime ran the Expand they were
+    # before element by element (70% of the shipped LFE-Peaks' time).
+    # Only the global context is broadcast with Expand.
+    assert ops.count("Resize") == 2 and ops.count("Expand") == 1, ops
+    # No per-node stack traces (the exporting machine's paths).
+    assert not any(n.metadata_props for n in graph.node)
     before = {p.key: p.value for p in onnx.load(str(first)).metadata_props}
     after = {p.key: p.value for p in onnx.load(str(third)).metadata_props}
     assert after["producer"] == "frog_train export (from again.onnx)"
