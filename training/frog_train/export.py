@@ -82,6 +82,14 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
         data += f", legs touching for {config.touching_legs:g} of the {others}"
     if config.segmentation_weight > 0.0:
         data += f", auxiliary beam labels (weight {config.segmentation_weight:g})"
+    validation = []
+    if config.val_blob_people > 0.0:
+        validation.append(f"one blob for {config.val_blob_people:g} of the people")
+    if config.val_touching_legs > 0.0:
+        others = "others" if config.val_blob_people > 0.0 else "people"
+        validation.append(f"legs touching for {config.val_touching_legs:g} of the {others}")
+    if validation:
+        data += f"; validation scenes with {', '.join(validation)}"
     g = geometry_record(geometry)
     meta = {
         "kind": config.model,
@@ -424,7 +432,8 @@ def _quantize_to(fp32: Path, out: Path, tmp: Path, Reader, geometry, config: Fit
 def validate_onnx(path: Path, geometry, config: FitConfig) -> dict:
     """FROG-protocol validation numbers of an exported model (run by the
     Rust detector) on the simulated validation scenes of training."""
-    scenes = frog_py.simulate(config.val_scans, seed=config.val_seed, geometry=geometry, scene_length=50, val_fraction=0.0)
+    scenes = frog_py.simulate(config.val_scans, seed=config.val_seed, geometry=geometry, scene_length=50, val_fraction=0.0,
+                              touching_legs=config.val_touching_legs, blob_people=config.val_blob_people)
     det = frog_py.Detector(path, score_threshold=0.01)
     rows, idx, num = det.detect(scenes["scans"])
     result = frog_py.evaluate(scenes["circles"], scenes["circle_idx"], scenes["circle_num"], rows, idx, num,

@@ -56,6 +56,15 @@ class FitConfig:
     patience: int = 10
     val_scans: int = 2000
     val_seed: int = 7
+    val_touching_legs: float = 0.0
+    """Simulated validation scenes: the share of people with touching legs
+    (as ``touching_legs`` for training). 0, the default, keeps the
+    validation set of the runs before the option."""
+    val_blob_people: float = 0.0
+    """Simulated validation scenes: the share of people seen as one blob
+    (as ``blob_people``), so that early stopping and ``best.pt`` see the
+    people a fine-tuning is for (plain validation scenes fall while a
+    model learns blobs). 0, the default, keeps the earlier set."""
     seed: int = 1
     scene_length: int = 10
     touching_legs: float = 0.0
@@ -627,6 +636,11 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         raise SystemExit(f"--blob-people {config.blob_people}: expected a share of people in [0, 1]")
     if config.blob_people > 0.0 and config.data != ["sim"]:
         raise SystemExit(f"--blob-people {config.blob_people}: only simulated training scenes (--data sim) are drawn; files are what they are")
+    for flag, share in (("--val-touching-legs", config.val_touching_legs), ("--val-blob-people", config.val_blob_people)):
+        if not 0.0 <= share <= 1.0:
+            raise SystemExit(f"{flag} {share}: expected a share of people in [0, 1]")
+        if share > 0.0 and (config.data != ["sim"] or config.val_data):
+            raise SystemExit(f"{flag} {share}: only simulated validation scenes (--data sim, no --val-data) are drawn; files are what they are")
     if config.ema != 0.0 and not 0.0 < config.ema < 1.0:
         raise SystemExit(f"--ema {config.ema}: expected a decay in (0, 1), e.g. 0.998 (0: no average)")
     if not config.segmentation_weight >= 0 or not math.isfinite(config.segmentation_weight):
@@ -663,7 +677,8 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
     if config.val_data:
         val = _load_files(config.val_data, None, geometry, config.geometry)
     elif simulated:
-        val = frog_data.select(frog_data.simulated(geometry, config.val_scans, config.val_seed, 50), None)
+        val = frog_data.select(frog_data.simulated(geometry, config.val_scans, config.val_seed, 50,
+                                                   config.val_touching_legs, config.val_blob_people), None)
     else:
         val = _load_files(config.data, frog_data.VALIDATION, geometry, config.geometry)
     if len(val[0]) == 0:

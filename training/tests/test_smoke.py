@@ -212,6 +212,22 @@ def test_touching_legs_reach_training_scenes_only_and_stay_with_the_run(monkeypa
             fit(FitConfig(out=str(tmp_path / "bad"), touching_legs=bad, **small))
     with pytest.raises(SystemExit, match="--data sim"):
         fit(FitConfig(out=str(tmp_path / "files"), data=["x.h5"], touching_legs=0.2, **small))
+    # Validation scenes get their own shares only when asked.
+    drawn.clear()
+    config = FitConfig(out=str(tmp_path / "val"), blob_people=0.25, val_touching_legs=0.1, val_blob_people=0.3, **small)
+    fit(config)
+    assert sorted(drawn) == [(16, 0.1, 0.3), (64, 0.0, 0.25)]
+    meta = export(tmp_path / "val" / "best.pt", tmp_path / "val.onnx")
+    assert meta["training_data"].startswith("simulated (frog_py.simulate, fresh scenes every epoch), one blob for 0.25 of the people; ")
+    assert "; validation scenes with one blob for 0.3 of the people, legs touching for 0.1 of the others" in meta["training_data"]
+    for flag in ("val_touching_legs", "val_blob_people"):
+        for bad in (-0.1, 1.5, float("nan")):
+            with pytest.raises(SystemExit, match="--" + flag.replace("_", "-")):
+                fit(FitConfig(out=str(tmp_path / "bad"), **{flag: bad}, **small))
+        for files in (dict(data=["x.h5"]), dict(val_data=["x.h5"])):
+            with pytest.raises(SystemExit, match="no --val-data"):
+                fit(FitConfig(out=str(tmp_path / "files"), **files, **{flag: 0.2}, **small))
+    assert not (tmp_path / "bad").exists() and not (tmp_path / "files").exists()
 
 
 def test_validation_counts_detections_out_to_the_sensors_far(monkeypatch, tmp_path):
