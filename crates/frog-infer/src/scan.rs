@@ -71,9 +71,15 @@ impl RangeLimits {
     /// `far` sees: SPEC 1 clips to `[near, far]` and maps `NaN` to `near`
     /// and `+inf` to `far`, so limits at or outside the model's interval
     /// change nothing and the scan is used without a copy.
+    ///
+    /// Compared at the limits' own precision (a LaserScan's `float32`): a
+    /// scanner stating the model's 0.2 m states `0.2f32`, which is above
+    /// `0.2f64`; compared in `f64` those limits "mattered", and readings
+    /// beyond `far` then lost their support for a detection (read as no
+    /// return) only where the limits came from a message or a file, not
+    /// in `frog_py.Detector` on the same scans.
     pub fn matter_for(&self, near: f64, far: f64) -> bool {
-        self.min.is_some_and(|m| f64::from(m) > near)
-            || self.max.is_some_and(|m| f64::from(m) < far)
+        self.min.is_some_and(|m| m > near as f32) || self.max.is_some_and(|m| m < far as f32)
     }
 
     /// `ranges` as the model should see them, into `out` (cleared first;
@@ -280,5 +286,40 @@ mod tests {
         assert!(RangeLimits::from_laser_scan(f32::NAN, 8.0)
             .unwrap()
             .matter_for(0.2, 10.0));
+        // The model's own interval, as a float32 message states it
+        // (0.2f32 > 0.2f64): nothing to apply.
+        assert!(!RangeLimits::from_laser_scan(0.2, 10.0)
+            .unwrap()
+            .matter_for(0.2, 10.0));
+        assert!(!RangeLimits::from_laser_scan(0.1, 5.6)
+            .unwrap()
+            .matter_for(0.1, 5.6));
+        // One float32 step inside is a tighter bound (positive floats:
+        // the next bit pattern is the next float).
+        assert!(
+            RangeLimits::from_laser_scan(f32::from_bits(0.2f32.to_bits() + 1), 10.0)
+                .unwrap()
+                .matter_for(0.2, 10.0)
+        );
+        assert!(
+            RangeLimits::from_laser_scan(0.2, f32::from_bits(10.0f32.to_bits() - 1))
+                .unwrap()
+                .matter_for(0.2, 10.0)
+        );
+    }
+
+    proptest::proptest! {
+        /// Any model interval, stated back as float32 limits, or wider:
+        /// nothing to apply; strictly inside at float32 precision: applied.
+        #[test]
+        fn limits_matter_exactly_when_tighter_at_float32(near in 0.0f64..5.0, span in 0.01f64..100.0, wider in 0.0f32..1.0) {
+            let far = near + span;
+            let stated = RangeLimits::from_laser_scan(near as f32, far as f32).unwrap();
+            proptest::prop_assert!(!stated.matter_for(near, far));
+            let wide = RangeLimits::from_laser_scan((near as f32 - wider).max(0.0), far as f32 + wider).unwrap();
+            proptest::prop_assert!(!wide.matter_for(near, far));
+            let inside = RangeLimits::from_laser_scan(f32::from_bits((near as f32).to_bits() + 1), far as f32).unwrap();
+            proptest::prop_assert!(inside.matter_for(near, far));
+        }
     }
 }

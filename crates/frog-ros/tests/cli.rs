@@ -108,6 +108,66 @@ fn detections_feed_the_evaluator() {
     }
 }
 
+/// A recording that states the model's own range limits (the bundled
+/// sample: 0.2-10 m, float32 as a LaserScan or `bag2h5` has them, and
+/// `0.2f32 > 0.2`) is detected exactly as the library detects its raw
+/// scans, which is what `frog_py.Detector` does: the limits change
+/// nothing the model sees, so readings just beyond 10 m still support a
+/// detection (compared in f64 they "mattered", and scan 536 of the sample
+/// lost a detection to `frog-ros detect` that `frog_py` kept).
+#[test]
+fn a_recording_with_the_models_own_limits_is_detected_as_its_raw_scans() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = repo().join("data/sample/dataset.h5");
+    let shipped = repo().join("models/lfe-ppn.onnx");
+    let out_path = dir.path().join("dets.npz");
+    let out = frog_ros(
+        &[
+            "detect",
+            "--dataset",
+            data.to_str().unwrap(),
+            "--model",
+            shipped.to_str().unwrap(),
+            "--out",
+            out_path.to_str().unwrap(),
+            "-q",
+        ],
+        &[],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let got = frog_eval::io::read_detections(&out_path)
+        .unwrap()
+        .detections;
+    let arrays = {
+        let _guard = HDF5_OR_SPAWN.lock().unwrap_or_else(|e| e.into_inner());
+        frog_eval::io::dataset::read_dataset_arrays(&data).unwrap()
+    };
+    let options = frog_infer::DetectorOptions {
+        score_threshold: Some(0.01),
+        ..frog_infer::DetectorOptions::default()
+    };
+    let mut detector = frog_infer::Detector::load(&shipped, &options).unwrap();
+    let mut want = Vec::new();
+    // detect's default batch, so that the same ONNX Runtime calls run.
+    for chunk in arrays.scans.chunks(64 * arrays.num_beams) {
+        want.extend(
+            detector
+                .detect_batch(chunk)
+                .unwrap()
+                .iter()
+                .map(<[_]>::to_vec),
+        );
+    }
+    assert_eq!(got.num_scans(), want.len());
+    for (i, w) in want.iter().enumerate() {
+        assert_eq!(got.scan(i), &w[..], "scan {i}");
+    }
+}
+
 #[test]
 fn the_leg_baseline_needs_no_onnx_runtime() {
     let dir = tempfile::tempdir().unwrap();
