@@ -56,8 +56,9 @@ def _upsample(x: torch.Tensor, k: int) -> torch.Tensor:
     floor: output ``i`` reads input ``i // k``, a copy, bit for bit the 1D
     path's). The 1D path's broadcast (``Expand`` of a trailing axis of 1 to
     ``k``, then a reshape) is what the first planar export of LFE-Peaks
-    held: ONNX Runtime's CPU ``Expand`` ran it element by element, 70% of
-    that model's time per scan (9.9 ms against 1.8 ms with ``Resize``)."""
+    held: ONNX Runtime's CPU ``Expand`` ran it element by element (its
+    profiler put 68% of that model's kernel time there; ``frog-ros bench``:
+    6.8 ms per scan against 2.35 ms with ``Resize``)."""
     if x.dim() == 4:
         return F.interpolate(x, scale_factor=(1.0, float(k)), mode="nearest")
     *lead, w = x.shape

@@ -490,7 +490,7 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(tmp_path):
     graph = onnx.load(str(first)).graph
     ops = [n.op_type for n in graph.node]
     # Both upsamplings are Resize: ONNX Runtime ran the Expand they were
-    # before element by element (70% of the shipped LFE-Peaks' time).
+    # before element by element (2.9x the shipped LFE-Peaks' time per scan).
     # Only the global context is broadcast with Expand.
     assert ops.count("Resize") == 2 and ops.count("Expand") == 1, ops
     # No per-node stack traces (the exporting machine's paths).
