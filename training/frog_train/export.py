@@ -34,6 +34,8 @@ from .model import TRAINING_ONLY
 from .geometry import geometry_from_text, geometry_record
 
 OUTPUT_NAMES = {"lfe-ppn": "grid", "lfe-peaks": "confidence"}
+# FitConfig fields that draw the validation scenes (recorded in the metadata).
+VALIDATION_SCENES = ("val_scans", "val_seed", "val_touching_legs", "val_blob_people")
 
 
 def load_checkpoint(path: str | Path):
@@ -105,6 +107,9 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
         + (f"; fine-tuned from {Path(config.init).name}" if config.init else "")
         + (f"; weights averaged (EMA, decay {config.ema:g} per step)" if averaged_steps(saved) > 0 else ""),
         "validation": json.dumps(best) if best else "{}",
+        # The scenes "validation" was measured on, so that `export X.onnx
+        # --int8` validates the copy on the same ones.
+        "validation_scenes": json.dumps({k: getattr(config, k) for k in VALIDATION_SCENES}),
         "producer": "frog_train export",
         "input_features": str(config.input_features),
     }
@@ -159,11 +164,30 @@ def load_onnx_model(path: str | Path):
         raise SystemExit(f"{path}: its metadata does not describe a frog_train model (kind and sensor geometry): {e}") from None
     if meta.get("kind") not in OUTPUT_NAMES:
         raise SystemExit(f"{path}: metadata kind {meta.get('kind')!r}, expected lfe-ppn or lfe-peaks")
-    config = FitConfig(model=meta["kind"], input_features=input_features, channels=channels, init=str(path))
+    config = FitConfig(model=meta["kind"], input_features=input_features, channels=channels, init=str(path),
+                       **_validation_scenes(path, meta))
     model = build_model(config, geometry)
     print(load_initial_weights(model, config, geometry, path, context="export"), flush=True)
     model.eval()
     return model, config, geometry, meta
+
+
+def _validation_scenes(path: Path, meta: dict[str, str]) -> dict:
+    """The validation scene settings an exported model records (files from
+    before the key existed were validated on the defaults)."""
+    text = meta.get("validation_scenes")
+    if text is None:
+        return {}
+    try:
+        scenes = json.loads(text)
+        if not isinstance(scenes, dict) or set(scenes) != set(VALIDATION_SCENES):
+            raise ValueError(f"expected the keys {', '.join(VALIDATION_SCENES)}")
+        values = {k: (int(scenes[k]) if k in ("val_scans", "val_seed") else float(scenes[k])) for k in VALIDATION_SCENES}
+        if values["val_scans"] < 1 or not all(0.0 <= values[k] <= 1.0 for k in ("val_touching_legs", "val_blob_people")):
+            raise ValueError("expected val_scans >= 1 and shares in [0, 1]")
+    except (ValueError, TypeError, OverflowError) as e:
+        raise SystemExit(f"{path}: metadata validation_scenes {text!r} unreadable: {e}") from None
+    return values
 
 
 def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: Path) -> dict[str, str]:

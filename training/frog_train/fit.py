@@ -322,11 +322,18 @@ def _load_files(paths: list[str], split: int, geometry, geometry_name: str):
             if differ := _same_geometry(record, geometry):
                 print(f"{path}: recorded {', '.join(differ)}; its scans are normalised with --geometry "
                       f"{geometry_name}'s near and far", flush=True)
-            # float32 bounds, as the node compares a message's range_min/max.
+            # float32 bounds compared in float32, as the node compares a
+            # message's range_min/max (frog_infer::RangeLimits::relevant_to),
+            # each applied only where it matters on its own: a recorded far
+            # at the model's far keeps the readings beyond it (they still
+            # support detections) even when the recorded near is applied.
             near, far = np.float32(recorded.near), np.float32(recorded.far)
-            if 0 <= near < far and (near > geometry.near or far < geometry.far):
-                scans = np.where(scans < near, np.float32(np.nan), scans)
-                scans = np.where(scans > far, np.float32(np.inf), scans).astype(np.float32)
+            if 0 <= near < far:
+                if near > np.float32(geometry.near):
+                    scans = np.where(scans < near, np.float32(np.nan), scans)
+                if far < np.float32(geometry.far):
+                    scans = np.where(scans > far, np.float32(np.inf), scans)
+                scans = scans.astype(np.float32, copy=False)
         parts.append((scans, circles))
     scans = np.concatenate([p[0] for p in parts])
     circles = [c for p in parts for c in p[1]]
@@ -702,11 +709,14 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         # What decides the data order and the network must not change
         # under a resumed run (the batches skipped would be the wrong ones).
         fixed = ["model", "data", "geometry", "seed", "epoch_scans", "batch_size", "scene_length", "channels", "val_data",
-                 "input_features", "objectness_target", "touching_legs", "segmentation_weight", "blob_people"]
+                 "input_features", "objectness_target", "touching_legs", "segmentation_weight", "blob_people",
+                 # The validation scenes: the best epoch is chosen, and early
+                 # stopping decided, by comparing their mAPs across epochs.
+                 "val_scans", "val_seed", "val_touching_legs", "val_blob_people"]
         before = saved["config"]
         # Runs from before an option existed had its default then.
         before = {"objectness_target": "binary", "touching_legs": 0.0, "segmentation_weight": 0.0, "blob_people": 0.0,
-                  **before}
+                  "val_touching_legs": 0.0, "val_blob_people": 0.0, **before}
         changed = [k for k in fixed if k in before and list(np.atleast_1d(before[k])) != list(np.atleast_1d(asdict(config)[k]))]
         if changed:
             raise SystemExit(f"--resume: {', '.join(changed)} differ from the run in {last}; start a new --out instead")

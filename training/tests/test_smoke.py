@@ -220,6 +220,36 @@ def test_touching_legs_reach_training_scenes_only_and_stay_with_the_run(monkeypa
     meta = export(tmp_path / "val" / "best.pt", tmp_path / "val.onnx")
     assert meta["training_data"].startswith("simulated (frog_py.simulate, fresh scenes every epoch), one blob for 0.25 of the people; ")
     assert "; validation scenes with one blob for 0.3 of the people, legs touching for 0.1 of the others" in meta["training_data"]
+    # Recorded, so that `export val.onnx --int8` validates the copy on the
+    # same scenes (not on the defaults), and kept by a re-export.
+    from frog_train.export import load_onnx_model
+    import json
+    import onnx
+
+    scenes = {"val_scans": 16, "val_seed": 7, "val_touching_legs": 0.1, "val_blob_people": 0.3}
+    assert json.loads(meta["validation_scenes"]) == scenes
+    again = export(tmp_path / "val.onnx", tmp_path / "again.onnx")
+    assert json.loads(again["validation_scenes"]) == scenes
+    loaded = load_onnx_model(tmp_path / "again.onnx")[1]
+    assert {k: getattr(loaded, k) for k in scenes} == scenes
+    # A file from before the key: the defaults it was validated on.
+    proto = onnx.load(str(tmp_path / "val.onnx"))
+    kept = [p for p in proto.metadata_props if p.key != "validation_scenes"]
+    del proto.metadata_props[:]
+    proto.metadata_props.extend(kept)
+    onnx.save(proto, str(tmp_path / "old.onnx"))
+    assert load_onnx_model(tmp_path / "old.onnx")[1].val_blob_people == 0.0
+    for bad in ('{"val_scans": 0, "val_seed": 7, "val_touching_legs": 0, "val_blob_people": 0}', '[1]', 'x',
+                '{"val_scans": 16, "val_seed": 7, "val_touching_legs": 2, "val_blob_people": 0}'):
+        proto.metadata_props.add(key="validation_scenes", value=bad)
+        onnx.save(proto, str(tmp_path / "bad.onnx"))
+        del proto.metadata_props[-1]
+        with pytest.raises(SystemExit, match="bad.onnx: metadata validation_scenes"):
+            load_onnx_model(tmp_path / "bad.onnx")
+    # A resumed run keeps its validation scenes (the best epoch compares their mAPs).
+    for flag, value in (("val_blob_people", 0.0), ("val_touching_legs", 0.2), ("val_seed", 8), ("val_scans", 32)):
+        with pytest.raises(SystemExit, match=f"--resume: {flag} differ"):
+            fit(FitConfig(**{**config.__dict__, "epochs": 2, flag: value}), resume=True)
     for flag in ("val_touching_legs", "val_blob_people"):
         for bad in (-0.1, 1.5, float("nan")):
             with pytest.raises(SystemExit, match="--" + flag.replace("_", "-")):
@@ -432,6 +462,19 @@ def test_files_must_share_the_beams_not_the_range_limits(monkeypatch, capsys):
     assert ((raw > 3.0) == np.isposinf(short)).all() and (raw > 3.0).any()
     inside = (raw >= 0.5) & (raw <= 3.0)
     assert (short[inside] == raw[inside]).all() and short.dtype == np.float32
+    # Each bound only where it matters on its own (as the node): a 0.3-10 m
+    # scanner on the 0.2-10 m model has its near applied, and the readings
+    # beyond 10 m kept (they support detections; not turned into no return).
+    files["near03.h5"] = frog_py.ScanGeometry.from_laser_scan(frog.angle_min, frog.angle_increment, 720, 0.3, 10.0, 0.4)
+    near03, _ = fit_module._load_files(["near03.h5"], None, frog, "frog")
+    beyond = raw > np.float32(10.0)
+    assert beyond.any() and (near03[beyond] == raw[beyond]).all()
+    assert (((raw < np.float32(0.3)) | np.isnan(raw)) == np.isnan(near03)).all()
+    # The model's own limits, stated at float32 (0.2f32 > 0.2): nothing applied.
+    files["own.h5"] = frog_py.ScanGeometry.from_laser_scan(frog.angle_min, frog.angle_increment, 720,
+                                                           float(np.float32(0.2)), float(np.float32(10.0)), 0.4)
+    own, _ = fit_module._load_files(["own.h5"], None, frog, "frog")
+    assert np.array_equal(own, raw, equal_nan=True)
     for name, field in [("rotated.h5", "angle_min"), ("coarser.h5", "angle_increment"), ("fewer.h5", "num_beams")]:
         with pytest.raises(SystemExit, match=f"{name}: its scans' beams are not those of --geometry frog: {field}"):
             fit_module._load_files(["same.h5", name], None, frog, "frog")

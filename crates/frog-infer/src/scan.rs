@@ -67,19 +67,31 @@ impl RangeLimits {
         self.max
     }
 
-    /// Whether applying these limits can change what a model of `near` ..
-    /// `far` sees: SPEC 1 clips to `[near, far]` and maps `NaN` to `near`
-    /// and `+inf` to `far`, so limits at or outside the model's interval
-    /// change nothing and the scan is used without a copy.
+    /// The bounds of these limits that can change what a model of `near`
+    /// .. `far` sees, each judged on its own; `None` when neither can (the
+    /// scan is then used without a copy). SPEC 1 clips to `[near, far]`
+    /// and maps `NaN` to `near` and `+inf` to `far`, so a bound at or
+    /// outside the model's interval changes nothing the model sees. It
+    /// would still change support (SPEC: readings beyond `far` support a
+    /// detection; read as no return they do not), so such a bound is
+    /// dropped rather than applied beside one that matters: a scanner of
+    /// `0.3`-`10` m on a `0.2`-`10` m model reads as the same ranges with
+    /// only `0.3` applied, and its far readings support exactly as in
+    /// `frog_py.Detector`.
     ///
     /// Compared at the limits' own precision (a LaserScan's `float32`): a
     /// scanner stating the model's 0.2 m states `0.2f32`, which is above
-    /// `0.2f64`; compared in `f64` those limits "mattered", and readings
-    /// beyond `far` then lost their support for a detection (read as no
-    /// return) only where the limits came from a message or a file, not
-    /// in `frog_py.Detector` on the same scans.
+    /// `0.2f64`; compared in `f64` that bound "mattered".
+    pub fn relevant_to(&self, near: f64, far: f64) -> Option<Self> {
+        let min = self.min.filter(|&m| m > near as f32);
+        let max = self.max.filter(|&m| m < far as f32);
+        (min.is_some() || max.is_some()).then_some(Self { min, max })
+    }
+
+    /// Whether any bound is [relevant](Self::relevant_to) to a model of
+    /// `near` .. `far`.
     pub fn matter_for(&self, near: f64, far: f64) -> bool {
-        self.min.is_some_and(|m| m > near as f32) || self.max.is_some_and(|m| m < far as f32)
+        self.relevant_to(near, far).is_some()
     }
 
     /// `ranges` as the model should see them, into `out` (cleared first;
@@ -150,15 +162,15 @@ impl LaserScanDetector {
         let layout =
             ScanLayout::from_laser_scan(angle_min, angle_max, angle_increment, ranges.len())?;
         let geometry = self.detector.geometry();
-        match limits {
-            Some(limits) if limits.matter_for(geometry.near(), geometry.far()) => {
+        match limits.and_then(|l| l.relevant_to(geometry.near(), geometry.far())) {
+            Some(limits) => {
                 let mut limited = std::mem::take(&mut self.limited);
                 limits.apply_all(ranges, &mut limited);
                 let result = self.detect_layout(layout, &limited);
                 self.limited = limited;
                 result
             }
-            _ => self.detect_layout(layout, ranges),
+            None => self.detect_layout(layout, ranges),
         }
     }
 
@@ -308,6 +320,33 @@ mod tests {
         );
     }
 
+    #[test]
+    fn each_bound_is_applied_only_where_it_matters_on_its_own() {
+        let near_only = RangeLimits::from_laser_scan(0.3, 10.0)
+            .unwrap()
+            .relevant_to(0.2, 10.0)
+            .unwrap();
+        assert_eq!((near_only.min(), near_only.max()), (Some(0.3), None));
+        assert!(near_only.apply(0.25).is_nan());
+        // Beyond the model's far but kept: it still supports (SPEC).
+        assert_eq!(near_only.apply(12.0), 12.0);
+        let far_only = RangeLimits::from_laser_scan(0.2, 8.0)
+            .unwrap()
+            .relevant_to(0.2, 10.0)
+            .unwrap();
+        assert_eq!((far_only.min(), far_only.max()), (None, Some(8.0)));
+        assert_eq!(far_only.apply(0.1), 0.1);
+        assert_eq!(far_only.apply(9.0), f32::INFINITY);
+        let both = RangeLimits::from_laser_scan(0.3, 8.0).unwrap();
+        assert_eq!(both.relevant_to(0.2, 10.0), Some(both));
+        assert_eq!(
+            RangeLimits::from_laser_scan(0.1, 12.0)
+                .unwrap()
+                .relevant_to(0.2, 10.0),
+            None
+        );
+    }
+
     proptest::proptest! {
         /// Any model interval, stated back as float32 limits, or wider:
         /// nothing to apply; strictly inside at float32 precision: applied.
@@ -320,6 +359,34 @@ mod tests {
             proptest::prop_assert!(!wide.matter_for(near, far));
             let inside = RangeLimits::from_laser_scan(f32::from_bits((near as f32).to_bits() + 1), far as f32).unwrap();
             proptest::prop_assert!(inside.matter_for(near, far));
+        }
+
+        /// The relevant bounds show the model exactly what all the bounds
+        /// do (SPEC 1 normalisation), and leave every reading the dropped
+        /// bounds would have changed as it was.
+        #[test]
+        fn relevant_bounds_change_nothing_the_model_sees(
+            near in 0.0f64..5.0, span in 0.01f64..50.0,
+            lo in -1.0f32..60.0, hi in 0.0f32..60.0,
+            r in proptest::prop_oneof![-1.0f32..70.0, proptest::strategy::Just(f32::INFINITY), proptest::strategy::Just(f32::NAN)],
+        ) {
+            let far = near + span;
+            let Some(all) = RangeLimits::from_laser_scan(lo, hi) else { return Ok(()); };
+            let seen = |x: f32| frog_core::geometry::normalize_range(x, near, far).to_bits();
+            match all.relevant_to(near, far) {
+                None => proptest::prop_assert_eq!(seen(all.apply(r)), seen(r)),
+                Some(some) => {
+                    proptest::prop_assert_eq!(seen(some.apply(r)), seen(all.apply(r)));
+                    proptest::prop_assert!(some.min().is_none_or(|m| m > near as f32));
+                    proptest::prop_assert!(some.max().is_none_or(|m| m < far as f32));
+                    proptest::prop_assert!(some.min().is_none() || some.min() == all.min());
+                    proptest::prop_assert!(some.max().is_none() || some.max() == all.max());
+                    let dropped_max = all.max().is_some() && some.max().is_none();
+                    if dropped_max && r.is_finite() && some.min().is_none_or(|m| r >= m) {
+                        proptest::prop_assert_eq!(some.apply(r).to_bits(), r.to_bits());
+                    }
+                }
+            }
         }
     }
 }

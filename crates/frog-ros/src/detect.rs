@@ -136,18 +136,22 @@ pub fn run_detect(
         // (bag2h5 writes them so): readings outside them are not
         // measurements, exactly as the node and `replay` read the same
         // scans live (REP 117, frog_infer::RangeLimits).
-        if let Some(limits) =
-            RangeLimits::from_laser_scan(recorded.near() as f32, recorded.far() as f32)
-        {
-            if limits.matter_for(m.near(), m.far()) {
-                tracing::info!(
-                    "{}: readings outside its recorded {}-{} m read as invalid / no return",
-                    request.dataset.display(),
-                    recorded.near(),
-                    recorded.far()
-                );
-                range_limits = Some(limits);
-            }
+        // Each bound only where it matters on its own (RangeLimits::relevant_to).
+        range_limits = RangeLimits::from_laser_scan(recorded.near() as f32, recorded.far() as f32)
+            .and_then(|limits| limits.relevant_to(m.near(), m.far()));
+        if let Some(limits) = range_limits {
+            let bounds: Vec<String> = [
+                limits.min().map(|v| format!("below {v} m as invalid")),
+                limits.max().map(|v| format!("above {v} m as no return")),
+            ]
+            .into_iter()
+            .flatten()
+            .collect();
+            tracing::info!(
+                "{}: readings {} (its recorded limits)",
+                request.dataset.display(),
+                bounds.join(" and ")
+            );
         }
     }
     let started = std::time::Instant::now();

@@ -108,18 +108,35 @@ fn detections_feed_the_evaluator() {
     }
 }
 
-/// A recording that states the model's own range limits (the bundled
-/// sample: 0.2-10 m, float32 as a LaserScan or `bag2h5` has them, and
-/// `0.2f32 > 0.2`) is detected exactly as the library detects its raw
-/// scans, which is what `frog_py.Detector` does: the limits change
-/// nothing the model sees, so readings just beyond 10 m still support a
-/// detection (compared in f64 they "mattered", and scan 536 of the sample
-/// lost a detection to `frog-ros detect` that `frog_py` kept).
-#[test]
-fn a_recording_with_the_models_own_limits_is_detected_as_its_raw_scans() {
+/// `frog-ros detect` of the bundled sample, rewritten (when `limits` is
+/// given) as a recording of a scanner of `near`-`far` m, against the
+/// library detecting the sample's scans with `expect` applied to each
+/// reading first; both at detect's default batch, so that the same ONNX
+/// Runtime calls run.
+fn detect_recorded_as(limits: Option<(f64, f64)>, expect: impl Fn(f32) -> f32) {
     let dir = tempfile::tempdir().unwrap();
-    let data = repo().join("data/sample/dataset.h5");
+    let sample = repo().join("data/sample/dataset.h5");
     let shipped = repo().join("models/lfe-ppn.onnx");
+    let arrays = {
+        let _guard = HDF5_OR_SPAWN.lock().unwrap_or_else(|e| e.into_inner());
+        frog_eval::io::dataset::read_dataset_arrays(&sample).unwrap()
+    };
+    let data = match limits {
+        None => sample.clone(),
+        Some((near, far)) => {
+            let g = frog_core::ScanGeometry::frog();
+            let settings = serde_json::json!({"geometry": {
+                "num_beams": g.num_beams(), "angle_min": g.angle_min(),
+                "angle_increment": g.angle_increment(), "near": near, "far": far,
+                "person_radius": g.person_radius(),
+            }})
+            .to_string();
+            let path = dir.path().join("recorded.h5");
+            let _guard = HDF5_OR_SPAWN.lock().unwrap_or_else(|e| e.into_inner());
+            frog_eval::io::dataset::write_dataset(&path, &arrays, Some(&settings)).unwrap();
+            path
+        }
+    };
     let out_path = dir.path().join("dets.npz");
     let out = frog_ros(
         &[
@@ -142,18 +159,14 @@ fn a_recording_with_the_models_own_limits_is_detected_as_its_raw_scans() {
     let got = frog_eval::io::read_detections(&out_path)
         .unwrap()
         .detections;
-    let arrays = {
-        let _guard = HDF5_OR_SPAWN.lock().unwrap_or_else(|e| e.into_inner());
-        frog_eval::io::dataset::read_dataset_arrays(&data).unwrap()
-    };
     let options = frog_infer::DetectorOptions {
         score_threshold: Some(0.01),
         ..frog_infer::DetectorOptions::default()
     };
     let mut detector = frog_infer::Detector::load(&shipped, &options).unwrap();
+    let scans: Vec<f32> = arrays.scans.iter().map(|&r| expect(r)).collect();
     let mut want = Vec::new();
-    // detect's default batch, so that the same ONNX Runtime calls run.
-    for chunk in arrays.scans.chunks(64 * arrays.num_beams) {
+    for chunk in scans.chunks(64 * arrays.num_beams) {
         want.extend(
             detector
                 .detect_batch(chunk)
@@ -166,6 +179,32 @@ fn a_recording_with_the_models_own_limits_is_detected_as_its_raw_scans() {
     for (i, w) in want.iter().enumerate() {
         assert_eq!(got.scan(i), &w[..], "scan {i}");
     }
+}
+
+/// A recording that states the model's own range limits (the bundled
+/// sample: 0.2-10 m, float32 as a LaserScan or `bag2h5` has them, and
+/// `0.2f32 > 0.2`) is detected exactly as the library detects its raw
+/// scans, which is what `frog_py.Detector` does: the limits change
+/// nothing the model sees, so readings just beyond 10 m still support a
+/// detection (compared in f64 they "mattered", and scan 536 of the sample
+/// lost a detection to `frog-ros detect` that `frog_py` kept).
+#[test]
+fn a_recording_with_the_models_own_limits_is_detected_as_its_raw_scans() {
+    detect_recorded_as(None, |r| r);
+}
+
+/// A scanner of 0.3-10 m on the 0.2-10 m model: only its `range_min`
+/// matters, and only it is applied. Its `range_max` (the model's far)
+/// must not turn the readings beyond 10 m into no return just because the
+/// other bound is applied: they support detections as in the raw scans
+/// (applied together, scan 536 lost a detection).
+#[test]
+fn only_the_recorded_bounds_that_matter_are_applied() {
+    detect_recorded_as(Some((0.3, 10.0)), |r| if r < 0.3 { f32::NAN } else { r });
+    detect_recorded_as(
+        Some((0.2, 8.0)),
+        |r| if r > 8.0 { f32::INFINITY } else { r },
+    );
 }
 
 #[test]

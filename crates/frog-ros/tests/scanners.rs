@@ -179,8 +179,9 @@ fn range_limits_of_the_message_are_honoured() {
     let mut changed = 0;
     for ranges in data.scans.chunks(720) {
         let plain = any.detect_laser_scan(a0, a1, inc, None, ranges).unwrap();
-        // Limits at or outside the model's 0.2-10 m change nothing, whether
-        // the copy is skipped (0-30 m) or made (0.2 as f32 is above 0.2).
+        // Limits at or outside the model's 0.2-10 m change nothing, the
+        // model's own included as a float32 message states them (0.2f32 >
+        // 0.2, compared at float32).
         for (min, max) in [(0.0, 30.0), (0.02, 10.0), (g.near() as f32, g.far() as f32)] {
             let limits = RangeLimits::from_laser_scan(min, max);
             assert!(limits.is_some());
@@ -208,6 +209,19 @@ fn range_limits_of_the_message_are_honoured() {
         let got = any.detect_laser_scan(a0, a1, inc, limits, ranges).unwrap();
         assert_eq!(got, want);
         changed += usize::from(got != plain);
+        // A 0.3-10 m scanner: only its range_min matters, and only it is
+        // applied (the readings beyond 10 m keep supporting detections).
+        let near_only: Vec<f32> = ranges
+            .iter()
+            .map(|&r| if r < 0.3 { f32::NAN } else { r })
+            .collect();
+        let limits_03 = RangeLimits::from_laser_scan(0.3, g.far() as f32);
+        assert_eq!(
+            any.detect_laser_scan(a0, a1, inc, limits_03, ranges)
+                .unwrap(),
+            any.detect_laser_scan(a0, a1, inc, None, &near_only)
+                .unwrap()
+        );
         // The same through the resampling path (a 360-degree scanner of
         // 720 beams: the model runs on overlapping windows).
         let full_inc = (2.0 * std::f64::consts::PI / 720.0) as f32;
