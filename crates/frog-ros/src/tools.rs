@@ -379,20 +379,17 @@ pub fn run_bag2h5(
     } else {
         (first.angle_min as f64, first.angle_increment as f64)
     };
+    // The limits as the node reads the message (RangeLimits: each bound on
+    // its own, an empty interval ignored), so that `detect` on this file
+    // applies what `replay` and the node apply; an absent bound is written
+    // as one that cannot matter (0 m, 100 m).
+    let limits = RangeLimits::from_laser_scan(first.range_min, first.range_max);
     let geometry = ScanGeometry::new(
         w,
         angle_min,
         increment,
-        if first.range_min.is_finite() && first.range_min >= 0.0 {
-            first.range_min as f64
-        } else {
-            0.0
-        },
-        if first.range_max.is_finite() && first.range_max > first.range_min.max(0.0) {
-            first.range_max as f64
-        } else {
-            100.0
-        },
+        limits.and_then(|l| l.min()).map_or(0.0, f64::from),
+        limits.and_then(|l| l.max()).map_or(100.0, f64::from),
         0.4,
     )
     .ok();

@@ -214,6 +214,39 @@ fn bag2h5_refuses_nanoseconds_beyond_a_second() {
     );
 }
 
+/// bag2h5 records a scan's range limits as the node reads them: each bound
+/// on its own, an empty interval (`range_max <= range_min`) as none, so
+/// that `detect` on the file applies what `replay` applies.
+#[test]
+fn bag2h5_records_the_limits_the_node_applies() {
+    let dir = tempfile::tempdir().unwrap();
+    for (min, max, near, far) in [
+        (0.2f32, 10.0f32, 0.2f32 as f64, 10.0),
+        (0.5, f32::INFINITY, 0.5f32 as f64, 100.0),
+        (f32::NAN, 8.0, 0.0, 8.0),
+        (-1.0, 8.0, 0.0, 8.0),
+        // Empty: the node ignores both bounds (it was near 5, far 100).
+        (5.0, 3.0, 0.0, 100.0),
+        (f32::NAN, f32::NAN, 0.0, 100.0),
+    ] {
+        let bag = dir.path().join("b.mcap");
+        let mut w = BagWriter::create(&bag).unwrap();
+        let mut s = scan(0, 720);
+        (s.range_min, s.range_max) = (min, max);
+        w.write("/scan", 1, &s).unwrap();
+        w.finish().unwrap();
+        let out = dir.path().join("d.h5");
+        assert_eq!(
+            frog_ros::tools::run_bag2h5(&bag, None, &out, |_| {}).unwrap(),
+            1
+        );
+        let g = frog_eval::io::dataset::recorded_geometry(&out)
+            .unwrap()
+            .expect("a geometry");
+        assert_eq!((g.near(), g.far()), (near, far), "range {min}-{max}");
+    }
+}
+
 /// Files `frog-ros` does not write itself: no chunks (records at the top
 /// level), lz4 chunks, a channel without a schema (id 0). Every message
 /// reads back with its topic, schema name (empty without one) and bytes.
