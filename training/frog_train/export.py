@@ -36,6 +36,9 @@ from .geometry import geometry_from_text, geometry_record
 OUTPUT_NAMES = {"lfe-ppn": "grid", "lfe-peaks": "confidence"}
 # FitConfig fields that draw the validation scenes (recorded in the metadata).
 VALIDATION_SCENES = ("val_scans", "val_seed", "val_touching_legs", "val_blob_people")
+# What a recorded validation set may ask to simulate (a crafted file must
+# not make the int8 export draw without bound).
+MAX_VALIDATION_SCANS = 1_000_000
 
 
 def load_checkpoint(path: str | Path):
@@ -107,12 +110,15 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
         + (f"; fine-tuned from {Path(config.init).name}" if config.init else "")
         + (f"; weights averaged (EMA, decay {config.ema:g} per step)" if averaged_steps(saved) > 0 else ""),
         "validation": json.dumps(best) if best else "{}",
-        # The scenes "validation" was measured on, so that `export X.onnx
-        # --int8` validates the copy on the same ones.
-        "validation_scenes": json.dumps({k: getattr(config, k) for k in VALIDATION_SCENES}),
         "producer": "frog_train export",
         "input_features": str(config.input_features),
     }
+    if config.data == ["sim"] and not config.val_data:
+        # The scenes "validation" was measured on, so that `export X.onnx
+        # --int8` validates the copy on the same ones (files' validation
+        # scans are not in the model: the copy is validated on the default
+        # simulated scenes, as the key's absence says).
+        meta["validation_scenes"] = json.dumps({k: getattr(config, k) for k in VALIDATION_SCENES})
     if config.model == "lfe-ppn":
         # Changes what the scores mean (and so the recommended threshold).
         meta["objectness_target"] = config.objectness_target
@@ -182,10 +188,17 @@ def _validation_scenes(path: Path, meta: dict[str, str]) -> dict:
         scenes = json.loads(text)
         if not isinstance(scenes, dict) or set(scenes) != set(VALIDATION_SCENES):
             raise ValueError(f"expected the keys {', '.join(VALIDATION_SCENES)}")
-        values = {k: (int(scenes[k]) if k in ("val_scans", "val_seed") else float(scenes[k])) for k in VALIDATION_SCENES}
-        if values["val_scans"] < 1 or not all(0.0 <= values[k] <= 1.0 for k in ("val_touching_legs", "val_blob_people")):
-            raise ValueError("expected val_scans >= 1 and shares in [0, 1]")
-    except (ValueError, TypeError, OverflowError) as e:
+        values = dict(scenes)
+        counts = ("val_scans", "val_seed")
+        if not all(type(values[k]) is int for k in counts):
+            raise ValueError("expected whole numbers for val_scans and val_seed")
+        shares = ("val_touching_legs", "val_blob_people")
+        if not all(type(values[k]) in (int, float) and 0.0 <= values[k] <= 1.0 for k in shares):
+            raise ValueError("expected shares in [0, 1]")
+        if not (1 <= values["val_scans"] <= MAX_VALIDATION_SCANS and 0 <= values["val_seed"] < 2**64):
+            raise ValueError(f"expected 1 <= val_scans <= {MAX_VALIDATION_SCANS} and 0 <= val_seed < 2^64")
+        values.update({k: float(values[k]) for k in shares})
+    except (ValueError, TypeError) as e:
         raise SystemExit(f"{path}: metadata validation_scenes {text!r} unreadable: {e}") from None
     return values
 

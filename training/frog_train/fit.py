@@ -295,6 +295,9 @@ def _epoch_data(config: FitConfig, geometry, epoch: int, rank: int, world: int, 
 
 
 BEAM_LAYOUT = ("num_beams", "angle_min", "angle_increment")
+# SPEC 1: the range a no-return reading (+inf) is normalised as, before
+# the clip to [near, far] (frog_core::geometry::NO_RETURN_RANGE).
+NO_RETURN_RANGE = 100.0
 """Where a sensor's beams point: what a file's scans must share with the
 model's geometry (the same beam index must be the same direction)."""
 
@@ -304,9 +307,10 @@ def _load_files(paths: list[str], split: int, geometry, geometry_name: str):
     records other beams than the geometry trained for (count, first angle,
     increment) is refused; other near/far limits (a recording's are its
     scanner's range_min/range_max, e.g. ``bag2h5`` of a 5 m scanner) or
-    person radius are reported, and readings outside the recorded
-    near/far become invalid (NaN, below) or no return (+inf, above), as
-    the ROS node reads the same scans live (REP 117); scans are then
+    person radius are reported, and readings outside a recorded bound
+    that is tighter than the training geometry's become invalid (NaN,
+    below near) or no return (+inf, above far), as the ROS node reads the
+    same scans live (REP 117, one bound at a time); scans are then
     normalised with the training geometry."""
     parts = []
     for path in paths:
@@ -327,11 +331,13 @@ def _load_files(paths: list[str], split: int, geometry, geometry_name: str):
             # each applied only where it matters on its own: a recorded far
             # at the model's far keeps the readings beyond it (they still
             # support detections) even when the recorded near is applied.
+            # Beyond 100 m a far always matters: no return reads as 100 m
+            # there (SPEC 1), not as the model's far.
             near, far = np.float32(recorded.near), np.float32(recorded.far)
             if 0 <= near < far:
                 if near > np.float32(geometry.near):
                     scans = np.where(scans < near, np.float32(np.nan), scans)
-                if far < np.float32(geometry.far):
+                if far < np.float32(geometry.far) or geometry.far > NO_RETURN_RANGE:
                     scans = np.where(scans > far, np.float32(np.inf), scans)
                 scans = scans.astype(np.float32, copy=False)
         parts.append((scans, circles))
@@ -709,10 +715,11 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         # What decides the data order and the network must not change
         # under a resumed run (the batches skipped would be the wrong ones).
         fixed = ["model", "data", "geometry", "seed", "epoch_scans", "batch_size", "scene_length", "channels", "val_data",
-                 "input_features", "objectness_target", "touching_legs", "segmentation_weight", "blob_people",
-                 # The validation scenes: the best epoch is chosen, and early
-                 # stopping decided, by comparing their mAPs across epochs.
-                 "val_scans", "val_seed", "val_touching_legs", "val_blob_people"]
+                 "input_features", "objectness_target", "touching_legs", "segmentation_weight", "blob_people"]
+        if simulated and not config.val_data:
+            # The validation scenes: the best epoch is chosen, and early
+            # stopping decided, by comparing their mAPs across epochs.
+            fixed += ["val_scans", "val_seed", "val_touching_legs", "val_blob_people"]
         before = saved["config"]
         # Runs from before an option existed had its default then.
         before = {"objectness_target": "binary", "touching_legs": 0.0, "segmentation_weight": 0.0, "blob_people": 0.0,

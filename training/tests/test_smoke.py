@@ -239,8 +239,18 @@ def test_touching_legs_reach_training_scenes_only_and_stay_with_the_run(monkeypa
     proto.metadata_props.extend(kept)
     onnx.save(proto, str(tmp_path / "old.onnx"))
     assert load_onnx_model(tmp_path / "old.onnx")[1].val_blob_people == 0.0
-    for bad in ('{"val_scans": 0, "val_seed": 7, "val_touching_legs": 0, "val_blob_people": 0}', '[1]', 'x',
-                '{"val_scans": 16, "val_seed": 7, "val_touching_legs": 2, "val_blob_people": 0}'):
+    # Validated on files: nothing recorded (the key would claim scenes the
+    # model never saw).
+    from frog_train.export import metadata
+
+    saved = torch.load(tmp_path / "val" / "best.pt", weights_only=False)
+    for files in (dict(data=["x.h5"]), dict(val_data=["x.h5"])):
+        assert "validation_scenes" not in metadata(FitConfig(**{**config.__dict__, **files}), frog_py.ScanGeometry(720), saved, None)
+    good = {"val_scans": 16, "val_seed": 7, "val_touching_legs": 0, "val_blob_people": 0}
+    for bad in [json.dumps({**good, **change}) for change in (
+                    {"val_scans": 0}, {"val_scans": True}, {"val_scans": 16.5}, {"val_scans": "16"}, {"val_scans": 10**7},
+                    {"val_seed": -1}, {"val_seed": 2**64}, {"val_seed": None}, {"val_touching_legs": 2},
+                    {"val_blob_people": "0.1"}, {"val_blob_people": float("nan")}, {"extra": 1})] + ['[1]', 'x', '1e400']:
         proto.metadata_props.add(key="validation_scenes", value=bad)
         onnx.save(proto, str(tmp_path / "bad.onnx"))
         del proto.metadata_props[-1]

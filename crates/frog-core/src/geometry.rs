@@ -294,6 +294,11 @@ pub fn point_to_polar(p: Point) -> (f64, f64) {
     (x.hypot(y), y.atan2(x))
 }
 
+/// The range a no-return reading (`+inf`) stands for before the clip to
+/// `[near, far]` (SPEC 1, the released loader): a model whose far lies
+/// beyond it sees no return as a wall at this range, not at its far.
+pub const NO_RETURN_RANGE: f64 = 100.0;
+
 /// `x = 1 - clip(r', near, far) / far` with `r' = r` for finite `r`, 100 for
 /// `+inf` (no return) and 0 for NaN and `-inf` (invalid, too close), as the
 /// released training loader did.
@@ -301,7 +306,7 @@ pub fn normalize_range(r: f32, near: f64, far: f64) -> f32 {
     let r = if r.is_finite() {
         r as f64
     } else if r == f32::INFINITY {
-        100.0
+        NO_RETURN_RANGE
     } else {
         0.0
     };

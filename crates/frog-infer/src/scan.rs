@@ -7,6 +7,7 @@
 //! scanner's scans costs one plan.
 
 use crate::detector::{DetectError, Detector};
+use frog_core::geometry::NO_RETURN_RANGE;
 use frog_core::resample::{ResamplePlan, ScanLayout, ScanLayoutError};
 use frog_core::support::Beams;
 use frog_core::Detection;
@@ -30,9 +31,10 @@ pub enum ScanError {
 /// (`range_min`, `range_max`). REP 117 and the message's own definition:
 /// readings outside it are not measurements, so a reading below `min` is
 /// read as invalid (`NaN`) and one above `max` as no return (`+inf`),
-/// whatever the model's own near and far are. Without this, a scanner that
-/// stops at 5 m but reports 7.3 m for a stray echo would show the model a
-/// wall at 7.3 m.
+/// wherever such a bound is tighter than the model's own near or far
+/// ([`RangeLimits::relevant_to`]: a bound that changes nothing the model
+/// sees is not applied). Without this, a scanner that stops at 5 m but
+/// reports 7.3 m for a stray echo would show the model a wall at 7.3 m.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RangeLimits {
     min: Option<f32>,
@@ -81,10 +83,14 @@ impl RangeLimits {
     ///
     /// Compared at the limits' own precision (a LaserScan's `float32`): a
     /// scanner stating the model's 0.2 m states `0.2f32`, which is above
-    /// `0.2f64`; compared in `f64` that bound "mattered".
+    /// `0.2f64`; compared in `f64` that bound "mattered". A model whose
+    /// far lies beyond [`NO_RETURN_RANGE`] sees no return as that range,
+    /// not as its far, so there a `max` always matters.
     pub fn relevant_to(&self, near: f64, far: f64) -> Option<Self> {
         let min = self.min.filter(|&m| m > near as f32);
-        let max = self.max.filter(|&m| m < far as f32);
+        let max = self
+            .max
+            .filter(|&m| m < far as f32 || far > NO_RETURN_RANGE);
         (min.is_some() || max.is_some()).then_some(Self { min, max })
     }
 
@@ -236,7 +242,7 @@ impl LaserScanDetector {
 
 #[cfg(test)]
 mod tests {
-    use super::RangeLimits;
+    use super::{RangeLimits, NO_RETURN_RANGE};
 
     #[test]
     fn limits_need_a_finite_non_negative_interval() {
@@ -345,13 +351,19 @@ mod tests {
                 .relevant_to(0.2, 10.0),
             None
         );
+        // A model reaching beyond 100 m reads no return as 100 m (SPEC 1),
+        // so even a wider range_max changes what it sees: applied.
+        let wide = RangeLimits::from_laser_scan(0.3, 200.0).unwrap();
+        assert_eq!(wide.relevant_to(0.2, 150.0), Some(wide));
+        let seen = |r| frog_core::geometry::normalize_range(r, 0.2, 150.0);
+        assert_ne!(seen(wide.apply(250.0)), seen(250.0));
     }
 
     proptest::proptest! {
         /// Any model interval, stated back as float32 limits, or wider:
         /// nothing to apply; strictly inside at float32 precision: applied.
         #[test]
-        fn limits_matter_exactly_when_tighter_at_float32(near in 0.0f64..5.0, span in 0.01f64..100.0, wider in 0.0f32..1.0) {
+        fn limits_matter_exactly_when_tighter_at_float32(near in 0.0f64..5.0, span in 0.01f64..95.0, wider in 0.0f32..1.0) {
             let far = near + span;
             let stated = RangeLimits::from_laser_scan(near as f32, far as f32).unwrap();
             proptest::prop_assert!(!stated.matter_for(near, far));
@@ -366,9 +378,9 @@ mod tests {
         /// bounds would have changed as it was.
         #[test]
         fn relevant_bounds_change_nothing_the_model_sees(
-            near in 0.0f64..5.0, span in 0.01f64..50.0,
-            lo in -1.0f32..60.0, hi in 0.0f32..60.0,
-            r in proptest::prop_oneof![-1.0f32..70.0, proptest::strategy::Just(f32::INFINITY), proptest::strategy::Just(f32::NAN)],
+            near in 0.0f64..5.0, span in 0.01f64..200.0,
+            lo in -1.0f32..250.0, hi in 0.0f32..250.0,
+            r in proptest::prop_oneof![-1.0f32..300.0, proptest::strategy::Just(f32::INFINITY), proptest::strategy::Just(f32::NAN)],
         ) {
             let far = near + span;
             let Some(all) = RangeLimits::from_laser_scan(lo, hi) else { return Ok(()); };
@@ -378,7 +390,7 @@ mod tests {
                 Some(some) => {
                     proptest::prop_assert_eq!(seen(some.apply(r)), seen(all.apply(r)));
                     proptest::prop_assert!(some.min().is_none_or(|m| m > near as f32));
-                    proptest::prop_assert!(some.max().is_none_or(|m| m < far as f32));
+                    proptest::prop_assert!(some.max().is_none_or(|m| m < far as f32 || far > NO_RETURN_RANGE));
                     proptest::prop_assert!(some.min().is_none() || some.min() == all.min());
                     proptest::prop_assert!(some.max().is_none() || some.max() == all.max());
                     let dropped_max = all.max().is_some() && some.max().is_none();

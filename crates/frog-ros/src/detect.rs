@@ -134,9 +134,9 @@ pub fn run_detect(
         }
         // A recording's near/far are its scanner's range_min/range_max
         // (bag2h5 writes them so): readings outside them are not
-        // measurements, exactly as the node and `replay` read the same
-        // scans live (REP 117, frog_infer::RangeLimits).
-        // Each bound only where it matters on its own (RangeLimits::relevant_to).
+        // measurements, read exactly as the node and `replay` read the
+        // same scans live (REP 117, frog_infer::RangeLimits): each bound
+        // only where it matters on its own (RangeLimits::relevant_to).
         range_limits = RangeLimits::from_laser_scan(recorded.near() as f32, recorded.far() as f32)
             .and_then(|limits| limits.relevant_to(m.near(), m.far()));
         if let Some(limits) = range_limits {

@@ -165,7 +165,8 @@ fn the_model_geometry_gives_detect_bits() {
 }
 
 /// `range_min` / `range_max` of a message (REP 117): readings below are
-/// invalid, above are no return, whatever the model's own interval is.
+/// invalid, above are no return, where a bound is tighter than the
+/// model's own interval (one that is not changes nothing and is skipped).
 #[test]
 fn range_limits_of_the_message_are_honoured() {
     let g = ScanGeometry::frog();
