@@ -330,8 +330,11 @@ def read_dataset(path: str | PathLike[str]) -> Dataset:
 
     Raises:
         FileNotFoundError: no such file.
-        ValueError: not HDF5, a missing array, a wrong dtype or shape, or an
-            inconsistent ``circle_idx``/``circle_num`` (the message names it).
+        ValueError: not HDF5, a missing array, a wrong dtype or shape, an
+            inconsistent ``circle_idx``/``circle_num``, or a ``settings``
+            attribute whose ``geometry`` is there but not a valid sensor
+            (the message names the field; ``geometry`` is ``None`` only for
+            a file that records none).
     """
 
 def simulate(

@@ -186,8 +186,12 @@ def _validation_scenes(path: Path, meta: dict[str, str]) -> dict:
         return {}
     try:
         scenes = json.loads(text)
-        if not isinstance(scenes, dict) or set(scenes) != set(VALIDATION_SCENES):
-            raise ValueError(f"expected the keys {', '.join(VALIDATION_SCENES)}")
+        if not isinstance(scenes, dict):
+            raise ValueError(f"expected an object with the keys {', '.join(VALIDATION_SCENES)}")
+        if missing := [k for k in VALIDATION_SCENES if k not in scenes]:
+            raise ValueError(f"missing {', '.join(missing)}")
+        if extra := sorted(set(scenes) - set(VALIDATION_SCENES)):
+            raise ValueError(f"unknown keys {', '.join(map(str, extra))} (expected {', '.join(VALIDATION_SCENES)})")
         values = dict(scenes)
         counts = ("val_scans", "val_seed")
         if not all(type(values[k]) is int for k in counts):
@@ -198,8 +202,9 @@ def _validation_scenes(path: Path, meta: dict[str, str]) -> dict:
         if not (1 <= values["val_scans"] <= MAX_VALIDATION_SCANS and 0 <= values["val_seed"] < 2**64):
             raise ValueError(f"expected 1 <= val_scans <= {MAX_VALIDATION_SCANS} and 0 <= val_seed < 2^64")
         values.update({k: float(values[k]) for k in shares})
-    except (ValueError, TypeError) as e:
-        raise SystemExit(f"{path}: metadata validation_scenes {text!r} unreadable: {e}") from None
+    except (ValueError, TypeError, RecursionError) as e:
+        shown = text if len(text) <= 200 else text[:200] + "..."
+        raise SystemExit(f"{path}: metadata validation_scenes {shown!r} unreadable: {e}") from None
     return values
 
 

@@ -250,7 +250,8 @@ def test_touching_legs_reach_training_scenes_only_and_stay_with_the_run(monkeypa
     for bad in [json.dumps({**good, **change}) for change in (
                     {"val_scans": 0}, {"val_scans": True}, {"val_scans": 16.5}, {"val_scans": "16"}, {"val_scans": 10**7},
                     {"val_seed": -1}, {"val_seed": 2**64}, {"val_seed": None}, {"val_touching_legs": 2},
-                    {"val_blob_people": "0.1"}, {"val_blob_people": float("nan")}, {"extra": 1})] + ['[1]', 'x', '1e400']:
+                    {"val_blob_people": "0.1"}, {"val_blob_people": float("nan")}, {"extra": 1})] + ['[1]', 'x', '1e400',
+                                                                                     '[' * 100000 + ']' * 100000]:
         proto.metadata_props.add(key="validation_scenes", value=bad)
         onnx.save(proto, str(tmp_path / "bad.onnx"))
         del proto.metadata_props[-1]

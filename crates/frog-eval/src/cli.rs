@@ -219,8 +219,12 @@ fn show_command(args: &ShowArgs) -> anyhow::Result<()> {
     }
     let w = data.num_beams;
     // The file's own record of its sensor (`sim` writes one) comes before a
-    // guess from the width.
-    let recorded = io::dataset::recorded_geometry(&args.dataset)?;
+    // guess from the width; `--geometry` before both (read no record then:
+    // a wrong one is an error, and the user has said what the sensor is).
+    let recorded = match args.geometry {
+        Some(_) => None,
+        None => io::dataset::recorded_geometry(&args.dataset)?,
+    };
     let source = match (&args.geometry, &recorded) {
         (Some(_), _) => "--geometry".to_string(),
         (None, Some(_)) => format!("the sensor recorded in {}", args.dataset.display()),

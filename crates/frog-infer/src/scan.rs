@@ -72,8 +72,9 @@ impl RangeLimits {
     /// The bounds of these limits that can change what a model of `near`
     /// .. `far` sees, each judged on its own; `None` when neither can (the
     /// scan is then used without a copy). SPEC 1 clips to `[near, far]`
-    /// and maps `NaN` to `near` and `+inf` to `far`, so a bound at or
-    /// outside the model's interval changes nothing the model sees. It
+    /// after reading `NaN` as 0 m and `+inf` as 100 m, so (for a far up to
+    /// 100 m) a bound at or outside the model's interval changes nothing
+    /// the model sees. It
     /// would still change support (SPEC: readings beyond `far` support a
     /// detection; read as no return they do not), so such a bound is
     /// dropped rather than applied beside one that matters: a scanner of

@@ -43,9 +43,10 @@ pub fn read_dataset<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, 
     let settings = py
         .detach(|| frog_eval::io::dataset::read_settings(&path))
         .map_err(to_py)?;
-    let recorded = settings
-        .as_deref()
-        .and_then(frog_eval::io::dataset::geometry_from_settings);
+    let recorded = match settings.as_deref() {
+        Some(text) => frog_eval::io::dataset::geometry_in_settings(&path, text).map_err(to_py)?,
+        None => None,
+    };
     out.set_item("settings", settings)?;
     match recorded {
         Some(g) => out.set_item("geometry", crate::geometry::ScanGeometry { inner: g })?,

@@ -141,6 +141,16 @@ def test_frog_eval_sim_files_read_in_h5py_and_frog_py(tmp_path):
     data = frog_py.read_dataset(out)
     for k, v in h5.items():
         np.testing.assert_array_equal(data[k], v)
+    # A sensor record that is there but wrong is an error naming the field,
+    # not "no geometry" (callers would then guess the sensor from the width).
+    for change, needle in (({"near": "0.2"}, 'geometry.near is "0.2"'), ({"num_beams": 720.5}, "geometry.num_beams"),
+                           ({"far": float("nan")}, "not valid JSON")):
+        with h5py.File(out, "r+") as f:
+            settings = __import__("json").loads(f.attrs["settings"])
+            settings["geometry"].update(change)
+            f.attrs["settings"] = __import__("json").dumps(settings)
+        with pytest.raises(ValueError, match="sim.h5.*" + __import__("re").escape(needle)):
+            frog_py.read_dataset(out)
 
 
 def test_segmentation_labels_refuse_bad_circles():

@@ -191,7 +191,16 @@ fn run_leg_baseline(
     let w = data.num_beams;
     let geometry = match recorded_geometry(&request.dataset)? {
         Some(g) if g.num_beams() == w => g,
-        _ => ScanGeometry::from_width(w).map_err(|e| DetectCommandError::Geometry {
+        Some(g) => {
+            return Err(DetectCommandError::Geometry {
+                dataset: request.dataset.clone(),
+                reason: format!(
+                    "its settings record a sensor of {} beams but its scans have {w}",
+                    g.num_beams()
+                ),
+            })
+        }
+        None => ScanGeometry::from_width(w).map_err(|e| DetectCommandError::Geometry {
             dataset: request.dataset.clone(),
             reason: e.to_string(),
         })?,

@@ -307,7 +307,8 @@ pub fn run_bag2h5(
     refuse_overwriting_input(out, bag)?;
     let mut scans: Vec<f32> = Vec::new();
     let mut timestamps: Vec<f64> = Vec::new();
-    let mut first: Option<(LaserScan, String)> = None;
+    // The first scan, with its topic, file and message index.
+    let mut first: Option<(LaserScan, String, PathBuf, usize)> = None;
     for_each_scan(bag, topic, |m, scan| {
         let layout = ScanLayout::from_laser_scan(
             scan.angle_min,
@@ -322,8 +323,8 @@ pub fn run_bag2h5(
             reason: e.to_string(),
         })?;
         match &first {
-            None => first = Some((scan.clone(), m.topic.clone())),
-            Some((f, _)) => {
+            None => first = Some((scan.clone(), m.topic.clone(), m.file.clone(), m.index)),
+            Some((f, ..)) => {
                 if layout.count() != f.ranges.len()
                     || scan.angle_min != f.angle_min
                     || scan.angle_increment != f.angle_increment
@@ -336,6 +337,20 @@ pub fn run_bag2h5(
                             "{} beams from {} rad every {} rad, but the first scan had {} from {} every {}: a dataset holds one sensor's scans",
                             layout.count(), scan.angle_min, scan.angle_increment,
                             f.ranges.len(), f.angle_min, f.angle_increment
+                        ),
+                    });
+                }
+                // One pair of limits per dataset (its near/far): scans of
+                // other limits would be read with the first one's.
+                let limits = RangeLimits::from_laser_scan(scan.range_min, scan.range_max);
+                if limits != RangeLimits::from_laser_scan(f.range_min, f.range_max) {
+                    return Err(ToolError::Scan {
+                        file: m.file.clone(),
+                        index: m.index,
+                        topic: m.topic.clone(),
+                        reason: format!(
+                            "range_min {} / range_max {}, but the first scan had {} / {}: a dataset records one pair of range limits (`replay` applies each message's own)",
+                            scan.range_min, scan.range_max, f.range_min, f.range_max
                         ),
                     });
                 }
@@ -365,7 +380,7 @@ pub fn run_bag2h5(
         progress(timestamps.len());
         Ok(())
     })?;
-    let (first, topic) = first.expect("for_each_scan saw a scan");
+    let (first, topic, first_file, first_index) = first.expect("for_each_scan saw a scan");
     // Kept for the record: a geometry the dataset convention cannot hold
     // (e.g. more than one turn) is left out rather than guessed.
     let n = timestamps.len();
@@ -383,16 +398,37 @@ pub fn run_bag2h5(
     // its own, an empty interval ignored), so that `detect` on this file
     // applies what `replay` and the node apply; an absent bound is written
     // as one that cannot matter (0 m, 100 m).
+    // A range_max beyond any geometry's far (FLT_MAX from drivers that
+    // mean "no limit") is no limit.
     let limits = RangeLimits::from_laser_scan(first.range_min, first.range_max);
-    let geometry = ScanGeometry::new(
-        w,
-        angle_min,
-        increment,
-        limits.and_then(|l| l.min()).map_or(0.0, f64::from),
-        limits.and_then(|l| l.max()).map_or(100.0, f64::from),
-        0.4,
-    )
-    .ok();
+    let near = limits.and_then(|l| l.min()).map_or(0.0, f64::from);
+    let far = limits
+        .and_then(|l| l.max())
+        .map(f64::from)
+        .filter(|&m| m <= frog_core::geometry::MAX_LENGTH)
+        .unwrap_or(frog_core::geometry::NO_RETURN_RANGE);
+    let beams = |near, far| ScanGeometry::new(w, angle_min, increment, near, far, 0.4);
+    let geometry = match (
+        beams(near, far),
+        beams(0.0, frog_core::geometry::NO_RETURN_RANGE),
+    ) {
+        (Ok(g), _) => Some(g),
+        // The beams are fine, the limits not (a range_min of 150 m without
+        // a range_max, or an interval under a millimetre): a dataset
+        // without them would be read without the limits the node applies.
+        (Err(e), Ok(_)) => {
+            return Err(ToolError::Scan {
+                file: first_file,
+                index: first_index,
+                topic,
+                reason: format!(
+                    "range_min {} / range_max {} cannot be a dataset's near/far: {e}",
+                    first.range_min, first.range_max
+                ),
+            })
+        }
+        (Err(_), Err(_)) => None,
+    };
     let settings = serde_json::json!({
         "source": "frog-ros bag2h5",
         "bag": bag.display().to_string(),
@@ -445,7 +481,16 @@ pub fn run_h52bag(
     let w = data.num_beams;
     let geometry = match recorded_geometry(dataset)? {
         Some(g) if g.num_beams() == w => g,
-        _ => ScanGeometry::from_width(w).map_err(|_| ToolError::Geometry {
+        Some(g) => {
+            return Err(ToolError::Geometry {
+                dataset: dataset.to_path_buf(),
+                reason: format!(
+                    "its settings record a sensor of {} beams but its scans have {w}",
+                    g.num_beams()
+                ),
+            })
+        }
+        None => ScanGeometry::from_width(w).map_err(|_| ToolError::Geometry {
             dataset: dataset.to_path_buf(),
             reason: format!(
                 "{w} beams and no valid sensor geometry in its settings: h52bag needs one (a known width: 720 FROG, 450 DROW, or a settings record with num_beams, angle_min, angle_increment, near, far, person_radius)"

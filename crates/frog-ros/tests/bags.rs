@@ -228,6 +228,8 @@ fn bag2h5_records_the_limits_the_node_applies() {
         // Empty: the node ignores both bounds (it was near 5, far 100).
         (5.0, 3.0, 0.0, 100.0),
         (f32::NAN, f32::NAN, 0.0, 100.0),
+        // Drivers' "no limit" as the largest float: no limit.
+        (0.3, f32::MAX, 0.3f32 as f64, 100.0),
     ] {
         let bag = dir.path().join("b.mcap");
         let mut w = BagWriter::create(&bag).unwrap();
@@ -245,6 +247,38 @@ fn bag2h5_records_the_limits_the_node_applies() {
             .expect("a geometry");
         assert_eq!((g.near(), g.far()), (near, far), "range {min}-{max}");
     }
+    // Limits no dataset can record, and limits that change within the bag
+    // (the dataset would read every scan with the first one's): refused,
+    // naming the message, and nothing written.
+    let bag = dir.path().join("b.mcap");
+    let out = dir.path().join("refused.h5");
+    let mut w = BagWriter::create(&bag).unwrap();
+    let mut s = scan(0, 720);
+    (s.range_min, s.range_max) = (150.0, f32::INFINITY);
+    w.write("/scan", 1, &s).unwrap();
+    w.finish().unwrap();
+    let text = frog_ros::tools::run_bag2h5(&bag, None, &out, |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        text.contains("message 0") && text.contains("range_min 150"),
+        "{text}"
+    );
+    let mut w = BagWriter::create(&bag).unwrap();
+    for (i, max) in [10.0, 10.0, 8.0].into_iter().enumerate() {
+        let mut s = scan(i, 720);
+        s.range_max = max;
+        w.write("/scan", 1 + i as u64, &s).unwrap();
+    }
+    w.finish().unwrap();
+    let text = frog_ros::tools::run_bag2h5(&bag, None, &out, |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        text.contains("message 2") && text.contains("range_max 8") && text.contains("one pair"),
+        "{text}"
+    );
+    assert!(!out.exists());
 }
 
 /// Files `frog-ros` does not write itself: no chunks (records at the top

@@ -207,6 +207,58 @@ fn only_the_recorded_bounds_that_matter_are_applied() {
     );
 }
 
+/// A sensor record that is there but wrong (a string for a number, a
+/// width other than the scans') is refused naming the file and field: read
+/// as "no record" it dropped the sensor check and detected a 270-degree
+/// scanner's scans at the model's angles.
+#[test]
+fn a_wrong_sensor_record_is_refused_not_ignored() {
+    let dir = tempfile::tempdir().unwrap();
+    let arrays = {
+        let _guard = HDF5_OR_SPAWN.lock().unwrap_or_else(|e| e.into_inner());
+        frog_eval::io::dataset::read_dataset_arrays(&repo().join("data/sample/dataset.h5")).unwrap()
+    };
+    let g = frog_core::ScanGeometry::frog();
+    for (name, near, beams, needle) in [
+        (
+            "string.h5",
+            serde_json::json!("0.05"),
+            720,
+            "geometry.near is \"0.05\", expected a number",
+        ),
+        ("beams.h5", serde_json::json!(0.2), 360, "360"),
+    ] {
+        let settings = serde_json::json!({"geometry": {
+            "num_beams": beams, "angle_min": g.angle_min(), "angle_increment": g.angle_increment(),
+            "near": near, "far": 10.0, "person_radius": 0.4,
+        }})
+        .to_string();
+        let path = dir.path().join(name);
+        {
+            let _guard = HDF5_OR_SPAWN.lock().unwrap_or_else(|e| e.into_inner());
+            frog_eval::io::dataset::write_dataset(&path, &arrays, Some(&settings)).unwrap();
+        }
+        let out_path = dir.path().join("dets.npz");
+        for model in [model("tiny-ppn.onnx"), "legs".to_string()] {
+            let out = frog_ros(
+                &[
+                    "detect",
+                    "--dataset",
+                    path.to_str().unwrap(),
+                    "--model",
+                    &model,
+                    "--out",
+                    out_path.to_str().unwrap(),
+                    "-q",
+                ],
+                &[],
+            );
+            assert_usage_error(&out, &[name, needle]);
+            assert!(!out_path.exists());
+        }
+    }
+}
+
 #[test]
 fn the_leg_baseline_needs_no_onnx_runtime() {
     let dir = tempfile::tempdir().unwrap();

@@ -496,25 +496,90 @@ fn write_annotations(
 }
 
 /// The sensor geometry a file records in its `settings` (what `frog-eval
-/// sim` writes), if it records a valid one.
+/// sim` and `frog-ros bag2h5` write), if it records one: see
+/// [`geometry_in_settings`].
 pub fn recorded_geometry(path: &Path) -> Result<Option<frog_core::ScanGeometry>, ReadError> {
-    Ok(read_settings(path)?.and_then(|text| geometry_from_settings(&text)))
+    match read_settings(path)? {
+        Some(text) => geometry_in_settings(path, &text),
+        None => Ok(None),
+    }
 }
 
-/// The sensor geometry in a `settings` JSON text, if it holds a valid one.
-pub fn geometry_from_settings(text: &str) -> Option<frog_core::ScanGeometry> {
-    let v = serde_json::from_str::<serde_json::Value>(text).ok()?;
-    let g = &v["geometry"];
-    let f = |k: &str| g[k].as_f64();
+/// The sensor geometry in the `settings` text of the file at `path`.
+/// `None` when the text records none: not a JSON object (free text is
+/// someone else's note; text starting with `{` must parse), no
+/// `geometry` member, or `geometry: null`
+/// (`bag2h5` of a scanner it cannot describe). A `geometry` that is there
+/// but wrong is an error naming the field: ignoring it would drop the
+/// sensor check and the recorded range limits without a word, and read
+/// the scans at the model's angles.
+pub fn geometry_in_settings(
+    path: &Path,
+    text: &str,
+) -> Result<Option<frog_core::ScanGeometry>, ReadError> {
+    let invalid = |detail: String| ReadError::InvalidValue {
+        path: path.into(),
+        array: "settings (attribute)".into(),
+        detail,
+    };
+    let v = match serde_json::from_str::<serde_json::Value>(text) {
+        Ok(serde_json::Value::Object(v)) => v,
+        // Meant as a JSON object but broken (Python's json.dumps writes
+        // NaN, which JSON has not): not silently "no record".
+        Err(e) if text.trim_start().starts_with('{') => {
+            return Err(invalid(format!("not valid JSON: {e}")))
+        }
+        _ => return Ok(None),
+    };
+    let g = match v.get("geometry") {
+        None | Some(serde_json::Value::Null) => return Ok(None),
+        Some(serde_json::Value::Object(g)) => g,
+        Some(other) => {
+            return Err(invalid(format!(
+                "geometry is {other}, expected an object with num_beams, angle_min, angle_increment, near, far, person_radius (or null)"
+            )))
+        }
+    };
+    let number = |k: &str| -> Result<f64, ReadError> {
+        match g.get(k) {
+            Some(value) => value
+                .as_f64()
+                .ok_or_else(|| invalid(format!("geometry.{k} is {value}, expected a number"))),
+            None => Err(invalid(format!(
+                "geometry.{k} is missing, expected a number"
+            ))),
+        }
+    };
+    let num_beams = match g.get("num_beams") {
+        Some(value) => value
+            .as_u64()
+            .and_then(|n| usize::try_from(n).ok())
+            .ok_or_else(|| {
+                invalid(format!(
+                    "geometry.num_beams is {value}, expected a whole number of beams"
+                ))
+            })?,
+        None => return Err(invalid("geometry.num_beams is missing".into())),
+    };
     frog_core::ScanGeometry::new(
-        g["num_beams"].as_u64()? as usize,
-        f("angle_min")?,
-        f("angle_increment")?,
-        f("near")?,
-        f("far")?,
-        f("person_radius")?,
+        num_beams,
+        number("angle_min")?,
+        number("angle_increment")?,
+        number("near")?,
+        number("far")?,
+        number("person_radius")?,
     )
-    .ok()
+    .map(Some)
+    .map_err(|e| invalid(format!("geometry: {e}")))
+}
+
+/// The sensor geometry in a `settings` JSON text, if it holds a valid one
+/// (`None` also for one that is there but wrong: use
+/// [`geometry_in_settings`] to tell the two apart).
+pub fn geometry_from_settings(text: &str) -> Option<frog_core::ScanGeometry> {
+    geometry_in_settings(Path::new("settings"), text)
+        .ok()
+        .flatten()
 }
 
 /// The `settings` attribute of a dataset file (the JSON record `frog-eval
@@ -542,6 +607,73 @@ pub fn read_settings(path: &Path) -> Result<Option<String>, ReadError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_recorded_geometry_is_read_or_refused_naming_the_field() {
+        let path = Path::new("d.h5");
+        let g = frog_core::ScanGeometry::frog();
+        let record = |near: serde_json::Value| {
+            serde_json::json!({"geometry": {
+                "num_beams": 720, "angle_min": g.angle_min(), "angle_increment": g.angle_increment(),
+                "near": near, "far": 10.0, "person_radius": 0.4,
+            }})
+            .to_string()
+        };
+        assert_eq!(
+            geometry_in_settings(path, &record(serde_json::json!(0.2))).unwrap(),
+            Some(g)
+        );
+        // No record: free text, another JSON value, no or a null geometry.
+        for text in [
+            "made by hand",
+            "[1, 2]",
+            "{}",
+            r#"{"geometry": null}"#,
+            "{\"a\": 1}",
+        ] {
+            assert_eq!(geometry_in_settings(path, text).unwrap(), None, "{text}");
+        }
+        for (near, needle) in [
+            (
+                serde_json::json!("0.2"),
+                "geometry.near is \"0.2\", expected a number",
+            ),
+            (serde_json::json!(null), "geometry.near is null"),
+            (serde_json::json!(-1.0), "0 <= near < far"),
+            (serde_json::json!(10.0), "0 <= near < far"),
+            (serde_json::json!(1e30), "0 <= near < far"),
+        ] {
+            let err = geometry_in_settings(path, &record(near))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains("d.h5") && err.contains("settings") && err.contains(needle),
+                "{err}"
+            );
+        }
+        for (text, needle) in [
+            (r#"{"geometry": 3}"#, "geometry is 3, expected an object"),
+            (
+                r#"{"geometry": {"num_beams": 720.5}}"#,
+                "geometry.num_beams is 720.5",
+            ),
+            (
+                r#"{"geometry": {"num_beams": "720"}}"#,
+                "geometry.num_beams is \"720\"",
+            ),
+            (
+                r#"{"geometry": {"num_beams": 720}}"#,
+                "geometry.angle_min is missing",
+            ),
+            (r#"{"geometry": {}}"#, "geometry.num_beams is missing"),
+        ] {
+            let err = geometry_in_settings(path, text).unwrap_err().to_string();
+            assert!(err.contains(needle), "{err}");
+        }
+        // Python's json.dumps writes NaN, which is not JSON.
+        let err = geometry_in_settings(path, r#"{"geometry": {"near": NaN}}"#).unwrap_err();
+        assert!(err.to_string().contains("not valid JSON"), "{err}");
+    }
 
     fn arrays(n: usize, w: usize, seed: u64) -> DatasetArrays {
         let mut rng = frog_core::sim::SimRng::new(seed);
