@@ -314,7 +314,10 @@ def _load_files(paths: list[str], split: int, geometry, geometry_name: str):
     normalised with the training geometry."""
     parts = []
     for path in paths:
-        d = frog_py.read_dataset(path)
+        try:
+            d = frog_py.read_dataset(path)
+        except (OSError, ValueError) as e:
+            raise SystemExit(f"--data/--val-data: {e}") from None
         recorded = d["geometry"]
         scans, circles = frog_data.select(d, split)
         if recorded is not None:

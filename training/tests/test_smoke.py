@@ -456,6 +456,8 @@ def test_files_must_share_the_beams_not_the_range_limits(monkeypatch, capsys):
     }
 
     def read(path):
+        if path == "broken.h5":
+            raise ValueError("broken.h5: array `settings (attribute)`: geometry.near is \"x\", expected a number")
         d = frog_py.simulate(8, seed=3, geometry=frog)
         d["geometry"] = files[path]
         return d
@@ -486,6 +488,9 @@ def test_files_must_share_the_beams_not_the_range_limits(monkeypatch, capsys):
                                                            float(np.float32(0.2)), float(np.float32(10.0)), 0.4)
     own, _ = fit_module._load_files(["own.h5"], None, frog, "frog")
     assert np.array_equal(own, raw, equal_nan=True)
+    # An unreadable file ends the run naming it, without a traceback.
+    with pytest.raises(SystemExit, match="--data/--val-data: broken.h5: .*geometry.near"):
+        fit_module._load_files(["same.h5", "broken.h5"], None, frog, "frog")
     for name, field in [("rotated.h5", "angle_min"), ("coarser.h5", "angle_increment"), ("fewer.h5", "num_beams")]:
         with pytest.raises(SystemExit, match=f"{name}: its scans' beams are not those of --geometry frog: {field}"):
             fit_module._load_files(["same.h5", name], None, frog, "frog")

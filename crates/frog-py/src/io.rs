@@ -47,6 +47,16 @@ pub fn read_dataset<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, 
         Some(text) => frog_eval::io::dataset::geometry_in_settings(&path, text).map_err(to_py)?,
         None => None,
     };
+    if let Some(g) = &recorded {
+        if g.num_beams() != a.num_beams {
+            return Err(PyValueError::new_err(format!(
+                "{}: its settings record a sensor of {} beams but its scans have {}",
+                path.display(),
+                g.num_beams(),
+                a.num_beams
+            )));
+        }
+    }
     out.set_item("settings", settings)?;
     match recorded {
         Some(g) => out.set_item("geometry", crate::geometry::ScanGeometry { inner: g })?,

@@ -151,6 +151,10 @@ def test_frog_eval_sim_files_read_in_h5py_and_frog_py(tmp_path):
             f.attrs["settings"] = __import__("json").dumps(settings)
         with pytest.raises(ValueError, match="sim.h5.*" + __import__("re").escape(needle)):
             frog_py.read_dataset(out)
+    with h5py.File(out, "r+") as f:
+        f.attrs["settings"] = __import__("json").dumps({"geometry": {**settings["geometry"], "near": 0.2, "far": 10.0, "num_beams": 360}})
+    with pytest.raises(ValueError, match="sim.h5: its settings record a sensor of 360 beams but its scans have 720"):
+        frog_py.read_dataset(out)
 
 
 def test_segmentation_labels_refuse_bad_circles():

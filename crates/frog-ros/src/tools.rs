@@ -289,6 +289,23 @@ fn scan_seconds(header: &Header, log_time: u64) -> f64 {
     }
 }
 
+/// A scan's range limits as a dataset's near/far: as the node reads the
+/// message (RangeLimits: each bound on its own, an empty interval
+/// ignored), so that `detect` on the dataset applies what `replay` and the
+/// node apply; an absent bound is written as one that cannot matter to a
+/// model of up to 100 m (0 m, 100 m), and so is a `range_max` beyond any
+/// geometry's far (FLT_MAX from drivers that mean "no limit").
+fn recorded_limits(scan: &LaserScan) -> (f64, f64) {
+    let limits = RangeLimits::from_laser_scan(scan.range_min, scan.range_max);
+    let near = limits.and_then(|l| l.min()).map_or(0.0, f64::from);
+    let far = limits
+        .and_then(|l| l.max())
+        .map(f64::from)
+        .filter(|&m| m <= frog_core::geometry::MAX_LENGTH)
+        .unwrap_or(frog_core::geometry::NO_RETURN_RANGE);
+    (near, far)
+}
+
 /// Writes the scans of a bag topic as a FROG-layout dataset (no
 /// annotations); returns the number of scans.
 pub fn run_bag2h5(
@@ -342,8 +359,7 @@ pub fn run_bag2h5(
                 }
                 // One pair of limits per dataset (its near/far): scans of
                 // other limits would be read with the first one's.
-                let limits = RangeLimits::from_laser_scan(scan.range_min, scan.range_max);
-                if limits != RangeLimits::from_laser_scan(f.range_min, f.range_max) {
+                if recorded_limits(&scan) != recorded_limits(f) {
                     return Err(ToolError::Scan {
                         file: m.file.clone(),
                         index: m.index,
@@ -394,19 +410,7 @@ pub fn run_bag2h5(
     } else {
         (first.angle_min as f64, first.angle_increment as f64)
     };
-    // The limits as the node reads the message (RangeLimits: each bound on
-    // its own, an empty interval ignored), so that `detect` on this file
-    // applies what `replay` and the node apply; an absent bound is written
-    // as one that cannot matter (0 m, 100 m).
-    // A range_max beyond any geometry's far (FLT_MAX from drivers that
-    // mean "no limit") is no limit.
-    let limits = RangeLimits::from_laser_scan(first.range_min, first.range_max);
-    let near = limits.and_then(|l| l.min()).map_or(0.0, f64::from);
-    let far = limits
-        .and_then(|l| l.max())
-        .map(f64::from)
-        .filter(|&m| m <= frog_core::geometry::MAX_LENGTH)
-        .unwrap_or(frog_core::geometry::NO_RETURN_RANGE);
+    let (near, far) = recorded_limits(&first);
     let beams = |near, far| ScanGeometry::new(w, angle_min, increment, near, far, 0.4);
     let geometry = match (
         beams(near, far),
@@ -493,7 +497,7 @@ pub fn run_h52bag(
         None => ScanGeometry::from_width(w).map_err(|_| ToolError::Geometry {
             dataset: dataset.to_path_buf(),
             reason: format!(
-                "{w} beams and no valid sensor geometry in its settings: h52bag needs one (a known width: 720 FROG, 450 DROW, or a settings record with num_beams, angle_min, angle_increment, near, far, person_radius)"
+                "{w} beams and no sensor geometry in its settings: h52bag needs one (a known width: 720 FROG, 450 DROW, or a settings record with num_beams, angle_min, angle_increment, near, far, person_radius)"
             ),
         })?,
     };

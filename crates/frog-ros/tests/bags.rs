@@ -279,6 +279,18 @@ fn bag2h5_records_the_limits_the_node_applies() {
         "{text}"
     );
     assert!(!out.exists());
+    // Limits that read the same (no limit, as inf or as FLT_MAX) do not.
+    let mut w = BagWriter::create(&bag).unwrap();
+    for (i, max) in [f32::INFINITY, f32::MAX].into_iter().enumerate() {
+        let mut s = scan(i, 720);
+        s.range_max = max;
+        w.write("/scan", 1 + i as u64, &s).unwrap();
+    }
+    w.finish().unwrap();
+    assert_eq!(
+        frog_ros::tools::run_bag2h5(&bag, None, &out, |_| {}).unwrap(),
+        2
+    );
 }
 
 /// Files `frog-ros` does not write itself: no chunks (records at the top

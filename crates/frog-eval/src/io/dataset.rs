@@ -573,15 +573,6 @@ pub fn geometry_in_settings(
     .map_err(|e| invalid(format!("geometry: {e}")))
 }
 
-/// The sensor geometry in a `settings` JSON text, if it holds a valid one
-/// (`None` also for one that is there but wrong: use
-/// [`geometry_in_settings`] to tell the two apart).
-pub fn geometry_from_settings(text: &str) -> Option<frog_core::ScanGeometry> {
-    geometry_in_settings(Path::new("settings"), text)
-        .ok()
-        .flatten()
-}
-
 /// The `settings` attribute of a dataset file (the JSON record `frog-eval
 /// sim` writes), when it has one.
 pub fn read_settings(path: &Path) -> Result<Option<String>, ReadError> {
