@@ -256,6 +256,19 @@ fn a_wrong_sensor_record_is_refused_not_ignored() {
             assert_usage_error(&out, &[name, needle]);
             assert!(!out_path.exists());
         }
+        let bag = dir.path().join("b.mcap");
+        let out = frog_ros(
+            &[
+                "h52bag",
+                path.to_str().unwrap(),
+                "--out",
+                bag.to_str().unwrap(),
+                "-q",
+            ],
+            &[],
+        );
+        assert_usage_error(&out, &[name, needle]);
+        assert!(!bag.exists());
     }
 }
 
