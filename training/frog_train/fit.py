@@ -295,11 +295,12 @@ def _epoch_data(config: FitConfig, geometry, epoch: int, rank: int, world: int, 
 
 
 BEAM_LAYOUT = ("num_beams", "angle_min", "angle_increment")
+"""Where a sensor's beams point: what a file's scans must share with the
+model's geometry (the same beam index must be the same direction)."""
+
 # SPEC 1: the range a no-return reading (+inf) is normalised as, before
 # the clip to [near, far] (frog_core::geometry::NO_RETURN_RANGE).
 NO_RETURN_RANGE = 100.0
-"""Where a sensor's beams point: what a file's scans must share with the
-model's geometry (the same beam index must be the same direction)."""
 
 
 def _load_files(paths: list[str], split: int, geometry, geometry_name: str):
