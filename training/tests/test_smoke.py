@@ -488,6 +488,21 @@ def test_files_must_share_the_beams_not_the_range_limits(monkeypatch, capsys):
                                                            float(np.float32(0.2)), float(np.float32(10.0)), 0.4)
     own, _ = fit_module._load_files(["own.h5"], None, frog, "frog")
     assert np.array_equal(own, raw, equal_nan=True)
+    # A model reaching beyond 100 m reads no return as 100 m (SPEC 1): there
+    # a recorded far applies even when it is wider than the model's.
+    long = frog_py.ScanGeometry.from_laser_scan(frog.angle_min, frog.angle_increment, 720, 0.2, 150.0, 0.4)
+    files["far200.h5"] = frog_py.ScanGeometry.from_laser_scan(frog.angle_min, frog.angle_increment, 720, 0.2, 200.0, 0.4)
+    real_read = fit_module.frog_py.read_dataset
+
+    def read_far(path):
+        d = real_read(path)
+        d["scans"] = np.full_like(d["scans"], 250.0)
+        return d
+
+    monkeypatch.setattr(fit_module.frog_py, "read_dataset", read_far)
+    far200, _ = fit_module._load_files(["far200.h5"], None, long, "long")
+    assert np.isposinf(far200).all()
+    monkeypatch.setattr(fit_module.frog_py, "read_dataset", real_read)
     # An unreadable file ends the run naming it, without a traceback.
     with pytest.raises(SystemExit, match="--data/--val-data: broken.h5: .*geometry.near"):
         fit_module._load_files(["same.h5", "broken.h5"], None, frog, "frog")
