@@ -223,7 +223,7 @@ fn show_command(args: &ShowArgs) -> anyhow::Result<()> {
     // a wrong one is an error, and the user has said what the sensor is).
     let recorded = match args.geometry {
         Some(_) => None,
-        None => io::dataset::recorded_geometry(&args.dataset)?,
+        None => io::dataset::recorded_geometry(&args.dataset, data.num_beams)?,
     };
     let source = match (&args.geometry, &recorded) {
         (Some(_), _) => "--geometry".to_string(),

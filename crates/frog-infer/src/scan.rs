@@ -74,13 +74,12 @@ impl RangeLimits {
     /// scan is then used without a copy). SPEC 1 clips to `[near, far]`
     /// after reading `NaN` as 0 m and `+inf` as 100 m, so (for a far up to
     /// 100 m) a bound at or outside the model's interval changes nothing
-    /// the model sees. It
-    /// would still change support (SPEC: readings beyond `far` support a
-    /// detection; read as no return they do not), so such a bound is
-    /// dropped rather than applied beside one that matters: a scanner of
-    /// `0.3`-`10` m on a `0.2`-`10` m model reads as the same ranges with
-    /// only `0.3` applied, and its far readings support exactly as in
-    /// `frog_py.Detector`.
+    /// the model sees. It would still change support (SPEC: readings
+    /// beyond `far` support a detection; read as no return they do not),
+    /// so such a bound is dropped rather than applied beside one that
+    /// matters: a scanner of `0.3`-`10` m on a `0.2`-`10` m model reads as
+    /// the same ranges with only `0.3` applied, and its far readings
+    /// support exactly as in `frog_py.Detector`.
     ///
     /// Compared at the limits' own precision (a LaserScan's `float32`): a
     /// scanner stating the model's 0.2 m states `0.2f32`, which is above
@@ -93,12 +92,6 @@ impl RangeLimits {
             .max
             .filter(|&m| m < far as f32 || far > NO_RETURN_RANGE);
         (min.is_some() || max.is_some()).then_some(Self { min, max })
-    }
-
-    /// Whether any bound is [relevant](Self::relevant_to) to a model of
-    /// `near` .. `far`.
-    pub fn matter_for(&self, near: f64, far: f64) -> bool {
-        self.relevant_to(near, far).is_some()
     }
 
     /// `ranges` as the model should see them, into `out` (cleared first;
@@ -290,40 +283,48 @@ mod tests {
     #[test]
     fn limits_wider_than_the_model_change_nothing() {
         let wide = RangeLimits::from_laser_scan(0.02, 30.0).unwrap();
-        assert!(!wide.matter_for(0.2, 10.0));
+        assert!(!wide.relevant_to(0.2, 10.0).is_some());
         let exact = RangeLimits::from_laser_scan(0.0, 10.0).unwrap();
-        assert!(!exact.matter_for(0.2, 10.0));
+        assert!(!exact.relevant_to(0.2, 10.0).is_some());
         assert!(RangeLimits::from_laser_scan(0.3, 30.0)
             .unwrap()
-            .matter_for(0.2, 10.0));
+            .relevant_to(0.2, 10.0)
+            .is_some());
         assert!(RangeLimits::from_laser_scan(0.0, 8.0)
             .unwrap()
-            .matter_for(0.2, 10.0));
+            .relevant_to(0.2, 10.0)
+            .is_some());
         assert!(!RangeLimits::from_laser_scan(0.1, f32::INFINITY)
             .unwrap()
-            .matter_for(0.2, 10.0));
+            .relevant_to(0.2, 10.0)
+            .is_some());
         assert!(RangeLimits::from_laser_scan(f32::NAN, 8.0)
             .unwrap()
-            .matter_for(0.2, 10.0));
+            .relevant_to(0.2, 10.0)
+            .is_some());
         // The model's own interval, as a float32 message states it
         // (0.2f32 > 0.2f64): nothing to apply.
         assert!(!RangeLimits::from_laser_scan(0.2, 10.0)
             .unwrap()
-            .matter_for(0.2, 10.0));
+            .relevant_to(0.2, 10.0)
+            .is_some());
         assert!(!RangeLimits::from_laser_scan(0.1, 5.6)
             .unwrap()
-            .matter_for(0.1, 5.6));
+            .relevant_to(0.1, 5.6)
+            .is_some());
         // One float32 step inside is a tighter bound (positive floats:
         // the next bit pattern is the next float).
         assert!(
             RangeLimits::from_laser_scan(f32::from_bits(0.2f32.to_bits() + 1), 10.0)
                 .unwrap()
-                .matter_for(0.2, 10.0)
+                .relevant_to(0.2, 10.0)
+                .is_some()
         );
         assert!(
             RangeLimits::from_laser_scan(0.2, f32::from_bits(10.0f32.to_bits() - 1))
                 .unwrap()
-                .matter_for(0.2, 10.0)
+                .relevant_to(0.2, 10.0)
+                .is_some()
         );
     }
 
@@ -367,11 +368,11 @@ mod tests {
         fn limits_matter_exactly_when_tighter_at_float32(near in 0.0f64..5.0, span in 0.01f64..95.0, wider in 0.0f32..1.0) {
             let far = near + span;
             let stated = RangeLimits::from_laser_scan(near as f32, far as f32).unwrap();
-            proptest::prop_assert!(!stated.matter_for(near, far));
+            proptest::prop_assert!(!stated.relevant_to(near, far).is_some());
             let wide = RangeLimits::from_laser_scan((near as f32 - wider).max(0.0), far as f32 + wider).unwrap();
-            proptest::prop_assert!(!wide.matter_for(near, far));
+            proptest::prop_assert!(!wide.relevant_to(near, far).is_some());
             let inside = RangeLimits::from_laser_scan(f32::from_bits((near as f32).to_bits() + 1), far as f32).unwrap();
-            proptest::prop_assert!(inside.matter_for(near, far));
+            proptest::prop_assert!(inside.relevant_to(near, far).is_some());
         }
 
         /// The relevant bounds show the model exactly what all the bounds

@@ -21,11 +21,11 @@ fn to_py(e: ReadError) -> PyErr {
 #[pyfunction]
 pub fn read_dataset<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
     let a = py.detach(|| read_dataset_arrays(&path)).map_err(to_py)?;
-    let n = a.circle_idx.len();
+    let (n, num_beams) = (a.circle_idx.len(), a.num_beams);
     let out = PyDict::new(py);
     // The reader checked that `scans` has one row per scan: `n` rows, even
     // when a row has no beams (a division by the width would lose them).
-    out.set_item("scans", arrays::output(py, &[n, a.num_beams], a.scans)?)?;
+    out.set_item("scans", arrays::output(py, &[n, num_beams], a.scans)?)?;
     out.set_item(
         "timestamps",
         arrays::output(py, &[a.timestamps.len()], a.timestamps)?,
@@ -44,19 +44,11 @@ pub fn read_dataset<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, 
         .detach(|| frog_eval::io::dataset::read_settings(&path))
         .map_err(to_py)?;
     let recorded = match settings.as_deref() {
-        Some(text) => frog_eval::io::dataset::geometry_in_settings(&path, text).map_err(to_py)?,
+        Some(text) => {
+            frog_eval::io::dataset::geometry_in_settings(&path, text, num_beams).map_err(to_py)?
+        }
         None => None,
     };
-    if let Some(g) = &recorded {
-        if g.num_beams() != a.num_beams {
-            return Err(PyValueError::new_err(format!(
-                "{}: its settings record a sensor of {} beams but its scans have {}",
-                path.display(),
-                g.num_beams(),
-                a.num_beams
-            )));
-        }
-    }
     out.set_item("settings", settings)?;
     match recorded {
         Some(g) => out.set_item("geometry", crate::geometry::ScanGeometry { inner: g })?,

@@ -108,7 +108,7 @@ pub fn run_detect(
         });
     }
     let mut range_limits = None;
-    if let Some(recorded) = recorded_geometry(&request.dataset)? {
+    if let Some(recorded) = recorded_geometry(&request.dataset, data.num_beams)? {
         let m = detector.geometry();
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * (1.0 + a.abs().max(b.abs()));
         // Beams pointing elsewhere would put every detection in the wrong
@@ -189,17 +189,8 @@ fn run_leg_baseline(
     use frog_core::legs::{detect_people, LegParams};
     let data = read_dataset_arrays(&request.dataset)?;
     let w = data.num_beams;
-    let geometry = match recorded_geometry(&request.dataset)? {
-        Some(g) if g.num_beams() == w => g,
-        Some(g) => {
-            return Err(DetectCommandError::Geometry {
-                dataset: request.dataset.clone(),
-                reason: format!(
-                    "its settings record a sensor of {} beams but its scans have {w}",
-                    g.num_beams()
-                ),
-            })
-        }
+    let geometry = match recorded_geometry(&request.dataset, w)? {
+        Some(g) => g,
         None => ScanGeometry::from_width(w).map_err(|e| DetectCommandError::Geometry {
             dataset: request.dataset.clone(),
             reason: e.to_string(),

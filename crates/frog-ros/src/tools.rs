@@ -483,17 +483,8 @@ pub fn run_h52bag(
     refuse_overwriting_input(out, dataset)?;
     let data = read_dataset_arrays(dataset)?;
     let w = data.num_beams;
-    let geometry = match recorded_geometry(dataset)? {
-        Some(g) if g.num_beams() == w => g,
-        Some(g) => {
-            return Err(ToolError::Geometry {
-                dataset: dataset.to_path_buf(),
-                reason: format!(
-                    "its settings record a sensor of {} beams but its scans have {w}",
-                    g.num_beams()
-                ),
-            })
-        }
+    let geometry = match recorded_geometry(dataset, w)? {
+        Some(g) => g,
         None => ScanGeometry::from_width(w).map_err(|_| ToolError::Geometry {
             dataset: dataset.to_path_buf(),
             reason: format!(

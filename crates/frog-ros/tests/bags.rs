@@ -242,7 +242,7 @@ fn bag2h5_records_the_limits_the_node_applies() {
             frog_ros::tools::run_bag2h5(&bag, None, &out, |_| {}).unwrap(),
             1
         );
-        let g = frog_eval::io::dataset::recorded_geometry(&out)
+        let g = frog_eval::io::dataset::recorded_geometry(&out, 720)
             .unwrap()
             .expect("a geometry");
         assert_eq!((g.near(), g.far()), (near, far), "range {min}-{max}");

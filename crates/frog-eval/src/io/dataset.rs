@@ -495,12 +495,15 @@ fn write_annotations(
     Ok(())
 }
 
-/// The sensor geometry a file records in its `settings` (what `frog-eval
-/// sim` and `frog-ros bag2h5` write), if it records one: see
-/// [`geometry_in_settings`].
-pub fn recorded_geometry(path: &Path) -> Result<Option<frog_core::ScanGeometry>, ReadError> {
+/// The sensor geometry a file of `num_beams`-beam scans records in its
+/// `settings` (what `frog-eval sim` and `frog-ros bag2h5` write), if it
+/// records one: see [`geometry_in_settings`].
+pub fn recorded_geometry(
+    path: &Path,
+    num_beams: usize,
+) -> Result<Option<frog_core::ScanGeometry>, ReadError> {
     match read_settings(path)? {
-        Some(text) => geometry_in_settings(path, &text),
+        Some(text) => geometry_in_settings(path, &text, num_beams),
         None => Ok(None),
     }
 }
@@ -512,10 +515,12 @@ pub fn recorded_geometry(path: &Path) -> Result<Option<frog_core::ScanGeometry>,
 /// (`bag2h5` of a scanner it cannot describe). A `geometry` that is there
 /// but wrong is an error naming the field: ignoring it would drop the
 /// sensor check and the recorded range limits without a word, and read
-/// the scans at the model's angles.
+/// the scans at the model's angles. So is a valid sensor of another width
+/// than the file's `num_beams`-beam scans.
 pub fn geometry_in_settings(
     path: &Path,
     text: &str,
+    num_beams: usize,
 ) -> Result<Option<frog_core::ScanGeometry>, ReadError> {
     let invalid = |detail: String| ReadError::InvalidValue {
         path: path.into(),
@@ -550,7 +555,7 @@ pub fn geometry_in_settings(
             ))),
         }
     };
-    let num_beams = match g.get("num_beams") {
+    let recorded = match g.get("num_beams") {
         Some(value) => value
             .as_u64()
             .and_then(|n| usize::try_from(n).ok())
@@ -561,16 +566,23 @@ pub fn geometry_in_settings(
             })?,
         None => return Err(invalid("geometry.num_beams is missing".into())),
     };
-    frog_core::ScanGeometry::new(
-        num_beams,
+    let geometry = frog_core::ScanGeometry::new(
+        recorded,
         number("angle_min")?,
         number("angle_increment")?,
         number("near")?,
         number("far")?,
         number("person_radius")?,
     )
-    .map(Some)
-    .map_err(|e| invalid(format!("geometry: {e}")))
+    .map_err(|e| invalid(format!("geometry: {e}")))?;
+    if recorded != num_beams {
+        return Err(ReadError::RecordedWidth {
+            path: path.into(),
+            recorded,
+            scans: num_beams,
+        });
+    }
+    Ok(Some(geometry))
 }
 
 /// The `settings` attribute of a dataset file (the JSON record `frog-eval
@@ -611,7 +623,7 @@ mod tests {
             .to_string()
         };
         assert_eq!(
-            geometry_in_settings(path, &record(serde_json::json!(0.2))).unwrap(),
+            geometry_in_settings(path, &record(serde_json::json!(0.2)), 720).unwrap(),
             Some(g)
         );
         // No record: free text, another JSON value, no or a null geometry.
@@ -622,7 +634,11 @@ mod tests {
             r#"{"geometry": null}"#,
             "{\"a\": 1}",
         ] {
-            assert_eq!(geometry_in_settings(path, text).unwrap(), None, "{text}");
+            assert_eq!(
+                geometry_in_settings(path, text, 720).unwrap(),
+                None,
+                "{text}"
+            );
         }
         for (near, needle) in [
             (
@@ -634,7 +650,7 @@ mod tests {
             (serde_json::json!(10.0), "0 <= near < far"),
             (serde_json::json!(1e30), "0 <= near < far"),
         ] {
-            let err = geometry_in_settings(path, &record(near))
+            let err = geometry_in_settings(path, &record(near), 720)
                 .unwrap_err()
                 .to_string();
             assert!(
@@ -658,12 +674,20 @@ mod tests {
             ),
             (r#"{"geometry": {}}"#, "geometry.num_beams is missing"),
         ] {
-            let err = geometry_in_settings(path, text).unwrap_err().to_string();
+            let err = geometry_in_settings(path, text, 720)
+                .unwrap_err()
+                .to_string();
             assert!(err.contains(needle), "{err}");
         }
         // Python's json.dumps writes NaN, which is not JSON.
-        let err = geometry_in_settings(path, r#"{"geometry": {"near": NaN}}"#).unwrap_err();
+        let err = geometry_in_settings(path, r#"{"geometry": {"near": NaN}}"#, 720).unwrap_err();
         assert!(err.to_string().contains("not valid JSON"), "{err}");
+        // A valid sensor, but for scans of another width.
+        let err = geometry_in_settings(path, &record(serde_json::json!(0.2)), 360).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "d.h5: its settings record a sensor of 720 beams but its scans have 360"
+        );
     }
 
     fn arrays(n: usize, w: usize, seed: u64) -> DatasetArrays {

@@ -50,6 +50,14 @@ pub enum ReadError {
         array: String,
         detail: String,
     },
+    /// A sensor record for other scans than the file's: read as theirs,
+    /// every beam would point elsewhere.
+    #[error("{}: its settings record a sensor of {recorded} beams but its scans have {scans}", path.display())]
+    RecordedWidth {
+        path: PathBuf,
+        recorded: usize,
+        scans: usize,
+    },
 }
 
 impl ReadError {
@@ -62,7 +70,8 @@ impl ReadError {
             | ReadError::WrongDtype { path, .. }
             | ReadError::WrongShape { path, .. }
             | ReadError::InvalidValue { path, .. }
-            | ReadError::Hdf5 { path, .. } => path,
+            | ReadError::Hdf5 { path, .. }
+            | ReadError::RecordedWidth { path, .. } => path,
         }
     }
 }
