@@ -30,7 +30,7 @@ import torch
 import frog_py
 
 from .fit import FitConfig, build_model, checkpoint_weights, validation_range
-from .model import TRAINING_ONLY
+from .model import FUSED_HEAD, TRAINING_ONLY, LfePpn
 from .geometry import geometry_from_text, geometry_record
 
 OUTPUT_NAMES = {"lfe-ppn": "grid", "lfe-peaks": "confidence"}
@@ -208,8 +208,21 @@ def _validation_scenes(path: Path, meta: dict[str, str]) -> dict:
     return values
 
 
-def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: Path) -> dict[str, str]:
-    """``model`` (eval mode) as ONNX in the planar layout, with ``meta``."""
+class _FusedBuffers(torch.nn.Module):
+    """LFE-PPN's fused head tensors as buffers, so that the exporter names
+    them ``fused_buffers.<name>`` (non-persistent: never in a state dict)."""
+
+    def __init__(self, tensors: dict[str, torch.Tensor]):
+        super().__init__()
+        for name in FUSED_HEAD:
+            self.register_buffer(name, tensors[name].detach().clone(), persistent=False)
+
+
+def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: Path, fused: bool = True) -> dict[str, str]:
+    """``model`` (eval mode) as ONNX in the planar layout, with ``meta``.
+    ``fused=False`` writes LFE-PPN's head unfused (each weight read
+    directly by its convolution, what the int8 quantiser needs)."""
+    fused = fused and isinstance(model, LfePpn)
     model.probabilities = True
     model.planar = True
     w = geometry.num_beams
@@ -221,16 +234,24 @@ def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: P
     # the source or another run could have.
     tmp = out.with_name(f"{out.stem}.{os.getpid()}-{id(model):x}.tmp.onnx")
     try:
-        meta = _write_planar(model, config, meta, example, batch, sectors, tmp)
-        _check_written(tmp, model, meta, w)
+        if isinstance(model, LfePpn):
+            model.fuse_head = fused
+        if fused:
+            with torch.no_grad():
+                model.fused_buffers = _FusedBuffers(model.fused_head())
+        meta = _write_planar(model, config, meta, example, batch, sectors, tmp, fused)
+        _check_written(tmp, model, meta, w, fused)
         os.replace(tmp, out)
     finally:
         tmp.unlink(missing_ok=True)
         model.planar = False
+        if isinstance(model, LfePpn):
+            model.fused_buffers, model.fuse_head = None, True
     return meta
 
 
-def _write_planar(model, config: FitConfig, meta: dict[str, str], example, batch, sectors, tmp: Path) -> dict[str, str]:
+def _write_planar(model, config: FitConfig, meta: dict[str, str], example, batch, sectors, tmp: Path,
+                  fused: bool = False) -> dict[str, str]:
     import onnx
 
     torch.onnx.export(
@@ -245,6 +266,8 @@ def _write_planar(model, config: FitConfig, meta: dict[str, str], example, batch
     )
     proto = onnx.load(str(tmp))
     _restore_weight_names(proto, model)
+    if fused:
+        _derive_fused_head(proto, model)
     # Scalars the exporter folds into constants (LFE-PPN's sharpness) are
     # kept exactly in the metadata, so the network can be rebuilt from the
     # file bit for bit (``fit --init``, re-export) instead of fitted.
@@ -265,7 +288,84 @@ def _write_planar(model, config: FitConfig, meta: dict[str, str], example, batch
     return meta
 
 
-def _check_written(path: Path, model, meta: dict[str, str], width: int) -> None:
+def _derive_fused_head(proto, model: LfePpn) -> None:
+    """Replaces the fused head's buffers (``fused_buffers.*``, constants in
+    the exported graph) by ONNX operations on the original weights, added
+    under their state-dict names: ONNX Runtime folds those operations when
+    it loads the file (no cost per scan), and the file keeps every weight
+    as training wrote it (``fit --init``, re-export). The operations are
+    :meth:`LfePpn.fused_head`'s, in the planar shapes."""
+    from onnx import helper, numpy_helper
+
+    prefix = "fused_buffers."
+    init = {t.name: t for t in proto.graph.initializer}
+    absent = [n for n in FUSED_HEAD if prefix + n not in init]
+    if absent:
+        raise SystemExit(
+            f"the exported graph holds no {', '.join(prefix + n for n in absent)}: an exporter this code does not know; nothing written"
+        )
+    for name in FUSED_HEAD:
+        proto.graph.initializer.remove(init[prefix + name])
+    state = model.state_dict()
+    depthwise, pointwise, _, norm = model.head
+    convs = [f"{m}.weight" for m in ("head.0", "head.1", "out", "attend", "sector")]
+    originals = convs + ["head.1.bias", "out.bias", "attend.bias", "sector.bias"] + [
+        f"head.3.{n}" for n in ("weight", "bias", "running_mean", "running_var")]
+    for name in originals:
+        if name not in init:
+            tensor = state[name].detach().cpu().numpy()
+            if name in convs:
+                tensor = tensor[:, :, None, :]  # planar (O, I, 1, K), as every other convolution weight
+            proto.graph.initializer.append(numpy_helper.from_array(tensor, name))
+    c = depthwise.out_channels // 2
+    h = pointwise.out_channels
+    o = sum(conv.out_channels for conv in model._outputs())
+    constants = {
+        "first": [0], "half": [c], "all": [2 * c], "axis0": [0], "axis1": [1],
+        "taps_shape": [1, c, 1, 3], "scale_shape": [1, h, 1, 1], "matrix_shape": [o, h], "column_shape": [h, 1],
+        "bias_shape": [o],
+    }
+    derive = "fused_head_derivation."
+    added = [numpy_helper.from_array(np.asarray(v, dtype=np.int64), derive + k) for k, v in constants.items()]
+    added.append(numpy_helper.from_array(np.asarray(norm.eps, dtype=np.float32), derive + "eps"))
+    k = {n: derive + n for n in list(constants) + ["eps"]}
+    t = lambda n: derive + n  # noqa: E731 - an intermediate's name
+    out = lambda n: prefix + n  # noqa: E731 - what the graph's nodes read
+    nodes = [
+        helper.make_node("Slice", ["head.0.weight", k["first"], k["half"], k["axis0"]], [out("local_depthwise")]),
+        helper.make_node("Slice", ["head.0.weight", k["half"], k["all"], k["axis0"]], [t("context_depthwise")]),
+        helper.make_node("Reshape", [t("context_depthwise"), k["taps_shape"]], [out("context_taps")]),
+        helper.make_node("Slice", ["head.1.weight", k["first"], k["half"], k["axis1"]], [out("local_pointwise")]),
+        helper.make_node("Slice", ["head.1.weight", k["half"], k["all"], k["axis1"]], [out("context_pointwise")]),
+        helper.make_node("Add", ["head.3.running_var", k["eps"]], [t("variance")]),
+        helper.make_node("Sqrt", [t("variance")], [t("deviation")]),
+        helper.make_node("Div", ["head.3.weight", t("deviation")], [t("scale")]),
+        helper.make_node("Mul", ["head.3.running_mean", t("scale")], [t("scaled_mean")]),
+        helper.make_node("Sub", ["head.3.bias", t("scaled_mean")], [t("shift")]),
+        helper.make_node("Concat", ["out.weight", "attend.weight", "sector.weight"], [t("weight")], axis=0),
+        helper.make_node("Reshape", [t("scale"), k["scale_shape"]], [t("scale_planar")]),
+        helper.make_node("Mul", [t("weight"), t("scale_planar")], [out("outputs_weight")]),
+        helper.make_node("Reshape", [t("weight"), k["matrix_shape"]], [t("matrix")]),
+        helper.make_node("Reshape", [t("shift"), k["column_shape"]], [t("shift_column")]),
+        helper.make_node("MatMul", [t("matrix"), t("shift_column")], [t("shifted")]),
+        helper.make_node("Reshape", [t("shifted"), k["bias_shape"]], [t("shifted_bias")]),
+        helper.make_node("Concat", ["out.bias", "attend.bias", "sector.bias"], [t("bias")], axis=0),
+        helper.make_node("Add", [t("bias"), t("shifted_bias")], [out("outputs_bias")]),
+    ]
+    for node in nodes:
+        node.name = node.output[0]
+    proto.graph.initializer.extend(added)
+    # Nodes in topological order: these read only initializers.
+    rest = list(proto.graph.node)
+    del proto.graph.node[:]
+    proto.graph.node.extend(nodes + rest)
+    stale = {prefix + n for n in FUSED_HEAD} | set(originals)
+    kept = [v for v in proto.graph.value_info if v.name not in stale]
+    del proto.graph.value_info[:]
+    proto.graph.value_info.extend(kept)
+
+
+def _check_written(path: Path, model, meta: dict[str, str], width: int, fused: bool = False) -> None:
     """Refuses a written file that does not keep every weight under its
     state-dict name (what ``fit --init`` and re-export read) or does not
     compute what ``model`` computes (the 1D layout training runs)."""
@@ -279,7 +379,13 @@ def _check_written(path: Path, model, meta: dict[str, str], width: int) -> None:
         if n not in init and not n.endswith("num_batches_tracked") and f"parameter:{n}" not in meta
         and not n.startswith(TRAINING_ONLY)  # heads only training uses: never in the graph
     ]
-    loose = [n.name or n.op_type for n in proto.graph.node if n.op_type == "Conv" and n.input[1] not in init]
+    # Every convolution reads its weight as written (the int8 quantiser
+    # quantises initializers only), but for the fused head's, derived in the
+    # graph from the originals (and never quantised: int8 copies are made of
+    # an unfused export).
+    derived = {f"fused_buffers.{n}" for n in FUSED_HEAD} if fused else set()
+    loose = [n.name or n.op_type for n in proto.graph.node
+             if n.op_type == "Conv" and n.input[1] not in init and n.input[1] not in derived]
     if missing or loose:
         raise SystemExit(
             f"{path}: the exported graph lost weight names (missing {missing[:4]}, convolutions reading no "
@@ -397,7 +503,18 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
         meta = metadata(config, geometry, saved, threshold)
     meta = _write_onnx(model, config, geometry, meta, out)
     if int8:
-        quantize(out, int8, geometry, config)
+        if isinstance(model, LfePpn):
+            # Quantised from the unfused graph: every convolution reading its
+            # own weight, the batch norm apart (what the int8 copies have
+            # always been calibrated on).
+            unfused = Path(int8).with_name(f"{Path(int8).stem}.{os.getpid()}-unfused.tmp.onnx")
+            try:
+                _write_onnx(model, config, geometry, meta, unfused, fused=False)
+                quantize(unfused, int8, geometry, config)
+            finally:
+                unfused.unlink(missing_ok=True)
+        else:
+            quantize(out, int8, geometry, config)
     return meta
 
 

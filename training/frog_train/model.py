@@ -24,6 +24,17 @@ features held as ``(B, C, 1, W)`` and every convolution a 2D one of kernel
 ``(1, k)``. ONNX Runtime's CPU kernels run those far faster than 1D
 convolutions (depthwise ones above all): LFE-PPN takes 0.53 times the time
 per scan on one thread. Training keeps the 1D layout.
+
+LFE-PPN's planar head is also rearranged, exactly (the same function up to
+float rounding): the global context is the same for every sector, so its
+share of the head's pointwise convolution is computed once per scan (and
+corrected at the two end sectors, where the depthwise convolution's zero
+padding drops a tap), not once per sector; and the batch norm after the
+head's ReLU, followed only by pointwise convolutions, is folded into them,
+the three merged into one (:meth:`LfePpn.fused_head`). ``frog_train
+export`` writes those weights as ONNX operations on the original tensors,
+which ONNX Runtime folds when it loads the file: the file keeps every
+weight under its state-dict name. About a tenth of LFE-PPN's time per scan.
 """
 
 from __future__ import annotations
@@ -39,6 +50,9 @@ POINTS_PER_SECTOR = 6
 
 TRAINING_ONLY = ("aux_",)
 """Name prefixes of modules only training uses (never exported)."""
+
+FUSED_HEAD = ("local_depthwise", "local_pointwise", "context_taps", "context_pointwise", "outputs_weight", "outputs_bias")
+"""The tensors of :meth:`LfePpn.fused_head`, in the order the export derives them."""
 
 
 def _pool(x: torch.Tensor, k: int) -> torch.Tensor:
@@ -146,8 +160,12 @@ class LFE(nn.Module):
         f3 = self.block3(_pool(f2, 3))
         return f1, f2, f3
 
+    def local_features(self, f1: torch.Tensor, f2: torch.Tensor, f3: torch.Tensor) -> torch.Tensor:
+        """The three blocks' features max-pooled to one column per sector."""
+        return torch.cat([_pool(f1, POINTS_PER_SECTOR), _pool(f2, 3), f3], dim=1)
+
     def sector_features(self, f1: torch.Tensor, f2: torch.Tensor, f3: torch.Tensor) -> torch.Tensor:
-        local = torch.cat([_pool(f1, POINTS_PER_SECTOR), _pool(f2, 3), f3], dim=1)
+        local = self.local_features(f1, f2, f3)
         context = local.amax(dim=-1, keepdim=True).expand_as(local)
         return torch.cat([local, context], dim=1)
 
@@ -224,6 +242,61 @@ class LfePpn(nn.Module):
         nn.init.zeros_(self.sector.bias)
         self.probabilities = False
         self.planar = False
+        # Set by ``frog_train export`` while it writes the graph: the fused
+        # head's tensors as (non-persistent) buffers of fixed names, which
+        # the export then derives in the graph from the original weights.
+        self.fused_buffers: nn.Module | None = None
+        # The planar layout's head rearranged (False: as training runs it,
+        # what the int8 copies are quantised from).
+        self.fuse_head = True
+
+    def fused_head(self) -> dict[str, torch.Tensor]:
+        """The head's weights as the planar layout runs them (see
+        :data:`FUSED_HEAD`): the depthwise and pointwise weights split into
+        their local and global-context halves (planar shapes), and the
+        batch norm after the head's ReLU folded into the three output
+        convolutions, merged (``out``, ``attend``, ``sector`` in that order)."""
+        depthwise, pointwise, _, norm = self.head
+        c = depthwise.out_channels // 2  # local features, then their global max
+        taps = depthwise.weight  # (2c, 1, 3)
+        mixing = pointwise.weight[:, :, 0]  # (H, 2c)
+        scale = norm.weight / torch.sqrt(norm.running_var + norm.eps)
+        shift = norm.bias - norm.running_mean * scale
+        weight = torch.cat([conv.weight[:, :, 0] for conv in self._outputs()])  # (O, H)
+        bias = torch.cat([conv.bias for conv in self._outputs()])
+        return {
+            "local_depthwise": taps[:c].unsqueeze(2),
+            "local_pointwise": mixing[:, :c, None, None],
+            "context_taps": taps[c:, 0].reshape(1, c, 1, 3),
+            "context_pointwise": mixing[:, c:, None, None],
+            "outputs_weight": (weight * scale)[:, :, None, None],
+            "outputs_bias": bias + weight @ shift,
+        }
+
+    def _outputs(self) -> tuple[nn.Conv1d, nn.Conv1d, nn.Conv1d]:
+        return self.out, self.attend, self.sector
+
+    def _planar_head(self, local: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``out``, ``attend`` and ``sector`` outputs ``(B, ., S)`` of the
+        pooled local features ``(B, c, 1, S)``: the head and the three
+        convolutions after it, rearranged (module docstring)."""
+        f = dict(self.fused_buffers.named_buffers()) if self.fused_buffers is not None else self.fused_head()
+        c = local.shape[1]
+        y = F.conv2d(F.conv2d(local, f["local_depthwise"], None, padding=(0, 1), groups=c),
+                     f["local_pointwise"], self.head[1].bias)
+        # The context channels are one value per scan and channel: after the
+        # depthwise kernel (k0, k1, k2) they are (k0 + k1 + k2) times it,
+        # except at sector 0 (no k0: zero padding) and the last (no k2). Their
+        # pointwise share is three columns per scan, k0, k1 and k2 apart.
+        context = local.amax(dim=-1, keepdim=True)  # (B, c, 1, 1)
+        v = F.conv2d(context * f["context_taps"], f["context_pointwise"])  # (B, H, 1, 3)
+        y = y + v.sum(dim=-1, keepdim=True)
+        # One sector (S = 1) loses both taps: both corrections land on it.
+        y = torch.cat([y[..., :1] - v[..., :1], y[..., 1:]], dim=-1)
+        y = torch.cat([y[..., :-1], y[..., -1:] - v[..., 2:]], dim=-1)
+        o = F.conv2d(F.relu(y), f["outputs_weight"], f["outputs_bias"]).squeeze(2)
+        n_out, n_attend = self.out.out_channels, self.attend.out_channels
+        return o[:, :n_out], o[:, n_out:n_out + n_attend], o[:, n_out + n_attend:]
 
     def forward(self, scan: torch.Tensor) -> torch.Tensor:
         x = scan.transpose(1, 2)  # (B, 1, W), 1 - clip(r, near, far) / far
@@ -237,14 +310,19 @@ class LfePpn(nn.Module):
         # 12% of the people beyond 8 m on the test split, LFE-Peaks 39%);
         # as a second channel it is a full-height edge.
         features = torch.cat([x, valid], dim=1) if self.input_features == 2 else x
-        if self.planar:
-            features = features.unsqueeze(2)
-        h = self.lfe.sector_features(*self.lfe.encode(features))
-        for layer in self.head:
-            h = _layer(layer, h)
-        y, attend, sector = (_conv(c, h) for c in (self.out, self.attend, self.sector))
-        if self.planar:
-            y, attend, sector = y.squeeze(2), attend.squeeze(2), sector.squeeze(2)
+        if self.planar and self.fuse_head:
+            if self.training:
+                raise RuntimeError("the planar layout is for inference (export): call eval() first")
+            y, attend, sector = self._planar_head(self.lfe.local_features(*self.lfe.encode(features.unsqueeze(2))))
+        else:
+            if self.planar:
+                features = features.unsqueeze(2)
+            h = self.lfe.sector_features(*self.lfe.encode(features))
+            for layer in self.head:
+                h = _layer(layer, h)
+            y, attend, sector = (_conv(c, h) for c in self._outputs())
+            if self.planar:
+                y, attend, sector = y.squeeze(2), attend.squeeze(2), sector.squeeze(2)
         b, _, s = y.shape  # y: (B, 3A, S)
         e = y.transpose(1, 2).reshape(b, s, self.anchors, 3)
         rw = F.conv1d(r, self.unfold, stride=POINTS_PER_SECTOR, padding=self.pad)  # (B, K, S)
@@ -263,9 +341,7 @@ class LfePpn(nn.Module):
         obj = torch.sigmoid(logit) if self.probabilities else logit
         grid = torch.stack([obj, delta_d, delta_l], dim=3)
         if self.aux_beams is not None and self.training:
-            beams = _conv(self.aux_beams, h)
-            if self.planar:
-                beams = beams.squeeze(2)
+            beams = _conv(self.aux_beams, h)  # the 1D layout: training never runs the planar one
             # (B, 6, S) -> (B, S, 6) -> (B, W): beam s * 6 + k.
             return grid, beams.transpose(1, 2).reshape(b, -1)
         return grid

@@ -38,7 +38,7 @@ def test_fit_one_epoch_then_export_passes_the_contract(tmp_path, kind):
     net, _, geometry, _ = load_checkpoint(tmp_path / kind / "best.pt")
     net.probabilities = True
     session = ort.InferenceSession(str(onnx_path))
-    for w in (720, 1440):
+    for w in (6, 720, 1440):
         x = np.random.default_rng(w).uniform(0, 1, size=(3, w, 1)).astype(np.float32)
         with torch.no_grad():
             want = net(torch.from_numpy(x)).numpy()
@@ -532,15 +532,24 @@ def test_the_planar_layout_is_the_same_function(kind):
             p.add_(0.1 * torch.randn_like(p))
     for probabilities in (False, True):
         net.probabilities = probabilities
-        for w in (6, 720, 1446):
+        for w in (6, 12, 18, 720, 1446):
             x = torch.rand(3, w, 1)
             with torch.no_grad():
                 net.planar = False
                 want = net(x)
                 net.planar = True
                 got = net(x)
+                if kind == "lfe-ppn":
+                    net.fuse_head = False
+                    unfused = net(x)
+                    net.fuse_head = True
             assert got.shape == want.shape
-            torch.testing.assert_close(got, want, rtol=0, atol=1e-5)
+            # LFE-PPN's planar head is rearranged (the context's share once
+            # per scan, the batch norm folded): the same function, rounded
+            # otherwise (logits reach -100 here).
+            torch.testing.assert_close(got, want, rtol=1e-5, atol=5e-5)
+            if kind == "lfe-ppn":
+                torch.testing.assert_close(unfused, want, rtol=0, atol=1e-5)
     net.train()
     with pytest.raises(RuntimeError, match="inference"):
         net(torch.rand(2, 720, 1))
@@ -604,6 +613,77 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(tmp_path):
     with pytest.raises(SystemExit, match="not a frog_train checkpoint"):
         export(junk, tmp_path / "x.onnx")
     assert not (tmp_path / "x.onnx").exists()
+
+
+def test_lfe_ppn_is_written_with_its_head_fused_and_keeps_every_weight(tmp_path):
+    """LFE-PPN's file runs the rearranged head (the context's share once per
+    scan, the batch norm folded into one merged output convolution), its
+    weights derived in the graph from the originals, which it keeps under
+    their names: ONNX Runtime folds the derivation at load, a rewrite gives
+    the same file, and the int8 copy is quantised from the unfused graph."""
+    import onnx
+    import onnxruntime as ort
+
+    from frog_train.export import load_checkpoint
+
+    config = FitConfig(model="lfe-ppn", out=str(tmp_path / "run"), epochs=1, epoch_scans=64, val_scans=32,
+                       threads=1, channels=(8, 16, 24), input_features=2, max_batches=2)
+    fit(config)
+    first, int8 = tmp_path / "first.onnx", tmp_path / "first-int8.onnx"
+    export(tmp_path / "run" / "best.pt", first, int8=int8)
+    graph = onnx.load(str(first)).graph
+    ops = [n.op_type for n in graph.node]
+    readers = {name: [n.op_type for n in graph.node if name in n.input] for name in
+               ("head.3.weight", "head.3.running_var", "head.0.weight", "out.weight", "fused_buffers.outputs_weight")}
+    # No batch norm in the head (the LFE's nine remain), no broadcast of the
+    # context to every sector, one output convolution.
+    assert ops.count("BatchNormalization") == 9 and "Expand" not in ops, ops
+    assert readers["head.3.weight"] == ["Div"] and readers["head.3.running_var"] == ["Add"]
+    assert readers["head.0.weight"] == ["Slice", "Slice"] and readers["out.weight"] == ["Concat"]
+    assert readers["fused_buffers.outputs_weight"] == ["Conv"]
+    assert not any(t.name.startswith("fused_buffers.") for t in graph.initializer)
+    # ONNX Runtime folds the derivation when it loads the file.
+    options = ort.SessionOptions()
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_BASIC
+    options.optimized_model_filepath = str(tmp_path / "loaded.onnx")
+    ort.InferenceSession(str(first), options, providers=["CPUExecutionProvider"])
+    loaded = [n.op_type for n in onnx.load(str(tmp_path / "loaded.onnx")).graph.node]
+    assert "MatMul" not in loaded and "Sqrt" not in loaded, loaded
+    # The training network's function, one sector and odd widths included.
+    net, *_ = load_checkpoint(tmp_path / "run" / "best.pt")
+    net.probabilities = True
+    session = ort.InferenceSession(str(first), providers=["CPUExecutionProvider"])
+    for w in (6, 12, 18, 720, 1446):
+        x = np.random.default_rng(w).uniform(0, 1, size=(3, w, 1)).astype(np.float32)
+        with torch.no_grad():
+            want = net(torch.from_numpy(x)).numpy()
+        np.testing.assert_allclose(session.run(None, {"scan": x})[0], want, rtol=1e-5, atol=1e-4)
+    # Rewritten from itself: every weight read back, the same graph and bits.
+    again = tmp_path / "again.onnx"
+    export(first, again)
+    a, b = onnx.load(str(first)).graph, onnx.load(str(again)).graph
+    assert [n.op_type for n in a.node] == [n.op_type for n in b.node]
+    from onnx import numpy_helper
+
+    weights = lambda g: {t.name: numpy_helper.to_array(t) for t in g.initializer}  # noqa: E731
+    wa, wb = weights(a), weights(b)
+    assert wa.keys() == wb.keys() and all(np.array_equal(wa[k], wb[k]) for k in wa)
+    x = np.random.default_rng(1).uniform(0, 1, size=(2, 720, 1)).astype(np.float32)
+    np.testing.assert_array_equal(ort.InferenceSession(str(again)).run(None, {"scan": x})[0], session.run(None, {"scan": x})[0])
+    # The int8 copy: every network convolution quantised (its weight through
+    # DequantizeLinear; the window gathers stay float), nothing fused.
+    q = onnx.load(str(int8)).graph
+    made_by = {o: n.op_type for n in q.node for o in n.output}
+    convs = [n for n in q.node if n.op_type == "Conv" and n.input[1] != "unfold"]
+    # The fused file: the LFE's, two gathers, the head's local depthwise and
+    # pointwise, its context pointwise and one output convolution; unfused:
+    # the LFE's, the head's depthwise and pointwise, out, attend and sector.
+    assert len(convs) == ops.count("Conv") - 2 - 4 + 5
+    assert all(made_by.get(n.input[1]) == "DequantizeLinear" for n in convs)
+    assert not any("fused_buffers" in name for n in q.node for name in n.input)
+    for path in (first, int8):
+        assert frog_py.Detector(path).kind == "lfe-ppn"
+    assert not list(tmp_path.glob("*.tmp.onnx"))
 
 
 def test_weight_average_is_what_validation_and_best_pt_see_and_survives_resume(monkeypatch, tmp_path):

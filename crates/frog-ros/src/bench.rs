@@ -54,73 +54,116 @@ pub struct BenchRequest {
     pub batch_threads: usize,
 }
 
-fn measure(path: &PathBuf, request: &BenchRequest) -> Result<ModelBench, DetectError> {
-    let mut single = Detector::load(
-        path,
-        &DetectorOptions {
-            intra_threads: 1,
-            ..DetectorOptions::default()
-        },
-    )?;
-    let g = *single.geometry();
-    let data = simulate(
-        &SimConfig {
-            scene_length: 20,
-            ..SimConfig::new(g)
-        },
-        request.scans.max(1),
-        12345,
-    );
-    let w = g.num_beams();
-    let scans: Vec<&[f32]> = data.scans.chunks(w).collect();
-    // Warm up (first runs allocate and plan).
-    for s in scans.iter().take(20) {
-        single.detect(s)?;
-    }
-    // Interleaved, so both paths see the same machine state.
-    let (mut infer, mut detect) = (
-        Vec::with_capacity(scans.len()),
-        Vec::with_capacity(scans.len()),
-    );
-    for s in &scans {
-        let t = Instant::now();
-        single.infer(s)?;
-        infer.push(t.elapsed().as_secs_f64() * 1e3);
-        let t = Instant::now();
-        std::hint::black_box(single.detect(s)?);
-        detect.push(t.elapsed().as_secs_f64() * 1e3);
-    }
-    let mut batched = Detector::load(
-        path,
-        &DetectorOptions {
-            intra_threads: request.batch_threads,
-            ..DetectorOptions::default()
-        },
-    )?;
-    let chunk = request.batch.max(1) * w;
-    batched.detect_batch(&data.scans[..chunk.min(data.scans.len())])?;
-    let t = Instant::now();
-    for part in data.scans.chunks(chunk) {
-        std::hint::black_box(batched.detect_batch(part)?);
-    }
-    let batch_scans_per_s = scans.len() as f64 / t.elapsed().as_secs_f64();
-    Ok(ModelBench {
-        model: path.clone(),
-        kind: single.kind().name(),
-        infer: Latency::of(infer),
-        detect: Latency::of(detect),
-        batch_scans_per_s,
-        batch: request.batch.max(1),
-    })
+/// One model under measurement: its two detectors, its scans, its samples.
+struct Subject {
+    path: PathBuf,
+    single: Detector,
+    batched: Detector,
+    scans: Vec<f32>,
+    width: usize,
+    infer: Vec<f64>,
+    detect: Vec<f64>,
+    batch_seconds: f64,
 }
 
-/// Measures the model (and the comparison model, when given).
-pub fn run_bench(request: &BenchRequest) -> Result<Vec<ModelBench>, DetectError> {
-    let mut out = vec![measure(&request.model, request)?];
-    if let Some(other) = &request.compare {
-        out.push(measure(other, request)?);
+impl Subject {
+    fn load(path: &PathBuf, request: &BenchRequest) -> Result<Self, DetectError> {
+        let options = |intra_threads| DetectorOptions {
+            intra_threads,
+            ..DetectorOptions::default()
+        };
+        let mut single = Detector::load(path, &options(1))?;
+        let mut batched = Detector::load(path, &options(request.batch_threads))?;
+        let g = *single.geometry();
+        let data = simulate(
+            &SimConfig {
+                scene_length: 20,
+                ..SimConfig::new(g)
+            },
+            request.scans.max(1),
+            12345,
+        );
+        let width = g.num_beams();
+        // Warm up (first runs allocate and plan).
+        for s in data.scans.chunks(width).take(20) {
+            single.detect(s)?;
+        }
+        let chunk = request.batch.max(1) * width;
+        batched.detect_batch(&data.scans[..chunk.min(data.scans.len())])?;
+        Ok(Subject {
+            path: path.clone(),
+            single,
+            batched,
+            width,
+            infer: Vec::with_capacity(data.scans.len() / width),
+            detect: Vec::with_capacity(data.scans.len() / width),
+            scans: data.scans,
+            batch_seconds: 0.0,
+        })
     }
-    Ok(out)
+
+    /// Bare inference and the full detector on scan `i`, in turns first
+    /// (the second run of a scan finds its data in cache).
+    fn time_scan(&mut self, i: usize) -> Result<(), DetectError> {
+        let s = &self.scans[i * self.width..(i + 1) * self.width];
+        for infer_now in [i % 2 == 0, i % 2 == 1] {
+            let t = Instant::now();
+            if infer_now {
+                self.single.infer(s)?;
+                self.infer.push(t.elapsed().as_secs_f64() * 1e3);
+            } else {
+                std::hint::black_box(self.single.detect(s)?);
+                self.detect.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+        Ok(())
+    }
+
+    /// The batched detector on scans `range`.
+    fn time_batch(&mut self, range: std::ops::Range<usize>) -> Result<(), DetectError> {
+        let part = &self.scans[range.start * self.width..range.end * self.width];
+        let t = Instant::now();
+        std::hint::black_box(self.batched.detect_batch(part)?);
+        self.batch_seconds += t.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    fn result(self, batch: usize) -> ModelBench {
+        let scans = self.detect.len();
+        ModelBench {
+            kind: self.single.kind().name(),
+            model: self.path,
+            infer: Latency::of(self.infer),
+            detect: Latency::of(self.detect),
+            batch_scans_per_s: scans as f64 / self.batch_seconds,
+            batch,
+        }
+    }
+}
+
+/// Measures the model (and the comparison model, when given). Every
+/// measurement alternates between the models, scan by scan (and batch by
+/// batch), and between bare inference and the full detector, so that the
+/// ratios compare the same moments of a machine whose speed drifts (this
+/// VM's has moved by half from one minute to the next).
+pub fn run_bench(request: &BenchRequest) -> Result<Vec<ModelBench>, DetectError> {
+    let mut subjects = vec![Subject::load(&request.model, request)?];
+    if let Some(other) = &request.compare {
+        subjects.push(Subject::load(other, request)?);
+    }
+    let scans = request.scans.max(1);
+    for i in 0..scans {
+        for subject in subjects.iter_mut() {
+            subject.time_scan(i)?;
+        }
+    }
+    let batch = request.batch.max(1);
+    for start in (0..scans).step_by(batch) {
+        for subject in subjects.iter_mut() {
+            subject.time_batch(start..(start + batch).min(scans))?;
+        }
+    }
+    Ok(subjects.into_iter().map(|s| s.result(batch)).collect())
 }
 
 /// The printed report: one block per model, ratios against the baselines.
