@@ -56,6 +56,19 @@ def export_logits(model, out: Path, meta: dict[str, str]) -> None:
     os.remove(tmp)
 
 
+def nan_copy(source: Path, out: Path) -> None:
+    """``source`` with the head's pointwise bias NaN: a damaged file whose
+    every output is NaN (the detector must refuse it, not find no one)."""
+    import onnx
+    from onnx import numpy_helper
+
+    proto = onnx.load(str(source))
+    for t in proto.graph.initializer:
+        if t.name == "head.1.bias":
+            t.CopyFrom(numpy_helper.from_array(np.full(numpy_helper.to_array(t).shape, np.nan, np.float32), t.name))
+    onnx.save(proto, str(out))
+
+
 def main() -> None:
     torch.manual_seed(0)
     g = frog_py.ScanGeometry(720)
@@ -67,6 +80,7 @@ def main() -> None:
     # Non-zero residual weights so every output channel varies.
     torch.nn.init.normal_(ppn.out.weight, std=0.3)
     export(ppn, HERE / "tiny-ppn.onnx", "grid", {"kind": "lfe-ppn", "score_threshold": "0.3", **geometry})
+    nan_copy(HERE / "tiny-ppn.onnx", HERE / "nan-ppn.onnx")
     # The same network exported without its sigmoid: scores above 1.
     ppn_logits = LfePpn(grid.anchors, (4, 8, 8), head_channels=8, near=g.near, far=g.far, depth=grid.depth,
                         angle_increment=g.angle_increment)

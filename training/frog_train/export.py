@@ -208,6 +208,13 @@ def _validation_scenes(path: Path, meta: dict[str, str]) -> dict:
     return values
 
 
+def _temp_beside(out: Path, tag: str) -> Path:
+    """A temporary file beside ``out`` (the same file system, for the
+    rename), named as no source or other run could be, and short enough
+    for any file system whatever ``out``'s name (at most 255 bytes)."""
+    return out.with_name(f"{out.stem[:64]}.{os.getpid()}-{tag}.tmp.onnx")
+
+
 class _FusedBuffers(torch.nn.Module):
     """LFE-PPN's fused head tensors as buffers, so that the exporter names
     them ``fused_buffers.<name>`` (non-persistent: never in a state dict)."""
@@ -223,6 +230,7 @@ def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: P
     ``fused=False`` writes LFE-PPN's head unfused (each weight read
     directly by its convolution, what the int8 quantiser needs)."""
     fused = fused and isinstance(model, LfePpn)
+    was = (model.planar, getattr(model, "fuse_head", None))
     model.probabilities = True
     model.planar = True
     w = geometry.num_beams
@@ -230,9 +238,7 @@ def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: P
     batch = torch.export.Dim("batch", min=1, max=4096)
     sectors = torch.export.Dim("sectors", min=2, max=100_000)
     out = Path(out)
-    # Beside the output (same file system for the rename), never a name
-    # the source or another run could have.
-    tmp = out.with_name(f"{out.stem}.{os.getpid()}-{id(model):x}.tmp.onnx")
+    tmp = _temp_beside(out, f"{id(model):x}")
     try:
         if isinstance(model, LfePpn):
             model.fuse_head = fused
@@ -244,9 +250,9 @@ def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: P
         os.replace(tmp, out)
     finally:
         tmp.unlink(missing_ok=True)
-        model.planar = False
+        model.planar = was[0]
         if isinstance(model, LfePpn):
-            model.fused_buffers, model.fuse_head = None, True
+            model.fused_buffers, model.fuse_head = None, was[1]
     return meta
 
 
@@ -312,11 +318,14 @@ def _derive_fused_head(proto, model: LfePpn) -> None:
     originals = convs + ["head.1.bias", "out.bias", "attend.bias", "sector.bias"] + [
         f"head.3.{n}" for n in ("weight", "bias", "running_mean", "running_var")]
     for name in originals:
-        if name not in init:
-            tensor = state[name].detach().cpu().numpy()
-            if name in convs:
-                tensor = tensor[:, :, None, :]  # planar (O, I, 1, K), as every other convolution weight
-            proto.graph.initializer.append(numpy_helper.from_array(tensor, name))
+        # Written from the network whether or not the exporter kept them (in
+        # whatever shape): the derivation below reads these shapes.
+        if name in init:
+            proto.graph.initializer.remove(init[name])
+        tensor = state[name].detach().cpu().numpy()
+        if name in convs:
+            tensor = tensor[:, :, None, :]  # planar (O, I, 1, K), as every other convolution weight
+        proto.graph.initializer.append(numpy_helper.from_array(tensor, name))
     c = depthwise.out_channels // 2
     h = pointwise.out_channels
     o = sum(conv.out_channels for conv in model._outputs())
@@ -400,8 +409,15 @@ def _check_written(path: Path, model, meta: dict[str, str], width: int, fused: b
         model.planar = was_planar
     got = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, {"scan": x})[0]
     error = float(np.abs(got - want).max()) if got.shape == want.shape else math.inf
-    if not error <= 1e-4:
-        raise SystemExit(f"{path}: the exported graph differs from the network by {error:.3g}; nothing written")
+    # float32 rounding grows with the outputs' scale (LFE-PPN's offsets and
+    # logits reach hundreds for an untrained network): a tolerance relative
+    # to it, which a wrong graph (errors of the outputs' own size) never meets.
+    scale = float(np.abs(want).max()) if want.size else 0.0
+    tolerance = 1e-4 + 1e-5 * scale
+    if not error <= tolerance:
+        raise SystemExit(
+            f"{path}: the exported graph differs from the network by {error:.3g} (tolerance {tolerance:.3g}); nothing written"
+        )
 
 
 def _restore_weight_names(proto, model) -> None:
@@ -468,6 +484,10 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
     ``.onnx``) to ``out``; returns the metadata written."""
     out = Path(out)
     source = Path(checkpoint)
+    for o in (out, int8):
+        # Before any look at the paths (the file system refuses such names).
+        if o and len(os.fsencode(Path(o).name)) > 255:
+            raise SystemExit(f"{o}: a file name of {len(os.fsencode(Path(o).name))} bytes; file systems hold at most 255")
     if not source.is_file():
         raise SystemExit(f"{source}: {'a directory, expected a file' if source.is_dir() else 'no such file'}")
     same = lambda a, b: Path(a).resolve() == Path(b).resolve()  # noqa: E731
@@ -482,6 +502,7 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
     for o in (out, int8):
         if o and Path(o).is_dir():
             raise SystemExit(f"{o}: a directory; expected the ONNX file to write")
+
     if threshold is not None and not (0.0 <= threshold <= 1.0):
         raise SystemExit(f"--score-threshold {threshold}: expected a probability in [0, 1]")
     if source.suffix.lower() == ".onnx":
@@ -507,7 +528,7 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
             # Quantised from the unfused graph: every convolution reading its
             # own weight, the batch norm apart (what the int8 copies have
             # always been calibrated on).
-            unfused = Path(int8).with_name(f"{Path(int8).stem}.{os.getpid()}-unfused.tmp.onnx")
+            unfused = _temp_beside(Path(int8), "unfused")
             try:
                 _write_onnx(model, config, geometry, meta, unfused, fused=False)
                 quantize(unfused, int8, geometry, config)
@@ -534,8 +555,19 @@ def quantize(fp32: Path, out: str | Path, geometry, config: FitConfig, scans: in
             start = next(self.rows, None)
             return None if start is None else {"scan": x[start : start + 32]}
 
+    import onnx
+
+    graph = onnx.load(str(fp32)).graph
+    weights = {t.name for t in graph.initializer}
+    if loose := [n.name or n.op_type for n in graph.node if n.op_type == "Conv" and n.input[1] not in weights]:
+        # The quantiser would calibrate such weights as activations (one
+        # scale each), silently: LFE-PPN's fused head is written that way.
+        raise SystemExit(
+            f"{fp32}: convolutions whose weights are computed in the graph ({', '.join(loose[:4])}): quantise an "
+            "unfused export (frog_train export --int8 does)"
+        )
     out = Path(out)
-    tmp = out.with_name(f"{out.stem}.{os.getpid()}-int8.tmp.onnx")
+    tmp = _temp_beside(out, "int8")
     try:
         _quantize_to(fp32, out, tmp, Reader, geometry, config)
     finally:

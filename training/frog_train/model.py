@@ -34,7 +34,8 @@ head's ReLU, followed only by pointwise convolutions, is folded into them,
 the three merged into one (:meth:`LfePpn.fused_head`). ``frog_train
 export`` writes those weights as ONNX operations on the original tensors,
 which ONNX Runtime folds when it loads the file: the file keeps every
-weight under its state-dict name. About a tenth of LFE-PPN's time per scan.
+weight under its state-dict name. It saves about a tenth of LFE-PPN's time
+per scan.
 """
 
 from __future__ import annotations
@@ -52,7 +53,8 @@ TRAINING_ONLY = ("aux_",)
 """Name prefixes of modules only training uses (never exported)."""
 
 FUSED_HEAD = ("local_depthwise", "local_pointwise", "context_taps", "context_pointwise", "outputs_weight", "outputs_bias")
-"""The tensors of :meth:`LfePpn.fused_head`, in the order the export derives them."""
+"""The names of the tensors :meth:`LfePpn.fused_head` returns (the exported
+graph's ``fused_buffers.<name>``)."""
 
 
 def _pool(x: torch.Tensor, k: int) -> torch.Tensor:
@@ -286,8 +288,9 @@ class LfePpn(nn.Module):
                      f["local_pointwise"], self.head[1].bias)
         # The context channels are one value per scan and channel: after the
         # depthwise kernel (k0, k1, k2) they are (k0 + k1 + k2) times it,
-        # except at sector 0 (no k0: zero padding) and the last (no k2). Their
-        # pointwise share is three columns per scan, k0, k1 and k2 apart.
+        # except at sector 0 (no k0: zero padding) and the last (no k2). So
+        # their pointwise share is made of three columns per scan, one per
+        # tap: v[..., t] = W_context (context * k_t).
         context = local.amax(dim=-1, keepdim=True)  # (B, c, 1, 1)
         v = F.conv2d(context * f["context_taps"], f["context_pointwise"])  # (B, H, 1, 3)
         y = y + v.sum(dim=-1, keepdim=True)

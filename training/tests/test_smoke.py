@@ -547,9 +547,11 @@ def test_the_planar_layout_is_the_same_function(kind):
             # LFE-PPN's planar head is rearranged (the context's share once
             # per scan, the batch norm folded): the same function, rounded
             # otherwise (logits reach -100 here).
-            torch.testing.assert_close(got, want, rtol=1e-5, atol=5e-5)
             if kind == "lfe-ppn":
+                torch.testing.assert_close(got, want, rtol=1e-5, atol=5e-5)
                 torch.testing.assert_close(unfused, want, rtol=0, atol=1e-5)
+            else:
+                torch.testing.assert_close(got, want, rtol=0, atol=1e-5)
     net.train()
     with pytest.raises(RuntimeError, match="inference"):
         net(torch.rand(2, 720, 1))
@@ -596,6 +598,8 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(tmp_path):
         (pt, tmp_path / "y.onnx", tmp_path / "y.onnx", "the same file as --out"),
         (first, tmp_path / "y.onnx", first, "the same file as the source"),
         (pt, tmp_path / "nowhere" / "y.onnx", None, "no such folder"),
+        (pt, tmp_path / ("q" * 252 + ".onnx"), None, "a file name of 257 bytes"),
+        (pt, tmp_path / "y.onnx", tmp_path / ("q" * 252 + ".onnx"), "at most 255"),
     ]:
         with pytest.raises(SystemExit, match=why):
             export(source, out, int8=int8)
@@ -683,6 +687,14 @@ def test_lfe_ppn_is_written_with_its_head_fused_and_keeps_every_weight(tmp_path)
     assert not any("fused_buffers" in name for n in q.node for name in n.input)
     for path in (first, int8):
         assert frog_py.Detector(path).kind == "lfe-ppn"
+    # The quantiser itself refuses a fused file (it would calibrate the
+    # computed weights as activations).
+    from frog_train.export import quantize
+    from frog_train.geometry import geometry_from_text
+
+    with pytest.raises(SystemExit, match="quantise an unfused export"):
+        quantize(first, tmp_path / "fused-int8.onnx", geometry_from_text("frog"), config)
+    assert not (tmp_path / "fused-int8.onnx").exists()
     assert not list(tmp_path.glob("*.tmp.onnx"))
 
 

@@ -54,6 +54,13 @@ pub enum DetectError {
     },
     #[error("model {path}: post-processing its output: {reason}")]
     Decode { path: PathBuf, reason: String },
+    #[error("model {path}: output value {value} at scan {scan}, index {index} is not finite: a sound network computes finite values from finite normalised scans (are its weights or its graph damaged?)")]
+    NotFinite {
+        path: PathBuf,
+        scan: usize,
+        index: usize,
+        value: f32,
+    },
     #[error("model {path}: output value {value} at scan {scan}, index {index} is not a probability in [0, 1] (is the sigmoid inside the graph?)")]
     NotProbability {
         path: PathBuf,
@@ -398,11 +405,23 @@ impl Detector {
                 expected: show(&expected.iter().map(|&d| Some(d)).collect::<Vec<_>>()),
             });
         }
+        // The network's input is finite (normalised, clipped): NaN or an
+        // infinity out of it is a damaged file (a NaN weight, a negative
+        // variance), which would otherwise give no detections at all,
+        // silently (NaN never passes a threshold).
+        let per_scan = data.len() / batch.max(1);
+        if let Some(flat) = data.iter().position(|v| !v.is_finite()) {
+            return Err(DetectError::NotFinite {
+                path: self.path.clone(),
+                scan: (start / w) + flat / per_scan.max(1),
+                index: flat % per_scan.max(1),
+                value: data[flat],
+            });
+        }
         // Scores must be probabilities: a graph exported without its
         // sigmoid would otherwise give scores above 1 that every evaluator
-        // accepts. (NaN never passes a threshold and is left to the decoder.)
+        // accepts.
         let stride = if self.grid.is_some() { 3 } else { 1 };
-        let per_scan = data.len() / batch.max(1);
         if let Some(i) = data
             .iter()
             .step_by(stride)

@@ -268,6 +268,17 @@ def test_outputs_that_are_not_probabilities_are_refused():
         frog_py.Detector(MODELS / "logit-ppn.onnx").detect(scans(3))
 
 
+def test_a_model_that_computes_nan_is_refused_not_silent():
+    """A damaged file (tiny-ppn with a NaN bias, `make_models.nan_copy`)
+    turns every output NaN, which no threshold passes: without a check
+    every scan would have no detections, silently."""
+    det = frog_py.Detector(MODELS / "nan-ppn.onnx")
+    with pytest.raises(ValueError, match=r"nan-ppn.onnx: output value NaN at scan 0, index \d+ is not finite"):
+        det.detect(scans(2))
+    with pytest.raises(ValueError, match="not finite"):
+        det.infer(scans(1))
+
+
 def test_big_batches_run_in_chunks_with_the_same_numbers():
     det = frog_py.Detector(MODELS / "tiny-ppn.onnx")
     x = scans(300, seed=8)

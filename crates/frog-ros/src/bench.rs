@@ -54,6 +54,9 @@ pub struct BenchRequest {
     pub batch_threads: usize,
 }
 
+/// Blocks the batched measurement alternates in (between two models).
+const BATCH_BLOCKS: usize = 4;
+
 /// One model under measurement: its two detectors, its scans, its samples.
 struct Subject {
     path: PathBuf,
@@ -141,11 +144,13 @@ impl Subject {
     }
 }
 
-/// Measures the model (and the comparison model, when given). Every
-/// measurement alternates between the models, scan by scan (and batch by
-/// batch), and between bare inference and the full detector, so that the
-/// ratios compare the same moments of a machine whose speed drifts (this
-/// VM's has moved by half from one minute to the next).
+/// Measures the model (and the comparison model, when given). Single
+/// scans alternate between the models scan by scan, and between bare
+/// inference and the full detector, so that the ratios compare the same
+/// moments of a machine whose speed drifts (this VM's has moved by half
+/// from one minute to the next). Batches alternate in blocks (a quarter of
+/// the scans each): one model's ONNX Runtime threads spin a while after
+/// each call, and batch by batch they would spin against the other's.
 pub fn run_bench(request: &BenchRequest) -> Result<Vec<ModelBench>, DetectError> {
     let mut subjects = vec![Subject::load(&request.model, request)?];
     if let Some(other) = &request.compare {
@@ -158,9 +163,13 @@ pub fn run_bench(request: &BenchRequest) -> Result<Vec<ModelBench>, DetectError>
         }
     }
     let batch = request.batch.max(1);
-    for start in (0..scans).step_by(batch) {
+    let block = scans.div_ceil(BATCH_BLOCKS).max(1);
+    for first in (0..scans).step_by(block) {
+        let last = (first + block).min(scans);
         for subject in subjects.iter_mut() {
-            subject.time_batch(start..(start + batch).min(scans))?;
+            for start in (first..last).step_by(batch) {
+                subject.time_batch(start..(start + batch).min(last))?;
+            }
         }
     }
     Ok(subjects.into_iter().map(|s| s.result(batch)).collect())

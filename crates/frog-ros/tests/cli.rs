@@ -308,11 +308,12 @@ fn bad_input_exits_2_with_a_clear_message() {
     std::fs::write(&junk, b"\x08\x07 not a model").unwrap();
     let junk = junk.to_str().unwrap();
     let ppn = model("tiny-ppn.onnx");
-    let (anchors, name, rank, at_run) = (
+    let (anchors, name, rank, at_run, nan) = (
         model("bad-anchors.onnx"),
         model("bad-output-name.onnx"),
         model("bad-input-rank.onnx"),
         model("bad-grid-at-run.onnx"),
+        model("nan-ppn.onnx"),
     );
     let cases: Vec<(Vec<&str>, Vec<(&str, &str)>, Vec<&str>)> = vec![
         (
@@ -358,6 +359,12 @@ fn bad_input_exits_2_with_a_clear_message() {
                 "[12, 120, 2, 3]",
                 "[12, 120, 30, 3]",
             ],
+        ),
+        (
+            // A damaged file computing NaN: refused, not "no one there".
+            vec!["--dataset", &data, "--model", &nan],
+            vec![],
+            vec!["nan-ppn.onnx", "output value NaN at scan 0", "not finite"],
         ),
         (
             vec!["--dataset", &drow, "--model", &ppn],
