@@ -138,6 +138,21 @@ pub struct Detector {
     chunk: usize,
 }
 
+/// Where the first NaN or infinity of `data` is. A value is not finite
+/// when its exponent bits are all set: the scan for it is their largest, an
+/// integer reduction without early exit that the compiler vectorises (a
+/// float sum it may not reorder); the position only when there is one.
+fn first_not_finite(data: &[f32]) -> Option<usize> {
+    const EXPONENT: u32 = 0x7f80_0000;
+    let top = data
+        .iter()
+        .fold(0u32, |top, v| top.max(v.to_bits() & EXPONENT));
+    if top != EXPONENT {
+        return None;
+    }
+    data.iter().position(|v| !v.is_finite())
+}
+
 fn declared(dtype: &ValueType) -> (bool, DeclaredShape) {
     match dtype {
         ValueType::Tensor { ty, shape, .. } => (
@@ -410,7 +425,7 @@ impl Detector {
         // variance), which would otherwise give no detections at all,
         // silently (NaN never passes a threshold).
         let per_scan = data.len() / batch.max(1);
-        if let Some(flat) = data.iter().position(|v| !v.is_finite()) {
+        if let Some(flat) = first_not_finite(data) {
             return Err(DetectError::NotFinite {
                 path: self.path.clone(),
                 scan: (start / w) + flat / per_scan.max(1),
@@ -537,6 +552,43 @@ impl Detector {
                 dets.retain(|d| d.score >= self.threshold);
                 Ok(dets)
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::first_not_finite;
+    use proptest::prelude::*;
+
+    fn any_f32() -> impl Strategy<Value = f32> {
+        prop_oneof![
+            any::<f32>(),
+            Just(f32::NAN),
+            Just(f32::INFINITY),
+            Just(f32::NEG_INFINITY),
+            Just(f32::MAX),
+            Just(f32::MIN_POSITIVE / 2.0),
+            Just(-0.0f32),
+        ]
+    }
+
+    #[test]
+    fn non_finite_values_are_found_where_they_are() {
+        assert_eq!(first_not_finite(&[]), None);
+        assert_eq!(first_not_finite(&[0.0, 1.0, f32::MAX, -f32::MAX]), None);
+        assert_eq!(first_not_finite(&[0.5, f32::NAN, f32::INFINITY]), Some(1));
+        assert_eq!(first_not_finite(&[f32::NEG_INFINITY]), Some(0));
+        // Quiet and signalling NaN bit patterns, negative NaN.
+        for bits in [0x7fc0_0000u32, 0x7f80_0001, 0xffc0_0000] {
+            assert_eq!(first_not_finite(&[1.0, f32::from_bits(bits)]), Some(1));
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn first_not_finite_is_the_plain_search(data in proptest::collection::vec(any_f32(), 0..300)) {
+            prop_assert_eq!(first_not_finite(&data), data.iter().position(|v| !v.is_finite()));
         }
     }
 }
