@@ -212,25 +212,39 @@ def _temp_beside(out: Path, tag: str) -> Path:
     """A temporary file beside ``out`` (the same file system, for the
     rename), named as no source or other run could be, and short enough
     for any file system whatever ``out``'s name (at most 255 bytes)."""
-    return out.with_name(f"{out.stem[:64]}.{os.getpid()}-{tag}.tmp.onnx")
+    # 64 bytes of the stem, not characters (four bytes each for some).
+    return out.with_name(f"{os.fsdecode(os.fsencode(out.stem)[:64])}.{os.getpid()}-{tag}.tmp.onnx")
+
+
+FUSED_PREFIX = "fused_buffers."
+"""What the exporter names the rearranged layers' tensors (see below)."""
 
 
 class _FusedBuffers(torch.nn.Module):
-    """LFE-PPN's fused head tensors as buffers, so that the exporter names
-    them ``fused_buffers.<name>`` (non-persistent: never in a state dict)."""
+    """A model's rearranged-layer tensors (LFE-PPN's fused head) as
+    buffers, so that the exporter names them ``fused_buffers.<name>``
+    (non-persistent: never in a state dict)."""
 
     def __init__(self, tensors: dict[str, torch.Tensor]):
         super().__init__()
-        for name in FUSED_HEAD:
-            self.register_buffer(name, tensors[name].detach().clone(), persistent=False)
+        for name, tensor in tensors.items():
+            self.register_buffer(name, tensor.detach().clone(), persistent=False)
+
+
+def _fused_names(model) -> tuple[str, ...]:
+    """The names of ``model``'s rearranged-layer tensors (none: nothing
+    rearranged)."""
+    return FUSED_HEAD if isinstance(model, LfePpn) else ()
 
 
 def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: Path, fused: bool = True) -> dict[str, str]:
     """``model`` (eval mode) as ONNX in the planar layout, with ``meta``.
-    ``fused=False`` writes LFE-PPN's head unfused (each weight read
-    directly by its convolution, what the int8 quantiser needs)."""
-    fused = fused and isinstance(model, LfePpn)
-    was = (model.planar, getattr(model, "fuse_head", None))
+    ``fused=False`` writes the layers the planar layout rearranges (LFE-PPN's
+    head) as training runs them, each weight read directly by its
+    convolution (what the int8 quantiser needs)."""
+    fusable = bool(_fused_names(model))
+    fused = fused and fusable
+    was = (model.planar, getattr(model, "fuse", None))
     model.probabilities = True
     model.planar = True
     w = geometry.num_beams
@@ -240,8 +254,8 @@ def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: P
     out = Path(out)
     tmp = _temp_beside(out, f"{id(model):x}")
     try:
-        if isinstance(model, LfePpn):
-            model.fuse_head = fused
+        if fusable:
+            model.fuse = fused
         if fused:
             with torch.no_grad():
                 model.fused_buffers = _FusedBuffers(model.fused_head())
@@ -251,8 +265,8 @@ def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: P
     finally:
         tmp.unlink(missing_ok=True)
         model.planar = was[0]
-        if isinstance(model, LfePpn):
-            model.fused_buffers, model.fuse_head = None, was[1]
+        if fusable:
+            model.fused_buffers, model.fuse = None, was[1]
     return meta
 
 
@@ -294,58 +308,84 @@ def _write_planar(model, config: FitConfig, meta: dict[str, str], example, batch
     return meta
 
 
-def _derive_fused_head(proto, model: LfePpn) -> None:
-    """Replaces the fused head's buffers (``fused_buffers.*``, constants in
-    the exported graph) by ONNX operations on the original weights, added
-    under their state-dict names: ONNX Runtime folds those operations when
-    it loads the file (no cost per scan), and the file keeps every weight
-    as training wrote it (``fit --init``, re-export). The operations are
-    :meth:`LfePpn.fused_head`'s, in the planar shapes."""
-    from onnx import helper, numpy_helper
+def _derive(proto, model, names: tuple[str, ...], originals: list[str], planar: set[str],
+            constants: dict, nodes: list) -> None:
+    """Replaces the rearranged layers' buffers (``fused_buffers.<name>``
+    for ``names``, constants in the exported graph) by ``nodes``: ONNX
+    operations on ``originals``, written from the network under their
+    state-dict names (``planar`` ones as ``(O, I, 1, K)``, as every other
+    convolution weight), and on ``constants`` (``name: array``, written
+    under ``fused_derivation.<name>``). ONNX Runtime folds those operations
+    when it loads the file (no cost per scan), and the file keeps every
+    weight as training wrote it (``fit --init``, re-export)."""
+    from onnx import numpy_helper
 
-    prefix = "fused_buffers."
     init = {t.name: t for t in proto.graph.initializer}
-    absent = [n for n in FUSED_HEAD if prefix + n not in init]
+    absent = [n for n in names if FUSED_PREFIX + n not in init]
     if absent:
         raise SystemExit(
-            f"the exported graph holds no {', '.join(prefix + n for n in absent)}: an exporter this code does not know; nothing written"
+            f"the exported graph holds no {', '.join(FUSED_PREFIX + n for n in absent)}: an exporter this code does not "
+            "know; nothing written"
         )
-    for name in FUSED_HEAD:
-        proto.graph.initializer.remove(init[prefix + name])
+    for name in names:
+        proto.graph.initializer.remove(init[FUSED_PREFIX + name])
     state = model.state_dict()
-    depthwise, pointwise, _, norm = model.head
-    convs = [f"{m}.weight" for m in ("head.0", "head.1", "out", "attend", "sector")]
-    originals = convs + ["head.1.bias", "out.bias", "attend.bias", "sector.bias"] + [
-        f"head.3.{n}" for n in ("weight", "bias", "running_mean", "running_var")]
     for name in originals:
         # Written from the network whether or not the exporter kept them (in
-        # whatever shape): the derivation below reads these shapes.
+        # whatever shape): the derivation reads these shapes.
         if name in init:
             proto.graph.initializer.remove(init[name])
         tensor = state[name].detach().cpu().numpy()
-        if name in convs:
-            tensor = tensor[:, :, None, :]  # planar (O, I, 1, K), as every other convolution weight
+        if name in planar:
+            tensor = tensor[:, :, None, :]
         proto.graph.initializer.append(numpy_helper.from_array(tensor, name))
+    proto.graph.initializer.extend(numpy_helper.from_array(np.asarray(v), DERIVATION + k) for k, v in constants.items())
+    for node in nodes:
+        node.name = node.output[0]
+    # Nodes in topological order: these read only initializers.
+    rest = list(proto.graph.node)
+    del proto.graph.node[:]
+    proto.graph.node.extend(nodes + rest)
+    stale = {FUSED_PREFIX + n for n in names} | set(originals)
+    kept = [v for v in proto.graph.value_info if v.name not in stale]
+    del proto.graph.value_info[:]
+    proto.graph.value_info.extend(kept)
+
+
+DERIVATION = "fused_derivation."
+"""Name prefix of the derivations' constants and intermediates."""
+
+
+def _slice(source: str, start: str, end: str, axis: str, output: str):
+    from onnx import helper
+
+    return helper.make_node("Slice", [source, DERIVATION + start, DERIVATION + end, DERIVATION + axis], [output])
+
+
+def _derive_fused_head(proto, model: LfePpn) -> None:
+    """LFE-PPN's fused head (:meth:`LfePpn.fused_head`'s operations, in the
+    planar shapes) as derivations of its weights (:func:`_derive`)."""
+    from onnx import helper
+
+    depthwise, pointwise, _, norm = model.head
     c = depthwise.out_channels // 2
     h = pointwise.out_channels
     o = sum(conv.out_channels for conv in model._outputs())
+    i64 = lambda v: np.asarray(v, dtype=np.int64)  # noqa: E731
     constants = {
-        "first": [0], "half": [c], "all": [2 * c], "axis0": [0], "axis1": [1],
-        "taps_shape": [1, c, 1, 3], "scale_shape": [1, h, 1, 1], "matrix_shape": [o, h], "column_shape": [h, 1],
-        "bias_shape": [o],
+        "first": i64([0]), "half": i64([c]), "all": i64([2 * c]), "axis0": i64([0]), "axis1": i64([1]),
+        "taps_shape": i64([1, c, 1, 3]), "scale_shape": i64([1, h, 1, 1]), "matrix_shape": i64([o, h]),
+        "column_shape": i64([h, 1]), "bias_shape": i64([o]), "eps": np.asarray(norm.eps, dtype=np.float32),
     }
-    derive = "fused_head_derivation."
-    added = [numpy_helper.from_array(np.asarray(v, dtype=np.int64), derive + k) for k, v in constants.items()]
-    added.append(numpy_helper.from_array(np.asarray(norm.eps, dtype=np.float32), derive + "eps"))
-    k = {n: derive + n for n in list(constants) + ["eps"]}
-    t = lambda n: derive + n  # noqa: E731 - an intermediate's name
-    out = lambda n: prefix + n  # noqa: E731 - what the graph's nodes read
+    k = {n: DERIVATION + n for n in constants}
+    t = lambda n: DERIVATION + n  # noqa: E731 - an intermediate's name
+    out = lambda n: FUSED_PREFIX + n  # noqa: E731 - what the graph's nodes read
     nodes = [
-        helper.make_node("Slice", ["head.0.weight", k["first"], k["half"], k["axis0"]], [out("local_depthwise")]),
-        helper.make_node("Slice", ["head.0.weight", k["half"], k["all"], k["axis0"]], [t("context_depthwise")]),
+        _slice("head.0.weight", "first", "half", "axis0", out("local_depthwise")),
+        _slice("head.0.weight", "half", "all", "axis0", t("context_depthwise")),
         helper.make_node("Reshape", [t("context_depthwise"), k["taps_shape"]], [out("context_taps")]),
-        helper.make_node("Slice", ["head.1.weight", k["first"], k["half"], k["axis1"]], [out("local_pointwise")]),
-        helper.make_node("Slice", ["head.1.weight", k["half"], k["all"], k["axis1"]], [out("context_pointwise")]),
+        _slice("head.1.weight", "first", "half", "axis1", out("local_pointwise")),
+        _slice("head.1.weight", "half", "all", "axis1", out("context_pointwise")),
         helper.make_node("Add", ["head.3.running_var", k["eps"]], [t("variance")]),
         helper.make_node("Sqrt", [t("variance")], [t("deviation")]),
         helper.make_node("Div", ["head.3.weight", t("deviation")], [t("scale")]),
@@ -361,17 +401,10 @@ def _derive_fused_head(proto, model: LfePpn) -> None:
         helper.make_node("Concat", ["out.bias", "attend.bias", "sector.bias"], [t("bias")], axis=0),
         helper.make_node("Add", [t("bias"), t("shifted_bias")], [out("outputs_bias")]),
     ]
-    for node in nodes:
-        node.name = node.output[0]
-    proto.graph.initializer.extend(added)
-    # Nodes in topological order: these read only initializers.
-    rest = list(proto.graph.node)
-    del proto.graph.node[:]
-    proto.graph.node.extend(nodes + rest)
-    stale = {prefix + n for n in FUSED_HEAD} | set(originals)
-    kept = [v for v in proto.graph.value_info if v.name not in stale]
-    del proto.graph.value_info[:]
-    proto.graph.value_info.extend(kept)
+    convs = [f"{m}.weight" for m in ("head.0", "head.1", "out", "attend", "sector")]
+    originals = convs + ["head.1.bias", "out.bias", "attend.bias", "sector.bias"] + [
+        f"head.3.{n}" for n in ("weight", "bias", "running_mean", "running_var")]
+    _derive(proto, model, FUSED_HEAD, originals, set(convs), constants, nodes)
 
 
 def _check_written(path: Path, model, meta: dict[str, str], width: int, fused: bool = False) -> None:
@@ -392,7 +425,7 @@ def _check_written(path: Path, model, meta: dict[str, str], width: int, fused: b
     # quantises initializers only), but for the fused head's, derived in the
     # graph from the originals (and never quantised: int8 copies are made of
     # an unfused export).
-    derived = {f"fused_buffers.{n}" for n in FUSED_HEAD} if fused else set()
+    derived = {FUSED_PREFIX + n for n in _fused_names(model)} if fused else set()
     loose = [n.name or n.op_type for n in proto.graph.node
              if n.op_type == "Conv" and n.input[1] not in init and n.input[1] not in derived]
     if missing or loose:
@@ -408,15 +441,19 @@ def _check_written(path: Path, model, meta: dict[str, str], width: int, fused: b
     finally:
         model.planar = was_planar
     got = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, {"scan": x})[0]
-    error = float(np.abs(got - want).max()) if got.shape == want.shape else math.inf
-    # float32 rounding grows with the outputs' scale (LFE-PPN's offsets and
-    # logits reach hundreds for an untrained network): a tolerance relative
-    # to it, which a wrong graph (errors of the outputs' own size) never meets.
-    scale = float(np.abs(want).max()) if want.size else 0.0
-    tolerance = 1e-4 + 1e-5 * scale
-    if not error <= tolerance:
+    if not np.isfinite(want).all():
+        raise SystemExit(f"{path}: the network computes NaN or infinite outputs on test scans (its weights?); nothing written")
+    if got.shape != want.shape:
+        raise SystemExit(f"{path}: the exported graph's output has shape {got.shape}, the network's {want.shape}; nothing written")
+    # Per value, with a share relative to it: float32 rounding grows with
+    # the values (LFE-PPN's offsets and logits reach hundreds for an
+    # untrained network), and the probabilities get no allowance from them.
+    excess = np.abs(got - want) - (1e-4 + 1e-5 * np.abs(want))
+    if not (excess <= 0).all():  # NaN out of the graph fails too
+        error = float(np.nanmax(np.abs(got - want))) if np.isfinite(got).any() else math.nan
         raise SystemExit(
-            f"{path}: the exported graph differs from the network by {error:.3g} (tolerance {tolerance:.3g}); nothing written"
+            f"{path}: the exported graph differs from the network by up to {error:.3g} "
+            f"(tolerance 1e-4 + 1e-5 of each value{', and computes NaN' if not np.isfinite(got).all() else ''}); nothing written"
         )
 
 
@@ -524,10 +561,10 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
         meta = metadata(config, geometry, saved, threshold)
     meta = _write_onnx(model, config, geometry, meta, out)
     if int8:
-        if isinstance(model, LfePpn):
+        if _fused_names(model):
             # Quantised from the unfused graph: every convolution reading its
-            # own weight, the batch norm apart (what the int8 copies have
-            # always been calibrated on).
+            # own weight, LFE-PPN's head batch norm apart (what the int8
+            # copies have always been calibrated on).
             unfused = _temp_beside(Path(int8), "unfused")
             try:
                 _write_onnx(model, config, geometry, meta, unfused, fused=False)

@@ -35,7 +35,9 @@ the three merged into one (:meth:`LfePpn.fused_head`). ``frog_train
 export`` writes those weights as ONNX operations on the original tensors,
 which ONNX Runtime folds when it loads the file: the file keeps every
 weight under its state-dict name. It saves about a tenth of LFE-PPN's time
-per scan.
+per scan. (LFE-Peaks' decoder skips, 1x1 convolutions of concatenations,
+split by input and each part computed where its input is narrow, exact
+too, measured within noise: its graph is left as it was.)
 """
 
 from __future__ import annotations
@@ -250,7 +252,7 @@ class LfePpn(nn.Module):
         self.fused_buffers: nn.Module | None = None
         # The planar layout's head rearranged (False: as training runs it,
         # what the int8 copies are quantised from).
-        self.fuse_head = True
+        self.fuse = True
 
     def fused_head(self) -> dict[str, torch.Tensor]:
         """The head's weights as the planar layout runs them (see
@@ -313,7 +315,7 @@ class LfePpn(nn.Module):
         # 12% of the people beyond 8 m on the test split, LFE-Peaks 39%);
         # as a second channel it is a full-height edge.
         features = torch.cat([x, valid], dim=1) if self.input_features == 2 else x
-        if self.planar and self.fuse_head:
+        if self.planar and self.fuse:
             if self.training:
                 raise RuntimeError("the planar layout is for inference (export): call eval() first")
             y, attend, sector = self._planar_head(self.lfe.local_features(*self.lfe.encode(features.unsqueeze(2))))

@@ -540,9 +540,9 @@ def test_the_planar_layout_is_the_same_function(kind):
                 net.planar = True
                 got = net(x)
                 if kind == "lfe-ppn":
-                    net.fuse_head = False
+                    net.fuse = False
                     unfused = net(x)
-                    net.fuse_head = True
+                    net.fuse = True
             assert got.shape == want.shape
             # LFE-PPN's planar head is rearranged (the context's share once
             # per scan, the batch norm folded): the same function, rounded
@@ -578,6 +578,17 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(tmp_path):
     # before element by element (2.9x the shipped LFE-Peaks' time per scan).
     # Only the global context is broadcast with Expand.
     assert ops.count("Resize") == 2 and ops.count("Expand") == 1, ops
+    # The training network's function, one sector and odd widths included.
+    from frog_train.export import load_checkpoint
+
+    net, *_ = load_checkpoint(tmp_path / "run" / "best.pt")
+    net.probabilities = True
+    session = ort.InferenceSession(str(first), providers=["CPUExecutionProvider"])
+    for w in (6, 12, 18, 1446):
+        x = np.random.default_rng(w).uniform(0, 1, size=(2, w, 1)).astype(np.float32)
+        with torch.no_grad():
+            want = net(torch.from_numpy(x)).numpy()
+        np.testing.assert_allclose(session.run(None, {"scan": x})[0], want, rtol=0, atol=1e-5)
     # No per-node stack traces (the exporting machine's paths).
     assert not any(n.metadata_props for n in graph.node)
     before = {p.key: p.value for p in onnx.load(str(first)).metadata_props}
@@ -588,6 +599,11 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(tmp_path):
     a = ort.InferenceSession(str(first)).run(None, {"scan": x})[0]
     for path in (again, third):
         np.testing.assert_allclose(ort.InferenceSession(str(path)).run(None, {"scan": x})[0], a, rtol=0, atol=1e-5)
+    # A name of 253 bytes in 62 four-byte characters: its temporary file
+    # (64 bytes of its stem) still fits a file system's 255 bytes.
+    wide = tmp_path / ("\U0001f600" * 62 + ".onnx")
+    export(third, wide)
+    np.testing.assert_allclose(ort.InferenceSession(str(wide)).run(None, {"scan": x})[0], a, rtol=0, atol=1e-5)
     # In place: the source is read whole first.
     export(third, third)
     np.testing.assert_allclose(ort.InferenceSession(str(third)).run(None, {"scan": x})[0], a, rtol=0, atol=1e-5)
@@ -600,6 +616,7 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(tmp_path):
         (pt, tmp_path / "nowhere" / "y.onnx", None, "no such folder"),
         (pt, tmp_path / ("q" * 252 + ".onnx"), None, "a file name of 257 bytes"),
         (pt, tmp_path / "y.onnx", tmp_path / ("q" * 252 + ".onnx"), "at most 255"),
+        (pt, tmp_path / ("\U0001f600" * 64 + ".onnx"), None, "a file name of 261 bytes"),
     ]:
         with pytest.raises(SystemExit, match=why):
             export(source, out, int8=int8)

@@ -163,7 +163,10 @@ pub fn run_bench(request: &BenchRequest) -> Result<Vec<ModelBench>, DetectError>
         }
     }
     let batch = request.batch.max(1);
-    let block = scans.div_ceil(BATCH_BLOCKS).max(1);
+    // Whole batches per block (the calls are the size reported), one block
+    // for one model.
+    let blocks = if subjects.len() > 1 { BATCH_BLOCKS } else { 1 };
+    let block = scans.div_ceil(blocks).div_ceil(batch) * batch;
     for first in (0..scans).step_by(block) {
         let last = (first + block).min(scans);
         for subject in subjects.iter_mut() {

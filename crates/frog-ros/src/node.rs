@@ -448,6 +448,13 @@ pub fn load_detector(config: &NodeConfig) -> Result<LaserScanDetector, NodeError
             }
         }
     }
+    let mut detector = detector;
+    // One scan through the model before the node announces itself: a
+    // damaged file (NaN out of finite scans, an output the contract does not
+    // allow) stops the node here, with the file named, instead of a node
+    // that runs and never publishes.
+    let probe = vec![((g.near() + g.far()) / 2.0) as f32; g.num_beams()];
+    detector.detect(&probe)?;
     Ok(LaserScanDetector::new(detector))
 }
 

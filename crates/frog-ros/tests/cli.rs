@@ -562,6 +562,11 @@ fn node_and_latency_refuse_bad_configuration() {
         let out = frog_ros(args, env);
         assert_usage_error(&out, needles);
     }
+    // A damaged model (NaN out of finite scans) stops the node at start,
+    // naming the file: not a node that runs and never publishes.
+    let nan = format!("model_file:={}", model("nan-ppn.onnx"));
+    let out = frog_ros(&["node", "--ros-args", "-p", &nan], &[]);
+    assert_usage_error(&out, &["nan-ppn.onnx", "not finite"]);
     let help = frog_ros(&["node", "--help"], &[]);
     assert!(help.status.success());
     let text = String::from_utf8_lossy(&help.stdout);
