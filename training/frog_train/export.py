@@ -212,8 +212,11 @@ def _temp_beside(out: Path, tag: str) -> Path:
     """A temporary file beside ``out`` (the same file system, for the
     rename), named as no source or other run could be, and short enough
     for any file system whatever ``out``'s name (at most 255 bytes)."""
-    # 64 bytes of the stem, not characters (four bytes each for some).
-    return out.with_name(f"{os.fsdecode(os.fsencode(out.stem)[:64])}.{os.getpid()}-{tag}.tmp.onnx")
+    # At most 64 bytes of the stem (not characters: four bytes each for
+    # some), cut on a character boundary and valid UTF-8 (ONNX Runtime takes
+    # no path with a lone surrogate, what a cut character would decode to).
+    stem = os.fsencode(out.stem)[:64].decode("utf-8", "ignore")
+    return out.with_name(f"{stem}.{os.getpid()}-{tag}.tmp.onnx")
 
 
 FUSED_PREFIX = "fused_buffers."
@@ -453,7 +456,7 @@ def _check_written(path: Path, model, meta: dict[str, str], width: int, fused: b
         error = float(np.nanmax(np.abs(got - want))) if np.isfinite(got).any() else math.nan
         raise SystemExit(
             f"{path}: the exported graph differs from the network by up to {error:.3g} "
-            f"(tolerance 1e-4 + 1e-5 of each value{', and computes NaN' if not np.isfinite(got).all() else ''}); nothing written"
+            f"(tolerance 1e-4 + 1e-5 of each value{', and computes NaN or infinity' if not np.isfinite(got).all() else ''}); nothing written"
         )
 
 

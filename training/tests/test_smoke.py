@@ -599,11 +599,14 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(tmp_path):
     a = ort.InferenceSession(str(first)).run(None, {"scan": x})[0]
     for path in (again, third):
         np.testing.assert_allclose(ort.InferenceSession(str(path)).run(None, {"scan": x})[0], a, rtol=0, atol=1e-5)
-    # A name of 253 bytes in 62 four-byte characters: its temporary file
-    # (64 bytes of its stem) still fits a file system's 255 bytes.
-    wide = tmp_path / ("\U0001f600" * 62 + ".onnx")
-    export(third, wide)
-    np.testing.assert_allclose(ort.InferenceSession(str(wide)).run(None, {"scan": x})[0], a, rtol=0, atol=1e-5)
+    # Names of 253 and 254 bytes in 62 four-byte characters: their temporary
+    # files (64 bytes of the stem, cut between characters: the second's
+    # byte 64 falls inside one) still fit a file system's 255 bytes and
+    # open in ONNX Runtime.
+    for stem in ("\U0001f600" * 62, "a" + "\U0001f600" * 62):
+        wide = tmp_path / (stem + ".onnx")
+        export(third, wide)
+        np.testing.assert_allclose(ort.InferenceSession(str(wide)).run(None, {"scan": x})[0], a, rtol=0, atol=1e-5)
     # In place: the source is read whole first.
     export(third, third)
     np.testing.assert_allclose(ort.InferenceSession(str(third)).run(None, {"scan": x})[0], a, rtol=0, atol=1e-5)

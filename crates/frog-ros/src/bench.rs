@@ -148,9 +148,10 @@ impl Subject {
 /// scans alternate between the models scan by scan, and between bare
 /// inference and the full detector, so that the ratios compare the same
 /// moments of a machine whose speed drifts (this VM's has moved by half
-/// from one minute to the next). Batches alternate in blocks (a quarter of
-/// the scans each): one model's ONNX Runtime threads spin a while after
-/// each call, and batch by batch they would spin against the other's.
+/// from one minute to the next). Batches alternate in blocks of whole
+/// batches (up to four blocks; one block for one model): one model's ONNX
+/// Runtime threads spin a while after each call, and batch by batch they
+/// would spin against the other's.
 pub fn run_bench(request: &BenchRequest) -> Result<Vec<ModelBench>, DetectError> {
     let mut subjects = vec![Subject::load(&request.model, request)?];
     if let Some(other) = &request.compare {

@@ -565,7 +565,11 @@ fn node_and_latency_refuse_bad_configuration() {
     // A damaged model (NaN out of finite scans) stops the node at start,
     // naming the file: not a node that runs and never publishes.
     let nan = format!("model_file:={}", model("nan-ppn.onnx"));
-    let out = frog_ros(&["node", "--ros-args", "-p", &nan], &[]);
+    // (Loopback only, should a regression ever let it start.)
+    let out = frog_ros(
+        &["node", "--ros-args", "-p", &nan],
+        &[("ROS_LOCALHOST_ONLY", "1")],
+    );
     assert_usage_error(&out, &["nan-ppn.onnx", "not finite"]);
     let help = frog_ros(&["node", "--help"], &[]);
     assert!(help.status.success());
