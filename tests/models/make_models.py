@@ -69,6 +69,19 @@ def nan_copy(source: Path, out: Path) -> None:
     onnx.save(proto, str(out))
 
 
+def fixed_batch_copy(source: Path, out: Path, batch: int) -> None:
+    """``source`` with its batch dimension fixed to ``batch`` (input and
+    output), as a static-shape export would declare it."""
+    import onnx
+
+    proto = onnx.load(str(source))
+    for value in list(proto.graph.input) + list(proto.graph.output):
+        dim = value.type.tensor_type.shape.dim[0]
+        dim.ClearField("dim_param")
+        dim.dim_value = batch
+    onnx.save(proto, str(out))
+
+
 def main() -> None:
     torch.manual_seed(0)
     g = frog_py.ScanGeometry(720)
@@ -81,6 +94,8 @@ def main() -> None:
     torch.nn.init.normal_(ppn.out.weight, std=0.3)
     export(ppn, HERE / "tiny-ppn.onnx", "grid", {"kind": "lfe-ppn", "score_threshold": "0.3", **geometry})
     nan_copy(HERE / "tiny-ppn.onnx", HERE / "nan-ppn.onnx")
+    fixed_batch_copy(HERE / "tiny-ppn.onnx", HERE / "fixed4-ppn.onnx", 4)
+    fixed_batch_copy(HERE / "tiny-ppn.onnx", HERE / "fixed300-ppn.onnx", 300)
     # The same network exported without its sigmoid: scores above 1.
     ppn_logits = LfePpn(grid.anchors, (4, 8, 8), head_channels=8, near=g.near, far=g.far, depth=grid.depth,
                         angle_increment=g.angle_increment)

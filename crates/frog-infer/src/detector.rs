@@ -136,6 +136,11 @@ pub struct Detector {
     /// Scans per ONNX Runtime call: [`MAX_CHUNK`], or the model's fixed
     /// batch size.
     chunk: usize,
+    /// The batch size the model's input declares, if fixed: shorter calls
+    /// (a single scan) are padded to it with empty scans.
+    fixed_batch: Option<usize>,
+    /// The padded input of such calls (reused).
+    padded: Vec<f32>,
 }
 
 /// Where the first NaN or infinity of `data` is. A value is not finite
@@ -287,6 +292,13 @@ impl Detector {
             options.geometry,
         )
         .map_err(contract)?;
+        if let Some(b) = fixed_batch.filter(|&b| b == 0 || b > MAX_CHUNK) {
+            return Err(contract(ContractError::Shape {
+                name: "scan",
+                found: format!("a fixed batch of {b}"),
+                expected: format!("a batch of 1 to {MAX_CHUNK} scans, or a dynamic one"),
+            }));
+        }
         let grid = match kind {
             ModelKind::Ppn { .. } => Some(
                 AnchorGrid::new(geometry)
@@ -316,7 +328,9 @@ impl Detector {
             peaks,
             input: Vec::new(),
             output: Vec::new(),
-            chunk: fixed_batch.unwrap_or(MAX_CHUNK).clamp(1, MAX_CHUNK),
+            chunk: fixed_batch.unwrap_or(MAX_CHUNK),
+            fixed_batch,
+            padded: Vec::new(),
         })
     }
 
@@ -392,8 +406,19 @@ impl Detector {
             path: self.path.clone(),
             reason: e.to_string(),
         };
-        let tensor = TensorRef::from_array_view(([batch, w, 1], &self.input[start..end]))
-            .map_err(run_error)?;
+        // A model of a fixed batch gets exactly that many scans: the last
+        // chunk (a single scan, say) padded with empty ones (normalised 0:
+        // no return), whose outputs are dropped.
+        let run_batch = self.fixed_batch.unwrap_or(batch).max(batch);
+        let input: &[f32] = if run_batch > batch {
+            self.padded.clear();
+            self.padded.extend_from_slice(&self.input[start..end]);
+            self.padded.resize(run_batch * w, 0.0);
+            &self.padded
+        } else {
+            &self.input[start..end]
+        };
+        let tensor = TensorRef::from_array_view(([run_batch, w, 1], input)).map_err(run_error)?;
         let outputs = self
             .session
             .run(ort::inputs!["scan" => tensor])
@@ -409,8 +434,8 @@ impl Detector {
                     reason: e.to_string(),
                 })?;
         let expected: Vec<usize> = match &self.grid {
-            Some(g) => vec![batch, g.sectors(), g.anchors(), 3],
-            None => vec![batch, w],
+            Some(g) => vec![run_batch, g.sectors(), g.anchors(), 3],
+            None => vec![run_batch, w],
         };
         let found: Vec<Option<usize>> = shape.iter().map(|&d| usize::try_from(d).ok()).collect();
         if found != expected.iter().map(|&d| Some(d)).collect::<Vec<_>>() {
@@ -420,11 +445,13 @@ impl Detector {
                 expected: show(&expected.iter().map(|&d| Some(d)).collect::<Vec<_>>()),
             });
         }
+        // The scans asked for (not the padding).
+        let per_scan = data.len() / run_batch.max(1);
+        let data = &data[..batch * per_scan];
         // The network's input is finite (normalised, clipped): NaN or an
         // infinity out of it is a damaged file (a NaN weight, a negative
         // variance), which would otherwise give no detections at all,
         // silently (NaN never passes a threshold).
-        let per_scan = data.len() / batch.max(1);
         if let Some(flat) = first_not_finite(data) {
             return Err(DetectError::NotFinite {
                 path: self.path.clone(),

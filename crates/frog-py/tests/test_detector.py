@@ -279,6 +279,27 @@ def test_a_model_that_computes_nan_is_refused_not_silent():
         det.infer(scans(1))
 
 
+def test_a_model_of_fixed_batch_takes_any_number_of_scans():
+    """A static-shape export (batch fixed to 4, `make_models.fixed_batch_copy`)
+    runs single scans and odd batches: each call padded to 4 with empty
+    scans whose outputs are dropped; the same numbers as the dynamic file."""
+    fixed = frog_py.Detector(MODELS / "fixed4-ppn.onnx")
+    dynamic = frog_py.Detector(MODELS / "tiny-ppn.onnx")
+    x = scans(11, seed=4)
+    for n in (1, 3, 4, 5, 11):
+        # (ONNX Runtime plans a static shape otherwise: the same values to float rounding)
+        np.testing.assert_allclose(fixed.infer(x[:n]), dynamic.infer(x[:n]), rtol=1e-5, atol=1e-5)
+        a, b = fixed.detect(x[:n]), dynamic.detect(x[:n])
+        np.testing.assert_array_equal(a[2], b[2])  # detections per scan
+        np.testing.assert_allclose(a[0], b[0], rtol=0, atol=1e-5)
+    one, other = fixed.detect(x[0]), dynamic.detect(x[0])  # one scan, 1D
+    np.testing.assert_array_equal(one[2], other[2])
+    np.testing.assert_allclose(one[0], other[0], rtol=0, atol=1e-5)
+    # A fixed batch beyond what one call may hold is refused at load.
+    with pytest.raises(ValueError, match="a fixed batch of 300.*1 to 256 scans, or a dynamic one"):
+        frog_py.Detector(MODELS / "fixed300-ppn.onnx")
+
+
 def test_big_batches_run_in_chunks_with_the_same_numbers():
     det = frog_py.Detector(MODELS / "tiny-ppn.onnx")
     x = scans(300, seed=8)
