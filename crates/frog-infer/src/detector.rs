@@ -54,6 +54,8 @@ pub enum DetectError {
     },
     #[error("model {path}: post-processing its output: {reason}")]
     Decode { path: PathBuf, reason: String },
+    #[error("model {path}: its input `scan` declares a fixed batch of {batch} scans; this detector runs 1 to {MAX_CHUNK} per call (every call padded to a fixed batch): export it with a dynamic batch, or a fixed one of at most {MAX_CHUNK}")]
+    FixedBatch { path: PathBuf, batch: usize },
     #[error("model {path}: output value {value} at scan {scan}, index {index} is not finite: a sound network computes finite values from finite normalised scans (are its weights or its graph damaged?)")]
     NotFinite {
         path: PathBuf,
@@ -292,12 +294,11 @@ impl Detector {
             options.geometry,
         )
         .map_err(contract)?;
-        if let Some(b) = fixed_batch.filter(|&b| b == 0 || b > MAX_CHUNK) {
-            return Err(contract(ContractError::Shape {
-                name: "scan",
-                found: format!("a fixed batch of {b}"),
-                expected: format!("a batch of 1 to {MAX_CHUNK} scans, or a dynamic one"),
-            }));
+        if let Some(batch) = fixed_batch.filter(|&b| b == 0 || b > MAX_CHUNK) {
+            return Err(DetectError::FixedBatch {
+                path: path.to_path_buf(),
+                batch,
+            });
         }
         let grid = match kind {
             ModelKind::Ppn { .. } => Some(
@@ -336,6 +337,11 @@ impl Detector {
 
     pub fn kind(&self) -> ModelKind {
         self.kind
+    }
+    /// The batch size the model's input declares, if fixed: every call then
+    /// runs that many scans (shorter ones padded), single scans included.
+    pub fn fixed_batch(&self) -> Option<usize> {
+        self.fixed_batch
     }
     pub fn geometry(&self) -> &ScanGeometry {
         &self.geometry

@@ -296,7 +296,7 @@ def test_a_model_of_fixed_batch_takes_any_number_of_scans():
     np.testing.assert_array_equal(one[2], other[2])
     np.testing.assert_allclose(one[0], other[0], rtol=0, atol=1e-5)
     # A fixed batch beyond what one call may hold is refused at load.
-    with pytest.raises(ValueError, match="a fixed batch of 300.*1 to 256 scans, or a dynamic one"):
+    with pytest.raises(ValueError, match="fixed300-ppn.onnx: its input `scan` declares a fixed batch of 300 scans.*dynamic batch"):
         frog_py.Detector(MODELS / "fixed300-ppn.onnx")
 
 

@@ -42,6 +42,9 @@ pub struct ModelBench {
     /// Batched `detect_batch` throughput (scans/s) at `batch` per call.
     pub batch_scans_per_s: f64,
     pub batch: usize,
+    /// The model's fixed batch, if it declares one: every call (the single
+    /// scans too) then runs that many scans.
+    pub fixed_batch: Option<usize>,
 }
 
 /// What to measure.
@@ -140,6 +143,7 @@ impl Subject {
             detect: Latency::of(self.detect),
             batch_scans_per_s: scans as f64 / self.batch_seconds,
             batch,
+            fixed_batch: self.single.fixed_batch(),
         }
     }
 }
@@ -198,6 +202,9 @@ pub fn report(results: &[ModelBench]) -> String {
             r.batch,
             r.batch_scans_per_s
         );
+        if let Some(b) = r.fixed_batch.filter(|&b| b > 1) {
+            s += &format!("  (the model declares a fixed batch of {b}: every call above ran {b} scans, padded)\n");
+        }
     }
     if let [a, b] = results {
         // File names, or whole paths when the names alone are the same

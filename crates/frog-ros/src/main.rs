@@ -353,7 +353,7 @@ fn bench(args: BenchArgs) -> i32 {
                             "model": r.model.display().to_string(), "kind": r.kind,
                             "detect_median_ms": r.detect.median_ms, "detect_p99_ms": r.detect.p99_ms,
                             "detect_max_ms": r.detect.max_ms, "infer_median_ms": r.infer.median_ms,
-                            "infer_p99_ms": r.infer.p99_ms, "batch": r.batch,
+                            "infer_p99_ms": r.infer.p99_ms, "batch": r.batch, "fixed_batch": r.fixed_batch,
                             "batch_scans_per_s": r.batch_scans_per_s,
                         })
                     })

@@ -448,6 +448,13 @@ pub fn load_detector(config: &NodeConfig) -> Result<LaserScanDetector, NodeError
             }
         }
     }
+    if let Some(batch) = detector.fixed_batch().filter(|&b| b > 1) {
+        tracing::warn!(
+            "model {} declares a fixed batch of {batch} scans: every scan runs {batch}-scan inference \
+             (padded); a model exported with a dynamic batch is {batch} times cheaper here",
+            config.model_file.display()
+        );
+    }
     let mut detector = detector;
     // One scan through the model before the node announces itself: a
     // damaged file (NaN out of finite scans, an output the contract does not

@@ -108,6 +108,75 @@ fn detections_feed_the_evaluator() {
     }
 }
 
+/// A static-shape export (batch fixed to 4) detects what its dynamic twin
+/// does at any `--batch`: calls padded to 4 with empty scans, their outputs
+/// dropped (before, every call of another size failed in ONNX Runtime).
+#[test]
+fn a_model_of_fixed_batch_detects_at_any_batch() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dataset(dir.path(), "d.h5", frog_core::ScanGeometry::frog(), 23);
+    let run = |m: &str, batch: &str, name: &str| {
+        let out_path = dir.path().join(name);
+        let out = frog_ros(
+            &[
+                "detect",
+                "--dataset",
+                &data,
+                "--model",
+                &model(m),
+                "--out",
+                out_path.to_str().unwrap(),
+                "--batch",
+                batch,
+                "-q",
+            ],
+            &[],
+        );
+        assert!(
+            out.status.success(),
+            "{m} --batch {batch}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        frog_eval::io::read_detections(&out_path)
+            .unwrap()
+            .detections
+    };
+    let want = run("tiny-ppn.onnx", "64", "dynamic.npz");
+    assert!(want.num_items() > 0);
+    for batch in ["1", "3", "5", "64"] {
+        let got = run("fixed4-ppn.onnx", batch, &format!("fixed-{batch}.npz"));
+        assert_eq!(got.num_scans(), 23);
+        for i in 0..23 {
+            let (a, b) = (got.scan(i), want.scan(i));
+            assert_eq!(a.len(), b.len(), "--batch {batch}, scan {i}");
+            for (x, y) in a.iter().zip(b) {
+                assert!(
+                    (x.x - y.x).abs() < 1e-4
+                        && (x.y - y.y).abs() < 1e-4
+                        && (x.score - y.score).abs() < 1e-5,
+                    "--batch {batch}, scan {i}: {x:?} against {y:?}"
+                );
+            }
+        }
+    }
+    let out = frog_ros(
+        &[
+            "detect",
+            "--dataset",
+            &data,
+            "--model",
+            &model("fixed300-ppn.onnx"),
+            "--out",
+            dir.path().join("x.npz").to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert_usage_error(
+        &out,
+        &["fixed300-ppn.onnx", "fixed batch of 300", "dynamic batch"],
+    );
+}
+
 /// `frog-ros detect` of the bundled sample, rewritten (when `limits` is
 /// given) as a recording of a scanner of `near`-`far` m, against the
 /// library detecting the sample's scans with `expect` applied to each
