@@ -7,7 +7,7 @@
 
 use frog_core::sim::{simulate, SimConfig};
 use frog_infer::{DetectError, Detector, DetectorOptions};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Latency percentiles of one measured path (milliseconds).
@@ -73,7 +73,7 @@ struct Subject {
 }
 
 impl Subject {
-    fn load(path: &PathBuf, request: &BenchRequest) -> Result<Self, DetectError> {
+    fn load(path: &Path, request: &BenchRequest) -> Result<Self, DetectError> {
         let options = |intra_threads| DetectorOptions {
             intra_threads,
             ..DetectorOptions::default()
@@ -97,7 +97,7 @@ impl Subject {
         let chunk = request.batch.max(1) * width;
         batched.detect_batch(&data.scans[..chunk.min(data.scans.len())])?;
         Ok(Subject {
-            path: path.clone(),
+            path: path.to_path_buf(),
             single,
             batched,
             width,
@@ -203,7 +203,9 @@ pub fn report(results: &[ModelBench]) -> String {
             r.batch_scans_per_s
         );
         if let Some(b) = r.fixed_batch.filter(|&b| b > 1) {
-            s += &format!("  (the model declares a fixed batch of {b}: every call above ran {b} scans, padded)\n");
+            s += &format!(
+                "  (the model declares a fixed batch of {b}: ONNX Runtime ran the calls above as calls of {b} scans, shorter ones padded)\n"
+            );
         }
     }
     if let [a, b] = results {
