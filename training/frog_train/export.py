@@ -410,6 +410,15 @@ def _derive_fused_head(proto, model: LfePpn) -> None:
     _derive(proto, model, FUSED_HEAD, originals, set(convs), constants, nodes)
 
 
+def _computed_convolution_weights(graph, allowed: set[str] = frozenset()) -> list[str]:
+    """The convolutions of ``graph`` whose weight is not an initializer
+    (but for the weights named in ``allowed``): what the int8 quantiser
+    would not quantise as weights."""
+    weights = {t.name for t in graph.initializer}
+    return [n.name or n.op_type for n in graph.node
+            if n.op_type == "Conv" and n.input[1] not in weights and n.input[1] not in allowed]
+
+
 def _check_written(path: Path, model, meta: dict[str, str], width: int, fused: bool = False) -> None:
     """Refuses a written file that does not keep every weight under its
     state-dict name (what ``fit --init`` and re-export read) or does not
@@ -429,8 +438,7 @@ def _check_written(path: Path, model, meta: dict[str, str], width: int, fused: b
     # graph from the originals (and never quantised: int8 copies are made of
     # an unfused export).
     derived = {FUSED_PREFIX + n for n in _fused_names(model)} if fused else set()
-    loose = [n.name or n.op_type for n in proto.graph.node
-             if n.op_type == "Conv" and n.input[1] not in init and n.input[1] not in derived]
+    loose = _computed_convolution_weights(proto.graph, derived)
     if missing or loose:
         raise SystemExit(
             f"{path}: the exported graph lost weight names (missing {missing[:4]}, convolutions reading no "
@@ -542,7 +550,6 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
     for o in (out, int8):
         if o and Path(o).is_dir():
             raise SystemExit(f"{o}: a directory; expected the ONNX file to write")
-
     if threshold is not None and not (0.0 <= threshold <= 1.0):
         raise SystemExit(f"--score-threshold {threshold}: expected a probability in [0, 1]")
     if source.suffix.lower() == ".onnx":
@@ -595,17 +602,6 @@ def quantize(fp32: Path, out: str | Path, geometry, config: FitConfig, scans: in
             start = next(self.rows, None)
             return None if start is None else {"scan": x[start : start + 32]}
 
-    import onnx
-
-    graph = onnx.load(str(fp32)).graph
-    weights = {t.name for t in graph.initializer}
-    if loose := [n.name or n.op_type for n in graph.node if n.op_type == "Conv" and n.input[1] not in weights]:
-        # The quantiser would calibrate such weights as activations (one
-        # scale each), silently: LFE-PPN's fused head is written that way.
-        raise SystemExit(
-            f"{fp32}: convolutions whose weights are computed in the graph ({', '.join(loose[:4])}): quantise an "
-            "unfused export (frog_train export --int8 does)"
-        )
     out = Path(out)
     tmp = _temp_beside(out, "int8")
     try:
@@ -622,6 +618,13 @@ def _quantize_to(fp32: Path, out: Path, tmp: Path, Reader, geometry, config: Fit
     # identity kernel) carry measured ranges in metres into the head: at 8
     # bits over 0-10 m they would be 4 cm steps, so they stay float.
     graph = onnx.load(str(fp32)).graph
+    if loose := _computed_convolution_weights(graph):
+        # The quantiser would calibrate such weights as activations (one
+        # scale each), silently: LFE-PPN's fused head is written that way.
+        raise SystemExit(
+            f"{fp32}: convolutions whose weights are computed in the graph ({', '.join(loose[:4])}): quantise an "
+            "unfused export (frog_train export --int8 does)"
+        )
     gathers = [n.name for n in graph.node if n.op_type == "Conv" and len(n.input) > 1 and n.input[1] == "unfold"]
     quantize_static(
         str(fp32), str(tmp), Reader(), quant_format=QuantFormat.QDQ,

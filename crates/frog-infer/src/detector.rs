@@ -135,11 +135,9 @@ pub struct Detector {
     peaks: PeakParams,
     input: Vec<f32>,
     output: Vec<f32>,
-    /// Scans per ONNX Runtime call: [`MAX_CHUNK`], or the model's fixed
-    /// batch size.
-    chunk: usize,
-    /// The batch size the model's input declares, if fixed: shorter calls
-    /// (a single scan) are padded to it with empty scans.
+    /// The batch size the model's input declares, if fixed: each ONNX
+    /// Runtime call runs that many scans (shorter ones padded with empty
+    /// scans); otherwise calls run up to [`MAX_CHUNK`].
     fixed_batch: Option<usize>,
     /// The padded input of such calls (reused).
     padded: Vec<f32>,
@@ -329,7 +327,6 @@ impl Detector {
             peaks,
             input: Vec::new(),
             output: Vec::new(),
-            chunk: fixed_batch.unwrap_or(MAX_CHUNK),
             fixed_batch,
             padded: Vec::new(),
         })
@@ -395,7 +392,7 @@ impl Detector {
             &mut self.input,
         );
         self.output.clear();
-        let chunk = self.chunk * w;
+        let chunk = self.fixed_batch.unwrap_or(MAX_CHUNK) * w;
         let mut start = 0;
         while start < scans.len() {
             let end = (start + chunk).min(scans.len());
@@ -454,15 +451,18 @@ impl Detector {
         // The scans asked for (not the padding).
         let per_scan = data.len() / run_batch.max(1);
         let data = &data[..batch * per_scan];
+        // A flat output index as (scan of the whole call, index in its output).
+        let locate = |flat: usize| ((start / w) + flat / per_scan.max(1), flat % per_scan.max(1));
         // The network's input is finite (normalised, clipped): NaN or an
         // infinity out of it is a damaged file (a NaN weight, a negative
         // variance), which would otherwise give no detections at all,
         // silently (NaN never passes a threshold).
         if let Some(flat) = first_not_finite(data) {
+            let (scan, index) = locate(flat);
             return Err(DetectError::NotFinite {
                 path: self.path.clone(),
-                scan: (start / w) + flat / per_scan.max(1),
-                index: flat % per_scan.max(1),
+                scan,
+                index,
                 value: data[flat],
             });
         }
@@ -476,10 +476,11 @@ impl Detector {
             .position(|&v| v < 0.0 || v > 1.0)
         {
             let flat = i * stride;
+            let (scan, index) = locate(flat);
             return Err(DetectError::NotProbability {
                 path: self.path.clone(),
-                scan: (start / w) + flat / per_scan.max(1),
-                index: flat % per_scan.max(1),
+                scan,
+                index,
                 value: data[flat],
             });
         }

@@ -431,7 +431,7 @@ pub fn load_detector(config: &NodeConfig) -> Result<LaserScanDetector, NodeError
         min_support: config.min_support,
         ..DetectorOptions::default()
     };
-    let detector = Detector::load(&config.model_file, &options)?;
+    let mut detector = Detector::load(&config.model_file, &options)?;
     let g = *detector.geometry();
     for (name, given, trained) in [
         ("scan_near", config.scan_near, g.near()),
@@ -451,11 +451,10 @@ pub fn load_detector(config: &NodeConfig) -> Result<LaserScanDetector, NodeError
     if let Some(batch) = detector.fixed_batch().filter(|&b| b > 1) {
         tracing::warn!(
             "model {} declares a fixed batch of {batch} scans: every scan runs {batch}-scan inference \
-             (padded); a model exported with a dynamic batch is {batch} times cheaper here",
+             (padded); a model exported with a dynamic batch runs one scan at a time",
             config.model_file.display()
         );
     }
-    let mut detector = detector;
     // One scan through the model before the node announces itself: a
     // damaged file (NaN out of finite scans, an output the contract does not
     // allow) stops the node here, with the file named, instead of a node
