@@ -569,20 +569,30 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
     else:
         model, config, geometry, saved = load_checkpoint(checkpoint)
         meta = metadata(config, geometry, saved, threshold)
-    meta = _write_onnx(model, config, geometry, meta, out)
-    if int8:
+    if not int8:
+        return _write_onnx(model, config, geometry, meta, out)
+    # Both files or neither: the fp32 model and its int8 copy are written
+    # beside their names and renamed only once both exist, so a failure of
+    # the quantisation (or its validation) leaves the previous pair as it
+    # was, never a new fp32 file beside an old int8 one.
+    int8 = Path(int8)
+    staged, staged_int8 = _temp_beside(out, "fp32"), _temp_beside(int8, "int8-staged")
+    unfused = _temp_beside(int8, "unfused")
+    try:
+        meta = _write_onnx(model, config, geometry, meta, staged)
         if _fused_names(model):
             # Quantised from the unfused graph: every convolution reading its
             # own weight, LFE-PPN's head batch norm apart (what the int8
             # copies have always been calibrated on).
-            unfused = _temp_beside(Path(int8), "unfused")
-            try:
-                _write_onnx(model, config, geometry, meta, unfused, fused=False)
-                quantize(unfused, int8, geometry, config)
-            finally:
-                unfused.unlink(missing_ok=True)
+            _write_onnx(model, config, geometry, meta, unfused, fused=False)
+            quantize(unfused, staged_int8, geometry, config)
         else:
-            quantize(out, int8, geometry, config)
+            quantize(staged, staged_int8, geometry, config)
+        os.replace(staged_int8, int8)
+        os.replace(staged, out)
+    finally:
+        for path in (staged, staged_int8, unfused):
+            path.unlink(missing_ok=True)
     return meta
 
 

@@ -678,8 +678,8 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
     torch.manual_seed(config.seed + rank)
     lead = rank == 0
     out = Path(config.out)
-    if lead:
-        out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise SystemExit(f"--out {out}: a file; expected the run's folder (it holds last.pt, best.pt, history.json)")
     geometry = geometry_from_text(config.geometry)
     if config.model == "lfe-ppn" and geometry.num_beams % POINTS_PER_SECTOR:
         # The grid's sectors are 6 beams (SPEC 6); the exported model and
@@ -706,6 +706,10 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         report = load_initial_weights(model, config, geometry, config.init)
         if lead:
             print(report, flush=True)
+    if lead:
+        # Only now: a run refused above (bad --init, files, geometry)
+        # leaves no empty folder behind.
+        out.mkdir(parents=True, exist_ok=True)
     model = model.to(device)
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     scheduler = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=config.lr_decay)

@@ -388,6 +388,12 @@ def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):
     assert abs(tuned["history"][0]["map"] - r["mean"]["ap"]) < 1e-3
     with pytest.raises(SystemExit, match="expected metres >= 0"):
         fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "nan"), "objectness_range_reference": float("nan")}))
+    # A refused --init leaves no empty run folder; a file as --out is refused.
+    with pytest.raises(SystemExit, match="no such file"):
+        fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "never"), "init": str(tmp_path / "missing.onnx")}))
+    assert not (tmp_path / "never").exists() and not (tmp_path / "nan").exists()
+    with pytest.raises(SystemExit, match="a file; expected the run's folder"):
+        fit(FitConfig(**{**config.__dict__, "out": str(onnx_path)}))
     # The checkpoint itself loads too; wrong kinds, widths and files are refused.
     load_initial_weights(build_model(config, geometry), config, geometry, tmp_path / "run" / "best.pt")
     peaks = FitConfig(model="lfe-peaks", channels=(8, 16, 16))
@@ -639,7 +645,7 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(tmp_path):
     assert not (tmp_path / "x.onnx").exists()
 
 
-def test_lfe_ppn_is_written_with_its_head_fused_and_keeps_every_weight(tmp_path):
+def test_lfe_ppn_is_written_with_its_head_fused_and_keeps_every_weight(monkeypatch, tmp_path):
     """LFE-PPN's file runs the rearranged head (the context's share once per
     scan, the batch norm folded into one merged output convolution), its
     weights derived in the graph from the originals, which it keeps under
@@ -715,6 +721,25 @@ def test_lfe_ppn_is_written_with_its_head_fused_and_keeps_every_weight(tmp_path)
     with pytest.raises(SystemExit, match="quantise an unfused export"):
         quantize(first, tmp_path / "fused-int8.onnx", geometry_from_text("frog"), config)
     assert not (tmp_path / "fused-int8.onnx").exists()
+    assert not list(tmp_path.glob("*.tmp.onnx"))
+    # Both files or neither: when the int8 copy fails (here its validation),
+    # the fp32 file is not replaced either, and nothing is left beside them.
+    from frog_train import export as export_module
+
+    pair = {path: path.read_bytes() for path in (first, int8)}
+
+    def failing_validation(*_args, **_kwargs):
+        raise SystemExit("validation failed")
+
+    monkeypatch.setattr(export_module, "validate_onnx", failing_validation)
+    with pytest.raises(SystemExit, match="validation failed"):
+        export(first, first, 0.25, int8=int8)
+    assert {path: path.read_bytes() for path in pair} == pair
+    assert not list(tmp_path.glob("*.tmp.onnx"))
+    fresh = tmp_path / "fresh.onnx"
+    with pytest.raises(SystemExit, match="validation failed"):
+        export(first, fresh, int8=tmp_path / "fresh-int8.onnx")
+    assert not fresh.exists() and not (tmp_path / "fresh-int8.onnx").exists()
     assert not list(tmp_path.glob("*.tmp.onnx"))
 
 

@@ -430,7 +430,11 @@ fn tool_exit(e: &frog_ros::tools::ToolError) -> i32 {
     use frog_ros::tools::ToolError;
     match e {
         ToolError::Write { .. } | ToolError::Bag(frog_ros::bag::BagError::Write { .. }) => 1,
-        ToolError::Detect(frog_infer::DetectError::Inference(_)) => 1,
+        ToolError::Detect(frog_infer::DetectError::Inference(_))
+        | ToolError::DetectAt {
+            source: frog_infer::DetectError::Inference(_),
+            ..
+        } => 1,
         _ => 2,
     }
 }

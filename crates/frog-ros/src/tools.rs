@@ -44,6 +44,13 @@ pub enum ToolError {
         topic: String,
         reason: String,
     },
+    #[error("{file}: message {index} on {topic}: {source}")]
+    DetectAt {
+        file: PathBuf,
+        index: usize,
+        topic: String,
+        source: DetectError,
+    },
     #[error("{0}")]
     Usage(String),
     #[error("{path}: cannot write it: {reason}")]
@@ -242,7 +249,16 @@ pub fn run_replay(
                 skipped += 1;
                 Vec::new()
             }
-            Err(ScanError::Detect(e)) => return Err(e.into()),
+            Err(ScanError::Detect(source)) => {
+                // Named by the message it failed on: the detector's own
+                // error counts scans of its call, not of the bag.
+                return Err(ToolError::DetectAt {
+                    file: m.file.to_path_buf(),
+                    index: m.index,
+                    topic: m.topic.to_string(),
+                    source,
+                });
+            }
         };
         if let Some(w) = writer.as_mut() {
             w.write_raw(

@@ -730,6 +730,18 @@ fn bag_tools_refuse_bad_input() {
             vec!["bad-output-name.onnx"],
         ),
         (
+            // A damaged model fails on the first message, and says which.
+            vec![
+                "replay".into(),
+                bag.display().to_string(),
+                "--npz".into(),
+                d.join("r.npz").display().to_string(),
+                "--model".into(),
+                model("nan-ppn.onnx"),
+            ],
+            vec!["message 0 on /scan", "nan-ppn.onnx", "not finite"],
+        ),
+        (
             vec![
                 "h52bag".into(),
                 d.join("missing.h5").display().to_string(),
