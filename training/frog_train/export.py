@@ -588,12 +588,31 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
             quantize(unfused, staged_int8, geometry, config)
         else:
             quantize(staged, staged_int8, geometry, config)
-        os.replace(staged_int8, int8)
-        os.replace(staged, out)
+        _replace_pair(staged, out, staged_int8, int8)
     finally:
         for path in (staged, staged_int8, unfused):
             path.unlink(missing_ok=True)
     return meta
+
+
+def _replace_pair(staged: Path, out: Path, staged_int8: Path, int8: Path) -> None:
+    """Renames both staged files into place; when the second rename fails
+    (a folder that lets one file be replaced and not the other), the first
+    is undone: the previous int8 file put back, or the new one removed."""
+    kept = _temp_beside(int8, "previous") if int8.exists() else None
+    if kept is not None:
+        os.replace(int8, kept)
+    try:
+        os.replace(staged_int8, int8)
+        os.replace(staged, out)
+    except BaseException:
+        if kept is not None:
+            os.replace(kept, int8)
+        else:
+            int8.unlink(missing_ok=True)
+        raise
+    if kept is not None:
+        kept.unlink(missing_ok=True)
 
 
 def quantize(fp32: Path, out: str | Path, geometry, config: FitConfig, scans: int = 512) -> None:

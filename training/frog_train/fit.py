@@ -639,6 +639,27 @@ class WeightAverage:
         self.steps += 1
 
 
+def _unusable_run_folder(out: Path) -> str | None:
+    """Why ``out`` cannot be (or become) a run folder, checked before any
+    data is drawn: it is created only once the run is accepted."""
+    if out.is_symlink() and not out.exists():
+        return "a link to nothing; expected the run's folder"
+    if out.exists():
+        if not out.is_dir():
+            return "a file; expected the run's folder (it holds last.pt, best.pt, history.json)"
+        return None if os.access(out, os.W_OK | os.X_OK) else "a folder this process cannot write into"
+    parent = out.absolute().parent
+    while not parent.exists():
+        if parent.is_symlink():
+            return f"{parent} is a link to nothing"
+        parent = parent.parent
+    if not parent.is_dir():
+        return f"{parent} is a file, not a folder"
+    if not os.access(parent, os.W_OK | os.X_OK):
+        return f"cannot create it: {parent} is a folder this process cannot write into"
+    return None
+
+
 def fit(config: FitConfig, resume: bool = False) -> dict:
     # Before any data is drawn or weights loaded.
     if config.objectness_target not in OBJECTNESS_TARGETS:
@@ -678,8 +699,8 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
     torch.manual_seed(config.seed + rank)
     lead = rank == 0
     out = Path(config.out)
-    if out.exists() and not out.is_dir():
-        raise SystemExit(f"--out {out}: a file; expected the run's folder (it holds last.pt, best.pt, history.json)")
+    if reason := _unusable_run_folder(out):
+        raise SystemExit(f"--out {out}: {reason}")
     geometry = geometry_from_text(config.geometry)
     if config.model == "lfe-ppn" and geometry.num_beams % POINTS_PER_SECTOR:
         # The grid's sectors are 6 beams (SPEC 6); the exported model and
@@ -706,9 +727,10 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         report = load_initial_weights(model, config, geometry, config.init)
         if lead:
             print(report, flush=True)
-    if lead:
+    if lead and not resume:
         # Only now: a run refused above (bad --init, files, geometry)
-        # leaves no empty folder behind.
+        # leaves no empty folder behind (a resumed run's folder holds
+        # last.pt, checked below).
         out.mkdir(parents=True, exist_ok=True)
     model = model.to(device)
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)

@@ -391,9 +391,17 @@ def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):
     # A refused --init leaves no empty run folder; a file as --out is refused.
     with pytest.raises(SystemExit, match="no such file"):
         fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "never"), "init": str(tmp_path / "missing.onnx")}))
-    assert not (tmp_path / "never").exists() and not (tmp_path / "nan").exists()
+    assert not (tmp_path / "never").exists()
     with pytest.raises(SystemExit, match="a file; expected the run's folder"):
         fit(FitConfig(**{**config.__dict__, "out": str(onnx_path)}))
+    with pytest.raises(SystemExit, match="is a file, not a folder"):
+        fit(FitConfig(**{**config.__dict__, "out": str(onnx_path / "run")}))
+    (tmp_path / "dangling").symlink_to(tmp_path / "nothing")
+    with pytest.raises(SystemExit, match="a link to nothing"):
+        fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "dangling")}))
+    with pytest.raises(SystemExit, match="no checkpoint at"):
+        fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "unresumable")}), resume=True)
+    assert not (tmp_path / "unresumable").exists()
     # The checkpoint itself loads too; wrong kinds, widths and files are refused.
     load_initial_weights(build_model(config, geometry), config, geometry, tmp_path / "run" / "best.pt")
     peaks = FitConfig(model="lfe-peaks", channels=(8, 16, 16))
@@ -563,7 +571,7 @@ def test_the_planar_layout_is_the_same_function(kind):
         net(torch.rand(2, 720, 1))
 
 
-def test_export_rewrites_an_onnx_model_in_the_current_layout(tmp_path):
+def test_export_rewrites_an_onnx_model_in_the_current_layout(monkeypatch, tmp_path):
     """``export M.onnx --out N.onnx``: the network rebuilt from the file,
     written again (planar), computes the same and keeps the metadata."""
     import onnx
@@ -643,6 +651,17 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(tmp_path):
     with pytest.raises(SystemExit, match="not a frog_train checkpoint"):
         export(junk, tmp_path / "x.onnx")
     assert not (tmp_path / "x.onnx").exists()
+    # Both files or neither, for a model quantised from its own file too.
+    from frog_train import export as export_module
+
+    def failing_validation(*_args, **_kwargs):
+        raise SystemExit("validation failed")
+
+    monkeypatch.setattr(export_module, "validate_onnx", failing_validation)
+    with pytest.raises(SystemExit, match="validation failed"):
+        export(first, tmp_path / "p.onnx", int8=tmp_path / "p-int8.onnx")
+    assert not (tmp_path / "p.onnx").exists() and not (tmp_path / "p-int8.onnx").exists()
+    assert not list(tmp_path.glob("*.tmp.onnx"))
 
 
 def test_lfe_ppn_is_written_with_its_head_fused_and_keeps_every_weight(monkeypatch, tmp_path):
@@ -727,6 +746,26 @@ def test_lfe_ppn_is_written_with_its_head_fused_and_keeps_every_weight(monkeypat
     from frog_train import export as export_module
 
     pair = {path: path.read_bytes() for path in (first, int8)}
+    # The second rename refused (a folder that lets one file be replaced
+    # and not the other): the first is undone, the previous int8 file put
+    # back, or a new one removed.
+    import os
+
+    real_replace = os.replace
+
+    def refusing(src, dst):
+        if Path(dst) == first:
+            raise PermissionError(f"{dst}: refused")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", refusing)
+    with pytest.raises(PermissionError, match="refused"):
+        export(first, first, 0.25, int8=int8)
+    with pytest.raises(PermissionError, match="refused"):
+        export(first, first, 0.25, int8=tmp_path / "new-int8.onnx")
+    monkeypatch.setattr(os, "replace", real_replace)
+    assert {path: path.read_bytes() for path in pair} == pair
+    assert not (tmp_path / "new-int8.onnx").exists() and not list(tmp_path.glob("*.tmp.onnx"))
 
     def failing_validation(*_args, **_kwargs):
         raise SystemExit("validation failed")
