@@ -125,12 +125,28 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
     return meta
 
 
-def _missing_folder(*paths) -> str | None:
-    """The first output whose folder does not exist (checked before any work)."""
+def _unwritable_output(*paths) -> str | None:
+    """Why the first output that cannot be written cannot (its folder, once
+    links are followed, missing or not writable), checked before any work."""
     for p in paths:
-        if p and not Path(p).resolve().parent.is_dir():
-            return str(Path(p).parent)
+        if not p:
+            continue
+        folder = Path(p).resolve().parent
+        if not folder.is_dir():
+            return f"{p}: no such folder for the output ({folder})"
+        if not os.access(folder, os.W_OK | os.X_OK):
+            return f"{p}: cannot write into the folder {folder} (read-only, or not this user's)"
     return None
+
+
+def _remove(path: Path) -> None:
+    """Removes a temporary file if it is there; never raises (a cleanup
+    failing, say on a read-only file system, must not hide the error that
+    made it run)."""
+    try:
+        path.unlink(missing_ok=True)
+    except OSError:
+        pass
 
 
 def load_onnx_model(path: str | Path):
@@ -266,7 +282,7 @@ def _write_onnx(model, config: FitConfig, geometry, meta: dict[str, str], out: P
         _check_written(tmp, model, meta, w, fused)
         os.replace(tmp, out)
     finally:
-        tmp.unlink(missing_ok=True)
+        _remove(tmp)
         model.planar = was[0]
         if fusable:
             model.fused_buffers, model.fuse = None, was[1]
@@ -545,8 +561,8 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
         raise SystemExit(f"--out {out}: that is the checkpoint being exported; write the model elsewhere")
     if int8 and (same(int8, out) or same(int8, source)):
         raise SystemExit(f"--int8 {int8}: the same file as {'--out' if same(int8, out) else 'the source'}; give the int8 copy its own name")
-    if missing := _missing_folder(out, int8):
-        raise SystemExit(f"{missing}: no such folder for the output")
+    if unwritable := _unwritable_output(out, int8):
+        raise SystemExit(unwritable)
     for o in (out, int8):
         if o and Path(o).is_dir():
             raise SystemExit(f"{o}: a directory; expected the ONNX file to write")
@@ -569,6 +585,17 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
     else:
         model, config, geometry, saved = load_checkpoint(checkpoint)
         meta = metadata(config, geometry, saved, threshold)
+    try:
+        return _write_outputs(model, config, geometry, meta, out, int8)
+    except OSError as e:
+        # A folder that turned out unwritable (an immutable one passes the
+        # check above), a full disk: one line, the outputs as they were.
+        names = f"{out} and {int8}" if int8 else str(out)
+        raise SystemExit(f"{names}: cannot write: {e.strerror or e} ({e.filename or out})") from None
+
+
+def _write_outputs(model, config: FitConfig, geometry, meta: dict[str, str], out: Path, int8) -> dict[str, str]:
+    """Writes the model to ``out`` and, with ``int8``, its int8 copy."""
     if not int8:
         return _write_onnx(model, config, geometry, meta, out)
     # Both files or neither: the fp32 model and its int8 copy are written
@@ -591,7 +618,7 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
         _replace_pair(staged, out, staged_int8, int8)
     finally:
         for path in (staged, staged_int8, unfused):
-            path.unlink(missing_ok=True)
+            _remove(path)
     return meta
 
 
@@ -609,10 +636,10 @@ def _replace_pair(staged: Path, out: Path, staged_int8: Path, int8: Path) -> Non
         if kept is not None:
             os.replace(kept, int8)
         else:
-            int8.unlink(missing_ok=True)
+            _remove(int8)
         raise
     if kept is not None:
-        kept.unlink(missing_ok=True)
+        _remove(kept)
 
 
 def quantize(fp32: Path, out: str | Path, geometry, config: FitConfig, scans: int = 512) -> None:
@@ -636,7 +663,7 @@ def quantize(fp32: Path, out: str | Path, geometry, config: FitConfig, scans: in
     try:
         _quantize_to(fp32, out, tmp, Reader, geometry, config)
     finally:
-        tmp.unlink(missing_ok=True)
+        _remove(tmp)
 
 
 def _quantize_to(fp32: Path, out: Path, tmp: Path, Reader, geometry, config: FitConfig) -> None:

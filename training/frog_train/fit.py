@@ -458,7 +458,9 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
         try:
             saved = torch.load(path, map_location="cpu", weights_only=True)
         except Exception as e:  # noqa: BLE001 - pickle and zip errors of many types
-            raise SystemExit(f"{label}: not a frog_train checkpoint (.pt) nor an .onnx model ({e})") from None
+            # The error's type only: torch's own text advises loading with
+            # weights_only=False, which would run whatever the file holds.
+            raise SystemExit(f"{label}: not a frog_train checkpoint (.pt) nor an .onnx model ({type(e).__name__})") from None
         if not isinstance(saved, dict) or not isinstance(saved.get("model"), dict):
             raise SystemExit(f"{label}: not a frog_train checkpoint (no 'model' weights in it)")
         if not isinstance(saved.get("config", {}), dict) or not isinstance(saved.get("geometry", {}), dict):

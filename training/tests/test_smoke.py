@@ -651,6 +651,24 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(monkeypatch, tmp_pa
     with pytest.raises(SystemExit, match="not a frog_train checkpoint"):
         export(junk, tmp_path / "x.onnx")
     assert not (tmp_path / "x.onnx").exists()
+    # An output whose folder, links followed, does not exist; a write that
+    # fails (an immutable folder passes the up-front check): one line each,
+    # the file as it was, nothing left beside it.
+    (tmp_path / "dangling.onnx").symlink_to(tmp_path / "gone" / "x.onnx")
+    with pytest.raises(SystemExit, match=r"dangling.onnx: no such folder for the output \(.*gone\)"):
+        export(first, tmp_path / "ok.onnx", int8=tmp_path / "dangling.onnx")
+    import os
+
+    before = first.read_bytes()
+
+    def refusing(src, dst):
+        raise PermissionError(13, "Permission denied", str(dst))
+
+    monkeypatch.setattr(os, "replace", refusing)
+    with pytest.raises(SystemExit, match="first.onnx: cannot write: Permission denied"):
+        export(first, first, 0.25)
+    monkeypatch.undo()
+    assert first.read_bytes() == before and not list(tmp_path.glob("*.tmp.onnx"))
     # Both files or neither, for a model quantised from its own file too.
     from frog_train import export as export_module
 
@@ -759,9 +777,9 @@ def test_lfe_ppn_is_written_with_its_head_fused_and_keeps_every_weight(monkeypat
         return real_replace(src, dst)
 
     monkeypatch.setattr(os, "replace", refusing)
-    with pytest.raises(PermissionError, match="refused"):
+    with pytest.raises(SystemExit, match="first-int8.onnx: cannot write: .*refused"):
         export(first, first, 0.25, int8=int8)
-    with pytest.raises(PermissionError, match="refused"):
+    with pytest.raises(SystemExit, match="new-int8.onnx: cannot write: .*refused"):
         export(first, first, 0.25, int8=tmp_path / "new-int8.onnx")
     monkeypatch.setattr(os, "replace", real_replace)
     assert {path: path.read_bytes() for path in pair} == pair

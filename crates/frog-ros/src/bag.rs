@@ -996,7 +996,7 @@ impl BagWriter {
         if layout == BagLayout::Bare && out.is_dir() {
             return Err(err("it is a directory".into()));
         }
-        let staging = parent.join(format!(".{name}.tmp{}", std::process::id()));
+        let staging = parent.join(frog_eval::io::staging_name(&name));
         let cleanup = |e: String| {
             let _ = std::fs::remove_file(&staging);
             let _ = std::fs::remove_dir_all(&staging);

@@ -45,6 +45,8 @@ pub enum DetectCommandError {
     Threshold(f32),
     #[error("--out {out}: the folder {dir} does not exist")]
     OutputFolder { out: PathBuf, dir: PathBuf },
+    #[error("--out {out}: that is the input {input}; write somewhere else")]
+    OutIsInput { out: PathBuf, input: PathBuf },
     #[error("{dataset}: its sensor {recorded} is not the one model {model} was trained for ({expected}); resample the scans or use a model for this sensor")]
     Sensor {
         dataset: PathBuf,
@@ -84,6 +86,16 @@ pub fn run_detect(
             out: request.out.clone(),
             dir,
         });
+    }
+    // Never over an input: a model or dataset replaced by detections.
+    let inputs = std::iter::once(&request.dataset).chain(request.model.as_ref());
+    for input in inputs {
+        if frog_eval::io::same_file(&request.out, input) {
+            return Err(DetectCommandError::OutIsInput {
+                out: request.out.clone(),
+                input: input.clone(),
+            });
+        }
     }
     // The detector first: a missing runtime or model fails before reading
     // a big file.

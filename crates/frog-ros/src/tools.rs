@@ -63,13 +63,19 @@ pub enum ToolError {
         index: usize,
         value: f64,
     },
-    #[error("--out {out}: that is the input {input}; write somewhere else")]
-    OutIsInput { out: PathBuf, input: PathBuf },
+    #[error("{flag} {out}: that is the input {input}; write somewhere else")]
+    OutIsInput {
+        flag: &'static str,
+        out: PathBuf,
+        input: PathBuf,
+    },
+    #[error("--out {out} and --npz {npz} are the same file; give each its own")]
+    SameOutputs { out: PathBuf, npz: PathBuf },
 }
 
 /// Refuses an output that is the input (or one of a bag's files, or the
 /// bag directory itself): writing it would destroy what is being read.
-fn refuse_overwriting_input(out: &Path, input: &Path) -> Result<(), ToolError> {
+fn refuse_overwriting_input(flag: &'static str, out: &Path, input: &Path) -> Result<(), ToolError> {
     let Ok(out_real) = out.canonicalize() else {
         return Ok(()); // does not exist yet
     };
@@ -81,6 +87,7 @@ fn refuse_overwriting_input(out: &Path, input: &Path) -> Result<(), ToolError> {
         if let Ok(real) = i.canonicalize() {
             if real == out_real || real.starts_with(&out_real) {
                 return Err(ToolError::OutIsInput {
+                    flag,
                     out: out.to_path_buf(),
                     input: input.to_path_buf(),
                 });
@@ -201,8 +208,30 @@ pub fn run_replay(
             "nothing to write: give --out OUT.mcap and/or --npz OUT.npz".into(),
         ));
     }
-    for out in request.out.iter().chain(request.npz.iter()) {
-        refuse_overwriting_input(out, &request.bag)?;
+    let outputs = [("--out", &request.out), ("--npz", &request.npz)];
+    for (flag, out) in outputs
+        .iter()
+        .filter_map(|(f, o)| Some((*f, o.as_deref()?)))
+    {
+        refuse_overwriting_input(flag, out, &request.bag)?;
+        // The model is an input too: an output written over it would
+        // leave a file no later run can load.
+        if frog_eval::io::same_file(out, &request.model) {
+            return Err(ToolError::OutIsInput {
+                flag,
+                out: out.to_path_buf(),
+                input: request.model.clone(),
+            });
+        }
+    }
+    if let (Some(out), Some(npz)) = (&request.out, &request.npz) {
+        // Both would stage and rename onto one name: one result lost.
+        if frog_eval::io::same_file(out, npz) {
+            return Err(ToolError::SameOutputs {
+                out: out.clone(),
+                npz: npz.clone(),
+            });
+        }
     }
     if let Some(npz) = &request.npz {
         if let Some(dir) = frog_eval::io::missing_output_folder(npz) {
@@ -337,7 +366,7 @@ pub fn run_bag2h5(
             dir.display()
         )));
     }
-    refuse_overwriting_input(out, bag)?;
+    refuse_overwriting_input("--out", out, bag)?;
     let mut scans: Vec<f32> = Vec::new();
     let mut timestamps: Vec<f64> = Vec::new();
     // The first scan, with its topic, file and message index.
@@ -496,7 +525,7 @@ pub fn run_h52bag(
             "--topic {topic:?}: expected an absolute ROS topic name like /scan"
         )));
     }
-    refuse_overwriting_input(out, dataset)?;
+    refuse_overwriting_input("--out", out, dataset)?;
     let data = read_dataset_arrays(dataset)?;
     let w = data.num_beams;
     let geometry = match recorded_geometry(dataset, w)? {

@@ -373,6 +373,9 @@ fn bad_input_exits_2_with_a_clear_message() {
     let drow = dataset(dir.path(), "drow.h5", frog_core::ScanGeometry::drow(), 12);
     let out = dir.path().join("o.npz");
     let out = out.to_str().unwrap();
+    let own = dir.path().join("own.onnx");
+    std::fs::copy(model("tiny-ppn.onnx"), &own).unwrap();
+    let own = own.to_str().unwrap().to_string();
     let junk = dir.path().join("junk.onnx");
     std::fs::write(&junk, b"\x08\x07 not a model").unwrap();
     let junk = junk.to_str().unwrap();
@@ -496,6 +499,17 @@ fn bad_input_exits_2_with_a_clear_message() {
             vec![],
             vec!["/no/folder"],
         ),
+        (
+            // Never over an input: the model or the dataset.
+            vec!["--dataset", &data, "--model", &own, "--out", &own],
+            vec![],
+            vec!["--out", "own.onnx", "that is the input"],
+        ),
+        (
+            vec!["--dataset", &data, "--model", &ppn, "--out", &data],
+            vec![],
+            vec!["--out", "d.h5", "that is the input"],
+        ),
     ];
     for (args, env, needles) in cases {
         let mut all = vec!["detect"];
@@ -513,6 +527,8 @@ fn bad_input_exits_2_with_a_clear_message() {
         assert_usage_error(&result, &needles);
         assert!(!Path::new(out).exists(), "{args:?}: nothing written");
     }
+    assert_eq!(std::fs::read(&own).unwrap(), std::fs::read(&ppn).unwrap());
+    assert!(frog_eval::io::read_dataset(Path::new(&data)).is_ok());
 }
 
 #[test]
@@ -670,6 +686,9 @@ fn bag_tools_refuse_bad_input() {
     std::fs::write(d.join("sqlite/metadata.yaml"), "rosbag2_bagfile_information:\n  storage_identifier: sqlite3\n  relative_file_paths:\n    - sqlite_0.db3\n").unwrap();
     let junk = d.join("junk.mcap");
     let x = d.join("x.h5");
+    let own = d.join("own.onnx");
+    std::fs::copy(model("tiny-ppn.onnx"), &own).unwrap();
+    std::fs::create_dir(d.join("sub")).unwrap();
     let cases: Vec<(Vec<String>, Vec<&str>)> = vec![
         (
             vec![
@@ -742,6 +761,49 @@ fn bag_tools_refuse_bad_input() {
             vec!["message 0 on /scan", "nan-ppn.onnx", "not finite"],
         ),
         (
+            // Outputs never replace the model, the bag or each other.
+            vec![
+                "replay".into(),
+                bag.display().to_string(),
+                "--model".into(),
+                own.display().to_string(),
+                "--npz".into(),
+                own.display().to_string(),
+            ],
+            vec!["--npz", "own.onnx", "that is the input"],
+        ),
+        (
+            vec![
+                "replay".into(),
+                bag.display().to_string(),
+                "--model".into(),
+                own.display().to_string(),
+                "--out".into(),
+                d.join("sub/../own.onnx").display().to_string(),
+            ],
+            vec!["--out", "that is the input"],
+        ),
+        (
+            vec![
+                "replay".into(),
+                bag.display().to_string(),
+                "--npz".into(),
+                bag.display().to_string(),
+            ],
+            vec!["--npz", "b.mcap", "that is the input"],
+        ),
+        (
+            vec![
+                "replay".into(),
+                bag.display().to_string(),
+                "--npz".into(),
+                d.join("o.mcap").display().to_string(),
+                "--out".into(),
+                d.join("sub/../o.mcap").display().to_string(),
+            ],
+            vec!["are the same file"],
+        ),
+        (
             vec![
                 "h52bag".into(),
                 d.join("missing.h5").display().to_string(),
@@ -766,6 +828,11 @@ fn bag_tools_refuse_bad_input() {
         assert_usage_error(&out, &needles);
     }
     assert!(!x.exists() && !d.join("r.npz").exists() && !d.join("y.mcap").exists());
+    assert!(!d.join("o.mcap").exists());
+    assert_eq!(
+        std::fs::read(&own).unwrap(),
+        std::fs::read(model("tiny-ppn.onnx")).unwrap()
+    );
 }
 
 /// A 107-byte MCAP whose channel record claims a 4 GiB topic (found by the

@@ -49,6 +49,38 @@ pub fn missing_output_folder(path: &Path) -> Option<PathBuf> {
     (!dir.is_dir()).then(|| dir.to_path_buf())
 }
 
+/// Whether `a` and `b` name the same file: the same file once links are
+/// followed when both exist, otherwise the same name in the same existing
+/// folder (two outputs not written yet). Checked before a tool writes, so
+/// that an output never replaces an input or another output.
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    if let (Ok(x), Ok(y)) = (a.canonicalize(), b.canonicalize()) {
+        return x == y;
+    }
+    let place = |p: &Path| -> Option<PathBuf> {
+        let name = p.file_name()?;
+        let dir = p
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        Some(dir.canonicalize().ok()?.join(name))
+    };
+    matches!((place(a), place(b)), (Some(x), Some(y)) if x == y)
+}
+
+/// The temporary name beside `name` (`.{name}.tmp{pid}`), with `name` cut
+/// on a character boundary so that the whole stays within the 255 bytes a
+/// file system allows (a 250-byte output name was refused before).
+pub fn staging_name(name: &str) -> String {
+    let suffix = format!(".tmp{}", std::process::id());
+    let room = 255 - 1 - suffix.len();
+    let mut end = name.len().min(room);
+    while !name.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!(".{}{suffix}", &name[..end])
+}
+
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder,
 /// then a rename, so that readers never see a half-written file.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
@@ -83,7 +115,7 @@ pub fn write_atomically_with<E: From<std::io::Error>>(
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    let tmp = dir.join(staging_name(name));
     let lock = || PENDING.lock().unwrap_or_else(|e| e.into_inner());
     lock().push(tmp.clone());
     let result = write(&tmp).and_then(|()| std::fs::rename(&tmp, path).map_err(E::from));
@@ -134,4 +166,56 @@ fn output_target(path: &Path) -> std::io::Result<OutputTarget> {
         }
     }
     Err(std::io::Error::other("too many levels of symbolic links"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn staging_names_fit_a_file_system_and_keep_whole_characters() {
+        for name in [
+            "d.npz".to_string(),
+            "a".repeat(255),
+            "é".repeat(127), // 254 bytes: the cut falls inside a character
+            format!("a{}", "\u{1f600}".repeat(63)),
+        ] {
+            let staged = staging_name(&name);
+            assert!(staged.len() <= 255, "{} bytes", staged.len());
+            assert!(
+                staged.starts_with('.') && staged.ends_with(&format!(".tmp{}", std::process::id()))
+            );
+            assert!(name.starts_with(&staged[1..staged.rfind(".tmp").unwrap()]));
+        }
+        assert_eq!(
+            staging_name("d.npz"),
+            format!(".d.npz.tmp{}", std::process::id())
+        );
+    }
+
+    #[test]
+    fn a_long_name_is_written_and_nothing_is_left_beside_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(format!("{}.npz", "b".repeat(251)));
+        write_atomically(&path, b"bytes").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"bytes");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn same_file_follows_links_and_compares_names_not_yet_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        std::fs::write(d.join("m.onnx"), b"model").unwrap();
+        std::os::unix::fs::symlink(d.join("m.onnx"), d.join("link.onnx")).unwrap();
+        std::fs::create_dir(d.join("sub")).unwrap();
+        assert!(same_file(&d.join("m.onnx"), &d.join("link.onnx")));
+        assert!(same_file(&d.join("m.onnx"), &d.join("sub/../m.onnx")));
+        // Neither written yet: the same name in the same folder.
+        assert!(same_file(&d.join("o.mcap"), &d.join("sub/../o.mcap")));
+        assert!(!same_file(&d.join("o.mcap"), &d.join("sub/o.mcap")));
+        assert!(!same_file(&d.join("m.onnx"), &d.join("o.mcap")));
+        // Missing folders: nothing can be compared, nothing is the same.
+        assert!(!same_file(&d.join("no/x"), &d.join("no/x")));
+    }
 }
