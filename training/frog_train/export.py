@@ -585,13 +585,18 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
     else:
         model, config, geometry, saved = load_checkpoint(checkpoint)
         meta = metadata(config, geometry, saved, threshold)
+    # Written through links, as the Rust tools write (the folder checked
+    # above is the one a link leads to).
+    targets = Path(out).resolve(), (Path(int8).resolve() if int8 else None)
     try:
-        return _write_outputs(model, config, geometry, meta, out, int8)
+        return _write_outputs(model, config, geometry, meta, *targets)
     except OSError as e:
         # A folder that turned out unwritable (an immutable one passes the
-        # check above), a full disk: one line, the outputs as they were.
+        # check above), a full disk, a staged file unreadable: one line,
+        # the outputs as they were. The error's own file name would be a
+        # temporary one, gone by now: the outputs are named instead.
         names = f"{out} and {int8}" if int8 else str(out)
-        raise SystemExit(f"{names}: cannot write: {e.strerror or e} ({e.filename or out})") from None
+        raise SystemExit(f"{names}: not written: {e.strerror or e}") from None
 
 
 def _write_outputs(model, config: FitConfig, geometry, meta: dict[str, str], out: Path, int8) -> dict[str, str]:
@@ -632,11 +637,14 @@ def _replace_pair(staged: Path, out: Path, staged_int8: Path, int8: Path) -> Non
     try:
         os.replace(staged_int8, int8)
         os.replace(staged, out)
-    except BaseException:
-        if kept is not None:
-            os.replace(kept, int8)
-        else:
+    except BaseException as e:
+        if kept is None:
             _remove(int8)
+        else:
+            try:
+                os.replace(kept, int8)
+            except OSError:
+                raise SystemExit(f"{out}: not written ({e}); the previous {int8.name} could not be put back: it is {kept}") from None
         raise
     if kept is not None:
         _remove(kept)

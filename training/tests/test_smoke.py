@@ -662,10 +662,10 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(monkeypatch, tmp_pa
     before = first.read_bytes()
 
     def refusing(src, dst):
-        raise PermissionError(13, "Permission denied", str(dst))
+        raise PermissionError(13, "Permission denied", str(src), str(dst))  # as os.replace names them
 
     monkeypatch.setattr(os, "replace", refusing)
-    with pytest.raises(SystemExit, match="first.onnx: cannot write: Permission denied"):
+    with pytest.raises(SystemExit, match=r"first.onnx: not written: Permission denied$"):
         export(first, first, 0.25)
     monkeypatch.undo()
     assert first.read_bytes() == before and not list(tmp_path.glob("*.tmp.onnx"))
@@ -777,9 +777,9 @@ def test_lfe_ppn_is_written_with_its_head_fused_and_keeps_every_weight(monkeypat
         return real_replace(src, dst)
 
     monkeypatch.setattr(os, "replace", refusing)
-    with pytest.raises(SystemExit, match="first-int8.onnx: cannot write: .*refused"):
+    with pytest.raises(SystemExit, match="first-int8.onnx: not written: .*refused"):
         export(first, first, 0.25, int8=int8)
-    with pytest.raises(SystemExit, match="new-int8.onnx: cannot write: .*refused"):
+    with pytest.raises(SystemExit, match="new-int8.onnx: not written: .*refused"):
         export(first, first, 0.25, int8=tmp_path / "new-int8.onnx")
     monkeypatch.setattr(os, "replace", real_replace)
     assert {path: path.read_bytes() for path in pair} == pair

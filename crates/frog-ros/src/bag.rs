@@ -996,7 +996,7 @@ impl BagWriter {
         if layout == BagLayout::Bare && out.is_dir() {
             return Err(err("it is a directory".into()));
         }
-        let staging = parent.join(frog_eval::io::staging_name(&name));
+        let staging = parent.join(frog_eval::io::staging_name(std::ffi::OsStr::new(&name)));
         let cleanup = |e: String| {
             let _ = std::fs::remove_file(&staging);
             let _ = std::fs::remove_dir_all(&staging);
@@ -1009,7 +1009,14 @@ impl BagWriter {
             BagLayout::Directory => {
                 let _ = std::fs::remove_dir_all(&staging);
                 std::fs::create_dir(&staging).map_err(|e| cleanup(e.to_string()))?;
-                let file = format!("{name}_0.mcap");
+                // rosbag2's `{name}_0.mcap`, the name cut (on a character
+                // boundary) where that would pass 255 bytes: metadata.yaml
+                // lists the file, so readers find it by any name.
+                let mut end = name.len().min(255 - "_0.mcap".len());
+                while !name.is_char_boundary(end) {
+                    end -= 1;
+                }
+                let file = format!("{}_0.mcap", &name[..end]);
                 (staging.join(&file), file)
             }
         };

@@ -69,7 +69,7 @@ pub enum ToolError {
         out: PathBuf,
         input: PathBuf,
     },
-    #[error("--out {out} and --npz {npz} are the same file; give each its own")]
+    #[error("--out {out} and --npz {npz} are the same file (or the .npz is inside the bag directory); give each its own")]
     SameOutputs { out: PathBuf, npz: PathBuf },
 }
 
@@ -225,8 +225,14 @@ pub fn run_replay(
         }
     }
     if let (Some(out), Some(npz)) = (&request.out, &request.npz) {
-        // Both would stage and rename onto one name: one result lost.
-        if frog_eval::io::same_file(out, npz) {
+        // Both would stage and rename onto one name: one result lost; an
+        // .npz inside the bag directory --out replaces would make it no bag.
+        let inside = |dir: &Path| {
+            let folder = npz.parent().filter(|d| !d.as_os_str().is_empty());
+            let folder = folder.unwrap_or(Path::new(".")).canonicalize();
+            matches!((folder, dir.canonicalize()), (Ok(f), Ok(d)) if f.starts_with(&d))
+        };
+        if frog_eval::io::same_file(out, npz) || (out.is_dir() && inside(out)) {
             return Err(ToolError::SameOutputs {
                 out: out.clone(),
                 npz: npz.clone(),

@@ -665,6 +665,65 @@ fn node_and_latency_refuse_bad_configuration() {
 }
 
 /// Bag tools: every bad input exits 2 naming what is wrong; nothing is written.
+/// Output names up to the file system's 255 bytes: a bare bag and an
+/// `.npz` sharing a 248-byte prefix (their temporary names are cut, and
+/// must not be one file), and a bag directory of 255 bytes (its file's
+/// name cut).
+#[test]
+fn replay_writes_outputs_of_the_longest_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let data = dataset(d, "d.h5", frog_core::ScanGeometry::frog(), 6);
+    let bag = d.join("b.mcap");
+    let out = frog_ros(
+        &["h52bag", &data, "--out", bag.to_str().unwrap(), "-q"],
+        &[],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let long = "a".repeat(248);
+    let (mcap, npz, folder) = (
+        d.join(format!("{long}.mcap")),
+        d.join(format!("{long}.npz")),
+        d.join("f".repeat(255)),
+    );
+    let ppn = model("tiny-ppn.onnx");
+    for (flag, target) in [("--out", &mcap), ("--out", &folder)] {
+        let out = frog_ros(
+            &[
+                "replay",
+                bag.to_str().unwrap(),
+                "--model",
+                &ppn,
+                flag,
+                target.to_str().unwrap(),
+                "--npz",
+                npz.to_str().unwrap(),
+                "-q",
+            ],
+            &[],
+        );
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let read = frog_ros::bag::BagReader::open(target).unwrap();
+        assert_eq!(read.filter(|m| m.is_ok()).count(), 6 * 4, "{target:?}");
+        let dets = frog_eval::io::read_detections(&npz).unwrap();
+        assert_eq!(dets.detections.num_scans(), 6);
+    }
+    let left: Vec<_> = std::fs::read_dir(d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .filter(|n| n.to_string_lossy().contains(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}
+
 #[test]
 fn bag_tools_refuse_bad_input() {
     let dir = tempfile::tempdir().unwrap();
@@ -802,6 +861,18 @@ fn bag_tools_refuse_bad_input() {
                 d.join("sub/../o.mcap").display().to_string(),
             ],
             vec!["are the same file"],
+        ),
+        (
+            // An .npz inside the bag directory --out would replace.
+            vec![
+                "replay".into(),
+                bag.display().to_string(),
+                "--out".into(),
+                d.join("sub").display().to_string(),
+                "--npz".into(),
+                d.join("sub/r.npz").display().to_string(),
+            ],
+            vec!["inside the bag directory"],
         ),
         (
             vec![

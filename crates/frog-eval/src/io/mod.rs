@@ -19,6 +19,7 @@ pub use dataset::{read_dataset, Dataset, DatasetArrays, Split};
 pub use detections::{read_detections, DetectionsFile};
 pub use error::ReadError;
 
+use std::ffi::{OsStr, OsString};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -54,11 +55,17 @@ pub fn missing_output_folder(path: &Path) -> Option<PathBuf> {
 /// folder (two outputs not written yet). Checked before a tool writes, so
 /// that an output never replaces an input or another output.
 pub fn same_file(a: &Path, b: &Path) -> bool {
-    if let (Ok(x), Ok(y)) = (a.canonicalize(), b.canonicalize()) {
-        return x == y;
+    use std::os::unix::fs::MetadataExt;
+    // One file under two names (a bind mount, a case-folding file system,
+    // links): the same device and inode.
+    if let (Ok(x), Ok(y)) = (std::fs::metadata(a), std::fs::metadata(b)) {
+        return (x.dev(), x.ino()) == (y.dev(), y.ino());
     }
+    // Not written yet: where each will be written, a link to nothing
+    // followed to the name it will create (writers write through links).
     let place = |p: &Path| -> Option<PathBuf> {
-        let name = p.file_name()?;
+        let p = follow_links(p);
+        let name = p.file_name()?.to_owned();
         let dir = p
             .parent()
             .filter(|d| !d.as_os_str().is_empty())
@@ -68,17 +75,53 @@ pub fn same_file(a: &Path, b: &Path) -> bool {
     matches!((place(a), place(b)), (Some(x), Some(y)) if x == y)
 }
 
-/// The temporary name beside `name` (`.{name}.tmp{pid}`), with `name` cut
-/// on a character boundary so that the whole stays within the 255 bytes a
-/// file system allows (a 250-byte output name was refused before).
-pub fn staging_name(name: &str) -> String {
-    let suffix = format!(".tmp{}", std::process::id());
-    let room = 255 - 1 - suffix.len();
-    let mut end = name.len().min(room);
-    while !name.is_char_boundary(end) {
-        end -= 1;
+/// `path` with symbolic links followed as far as they lead (at most 40, as
+/// the kernel): a link to nothing gives the name it points at.
+fn follow_links(path: &Path) -> PathBuf {
+    let mut path = path.to_path_buf();
+    for _ in 0..40 {
+        match std::fs::read_link(&path) {
+            Ok(target) => {
+                path = match path.parent() {
+                    Some(dir) if target.is_relative() => dir.join(target),
+                    _ => target,
+                }
+            }
+            Err(_) => break,
+        }
     }
-    format!(".{}{suffix}", &name[..end])
+    path
+}
+
+/// The temporary name beside `name` (`.{name}.tmp{pid}`). A name too
+/// long for that within the 255 bytes a file system allows is cut (on a
+/// character boundary when it is UTF-8) and a hash of the whole name added
+/// (`.{cut}.{hash}.tmp{pid}`), so that two long outputs of one process
+/// sharing a prefix (`P.mcap` and `P.npz`) never stage on one file.
+pub fn staging_name(name: &OsStr) -> OsString {
+    use std::os::unix::ffi::{OsStrExt, OsStringExt};
+    let bytes = name.as_bytes();
+    let suffix = format!(".tmp{}", std::process::id());
+    let mut out = vec![b'.'];
+    if 1 + bytes.len() + suffix.len() <= 255 {
+        out.extend_from_slice(bytes);
+    } else {
+        // FNV-1a: a stable, dependency-free 32-bit hash of the whole name.
+        let hash = bytes.iter().fold(0x811c_9dc5_u32, |h, &b| {
+            (h ^ u32::from(b)).wrapping_mul(0x0100_0193)
+        });
+        let tag = format!(".{hash:08x}");
+        let mut end = 255 - 1 - tag.len() - suffix.len();
+        if let Ok(text) = std::str::from_utf8(bytes) {
+            while !text.is_char_boundary(end) {
+                end -= 1;
+            }
+        }
+        out.extend_from_slice(&bytes[..end]);
+        out.extend_from_slice(tag.as_bytes());
+    }
+    out.extend_from_slice(suffix.as_bytes());
+    OsString::from_vec(out)
 }
 
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder,
@@ -114,7 +157,7 @@ pub fn write_atomically_with<E: From<std::io::Error>>(
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
+    let name = path.file_name().unwrap_or(OsStr::new("out"));
     let tmp = dir.join(staging_name(name));
     let lock = || PENDING.lock().unwrap_or_else(|e| e.into_inner());
     lock().push(tmp.clone());
@@ -174,23 +217,34 @@ mod tests {
 
     #[test]
     fn staging_names_fit_a_file_system_and_keep_whole_characters() {
-        for name in [
+        let suffix = format!(".tmp{}", std::process::id());
+        let long = "a".repeat(248);
+        let names = [
             "d.npz".to_string(),
             "a".repeat(255),
             "é".repeat(127), // 254 bytes: the cut falls inside a character
             format!("a{}", "\u{1f600}".repeat(63)),
-        ] {
-            let staged = staging_name(&name);
-            assert!(staged.len() <= 255, "{} bytes", staged.len());
-            assert!(
-                staged.starts_with('.') && staged.ends_with(&format!(".tmp{}", std::process::id()))
-            );
-            assert!(name.starts_with(&staged[1..staged.rfind(".tmp").unwrap()]));
+            format!("{long}.mcap"),
+            format!("{long}.npz"),
+        ];
+        let mut staged: Vec<String> = Vec::new();
+        for name in &names {
+            let s = staging_name(OsStr::new(name))
+                .into_string()
+                .expect("UTF-8 kept");
+            assert!(s.len() <= 255, "{} bytes", s.len());
+            assert!(s.starts_with('.') && s.ends_with(&suffix), "{s}");
+            staged.push(s);
         }
-        assert_eq!(
-            staging_name("d.npz"),
-            format!(".d.npz.tmp{}", std::process::id())
-        );
+        assert_eq!(staged[0], format!(".d.npz{suffix}"));
+        // Cut names keep a prefix of the name and differ where names do.
+        assert!(staged[4].starts_with(&format!(".{}", &long[..200])));
+        let unique: std::collections::BTreeSet<_> = staged.iter().collect();
+        assert_eq!(unique.len(), names.len(), "{staged:?}");
+        // Any bytes (Linux names need not be UTF-8).
+        use std::os::unix::ffi::OsStrExt;
+        let odd = OsStr::from_bytes(&[0xff; 255]);
+        assert!(staging_name(odd).len() <= 255);
     }
 
     #[test]
@@ -215,6 +269,11 @@ mod tests {
         assert!(same_file(&d.join("o.mcap"), &d.join("sub/../o.mcap")));
         assert!(!same_file(&d.join("o.mcap"), &d.join("sub/o.mcap")));
         assert!(!same_file(&d.join("m.onnx"), &d.join("o.mcap")));
+        // A hard link is one file; a link to nothing is where it leads.
+        std::fs::hard_link(d.join("m.onnx"), d.join("hard.onnx")).unwrap();
+        assert!(same_file(&d.join("m.onnx"), &d.join("hard.onnx")));
+        std::os::unix::fs::symlink(d.join("later.npz"), d.join("dangling.npz")).unwrap();
+        assert!(same_file(&d.join("dangling.npz"), &d.join("later.npz")));
         // Missing folders: nothing can be compared, nothing is the same.
         assert!(!same_file(&d.join("no/x"), &d.join("no/x")));
     }
