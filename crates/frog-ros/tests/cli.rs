@@ -664,7 +664,6 @@ fn node_and_latency_refuse_bad_configuration() {
     }
 }
 
-/// Bag tools: every bad input exits 2 naming what is wrong; nothing is written.
 /// Output names up to the file system's 255 bytes: a bare bag and an
 /// `.npz` sharing a 248-byte prefix (their temporary names are cut, and
 /// must not be one file), and a bag directory of 255 bytes (its file's
@@ -673,17 +672,7 @@ fn node_and_latency_refuse_bad_configuration() {
 fn replay_writes_outputs_of_the_longest_names() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let data = dataset(d, "d.h5", frog_core::ScanGeometry::frog(), 6);
-    let bag = d.join("b.mcap");
-    let out = frog_ros(
-        &["h52bag", &data, "--out", bag.to_str().unwrap(), "-q"],
-        &[],
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (_, bag) = dataset_and_bag(d, 6);
     let long = "a".repeat(248);
     let (mcap, npz, folder) = (
         d.join(format!("{long}.mcap")),
@@ -724,11 +713,9 @@ fn replay_writes_outputs_of_the_longest_names() {
     assert!(left.is_empty(), "{left:?}");
 }
 
-#[test]
-fn bag_tools_refuse_bad_input() {
-    let dir = tempfile::tempdir().unwrap();
-    let d = dir.path();
-    let data = dataset(d, "d.h5", frog_core::ScanGeometry::frog(), 30);
+/// A dataset of `scans` FROG scans in `d` and its bag (`h52bag`).
+fn dataset_and_bag(d: &Path, scans: usize) -> (String, std::path::PathBuf) {
+    let data = dataset(d, "d.h5", frog_core::ScanGeometry::frog(), scans);
     let bag = d.join("b.mcap");
     let out = frog_ros(
         &["h52bag", &data, "--out", bag.to_str().unwrap(), "-q"],
@@ -739,6 +726,15 @@ fn bag_tools_refuse_bad_input() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    (data, bag)
+}
+
+/// Bag tools: every bad input exits 2 naming what is wrong; nothing is written.
+#[test]
+fn bag_tools_refuse_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (data, bag) = dataset_and_bag(d, 30);
     std::fs::write(d.join("junk.mcap"), b"not an mcap file at all").unwrap();
     std::fs::create_dir(d.join("emptydir")).unwrap();
     std::fs::create_dir(d.join("sqlite")).unwrap();
