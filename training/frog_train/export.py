@@ -548,10 +548,25 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
     ``.onnx``) to ``out``; returns the metadata written."""
     out = Path(out)
     source = Path(checkpoint)
-    for o in (out, int8):
-        # Before any look at the paths (the file system refuses such names).
-        if o and len(os.fsencode(Path(o).name)) > 255:
+    for o in (source, out, int8):
+        # Before any look at the paths (the file system refuses such names;
+        # ONNX Runtime opens only UTF-8 paths, the temporary files' too).
+        if not o:
+            continue
+        if o is not source and len(os.fsencode(Path(o).name)) > 255:
             raise SystemExit(f"{o}: a file name of {len(os.fsencode(Path(o).name))} bytes; file systems hold at most 255")
+        try:
+            os.fsencode(Path(o).absolute()).decode("utf-8")
+        except UnicodeDecodeError:
+            raise SystemExit(f"{o!s}: a path that is not UTF-8; ONNX Runtime opens only UTF-8 paths") from None
+        try:
+            Path(o).resolve()
+        except (RuntimeError, OSError) as e:
+            raise SystemExit(f"{o}: cannot follow it ({e})") from None
+    for o in (out, int8):
+        if o and Path(o).exists() and not Path(o).is_file() and not Path(o).is_dir():
+            # A device or a FIFO would be replaced by a regular file.
+            raise SystemExit(f"{o}: not a regular file (a device, a FIFO?); give a file name to write the model to")
     if not source.is_file():
         raise SystemExit(f"{source}: {'a directory, expected a file' if source.is_dir() else 'no such file'}")
     same = lambda a, b: Path(a).resolve() == Path(b).resolve()  # noqa: E731

@@ -644,6 +644,13 @@ class WeightAverage:
 def _unusable_run_folder(out: Path) -> str | None:
     """Why ``out`` cannot be (or become) a run folder, checked before any
     data is drawn: it is created only once the run is accepted."""
+    try:
+        return _run_folder_problem(out)
+    except OSError as e:  # a name over 255 bytes, a link loop
+        return e.strerror or str(e)
+
+
+def _run_folder_problem(out: Path) -> str | None:
     if out.is_symlink() and not out.exists():
         return "a link to nothing; expected the run's folder"
     if out.exists():

@@ -399,6 +399,8 @@ def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):
     (tmp_path / "dangling").symlink_to(tmp_path / "nothing")
     with pytest.raises(SystemExit, match="a link to nothing"):
         fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "dangling")}))
+    with pytest.raises(SystemExit, match="[Ff]ile name too long"):
+        fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / ("r" * 256) / "run")}))
     with pytest.raises(SystemExit, match="no checkpoint at"):
         fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "unresumable")}), resume=True)
     assert not (tmp_path / "unresumable").exists()
@@ -651,13 +653,26 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(monkeypatch, tmp_pa
     with pytest.raises(SystemExit, match="not a frog_train checkpoint"):
         export(junk, tmp_path / "x.onnx")
     assert not (tmp_path / "x.onnx").exists()
+    # A link loop, a FIFO (it would become a regular file), a path that is
+    # not UTF-8 (ONNX Runtime cannot open it): refused before any work.
+    import os
+
+    (tmp_path / "loop-a.onnx").symlink_to(tmp_path / "loop-b.onnx")
+    (tmp_path / "loop-b.onnx").symlink_to(tmp_path / "loop-a.onnx")
+    os.mkfifo(tmp_path / "fifo.onnx")
+    for bad, why in [(tmp_path / "loop-a.onnx", "cannot follow it"), (tmp_path / "fifo.onnx", "not a regular file"),
+                     (tmp_path / os.fsdecode(b"bad\xff.onnx"), "not UTF-8")]:
+        with pytest.raises(SystemExit, match=why):
+            export(first, bad)
+        with pytest.raises(SystemExit, match=why):
+            export(first, tmp_path / "ok.onnx", int8=bad)
+    assert (tmp_path / "fifo.onnx").is_fifo() and not (tmp_path / "ok.onnx").exists()
     # An output whose folder, links followed, does not exist; a write that
     # fails (an immutable folder passes the up-front check): one line each,
     # the file as it was, nothing left beside it.
     (tmp_path / "dangling.onnx").symlink_to(tmp_path / "gone" / "x.onnx")
     with pytest.raises(SystemExit, match=r"dangling.onnx: no such folder for the output \(.*gone\)"):
         export(first, tmp_path / "ok.onnx", int8=tmp_path / "dangling.onnx")
-    import os
 
     before = first.read_bytes()
 

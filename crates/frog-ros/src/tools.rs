@@ -214,8 +214,9 @@ pub fn run_replay(
         .filter_map(|(f, o)| Some((*f, o.as_deref()?)))
     {
         refuse_overwriting_input(flag, out, &request.bag)?;
-        // The model is an input too: an output written over it would
-        // leave a file no later run can load.
+        // The model is an input too: an output written over it (or a bag
+        // directory replaced with it inside) would leave no model.
+        refuse_overwriting_input(flag, out, &request.model)?;
         if frog_eval::io::same_file(out, &request.model) {
             return Err(ToolError::OutIsInput {
                 flag,
@@ -228,9 +229,8 @@ pub fn run_replay(
         // Both would stage and rename onto one name: one result lost; an
         // .npz inside the bag directory --out replaces would make it no bag.
         let inside = |dir: &Path| {
-            let folder = npz.parent().filter(|d| !d.as_os_str().is_empty());
-            let folder = folder.unwrap_or(Path::new(".")).canonicalize();
-            matches!((folder, dir.canonicalize()), (Ok(f), Ok(d)) if f.starts_with(&d))
+            let npz_at = frog_eval::io::written_at(npz);
+            matches!((npz_at, dir.canonicalize()), (Some(f), Ok(d)) if f.starts_with(&d))
         };
         if frog_eval::io::same_file(out, npz) || (out.is_dir() && inside(out)) {
             return Err(ToolError::SameOutputs {

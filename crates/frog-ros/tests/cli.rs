@@ -744,6 +744,8 @@ fn bag_tools_refuse_bad_input() {
     let own = d.join("own.onnx");
     std::fs::copy(model("tiny-ppn.onnx"), &own).unwrap();
     std::fs::create_dir(d.join("sub")).unwrap();
+    std::fs::copy(model("tiny-ppn.onnx"), d.join("sub/m.mcap")).unwrap();
+    std::os::unix::fs::symlink(d.join("sub/r.npz"), d.join("into-sub.npz")).unwrap();
     let cases: Vec<(Vec<String>, Vec<&str>)> = vec![
         (
             vec![
@@ -871,6 +873,30 @@ fn bag_tools_refuse_bad_input() {
             vec!["inside the bag directory"],
         ),
         (
+            // The same through a link elsewhere.
+            vec![
+                "replay".into(),
+                bag.display().to_string(),
+                "--out".into(),
+                d.join("sub").display().to_string(),
+                "--npz".into(),
+                d.join("into-sub.npz").display().to_string(),
+            ],
+            vec!["inside the bag directory"],
+        ),
+        (
+            // A bag directory --out that holds the model.
+            vec![
+                "replay".into(),
+                bag.display().to_string(),
+                "--model".into(),
+                d.join("sub/m.mcap").display().to_string(),
+                "--out".into(),
+                d.join("sub").display().to_string(),
+            ],
+            vec!["--out", "that is the input", "m.mcap"],
+        ),
+        (
             vec![
                 "h52bag".into(),
                 d.join("missing.h5").display().to_string(),
@@ -895,7 +921,11 @@ fn bag_tools_refuse_bad_input() {
         assert_usage_error(&out, &needles);
     }
     assert!(!x.exists() && !d.join("r.npz").exists() && !d.join("y.mcap").exists());
-    assert!(!d.join("o.mcap").exists());
+    assert!(!d.join("o.mcap").exists() && !d.join("sub/r.npz").exists());
+    assert_eq!(
+        std::fs::read(d.join("sub/m.mcap")).unwrap(),
+        std::fs::read(model("tiny-ppn.onnx")).unwrap()
+    );
     assert_eq!(
         std::fs::read(&own).unwrap(),
         std::fs::read(model("tiny-ppn.onnx")).unwrap()

@@ -43,6 +43,8 @@ pub fn remove_pending_temporaries() -> usize {
 /// The folder an output file will be written in, when it does not exist
 /// (checked before long work, so hours are not spent for nothing).
 pub fn missing_output_folder(path: &Path) -> Option<PathBuf> {
+    // Where the file will be written: through links, as writers write.
+    let path = &follow_links(path);
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
@@ -61,18 +63,21 @@ pub fn same_file(a: &Path, b: &Path) -> bool {
     if let (Ok(x), Ok(y)) = (std::fs::metadata(a), std::fs::metadata(b)) {
         return (x.dev(), x.ino()) == (y.dev(), y.ino());
     }
-    // Not written yet: where each will be written, a link to nothing
-    // followed to the name it will create (writers write through links).
-    let place = |p: &Path| -> Option<PathBuf> {
-        let p = follow_links(p);
-        let name = p.file_name()?.to_owned();
-        let dir = p
-            .parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        Some(dir.canonicalize().ok()?.join(name))
-    };
-    matches!((place(a), place(b)), (Some(x), Some(y)) if x == y)
+    // Not written yet: where each will be written.
+    matches!((written_at(a), written_at(b)), (Some(x), Some(y)) if x == y)
+}
+
+/// Where a file written at `path` lands: links followed (writers write
+/// through them, a link to nothing to the name it points at), in its
+/// folder's canonical path; `None` when that folder does not exist.
+pub fn written_at(path: &Path) -> Option<PathBuf> {
+    let p = follow_links(path);
+    let name = p.file_name()?.to_owned();
+    let dir = p
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    Some(dir.canonicalize().ok()?.join(name))
 }
 
 /// `path` with symbolic links followed as far as they lead (at most 40, as
