@@ -28,6 +28,8 @@ def _fit_parser(sub) -> None:
         extra = {}
         if f.name == "init":
             extra["help"] = "a .pt checkpoint or an exported fp32 .onnx model to start from (fine-tuning)"
+        elif f.name == "init_lfe":
+            extra["help"] = "start only the LFE from this model (LFE-Peaks or LFE-PPN, .pt or fp32 .onnx), the rest fresh"
         elif f.name == "objectness_target":
             from .fit import OBJECTNESS_TARGETS
 

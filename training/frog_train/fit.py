@@ -123,6 +123,13 @@ class FitConfig:
     init: str = ""
     """Start from these weights (a ``.pt`` checkpoint or an exported
     ``.onnx`` model, e.g. a shipped one) instead of random ones: fine-tuning."""
+    init_lfe: str = ""
+    """Start only the LFE (the three residual blocks) from this model (an
+    LFE-Peaks or LFE-PPN ``.pt`` or fp32 ``.onnx`` of the same sensor and
+    channels), the rest of the network fresh; a second input feature's
+    weights start at zero. LFE-PPN from the shipped LFE-Peaks' encoder
+    reached the fine-tuned LFE-PPN's validation in a quarter of the data
+    (models/README.md, 20 Dec)."""
 
 
 class Stop:
@@ -571,6 +578,37 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
     return f"weights from {path} ({len(loaded)} tensors{fitted}; max output difference {error:.2e})"
 
 
+def load_lfe_weights(model: torch.nn.Module, geometry, path: str | Path) -> str:
+    """Copies the LFE (``lfe.*``) of the frog_train model at ``path`` (a
+    checkpoint or an fp32 ONNX file, either kind) into ``model``, widened to
+    a second input feature with zero weights; the rest of ``model`` keeps
+    its fresh weights. Refused: another sensor, other channels, more input
+    features than ``model`` takes."""
+    from .export import load_checkpoint, load_onnx_model
+
+    label = f"--init-lfe {path}"
+    path = Path(path)
+    if not path.is_file():
+        raise SystemExit(f"{label}: {'a directory, expected a file' if path.is_dir() else 'no such file'}")
+    if path.suffix.lower() == ".onnx":
+        source, _, source_geometry, _ = load_onnx_model(path)
+    else:
+        source, _, source_geometry, _ = load_checkpoint(path)
+    if differ := _same_geometry(geometry_record(source_geometry), geometry):
+        raise SystemExit(f"{label}: a model for another sensor: {'; '.join(differ)}")
+    lfe = {k: v for k, v in source.state_dict().items() if k.startswith("lfe.")}
+    own = {k: v for k, v in model.state_dict().items() if k.startswith("lfe.")}
+    weights, absent, shapes = _matched(label, lfe, own)
+    if absent or shapes:
+        raise SystemExit(
+            f"{label}: its LFE does not fit this network's (other --channels?): "
+            f"{'missing ' + ', '.join(absent[:6]) if absent else ''}{' other shapes ' + ', '.join(shapes[:6]) if shapes else ''}"
+        )
+    _refuse_non_finite(label, weights)
+    model.load_state_dict(weights, strict=False)
+    return f"LFE from {path} ({len(weights)} tensors; the rest of the network fresh)"
+
+
 def checkpoint_weights(saved: dict, label: str) -> tuple[dict, int]:
     """The weights a checkpoint stands for and how many optimiser steps
     they average: a ``last.pt`` of an ``--ema`` run, its average (what its
@@ -694,6 +732,8 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         raise SystemExit(f"--segmentation-weight {config.segmentation_weight}: expected a finite weight >= 0 (0: none)")
     if config.model == "lfe-peaks" and config.segmentation_weight > 0.0:
         raise SystemExit(f"--segmentation-weight {config.segmentation_weight}: LFE-Peaks is a segmentation already (only LFE-PPN takes it)")
+    if config.init and config.init_lfe:
+        raise SystemExit(f"--init-lfe {config.init_lfe} with --init {config.init}: give one (--init loads every weight, the LFE's too)")
     if not config.objectness_range_reference >= 0:
         raise SystemExit(f"--objectness-range-reference {config.objectness_range_reference}: expected metres >= 0 (0: unweighted)")
     world = int(os.environ.get("WORLD_SIZE", 1))
@@ -734,6 +774,10 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
     model = build_model(config, geometry)
     if config.init and not resume:
         report = load_initial_weights(model, config, geometry, config.init)
+        if lead:
+            print(report, flush=True)
+    if config.init_lfe and not resume:
+        report = load_lfe_weights(model, geometry, config.init_lfe)
         if lead:
             print(report, flush=True)
     if lead and not resume:

@@ -984,3 +984,55 @@ def test_auxiliary_beam_labels_train_lfe_ppn_and_never_reach_the_graph(monkeypat
             fit(FitConfig(out=str(tmp_path / "bad"), epochs=1, segmentation_weight=bad, **small))
     with pytest.raises(SystemExit, match="only LFE-PPN"):
         fit(FitConfig(out=str(tmp_path / "peaks"), model="lfe-peaks", epochs=1, segmentation_weight=0.5, **small))
+
+
+def test_init_lfe_starts_lfe_ppn_from_another_models_encoder(tmp_path):
+    """``fit --init-lfe``: the LFE's tensors come from the other model
+    (widened to a second input feature with zero weights), the head stays
+    fresh; refused with --init, for other channels or another sensor."""
+    import onnx
+
+    from frog_train.fit import build_model, load_lfe_weights
+    from frog_train.geometry import geometry_from_text
+
+    peaks_config = FitConfig(model="lfe-peaks", out=str(tmp_path / "peaks"), epochs=1, epoch_scans=64, val_scans=32,
+                             threads=1, channels=(8, 16, 16), max_batches=1)
+    fit(peaks_config)
+    peaks_onnx = tmp_path / "peaks.onnx"
+    export(tmp_path / "peaks" / "best.pt", peaks_onnx)
+    geometry = geometry_from_text("frog")
+    config = FitConfig(model="lfe-ppn", out=str(tmp_path / "ppn"), epochs=1, epoch_scans=64, val_scans=32, threads=1,
+                       channels=(8, 16, 16), input_features=2, max_batches=1, init_lfe=str(peaks_onnx))
+    from frog_train.export import load_checkpoint
+
+    source = load_checkpoint(tmp_path / "peaks" / "best.pt")[0].state_dict()
+    for path in (peaks_onnx, tmp_path / "peaks" / "best.pt"):
+        torch.manual_seed(0)
+        net = build_model(config, geometry)
+        fresh = {k: v.clone() for k, v in net.state_dict().items()}
+        assert "LFE from" in load_lfe_weights(net, geometry, path)
+        got = net.state_dict()
+        for k, v in got.items():
+            if not k.startswith("lfe."):
+                assert torch.equal(v, fresh[k]), k  # the head stays fresh
+            elif k == "lfe.block1.convs.0.pointwise.weight" or k == "lfe.block1.skip.weight":
+                torch.testing.assert_close(v[:, :1], source[k], rtol=0, atol=1e-6)
+                assert float(v[:, 1:].abs().max()) == 0.0, k  # the second feature starts silent
+            elif k == "lfe.block1.convs.0.depthwise.weight":
+                torch.testing.assert_close(v[:1], source[k], rtol=0, atol=1e-6)
+            elif not k.endswith("num_batches_tracked"):
+                torch.testing.assert_close(v, source[k], rtol=0, atol=1e-6)
+    state = fit(config)
+    assert state["epoch"] == 1
+    export(tmp_path / "ppn" / "best.pt", tmp_path / "ppn.onnx")
+    meta = {p.key: p.value for p in onnx.load(str(tmp_path / "ppn.onnx")).metadata_props}
+    assert "LFE from peaks.onnx" in meta["training_data"]
+    for changes, why in [
+        ({"init": str(peaks_onnx)}, "give one"),
+        ({"channels": (8, 16, 32)}, "other --channels"),
+        ({"geometry": "720,270,0.2,10"}, "another sensor"),
+        ({"init_lfe": str(tmp_path / "none.onnx")}, "no such file"),
+    ]:
+        with pytest.raises(SystemExit, match=why):
+            fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "refused"), **changes}))
+    assert not (tmp_path / "refused").exists()
