@@ -562,6 +562,9 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
             raise SystemExit(f"{o!s}: a path that is not UTF-8; ONNX Runtime opens only UTF-8 paths") from None
         try:
             Path(o).resolve()
+            os.stat(o)  # a link loop (Path.resolve stops raising for one in Python 3.13)
+        except FileNotFoundError:
+            pass
         except (RuntimeError, OSError) as e:
             raise SystemExit(f"{o}: cannot follow it ({e})") from None
     for o in (out, int8):

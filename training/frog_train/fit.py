@@ -127,8 +127,8 @@ class FitConfig:
     """Start only the LFE (the three residual blocks) from this model (an
     LFE-Peaks or LFE-PPN ``.pt`` or fp32 ``.onnx`` of the same sensor and
     channels), the rest of the network fresh; a second input feature's
-    weights start at zero. LFE-PPN from the shipped LFE-Peaks' encoder
-    reached the fine-tuned LFE-PPN's validation in a quarter of the data
+    weights start at zero. LFE-PPN from the 17 Dec LFE-Peaks' encoder
+    passed the fine-tuned LFE-PPN's validation after 47 epochs
     (models/README.md, 20 Dec)."""
 
 
@@ -590,10 +590,14 @@ def load_lfe_weights(model: torch.nn.Module, geometry, path: str | Path) -> str:
     path = Path(path)
     if not path.is_file():
         raise SystemExit(f"{label}: {'a directory, expected a file' if path.is_dir() else 'no such file'}")
-    if path.suffix.lower() == ".onnx":
-        source, _, source_geometry, _ = load_onnx_model(path)
-    else:
-        source, _, source_geometry, _ = load_checkpoint(path)
+    try:
+        if path.suffix.lower() == ".onnx":
+            source, _, source_geometry, _ = load_onnx_model(path)
+        else:
+            source, _, source_geometry, _ = load_checkpoint(path)
+    except SystemExit as e:
+        # The loaders speak as export; here the file came from this option.
+        raise SystemExit(f"--init-lfe: {e}") from None
     if differ := _same_geometry(geometry_record(source_geometry), geometry):
         raise SystemExit(f"{label}: a model for another sensor: {'; '.join(differ)}")
     lfe = {k: v for k, v in source.state_dict().items() if k.startswith("lfe.")}
@@ -816,6 +820,9 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         if average_decay != config.ema and lead:
             print(f"--resume: ema {average_decay:g} as the run in {last} had it", flush=True)
         config.ema = average_decay
+        # Where the run's weights started (the metadata says so): the run's
+        # own, whatever this command line gives.
+        config.init, config.init_lfe = str(before.get("init", "")), str(before.get("init_lfe", ""))
         reference = float(before.get("objectness_range_reference", 0.0))
         if reference != config.objectness_range_reference and lead:
             print(f"--resume: objectness_range_reference {reference} as the run in {last} had it", flush=True)

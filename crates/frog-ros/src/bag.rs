@@ -961,10 +961,13 @@ impl BagWriter {
             path: out.to_path_buf(),
             reason,
         };
-        if let Some(dir) = frog_eval::io::missing_output_folder(out) {
+        // The link's own folder: a bag replaces the name it is given (a
+        // link included), where the other writers write through links.
+        let own_folder = out.parent().filter(|p| !p.as_os_str().is_empty());
+        if !own_folder.unwrap_or(Path::new(".")).is_dir() {
             return Err(BagError::OutputFolder {
                 out: out.to_path_buf(),
-                dir,
+                dir: own_folder.unwrap_or(Path::new(".")).to_path_buf(),
             });
         }
         let parent = out
