@@ -436,6 +436,23 @@ def _matched(label: str, source: dict, own: dict) -> tuple[dict, list[str], list
     return loaded, absent, shapes
 
 
+def _load_fitting(model: torch.nn.Module, label: str, source: dict, own: dict, what: str, ignored=frozenset()) -> int:
+    """Loads into ``model`` the ``source`` tensors that fit ``own`` (its
+    tensors, or a part of them; the input layer widened); refuses, saying
+    ``what``, when some of ``own`` (but ``ignored``) are missing or shaped
+    otherwise, or any value is not finite. Returns how many were loaded."""
+    weights, absent, shapes = _matched(label, source, own)
+    absent = [n for n in absent if n not in ignored]
+    if absent or shapes:
+        raise SystemExit(
+            f"{label}: {what} (other --channels?): "
+            f"{'missing ' + ', '.join(absent[:6]) if absent else ''}{' other shapes ' + ', '.join(shapes[:6]) if shapes else ''}"
+        )
+    _refuse_non_finite(label, weights)
+    model.load_state_dict(weights, strict=False)
+    return len(weights)
+
+
 def _refuse_non_finite(label: str, weights: dict) -> None:
     """A diverged run's weights (NaN, inf) would train to NaN silently."""
     bad = [n for n, v in weights.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
@@ -482,16 +499,8 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
         # A last.pt of an --ema run: its average, what its history
         # validated and what export writes from it.
         source, _ = checkpoint_weights(saved, label)
-        weights, absent, shapes = _matched(label, source, own)
-        absent = [n for n in absent if n not in training_only]
-        if absent or shapes:
-            raise SystemExit(
-                f"{label}: its weights do not fit this network (other --channels?): "
-                f"{'missing ' + ', '.join(absent[:6]) if absent else ''}{' other shapes ' + ', '.join(shapes[:6]) if shapes else ''}"
-            )
-        _refuse_non_finite(label, weights)
-        model.load_state_dict(weights, strict=False)
-        return f"weights from {path} (checkpoint, {len(weights)} tensors)"
+        loaded = _load_fitting(model, label, source, own, "its weights do not fit this network", training_only)
+        return f"weights from {path} (checkpoint, {loaded} tensors)"
     import onnx
     from onnx import numpy_helper
 
@@ -602,15 +611,8 @@ def load_lfe_weights(model: torch.nn.Module, geometry, path: str | Path) -> str:
         raise SystemExit(f"{label}: a model for another sensor: {'; '.join(differ)}")
     lfe = {k: v for k, v in source.state_dict().items() if k.startswith("lfe.")}
     own = {k: v for k, v in model.state_dict().items() if k.startswith("lfe.")}
-    weights, absent, shapes = _matched(label, lfe, own)
-    if absent or shapes:
-        raise SystemExit(
-            f"{label}: its LFE does not fit this network's (other --channels?): "
-            f"{'missing ' + ', '.join(absent[:6]) if absent else ''}{' other shapes ' + ', '.join(shapes[:6]) if shapes else ''}"
-        )
-    _refuse_non_finite(label, weights)
-    model.load_state_dict(weights, strict=False)
-    return f"LFE from {path} ({len(weights)} tensors; the rest of the network fresh)"
+    loaded = _load_fitting(model, label, lfe, own, "its LFE does not fit this network's")
+    return f"LFE from {path} ({loaded} tensors; the rest of the network fresh)"
 
 
 def checkpoint_weights(saved: dict, label: str) -> tuple[dict, int]:
