@@ -125,3 +125,32 @@ def test_malformed_scans_never_kill_the_node(tmp_path, frog_ros, sim_dataset):
     assert got["alive_after_malformed"], "the node died on malformed input"
     assert got["answers_after_malformed"], "the node stopped answering after malformed input"
     assert got["node_exit"] == 0
+
+
+def test_latency_times_every_scan_through_a_running_node(frog_ros):
+    """`frog-ros latency`: a node of its own gets scans through DDS at a
+    fixed rate, every one answered or counted as dropped; the summary line
+    reads as the issue asks, `--json` carries the same run, and
+    `--node-param` reaches the node."""
+    p = in_netns([frog_ros, "latency", "--scans", "300", "--rate", "100", "--json", "--node-param", "queue_size:=16"],
+                 timeout=120)
+    report = json.loads([l for l in p.stdout.splitlines() if l.startswith("{")][-1])
+    (r,) = report["runs"]
+    assert r["rate_hz"] == 100.0 and r["sent"] == 300 and r["received"] + r["dropped"] == 300
+    assert r["received"] >= 290, r  # 100 Hz is far below what the node sustains
+    assert 0.0 < r["median_ms"] <= r["p99_ms"] <= r["max_ms"] < 1000.0, r
+    assert 90.0 <= r["achieved_hz"] <= 110.0, r
+    assert report["max_rate_hz"] is None and report["node_exit_code"] == 0
+    assert 0 < report["node_rss_start_kib"] <= report["node_rss_end_kib"] + 10_000
+    import os
+    import re
+
+    p = in_netns([frog_ros, "latency", "--scans", "200", "--rate", "100"], timeout=120)
+    line = r"median \d+\.\d\d ms, p99 \d+\.\d\d ms, max \d+\.\d\d ms, \d+ dropped of 200"
+    assert re.search(line, p.stdout + p.stderr), p.stdout
+    # A parameter the node refuses stops the run with the node's own message.
+    refused = [frog_ros, "latency", "--scans", "10", "--node-param", "queue_size:=0"]
+    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "ORT_DYLIB_PATH": os.environ.get("ORT_DYLIB_PATH", "")}
+    bad = subprocess.run(["unshare", "--net", "sh", "-c", NETNS + " ".join(_quote(a) for a in refused)],
+                         capture_output=True, text=True, timeout=120, env=env)
+    assert bad.returncode != 0 and "queue_size" in bad.stdout + bad.stderr, (bad.stdout, bad.stderr)
