@@ -961,19 +961,18 @@ impl BagWriter {
             path: out.to_path_buf(),
             reason,
         };
-        // The link's own folder: a bag replaces the name it is given (a
-        // link included), where the other writers write through links.
-        let own_folder = out.parent().filter(|p| !p.as_os_str().is_empty());
-        if !own_folder.unwrap_or(Path::new(".")).is_dir() {
-            return Err(BagError::OutputFolder {
-                out: out.to_path_buf(),
-                dir: own_folder.unwrap_or(Path::new(".")).to_path_buf(),
-            });
-        }
         let parent = out
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
+        // The link's own folder: a bag replaces the name it is given (a
+        // link included), where the other writers write through links.
+        if !parent.is_dir() {
+            return Err(BagError::OutputFolder {
+                out: out.to_path_buf(),
+                dir: parent.to_path_buf(),
+            });
+        }
         let name = out
             .file_name()
             .and_then(|n| n.to_str())

@@ -73,8 +73,9 @@ pub enum ToolError {
     SameOutputs { out: PathBuf, npz: PathBuf },
 }
 
-/// Refuses an output that is the input (or one of a bag's files, or the
-/// bag directory itself): writing it would destroy what is being read.
+/// Refuses an output that is the input (the same file under any name:
+/// links, hard links; or one of a bag's files, or inside a directory the
+/// output would replace): writing it would destroy what is being read.
 fn refuse_overwriting_input(flag: &'static str, out: &Path, input: &Path) -> Result<(), ToolError> {
     let Ok(out_real) = out.canonicalize() else {
         return Ok(()); // does not exist yet
@@ -85,7 +86,7 @@ fn refuse_overwriting_input(flag: &'static str, out: &Path, input: &Path) -> Res
     }
     for i in inputs {
         if let Ok(real) = i.canonicalize() {
-            if real == out_real || real.starts_with(&out_real) {
+            if frog_eval::io::same_file(&real, &out_real) || real.starts_with(&out_real) {
                 return Err(ToolError::OutIsInput {
                     flag,
                     out: out.to_path_buf(),
@@ -217,13 +218,6 @@ pub fn run_replay(
         // The model is an input too: an output written over it (or a bag
         // directory replaced with it inside) would leave no model.
         refuse_overwriting_input(flag, out, &request.model)?;
-        if frog_eval::io::same_file(out, &request.model) {
-            return Err(ToolError::OutIsInput {
-                flag,
-                out: out.to_path_buf(),
-                input: request.model.clone(),
-            });
-        }
     }
     if let (Some(out), Some(npz)) = (&request.out, &request.npz) {
         // Both would stage and rename onto one name: one result lost; an

@@ -86,16 +86,20 @@ fn follow_links(path: &Path) -> PathBuf {
     let mut path = path.to_path_buf();
     for _ in 0..40 {
         match std::fs::read_link(&path) {
-            Ok(target) => {
-                path = match path.parent() {
-                    Some(dir) if target.is_relative() => dir.join(target),
-                    _ => target,
-                }
-            }
+            Ok(target) => path = link_target(&path, target),
             Err(_) => break,
         }
     }
     path
+}
+
+/// Where the link at `link`, reading `target`, points: a relative target
+/// is relative to the link's folder.
+fn link_target(link: &Path, target: PathBuf) -> PathBuf {
+    match link.parent() {
+        Some(dir) if target.is_relative() => dir.join(target),
+        _ => target,
+    }
 }
 
 /// The temporary name beside `name` (`.{name}.tmp{pid}`). A name too
@@ -194,10 +198,7 @@ fn output_target(path: &Path) -> std::io::Result<OutputTarget> {
         match std::fs::symlink_metadata(&path) {
             Ok(meta) if meta.file_type().is_symlink() => {
                 let target = std::fs::read_link(&path)?;
-                path = match path.parent() {
-                    Some(dir) if target.is_relative() => dir.join(target),
-                    _ => target,
-                };
+                path = link_target(&path, target);
             }
             Ok(meta) if meta.is_dir() => {
                 return Err(std::io::Error::new(
