@@ -2,7 +2,9 @@
 //!
 //! Data flow: DDS delivers `LaserScan`s to a receiving task, which puts
 //! them in a bounded queue ([`ScanQueue`]: when full, the oldest scan is
-//! dropped and counted, so the node never queues without bound); one
+//! dropped and counted, so the node never queues without bound; a scan
+//! that waited longer than `max_scan_age` with a newer one behind it is
+//! dropped too, so a deep queue never makes detections stale); one
 //! inference thread takes the scans in arrival order, runs the
 //! [`LaserScanDetector`] (any scanner: geometry from each message) and
 //! publishes `PersonDetectionList`, `MarkerArray` and (unless disabled)
@@ -48,8 +50,18 @@ pub const PARAMETERS: &[&str] = &[
     "laser_y",
     "laser_yaw",
     "queue_size",
+    "max_scan_age",
     "stats_period",
 ];
+
+/// Default `queue_size`: 20 ms of scans at 800 Hz, enough to ride out a
+/// busy machine's scheduling stalls (with 2 scans, 800 Hz on the 2-core
+/// development VM dropped 33-126 of 20,000; with 16, none).
+pub const DEFAULT_QUEUE_SIZE: usize = 16;
+
+/// Default `max_scan_age` in seconds: what bounds staleness once the
+/// queue is deep (16 scans of a 15 Hz scanner would be a second).
+pub const DEFAULT_MAX_SCAN_AGE: f64 = 0.1;
 
 /// Default node name (remap with `-r __node:=name`).
 pub const DEFAULT_NODE_NAME: &str = "frog_people_detector";
@@ -75,6 +87,9 @@ pub struct NodeConfig {
     pub output_frame: OutputFrame,
     /// Scans waiting for inference at most (the oldest is dropped beyond).
     pub queue_size: usize,
+    /// Seconds a scan may wait while a newer one waits behind it (the
+    /// older is dropped beyond; 0: no age bound). See [`ScanQueue`].
+    pub max_scan_age: f64,
     /// Seconds between latency reports (0: none).
     pub stats_period: f64,
     pub node_name: String,
@@ -185,7 +200,17 @@ impl NodeConfig {
             output_frame,
             queue_size: p
                 .integer("queue_size", 1..=1000, "1 to 1000 scans")?
-                .unwrap_or(2) as usize,
+                .unwrap_or(DEFAULT_QUEUE_SIZE as i64) as usize,
+            max_scan_age: match p.double("max_scan_age")? {
+                Some(v) if !(0.0..=3600.0).contains(&v) => {
+                    return Err(ParamError::Type {
+                        name: "max_scan_age".into(),
+                        value: v.to_string(),
+                        expected: "seconds from 0 to 3600 (0: no age bound)",
+                    })
+                }
+                v => v.unwrap_or(DEFAULT_MAX_SCAN_AGE),
+            },
             stats_period: match p.double("stats_period")? {
                 Some(v) if v < 0.0 => {
                     return Err(ParamError::Type {
@@ -294,22 +319,37 @@ pub struct NodeSummary {
     pub skipped: u64,
 }
 
-/// Bounded queue of scans waiting for inference: full, it drops the oldest.
+/// Bounded queue of scans waiting for inference, bounded twice: by count
+/// (full, it drops the oldest: memory) and by age (a scan that has waited
+/// longer than `max_age` is dropped when a newer one waits behind it:
+/// freshness). The count bound can then be deep enough to ride out the
+/// scheduling stalls of a busy machine (at 800 Hz a 10 ms stall is 8
+/// scans) without making every detection that many scans old when a slow
+/// model falls behind for good: there the age bound keeps the node on the
+/// newest scans. The newest scan is never dropped for its age, so a model
+/// slower than `max_age` still runs on every scan it can.
 pub struct ScanQueue<T> {
     state: Mutex<QueueState<T>>,
     ready: Condvar,
     capacity: usize,
+    max_age: Option<Duration>,
 }
 
 struct QueueState<T> {
-    items: VecDeque<T>,
+    items: VecDeque<(T, Instant)>,
     dropped: u64,
     closed: bool,
 }
 
 impl<T> ScanQueue<T> {
-    /// A queue holding at most `capacity` (>= 1) items.
+    /// A queue holding at most `capacity` (>= 1) items, with no age bound.
     pub fn new(capacity: usize) -> Self {
+        Self::with_max_age(capacity, None)
+    }
+
+    /// A queue holding at most `capacity` (>= 1) items, none waiting longer
+    /// than `max_age` while a newer one waits (`None`: no age bound).
+    pub fn with_max_age(capacity: usize, max_age: Option<Duration>) -> Self {
         Self {
             state: Mutex::new(QueueState {
                 items: VecDeque::with_capacity(capacity.max(1)),
@@ -318,6 +358,7 @@ impl<T> ScanQueue<T> {
             }),
             ready: Condvar::new(),
             capacity: capacity.max(1),
+            max_age,
         }
     }
 
@@ -325,8 +366,9 @@ impl<T> ScanQueue<T> {
         self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Adds `item`; returns whether the oldest waiting item was dropped.
-    pub fn push(&self, item: T) -> bool {
+    /// Adds `item`, which arrived at `arrived`; returns whether the oldest
+    /// waiting item was dropped to make room.
+    pub fn push(&self, item: T, arrived: Instant) -> bool {
         let mut s = self.lock();
         let dropped = if s.items.len() >= self.capacity {
             s.items.pop_front();
@@ -335,16 +377,28 @@ impl<T> ScanQueue<T> {
         } else {
             false
         };
-        s.items.push_back(item);
+        s.items.push_back((item, arrived));
         drop(s);
         self.ready.notify_one();
         dropped
     }
 
-    /// The oldest item, waiting for one; `None` once closed and empty.
-    pub fn pop(&self) -> Option<T> {
+    /// The oldest item still fresh (or the newest), with its arrival time,
+    /// waiting for one; `None` once closed and empty.
+    pub fn pop(&self) -> Option<(T, Instant)> {
         let mut s = self.lock();
         loop {
+            if let Some(max_age) = self.max_age {
+                let now = Instant::now();
+                while s.items.len() > 1
+                    && s.items
+                        .front()
+                        .is_some_and(|(_, at)| now.saturating_duration_since(*at) > max_age)
+                {
+                    s.items.pop_front();
+                    s.dropped += 1;
+                }
+            }
             if let Some(item) = s.items.pop_front() {
                 return Some(item);
             }
@@ -361,7 +415,7 @@ impl<T> ScanQueue<T> {
         self.ready.notify_all();
     }
 
-    /// Items dropped so far.
+    /// Items dropped so far (for room or for age).
     pub fn dropped(&self) -> u64 {
         self.lock().dropped
     }
@@ -580,7 +634,10 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
         }
     );
 
-    let queue: ScanQueue<(LaserScan, Instant)> = ScanQueue::new(config.queue_size);
+    let queue: ScanQueue<LaserScan> = ScanQueue::with_max_age(
+        config.queue_size,
+        (config.max_scan_age > 0.0).then(|| Duration::from_secs_f64(config.max_scan_age)),
+    );
     let received = AtomicU64::new(0);
     let published = AtomicU64::new(0);
     let skipped = AtomicU64::new(0);
@@ -668,7 +725,7 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
                             undecodable.report(e.cause(), &e);
                             continue;
                         }
-                        queue.push((scan, Instant::now()));
+                        queue.push(scan, Instant::now());
                     }
                     Err(e) => {
                         skipped.fetch_add(1, Ordering::Relaxed);
@@ -729,6 +786,8 @@ mod tests {
         assert_eq!(c.output_frame, OutputFrame::default());
         assert_eq!(c.model_file, PathBuf::from("m.onnx"));
         assert_eq!(c.namespace, "/");
+        assert_eq!(c.queue_size, 16);
+        assert_eq!(c.max_scan_age, 0.1);
     }
 
     #[test]
@@ -791,6 +850,16 @@ mod tests {
         assert!(config(&["--ros-args", "-p", "laser_topic:=/bad topic"]).is_err());
         assert!(config(&["--ros-args", "-r", "__ns:=//x"]).is_err());
         assert!(config(&["--ros-args", "-p", "scan_far:=-1"]).is_err());
+        assert!(config(&["--ros-args", "-p", "max_scan_age:=-0.1"]).is_err());
+        assert!(config(&["--ros-args", "-p", "max_scan_age:=nan"]).is_err());
+        assert!(config(&["--ros-args", "-p", "max_scan_age:=1e300"]).is_err());
+        assert_eq!(
+            config(&["--ros-args", "-p", "max_scan_age:=0"])
+                .unwrap()
+                .max_scan_age,
+            0.0
+        );
+        assert!(config(&["--ros-args", "-p", "queue_size:=0"]).is_err());
         let c = config(&[
             "--ros-args",
             "-p",
@@ -808,14 +877,50 @@ mod tests {
     #[test]
     fn queue_drops_the_oldest() {
         let q = ScanQueue::new(2);
-        assert!(!q.push(1));
-        assert!(!q.push(2));
-        assert!(q.push(3));
+        let now = Instant::now();
+        assert!(!q.push(1, now));
+        assert!(!q.push(2, now));
+        assert!(q.push(3, now));
         assert_eq!(q.dropped(), 1);
-        assert_eq!(q.pop(), Some(2));
-        assert_eq!(q.pop(), Some(3));
+        assert_eq!(q.pop().map(|(i, _)| i), Some(2));
+        assert_eq!(q.pop().map(|(i, _)| i), Some(3));
         q.close();
         assert_eq!(q.pop(), None);
+    }
+
+    #[test]
+    fn queue_drops_stale_scans_but_never_the_newest() {
+        let now = Instant::now();
+        // Instants before the process started may not exist (a clock from
+        // boot): the test needs a minute of past.
+        let Some(old) = now.checked_sub(Duration::from_secs(60)) else {
+            return;
+        };
+        let q = ScanQueue::with_max_age(8, Some(Duration::from_secs(10)));
+        q.push(1, old);
+        q.push(2, old);
+        q.push(3, now);
+        q.push(4, now);
+        // 1 and 2 waited a minute with newer scans behind them.
+        assert_eq!(q.pop(), Some((3, now)));
+        assert_eq!(q.dropped(), 2);
+        assert_eq!(q.pop(), Some((4, now)));
+        // Alone, a stale scan is still the newest: it runs.
+        q.push(5, old);
+        assert_eq!(q.pop(), Some((5, old)));
+        // Without an age bound nothing is dropped for age.
+        let q = ScanQueue::new(8);
+        q.push(1, old);
+        q.push(2, now);
+        assert_eq!(q.pop(), Some((1, old)));
+        assert_eq!(q.dropped(), 0);
+        // The count bound still holds with an age bound.
+        let q = ScanQueue::with_max_age(2, Some(Duration::from_secs(10)));
+        for i in 0..5 {
+            q.push(i, now);
+        }
+        assert_eq!(q.dropped(), 3);
+        assert_eq!(q.pop(), Some((3, now)));
     }
 
     #[test]
