@@ -1495,3 +1495,62 @@ fn the_bundled_sample_holds_a_real_models_detections() {
     );
     assert_eq!(report["scans"].as_u64(), Some(600));
 }
+
+/// HDF5 outputs whose path is not UTF-8 (the HDF5 library opens only UTF-8
+/// paths): refused before any work with exit 2, nothing left behind (they
+/// failed on writing, exit 1, after the simulation).
+#[test]
+fn hdf5_outputs_under_names_that_are_not_utf8_are_usage_errors() {
+    use std::ffi::OsStr;
+    use std::os::unix::ffi::OsStrExt;
+    let dir = tempfile::tempdir().unwrap();
+    let odd = dir.path().join(OsStr::from_bytes(b"s\xff.h5"));
+    let odd_dir = dir.path().join(OsStr::from_bytes(b"w\xff"));
+    let npz = dir.path().join("d.npz");
+    let cases: Vec<(Vec<&OsStr>, &str)> = vec![
+        (
+            vec![
+                OsStr::new("sim"),
+                OsStr::new("--scans"),
+                OsStr::new("10"),
+                OsStr::new("--out"),
+                odd.as_os_str(),
+            ],
+            "--out",
+        ),
+        (
+            vec![
+                OsStr::new("synth"),
+                OsStr::new("--scans"),
+                OsStr::new("10"),
+                OsStr::new("--dataset"),
+                odd.as_os_str(),
+                OsStr::new("--detections"),
+                npz.as_os_str(),
+            ],
+            "--dataset",
+        ),
+        (
+            vec![
+                OsStr::new("bench"),
+                OsStr::new("--scans"),
+                OsStr::new("10"),
+                OsStr::new("--workdir"),
+                odd_dir.as_os_str(),
+            ],
+            "--workdir",
+        ),
+    ];
+    for (args, flag) in cases {
+        let out = {
+            let _guard = HDF5_AND_CHILDREN.lock().unwrap_or_else(|e| e.into_inner());
+            Command::new(env!("CARGO_BIN_EXE_frog-eval"))
+                .args(&args)
+                .output()
+                .expect("binary runs")
+        };
+        assert_bad_input(&out, &[flag, "not UTF-8"]);
+    }
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}

@@ -53,6 +53,10 @@ pub enum BagError {
     Write { path: PathBuf, reason: String },
     #[error("--out {out}: the folder {dir} does not exist")]
     OutputFolder { out: PathBuf, dir: PathBuf },
+    /// The output's name or what is already there rules it out (a usage
+    /// error, found before anything is read or written).
+    #[error("--out {path}: cannot write a bag there: {reason}")]
+    OutputName { path: PathBuf, reason: String },
 }
 
 /// One message of a bag, its CDR bytes undecoded.
@@ -957,7 +961,7 @@ impl BagWriter {
     /// Starts a bag at `out` (bare `.mcap` or a directory, [`BagLayout::for_path`]).
     pub fn create(out: &Path) -> Result<Self, BagError> {
         let layout = BagLayout::for_path(out);
-        let err = |reason: String| BagError::Write {
+        let err = |reason: String| BagError::OutputName {
             path: out.to_path_buf(),
             reason,
         };
@@ -976,7 +980,9 @@ impl BagWriter {
         let name = out
             .file_name()
             .and_then(|n| n.to_str())
-            .ok_or_else(|| err("the path has no file name in UTF-8".into()))?
+            .ok_or_else(|| {
+                err("its file name is not UTF-8 (rosbag2 names bags and their files in UTF-8): rename it".into())
+            })?
             .to_string();
         if layout == BagLayout::Directory && name.chars().any(char::is_control) {
             // metadata.yaml would have to carry it escaped, which rosbag2's
@@ -999,11 +1005,15 @@ impl BagWriter {
             return Err(err("it is a directory".into()));
         }
         let staging = parent.join(frog_eval::io::staging_name(std::ffi::OsStr::new(&name)));
-        let cleanup = |e: String| {
+        let cleanup = |reason: String| {
             let _ = std::fs::remove_file(&staging);
             let _ = std::fs::remove_dir_all(&staging);
             pending().retain(|p| p != &staging);
-            err(e)
+            // The system's failure now, not the name's.
+            BagError::Write {
+                path: out.to_path_buf(),
+                reason,
+            }
         };
         pending().push(staging.clone());
         let (mcap_path, mcap_name) = match layout {

@@ -973,3 +973,73 @@ fn a_bag_claiming_huge_strings_is_an_error_not_an_abort() {
     );
     assert!(!out.exists());
 }
+
+/// Output names that are not UTF-8: refused before any work with exit 2
+/// (they were write failures, exit 1, found only on writing).
+#[test]
+fn output_names_that_are_not_utf8_are_usage_errors() {
+    use std::ffi::OsStr;
+    use std::os::unix::ffi::OsStrExt;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (data, bag) = dataset_and_bag(d, 20);
+    let run = |args: &[&OsStr]| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_frog-ros"));
+        cmd.args(args)
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped());
+        let child = {
+            let _guard = HDF5_OR_SPAWN.lock().unwrap_or_else(|e| e.into_inner());
+            cmd.spawn().expect("binary runs")
+        };
+        child.wait_with_output().expect("binary runs")
+    };
+    let odd = |name: &[u8]| d.join(OsStr::from_bytes(name));
+    let ppn = model("tiny-ppn.onnx");
+    let cases: Vec<(Vec<&OsStr>, &[u8])> = vec![
+        (
+            vec![OsStr::new("bag2h5"), bag.as_os_str(), OsStr::new("--out")],
+            b"x\xff.h5",
+        ),
+        (
+            vec![OsStr::new("h52bag"), OsStr::new(&data), OsStr::new("--out")],
+            b"h\xff.mcap",
+        ),
+        (
+            vec![
+                OsStr::new("replay"),
+                bag.as_os_str(),
+                OsStr::new("--model"),
+                OsStr::new(&ppn),
+                OsStr::new("--out"),
+            ],
+            b"o\xff.mcap",
+        ),
+        (
+            vec![
+                OsStr::new("replay"),
+                bag.as_os_str(),
+                OsStr::new("--model"),
+                OsStr::new(&ppn),
+                OsStr::new("--out"),
+            ],
+            b"dir\xff",
+        ),
+    ];
+    for (mut args, name) in cases {
+        let out_path = odd(name);
+        args.push(out_path.as_os_str());
+        let out = run(&args);
+        assert_usage_error(&out, &["--out", "not UTF-8"]);
+        assert!(!out_path.exists(), "{out_path:?} written");
+    }
+    let names: Vec<String> = std::fs::read_dir(d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        names.iter().all(|n| !n.contains(".tmp")),
+        "temporary files left: {names:?}"
+    );
+}

@@ -80,6 +80,27 @@ pub fn written_at(path: &Path) -> Option<PathBuf> {
     Some(dir.canonicalize().ok()?.join(name))
 }
 
+/// Whether an HDF5 file can be written at `path`: the HDF5 library (through
+/// the `hdf5` crate) opens only UTF-8 paths, the temporary file beside the
+/// output included, so an output whose path (links followed, made
+/// absolute) is in another encoding is refused before any work.
+pub fn hdf5_path_is_utf8(path: &Path) -> bool {
+    let target = follow_links(path);
+    std::path::absolute(&target)
+        .unwrap_or(target)
+        .to_str()
+        .is_some()
+}
+
+/// The message for an HDF5 output `flag path` that [`hdf5_path_is_utf8`]
+/// refuses.
+pub fn non_utf8_hdf5_message(flag: &str, path: &Path) -> String {
+    format!(
+        "{flag} {}: a path that is not UTF-8; the HDF5 library writes only under UTF-8 names: rename it (or the folder)",
+        path.display()
+    )
+}
+
 /// `path` with symbolic links followed as far as they lead (at most 40, as
 /// the kernel): a link to nothing gives the name it points at.
 fn follow_links(path: &Path) -> PathBuf {
