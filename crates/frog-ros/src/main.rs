@@ -409,11 +409,12 @@ fn node(args: NodeArgs) -> i32 {
     match run_node(&config, SHUTDOWN.clone()) {
         Ok(s) => {
             tracing::info!(
-                "shut down: {} scans received, {} published, {} dropped, {} skipped",
+                "shut down: {} scans received, {} published, {} dropped, {} skipped, {} missed (sent, never received)",
                 s.received,
                 s.published,
                 s.dropped,
-                s.skipped
+                s.skipped,
+                s.missed
             );
             0
         }

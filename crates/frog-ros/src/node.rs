@@ -63,6 +63,10 @@ pub const DEFAULT_QUEUE_SIZE: usize = 16;
 /// queue is deep (16 scans of a 15 Hz scanner would be a second).
 pub const DEFAULT_MAX_SCAN_AGE: f64 = 0.1;
 
+/// Beams the queue holds at most together (twice the largest scan taken:
+/// 80 MB of ranges), whatever `queue_size`.
+pub const MAX_QUEUED_BEAMS: usize = 2 * frog_core::resample::MAX_SCAN_BEAMS;
+
 /// Default node name (remap with `-r __node:=name`).
 pub const DEFAULT_NODE_NAME: &str = "frog_people_detector";
 
@@ -202,11 +206,17 @@ impl NodeConfig {
                 .integer("queue_size", 1..=1000, "1 to 1000 scans")?
                 .unwrap_or(DEFAULT_QUEUE_SIZE as i64) as usize,
             max_scan_age: match p.double("max_scan_age")? {
-                Some(v) if !(0.0..=3600.0).contains(&v) => {
+                // Under a millisecond would drop every waiting scan but the
+                // newest: the opposite of 0 (no bound), so refused.
+                Some(v) if !(v == 0.0 || (0.001..=3600.0).contains(&v)) => {
                     return Err(ParamError::Type {
                         name: "max_scan_age".into(),
-                        value: v.to_string(),
-                        expected: "seconds from 0 to 3600 (0: no age bound)",
+                        value: if v.abs() >= 1e6 {
+                            format!("{v:e}")
+                        } else {
+                            v.to_string()
+                        },
+                        expected: "0 (no age bound) or seconds from 0.001 to 3600",
                     })
                 }
                 v => v.unwrap_or(DEFAULT_MAX_SCAN_AGE),
@@ -238,6 +248,12 @@ impl NodeConfig {
             config.topic_name(&config.pose_topic)?;
         }
         Ok(config)
+    }
+
+    /// How long a scan may wait while a newer one waits (`max_scan_age`;
+    /// `None`: no age bound).
+    pub fn scan_age_bound(&self) -> Option<Duration> {
+        (self.max_scan_age > 0.0).then(|| Duration::from_secs_f64(self.max_scan_age))
     }
 
     /// The fully qualified form of `name` in this node's namespace
@@ -317,48 +333,65 @@ pub struct NodeSummary {
     pub published: u64,
     pub dropped: u64,
     pub skipped: u64,
+    /// Scans publishers sent that never reached the node ([`SequenceGaps`]).
+    pub missed: u64,
 }
 
-/// Bounded queue of scans waiting for inference, bounded twice: by count
-/// (full, it drops the oldest: memory) and by age (a scan that has waited
+/// Queue of scans waiting for inference, bounded three ways: by count
+/// (full, it drops the oldest), by total weight (the node's: beams, so a
+/// queue of huge scans cannot hold gigabytes; beyond, the oldest are
+/// dropped, the newest always kept) and by age (a scan that has waited
 /// longer than `max_age` is dropped when a newer one waits behind it:
-/// freshness). The count bound can then be deep enough to ride out the
-/// scheduling stalls of a busy machine (at 800 Hz a 10 ms stall is 8
-/// scans) without making every detection that many scans old when a slow
-/// model falls behind for good: there the age bound keeps the node on the
-/// newest scans. The newest scan is never dropped for its age, so a model
-/// slower than `max_age` still runs on every scan it can.
+/// freshness). Every drop is counted. The count bound can then be deep
+/// enough to ride out the scheduling stalls of a busy machine (at 800 Hz a
+/// 10 ms stall is 8 scans) without making every detection that many scans
+/// old when a slow model falls behind for good: there the age bound keeps
+/// the node on the newest scans. The newest scan is never dropped for its
+/// age, so a model slower than `max_age` still runs on every scan it can.
 pub struct ScanQueue<T> {
     state: Mutex<QueueState<T>>,
     ready: Condvar,
     capacity: usize,
     max_age: Option<Duration>,
+    max_weight: usize,
 }
 
 struct QueueState<T> {
-    items: VecDeque<(T, Instant)>,
+    items: VecDeque<Queued<T>>,
+    weight: usize,
     dropped: u64,
     closed: bool,
 }
 
+struct Queued<T> {
+    item: T,
+    arrived: Instant,
+    weight: usize,
+}
+
 impl<T> ScanQueue<T> {
-    /// A queue holding at most `capacity` (>= 1) items, with no age bound.
+    /// A queue holding at most `capacity` (>= 1) items, with no age or
+    /// weight bound.
     pub fn new(capacity: usize) -> Self {
-        Self::with_max_age(capacity, None)
+        Self::with_limits(capacity, None, usize::MAX)
     }
 
-    /// A queue holding at most `capacity` (>= 1) items, none waiting longer
-    /// than `max_age` while a newer one waits (`None`: no age bound).
-    pub fn with_max_age(capacity: usize, max_age: Option<Duration>) -> Self {
+    /// A queue holding at most `capacity` (>= 1) items of at most
+    /// `max_weight` together (the newest kept whatever its weight), none
+    /// waiting longer than `max_age` while a newer one waits (`None`: no
+    /// age bound).
+    pub fn with_limits(capacity: usize, max_age: Option<Duration>, max_weight: usize) -> Self {
         Self {
             state: Mutex::new(QueueState {
-                items: VecDeque::with_capacity(capacity.max(1)),
+                items: VecDeque::with_capacity(capacity.clamp(1, 64)),
+                weight: 0,
                 dropped: 0,
                 closed: false,
             }),
             ready: Condvar::new(),
             capacity: capacity.max(1),
             max_age,
+            max_weight,
         }
     }
 
@@ -366,58 +399,113 @@ impl<T> ScanQueue<T> {
         self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Adds `item`, which arrived at `arrived`; returns whether the oldest
-    /// waiting item was dropped to make room.
-    pub fn push(&self, item: T, arrived: Instant) -> bool {
+    /// Adds `item` of `weight`, which arrived at `arrived`; returns how
+    /// many of the oldest waiting items were dropped to make room.
+    pub fn push(&self, item: T, arrived: Instant, weight: usize) -> u64 {
         let mut s = self.lock();
-        let dropped = if s.items.len() >= self.capacity {
-            s.items.pop_front();
-            s.dropped += 1;
-            true
-        } else {
-            false
-        };
-        s.items.push_back((item, arrived));
+        let mut dropped = 0;
+        while s.items.len() >= self.capacity || s.weight.saturating_add(weight) > self.max_weight {
+            let Some(old) = s.items.pop_front() else {
+                break;
+            };
+            s.weight -= old.weight;
+            dropped += 1;
+        }
+        s.dropped += dropped;
+        s.weight += weight;
+        s.items.push_back(Queued {
+            item,
+            arrived,
+            weight,
+        });
         drop(s);
         self.ready.notify_one();
         dropped
     }
 
     /// The oldest item still fresh (or the newest), with its arrival time,
-    /// waiting for one; `None` once closed and empty.
+    /// waiting for one; `None` once closed.
     pub fn pop(&self) -> Option<(T, Instant)> {
         let mut s = self.lock();
         loop {
+            if s.closed {
+                return None;
+            }
             if let Some(max_age) = self.max_age {
+                // Checked when the worker is ready for a scan, not when the
+                // scan arrives: what counts is how long it waited.
                 let now = Instant::now();
                 while s.items.len() > 1
                     && s.items
                         .front()
-                        .is_some_and(|(_, at)| now.saturating_duration_since(*at) > max_age)
+                        .is_some_and(|q| now.saturating_duration_since(q.arrived) > max_age)
                 {
-                    s.items.pop_front();
+                    if let Some(old) = s.items.pop_front() {
+                        s.weight -= old.weight;
+                    }
                     s.dropped += 1;
                 }
             }
-            if let Some(item) = s.items.pop_front() {
-                return Some(item);
-            }
-            if s.closed {
-                return None;
+            if let Some(q) = s.items.pop_front() {
+                s.weight -= q.weight;
+                return Some((q.item, q.arrived));
             }
             s = self.ready.wait(s).unwrap_or_else(|e| e.into_inner());
         }
     }
 
-    /// Wakes the consumer for good.
+    /// Wakes the consumer for good; what still waits is dropped (counted),
+    /// so a shutdown never waits for a queue of slow inferences.
     pub fn close(&self) {
-        self.lock().closed = true;
+        let mut s = self.lock();
+        s.closed = true;
+        s.dropped += s.items.len() as u64;
+        s.items.clear();
+        s.weight = 0;
+        drop(s);
         self.ready.notify_all();
     }
 
-    /// Items dropped so far (for room or for age).
+    /// Items dropped so far (for room, weight, age or at shutdown).
     pub fn dropped(&self) -> u64 {
         self.lock().dropped
+    }
+}
+
+/// Scans a publisher sent that never reached the node: gaps in each
+/// publisher's sequence numbers (DDS numbers every sample a writer sends),
+/// lost in transport (best effort) or overwritten in the DDS reader's
+/// history before the node took them. Without it, those losses would be
+/// invisible: the queue counts only what reached it.
+#[derive(Debug, Default)]
+pub struct SequenceGaps<K> {
+    last: HashMap<K, i64>,
+    missed: u64,
+}
+
+impl<K: std::hash::Hash + Eq> SequenceGaps<K> {
+    /// Publishers remembered at most (a node that sees more forgets them
+    /// all and starts again: a gap is then missed, never invented).
+    const MAX_PUBLISHERS: usize = 256;
+
+    /// Notes sample `sequence` of `publisher`; returns the samples missed
+    /// since that publisher's previous one (none for a first sample, or
+    /// a sequence number that went back: a restarted writer).
+    pub fn note(&mut self, publisher: K, sequence: i64) -> u64 {
+        if self.last.len() >= Self::MAX_PUBLISHERS && !self.last.contains_key(&publisher) {
+            self.last.clear();
+        }
+        let gap = match self.last.insert(publisher, sequence) {
+            Some(previous) if sequence > previous => (sequence - previous - 1) as u64,
+            _ => 0,
+        };
+        self.missed += gap;
+        gap
+    }
+
+    /// Samples missed so far.
+    pub fn missed(&self) -> u64 {
+        self.missed
     }
 }
 
@@ -558,7 +646,10 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
         QosProfile::subscription_default()
     }
     .history(History::KeepLast {
-        depth: config.queue_size.max(4),
+        // Deep enough that a receiving task held up for a few scans loses
+        // none (what it loses is counted as missed), capped: each sample
+        // held there may be a huge scan.
+        depth: config.queue_size.clamp(4, 16),
     });
     let out_qos = QosProfile::publisher_default().history(History::KeepLast { depth: 10 });
     let scan_topic = node
@@ -634,11 +725,10 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
         }
     );
 
-    let queue: ScanQueue<LaserScan> = ScanQueue::with_max_age(
-        config.queue_size,
-        (config.max_scan_age > 0.0).then(|| Duration::from_secs_f64(config.max_scan_age)),
-    );
+    let queue: ScanQueue<LaserScan> =
+        ScanQueue::with_limits(config.queue_size, config.scan_age_bound(), MAX_QUEUED_BEAMS);
     let received = AtomicU64::new(0);
+    let missed = AtomicU64::new(0);
     let published = AtomicU64::new(0);
     let skipped = AtomicU64::new(0);
     let executor = smol::Executor::new();
@@ -698,10 +788,11 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
                 if period > 0.0 && last_report.elapsed().as_secs_f64() >= period {
                     if let Some((median, p99, max)) = percentiles(&mut latencies) {
                         tracing::info!(
-                            "latency median {median:.2} ms, p99 {p99:.2} ms, max {max:.2} ms over {} scans; {} dropped, {} skipped so far",
+                            "latency median {median:.2} ms, p99 {p99:.2} ms, max {max:.2} ms over {} scans; {} dropped, {} skipped, {} missed so far",
                             latencies.len(),
                             queue.dropped(),
-                            skipped.load(Ordering::Relaxed)
+                            skipped.load(Ordering::Relaxed),
+                            missed.load(Ordering::Relaxed)
                         );
                     }
                     latencies.clear();
@@ -711,21 +802,29 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
         });
         let receive = async {
             let mut undecodable = RateLimitedLog::new(Duration::from_secs(60));
+            let mut gaps = SequenceGaps::default();
             let stream = subscription.async_stream();
             futures::pin_mut!(stream);
             while let Some(item) = stream.next().await {
                 match item {
-                    Ok((scan, _info)) => {
+                    Ok((mut scan, info)) => {
                         received.fetch_add(1, Ordering::Relaxed);
-                        // Bounded in bytes too: a queue of huge scans would
-                        // hold gigabytes.
+                        let gap = gaps.note(info.publisher_gid(), info.sequence_number());
+                        if gap > 0 {
+                            missed.fetch_add(gap, Ordering::Relaxed);
+                        }
+                        // Bounded in bytes too (with the queue's beam
+                        // budget): a queue of huge scans would hold gigabytes.
                         if scan.ranges.len() > frog_core::resample::MAX_SCAN_BEAMS {
                             skipped.fetch_add(1, Ordering::Relaxed);
                             let e = ScanLayoutError::TooManyBeams(scan.ranges.len());
                             undecodable.report(e.cause(), &e);
                             continue;
                         }
-                        queue.push(scan, Instant::now());
+                        // Never read: not kept waiting (as many floats again).
+                        scan.intensities = Vec::new();
+                        let beams = scan.ranges.len();
+                        queue.push(scan, Instant::now(), beams);
                     }
                     Err(e) => {
                         skipped.fetch_add(1, Ordering::Relaxed);
@@ -751,6 +850,7 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
         published: published.load(Ordering::Relaxed),
         dropped: queue.dropped(),
         skipped: skipped.load(Ordering::Relaxed),
+        missed: missed.load(Ordering::Relaxed),
     };
     // Teardown order matters to rustdds: endpoints, node, executor, context.
     drop(subscription);
@@ -878,9 +978,9 @@ mod tests {
     fn queue_drops_the_oldest() {
         let q = ScanQueue::new(2);
         let now = Instant::now();
-        assert!(!q.push(1, now));
-        assert!(!q.push(2, now));
-        assert!(q.push(3, now));
+        assert_eq!(q.push(1, now, 1), 0);
+        assert_eq!(q.push(2, now, 1), 0);
+        assert_eq!(q.push(3, now, 1), 1);
         assert_eq!(q.dropped(), 1);
         assert_eq!(q.pop().map(|(i, _)| i), Some(2));
         assert_eq!(q.pop().map(|(i, _)| i), Some(3));
@@ -891,36 +991,119 @@ mod tests {
     #[test]
     fn queue_drops_stale_scans_but_never_the_newest() {
         let now = Instant::now();
-        // Instants before the process started may not exist (a clock from
-        // boot): the test needs a minute of past.
-        let Some(old) = now.checked_sub(Duration::from_secs(60)) else {
-            return;
-        };
-        let q = ScanQueue::with_max_age(8, Some(Duration::from_secs(10)));
-        q.push(1, old);
-        q.push(2, old);
-        q.push(3, now);
-        q.push(4, now);
+        let old = now - Duration::from_secs(60);
+        let q = ScanQueue::with_limits(8, Some(Duration::from_secs(10)), usize::MAX);
+        q.push(1, old, 1);
+        q.push(2, old, 1);
+        q.push(3, now, 1);
+        q.push(4, now, 1);
         // 1 and 2 waited a minute with newer scans behind them.
         assert_eq!(q.pop(), Some((3, now)));
         assert_eq!(q.dropped(), 2);
         assert_eq!(q.pop(), Some((4, now)));
-        // Alone, a stale scan is still the newest: it runs.
-        q.push(5, old);
-        assert_eq!(q.pop(), Some((5, old)));
+        // Alone, a stale scan is still the newest: it runs (a pop that
+        // dropped it would wait for more; none come).
+        q.push(5, old, 1);
+        let lone = std::thread::scope(|scope| {
+            let popped = scope.spawn(|| q.pop());
+            std::thread::sleep(Duration::from_millis(100));
+            q.close();
+            popped.join().unwrap()
+        });
+        assert_eq!(lone, Some((5, old)));
         // Without an age bound nothing is dropped for age.
         let q = ScanQueue::new(8);
-        q.push(1, old);
-        q.push(2, now);
+        q.push(1, old, 1);
+        q.push(2, now, 1);
         assert_eq!(q.pop(), Some((1, old)));
         assert_eq!(q.dropped(), 0);
         // The count bound still holds with an age bound.
-        let q = ScanQueue::with_max_age(2, Some(Duration::from_secs(10)));
+        let q = ScanQueue::with_limits(2, Some(Duration::from_secs(10)), usize::MAX);
         for i in 0..5 {
-            q.push(i, now);
+            q.push(i, now, 1);
         }
         assert_eq!(q.dropped(), 3);
         assert_eq!(q.pop(), Some((3, now)));
+    }
+
+    #[test]
+    fn age_counts_from_arrival_to_the_pop_not_to_the_push() {
+        // Both fresh when pushed; the first goes stale while waiting.
+        let q = ScanQueue::with_limits(8, Some(Duration::from_millis(20)), usize::MAX);
+        q.push(1, Instant::now(), 1);
+        std::thread::sleep(Duration::from_millis(40));
+        q.push(2, Instant::now(), 1);
+        assert_eq!(q.pop().map(|(i, _)| i), Some(2));
+        assert_eq!(q.dropped(), 1);
+    }
+
+    #[test]
+    fn queue_weight_budget_drops_the_oldest_and_keeps_the_newest() {
+        let now = Instant::now();
+        let q = ScanQueue::with_limits(16, None, 100);
+        assert_eq!(q.push(1, now, 40), 0);
+        assert_eq!(q.push(2, now, 40), 0);
+        // 120 > 100: the oldest goes.
+        assert_eq!(q.push(3, now, 40), 1);
+        // Heavier than the whole budget: kept alone.
+        assert_eq!(q.push(4, now, 1000), 2);
+        assert_eq!(q.pop(), Some((4, now)));
+        // The budget is given back as scans are taken.
+        assert_eq!(q.push(5, now, 60), 0);
+        assert_eq!(q.push(6, now, 40), 0);
+        assert_eq!(q.dropped(), 3);
+    }
+
+    #[test]
+    fn closing_drops_what_waits_and_counts_it() {
+        let now = Instant::now();
+        let q = ScanQueue::new(16);
+        for i in 0..5 {
+            q.push(i, now, 1);
+        }
+        q.close();
+        assert_eq!(q.pop(), None);
+        assert_eq!(q.dropped(), 5);
+    }
+
+    #[test]
+    fn sequence_gaps_count_samples_never_received() {
+        let mut g = SequenceGaps::default();
+        assert_eq!(g.note('a', 1), 0);
+        assert_eq!(g.note('a', 2), 0);
+        assert_eq!(g.note('a', 5), 2);
+        // Another publisher has its own numbers.
+        assert_eq!(g.note('b', 100), 0);
+        assert_eq!(g.note('b', 101), 0);
+        // A restarted writer (numbers going back) is no gap.
+        assert_eq!(g.note('a', 1), 0);
+        assert_eq!(g.note('a', 3), 1);
+        assert_eq!(g.missed(), 3);
+        // Past the publisher cap, all are forgotten: gaps missed, none invented.
+        let mut g = SequenceGaps::default();
+        for k in 0..300 {
+            g.note(k, 10);
+        }
+        assert_eq!(g.note(0, 11), 0);
+        assert_eq!(g.missed(), 0);
+    }
+
+    #[test]
+    fn max_scan_age_reaches_the_queue_as_its_bound() {
+        let bound = |v: &str| {
+            config(&["--ros-args", "-p", &format!("max_scan_age:={v}")])
+                .unwrap()
+                .scan_age_bound()
+        };
+        assert_eq!(bound("0"), None);
+        assert_eq!(bound("0.25"), Some(Duration::from_millis(250)));
+        assert_eq!(bound("2"), Some(Duration::from_secs(2)));
+        assert_eq!(
+            config(&[]).unwrap().scan_age_bound(),
+            Some(Duration::from_millis(100))
+        );
+        assert!(config(&["--ros-args", "-p", "max_scan_age:=1e-12"]).is_err());
+        assert!(config(&["--ros-args", "-p", "max_scan_age:=0.0009"]).is_err());
     }
 
     #[test]

@@ -132,7 +132,7 @@ def test_latency_times_every_scan_through_a_running_node(frog_ros):
     fixed rate, every one answered or counted as dropped; the summary line
     reads as the issue asks, `--json` carries the same run, and
     `--node-param` reaches the node."""
-    p = in_netns([frog_ros, "latency", "--scans", "300", "--rate", "100", "--json", "--node-param", "queue_size:=16"],
+    p = in_netns([frog_ros, "latency", "--scans", "300", "--rate", "100", "--json", "--node-param", "queue_size:=8"],
                  timeout=120)
     report = json.loads([l for l in p.stdout.splitlines() if l.startswith("{")][-1])
     (r,) = report["runs"]
