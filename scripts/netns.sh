@@ -12,5 +12,7 @@ if (( $# == 0 )); then
 fi
 exec unshare --net bash -c '
     ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo || exit 1
-    export ROS_DISTRO="${ROS_DISTRO:-jazzy}" RUST_LOG="${RUST_LOG:-warn,rustdds=error}"
+    # RUST_LOG is left to the caller: frog-ros keeps rustdds quiet itself,
+    # and a RUST_LOG set here would override -v.
+    export ROS_DISTRO="${ROS_DISTRO:-jazzy}"
     exec "$@"' netns "$@"

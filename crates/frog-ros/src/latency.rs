@@ -54,6 +54,18 @@ impl LatencyRun {
             self.median_ms, self.p99_ms, self.max_ms, self.dropped, self.sent
         )
     }
+
+    /// The run's line: `800 Hz: ` and [`Self::summary`], with the rate
+    /// reached when the publisher fell short of the one asked for (the
+    /// test then measured a lower rate than it says).
+    pub fn line(&self) -> String {
+        let short = if self.achieved_hz < 0.97 * self.rate_hz {
+            format!(" (reached {:.0} Hz)", self.achieved_hz)
+        } else {
+            String::new()
+        };
+        format!("{:>7.0} Hz{short}: {}", self.rate_hz, self.summary())
+    }
 }
 
 /// Everything measured.
@@ -74,10 +86,12 @@ pub struct LatencyReport {
 pub enum LatencyError {
     #[error("cannot start the node ({exe}): {reason}")]
     Spawn { exe: PathBuf, reason: String },
-    #[error(
-        "the node exited before answering (status {0}); run `frog-ros node` by hand to see why"
-    )]
+    #[error("the node exited before answering ({0}); run `frog-ros node` by hand to see why")]
     NodeDied(String),
+    #[error(
+        "the node exited during the run ({0}): its scans would count as dropped; run `frog-ros node` by hand to see why"
+    )]
+    NodeDiedDuringRun(String),
     #[error("no detections came back within {0} s: is DDS blocked (multicast on loopback)?")]
     NoAnswer(u64),
     #[error("DDS: {0}")]
@@ -91,6 +105,20 @@ const WARMUP_SEC: i32 = 1;
 /// Runs stamp their scans `MEASURE_SEC + run`: a late answer from one
 /// run is never credited to the next.
 const MEASURE_SEC: i32 = 1000;
+
+/// Whether process `pid` (a child) has exited: gone, or a zombie not yet
+/// waited for. Read from `/proc`, so the playing loop can stop early
+/// without holding the child's handle.
+fn process_exited(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // `pid (comm) S ...`: the state follows the last ')'.
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.trim_start().chars().next())
+            .is_none_or(|state| matches!(state, 'Z' | 'X')),
+        Err(_) => true,
+    }
+}
 
 fn rss_kib(pid: u32) -> Option<u64> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
@@ -356,6 +384,10 @@ pub fn run_latency(
                     if interrupted.load(Ordering::Relaxed) {
                         break;
                     }
+                    if k % 256 == 255 && process_exited(node_pid) {
+                        // Told apart from drops after the run.
+                        break;
+                    }
                 }
                 let send_seconds = t0.elapsed().as_secs_f64();
                 // Stragglers: until all answered or a second of silence.
@@ -405,15 +437,26 @@ pub fn run_latency(
                 Some(rate) => {
                     progress(&format!("playing {} scans at {rate} Hz", request.scans));
                     runs.push(play(rate, request.scans));
+                    if let Ok(Some(status)) = node_process.0.try_wait() {
+                        return finish(Err(LatencyError::NodeDiedDuringRun(status.to_string())));
+                    }
                 }
                 None => {
                     // Bracket the highest rate without drops (up by half from
                     // 400 Hz while nothing drops, else down by half), then bisect.
                     let trial =
                         |rate: f64| (rate * 4.0).max(500.0).min(request.scans as f64) as usize;
+                    let node_gone = std::cell::Cell::new(false);
                     let mut try_rate = |rate: f64, runs: &mut Vec<LatencyRun>| -> bool {
+                        if node_gone.get() {
+                            return false;
+                        }
                         progress(&format!("trying {rate:.0} Hz"));
                         let run = play(rate, trial(rate));
+                        if process_exited(node_pid) {
+                            node_gone.set(true);
+                            return false;
+                        }
                         let ok = run.dropped == 0 && run.achieved_hz >= 0.97 * rate;
                         runs.push(run);
                         std::thread::sleep(Duration::from_millis(300));
@@ -421,7 +464,7 @@ pub fn run_latency(
                     };
                     let (mut good, mut bad) = (None::<f64>, None::<f64>);
                     let mut rate = 400.0;
-                    while !interrupted.load(Ordering::Relaxed) {
+                    while !interrupted.load(Ordering::Relaxed) && !node_gone.get() {
                         if try_rate(rate, &mut runs) {
                             good = Some(rate);
                             if bad.is_some() || rate >= 100_000.0 {
@@ -438,7 +481,10 @@ pub fn run_latency(
                     }
                     if let (Some(mut lo), Some(mut hi)) = (good, bad) {
                         for _ in 0..4 {
-                            if interrupted.load(Ordering::Relaxed) || hi - lo <= 0.05 * lo {
+                            if interrupted.load(Ordering::Relaxed)
+                                || node_gone.get()
+                                || hi - lo <= 0.05 * lo
+                            {
                                 break;
                             }
                             let mid = ((lo + hi) / 2.0).round();
@@ -449,6 +495,12 @@ pub fn run_latency(
                             }
                         }
                         good = Some(lo);
+                    }
+                    if node_gone.get() {
+                        let status = node_process.0.try_wait().ok().flatten();
+                        return finish(Err(LatencyError::NodeDiedDuringRun(
+                            status.map_or_else(|| "unknown".into(), |s| s.to_string()),
+                        )));
                     }
                     max_rate = good;
                 }
@@ -476,4 +528,49 @@ pub fn run_latency(
         node_rss_end_kib: rss_end,
         node_exit_code: exit,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(rate_hz: f64, achieved_hz: f64) -> LatencyRun {
+        LatencyRun {
+            rate_hz,
+            sent: 20000,
+            received: 20000,
+            dropped: 0,
+            median_ms: 0.71,
+            p99_ms: 0.93,
+            max_ms: 2.1,
+            achieved_hz,
+        }
+    }
+
+    #[test]
+    fn a_run_line_reads_as_the_issue_asks_and_says_a_missed_rate() {
+        assert_eq!(
+            run(800.0, 799.0).line(),
+            "    800 Hz: median 0.71 ms, p99 0.93 ms, max 2.10 ms, 0 dropped of 20000"
+        );
+        assert_eq!(
+            run(100000.0, 56584.2).line(),
+            " 100000 Hz (reached 56584 Hz): median 0.71 ms, p99 0.93 ms, max 2.10 ms, 0 dropped of 20000"
+        );
+    }
+
+    #[test]
+    fn this_process_is_running_and_a_missing_one_has_exited() {
+        assert!(!process_exited(std::process::id()));
+        // Beyond any pid_max (2^22).
+        assert!(process_exited(u32::MAX - 1));
+        // A child that has exited but is not waited for yet (a zombie).
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let t = Instant::now();
+        while !process_exited(child.id()) && t.elapsed() < Duration::from_secs(10) {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert!(process_exited(child.id()));
+        child.wait().unwrap();
+    }
 }

@@ -28,7 +28,10 @@ enum Command {
     Bench(BenchArgs),
     /// The ROS 2 people detector node (LaserScan in; PersonDetectionList,
     /// MarkerArray and PoseArray out).
-    #[command(long_about = NODE_HELP)]
+    #[command(
+        long_about = NODE_HELP,
+        after_help = "Parameters and their defaults: frog-ros node --help"
+    )]
     Node(NodeArgs),
     /// The detector over every scan of a rosbag2 (MCAP) bag: a new MCAP
     /// with the scans and the three output topics, and/or the benchmark .npz.
@@ -63,7 +66,8 @@ Parameters (-p name:=value):
   laser_x, laser_y, laser_yaw  the laser's pose in output_frame (0; FROG: laser_x 0.22)
   queue_size       scans waiting at most; beyond, the oldest is dropped (16)
   max_scan_age     seconds a scan may wait while a newer one waits; beyond, it is
-                   dropped (0.1; 0: no age bound; the newest scan always runs)
+                   dropped (0.1; 0: no age bound; else 0.001 to 3600; the newest
+                   scan always runs)
   stats_period     seconds between latency log lines (10; 0: none)
 
 Environment: ROS_DOMAIN_ID (0), ROS_LOCALHOST_ONLY (1: loopback only).
@@ -232,8 +236,10 @@ fn main() {
         (false, 1) => "info",
         _ => "debug",
     };
+    // rustdds warns about every large sample it fragments: its own log
+    // only from errors up unless RUST_LOG asks for more.
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(format!("{level},rustdds=error")));
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -586,7 +592,7 @@ fn latency(args: LatencyArgs, quiet: bool) -> i32 {
                 println!("{}", serde_json::to_string(&report).expect("plain data"));
             } else {
                 for run in &report.runs {
-                    println!("{:>7.0} Hz: {}", run.rate_hz, run.summary());
+                    println!("{}", run.line());
                 }
                 if let Some(max) = report.max_rate_hz {
                     println!("highest rate with no drops: {max:.0} Hz");

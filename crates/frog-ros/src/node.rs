@@ -116,7 +116,7 @@ impl NodeConfig {
             match p.double(name)? {
                 Some(v) if !(v > 0.0) => Err(ParamError::Type {
                     name: name.into(),
-                    value: v.to_string(),
+                    value: crate::params::show_number(v),
                     expected: "a positive number",
                 }),
                 v => Ok(v),
@@ -126,7 +126,7 @@ impl NodeConfig {
             Some(v) if v < 0.0 => {
                 return Err(ParamError::Type {
                     name: "scan_near".into(),
-                    value: v.to_string(),
+                    value: crate::params::show_number(v),
                     expected: "a distance >= 0",
                 })
             }
@@ -136,7 +136,7 @@ impl NodeConfig {
             Some(v) if !(0.0..=1.0).contains(&v) => {
                 return Err(ParamError::Type {
                     name: "score_threshold".into(),
-                    value: v.to_string(),
+                    value: crate::params::show_number(v),
                     expected: "a probability in [0, 1]",
                 })
             }
@@ -203,7 +203,11 @@ impl NodeConfig {
                 as usize,
             output_frame,
             queue_size: p
-                .integer("queue_size", 1..=1000, "1 to 1000 scans")?
+                .integer(
+                    "queue_size",
+                    1..=1000,
+                    "a whole number of scans from 1 to 1000",
+                )?
                 .unwrap_or(DEFAULT_QUEUE_SIZE as i64) as usize,
             max_scan_age: match p.double("max_scan_age")? {
                 // Under a millisecond would drop every waiting scan but the
@@ -211,11 +215,7 @@ impl NodeConfig {
                 Some(v) if !(v == 0.0 || (0.001..=3600.0).contains(&v)) => {
                     return Err(ParamError::Type {
                         name: "max_scan_age".into(),
-                        value: if v.abs() >= 1e6 {
-                            format!("{v:e}")
-                        } else {
-                            v.to_string()
-                        },
+                        value: crate::params::show_number(v),
                         expected: "0 (no age bound) or seconds from 0.001 to 3600",
                     })
                 }
@@ -225,7 +225,7 @@ impl NodeConfig {
                 Some(v) if v < 0.0 => {
                     return Err(ParamError::Type {
                         name: "stats_period".into(),
-                        value: v.to_string(),
+                        value: crate::params::show_number(v),
                         expected: "seconds >= 0",
                     })
                 }

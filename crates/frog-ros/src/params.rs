@@ -43,6 +43,17 @@ impl ParamValue {
         Self::String(unquoted.to_string())
     }
 
+    /// The value as given on a command line (`1000.0`, `"nan"`, `true`),
+    /// numbers far from 1 with an exponent (no 300-digit decimals).
+    pub fn shown(&self) -> String {
+        match self {
+            Self::Bool(b) => b.to_string(),
+            Self::Integer(i) => i.to_string(),
+            Self::Double(d) => show_number(*d),
+            Self::String(t) => format!("{t:?}"),
+        }
+    }
+
     fn type_name(&self) -> &'static str {
         match self {
             Self::Bool(_) => "bool",
@@ -50,6 +61,16 @@ impl ParamValue {
             Self::Double(_) => "double",
             Self::String(_) => "string",
         }
+    }
+}
+
+/// `v` for a message: with an exponent when far from 1 (`1e300`, `1e-300`),
+/// as a double reads (`1000.0`) otherwise.
+pub fn show_number(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v:?}")
     }
 }
 
@@ -387,7 +408,7 @@ impl<'a> Params<'a> {
     fn type_error(name: &str, v: &ParamValue, expected: &'static str) -> ParamError {
         ParamError::Type {
             name: name.to_string(),
-            value: format!("{v:?} ({})", v.type_name()),
+            value: format!("{} (a {})", v.shown(), v.type_name()),
             expected,
         }
     }

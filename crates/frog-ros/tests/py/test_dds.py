@@ -154,3 +154,25 @@ def test_latency_times_every_scan_through_a_running_node(frog_ros):
     bad = subprocess.run(["unshare", "--net", "sh", "-c", NETNS + " ".join(_quote(a) for a in refused)],
                          capture_output=True, text=True, timeout=120, env=env)
     assert bad.returncode != 0 and "queue_size" in bad.stdout + bad.stderr, (bad.stdout, bad.stderr)
+
+
+def test_latency_fails_when_the_node_dies_mid_run(frog_ros):
+    """A node that dies during the run is an error (exit 1, said so), not
+    thousands of "dropped" scans with exit 0; the run stops early."""
+    import os
+    import time
+
+    run = [frog_ros, "latency", "--scans", "20000", "--rate", "800"]
+    # The node is the latency process's child, named by its remap.
+    # (The bracket keeps the pattern from matching this shell's own command line.)
+    cmd = NETNS + "(sleep 8; pkill -f '__node:=frog_latency_nod[e]') & " + " ".join(_quote(a) for a in run)
+    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "ORT_DYLIB_PATH": os.environ.get("ORT_DYLIB_PATH", ""), "RUST_LOG": "error"}
+    started = time.monotonic()
+    p = subprocess.run(["unshare", "--net", "sh", "-c", cmd], capture_output=True, text=True, timeout=120, env=env)
+    took = time.monotonic() - started
+    out = p.stdout + p.stderr
+    assert p.returncode == 1, out
+    assert "the node exited" in out and "panicked" not in out, out
+    assert "dropped of 20000" not in out, out
+    # 20,000 scans at 800 Hz take 25 s: the run stopped when the node died.
+    assert took < 22.0, (took, out)
