@@ -997,6 +997,13 @@ fn output_names_that_are_not_utf8_are_usage_errors() {
     };
     let odd = |name: &[u8]| d.join(OsStr::from_bytes(name));
     let ppn = model("tiny-ppn.onnx");
+    let replay = vec![
+        OsStr::new("replay"),
+        bag.as_os_str(),
+        OsStr::new("--model"),
+        OsStr::new(&ppn),
+        OsStr::new("--out"),
+    ];
     let cases: Vec<(Vec<&OsStr>, &[u8])> = vec![
         (
             vec![OsStr::new("bag2h5"), bag.as_os_str(), OsStr::new("--out")],
@@ -1006,26 +1013,9 @@ fn output_names_that_are_not_utf8_are_usage_errors() {
             vec![OsStr::new("h52bag"), OsStr::new(&data), OsStr::new("--out")],
             b"h\xff.mcap",
         ),
-        (
-            vec![
-                OsStr::new("replay"),
-                bag.as_os_str(),
-                OsStr::new("--model"),
-                OsStr::new(&ppn),
-                OsStr::new("--out"),
-            ],
-            b"o\xff.mcap",
-        ),
-        (
-            vec![
-                OsStr::new("replay"),
-                bag.as_os_str(),
-                OsStr::new("--model"),
-                OsStr::new(&ppn),
-                OsStr::new("--out"),
-            ],
-            b"dir\xff",
-        ),
+        // A bare bag and a bag directory.
+        (replay.clone(), b"o\xff.mcap"),
+        (replay, b"dir\xff"),
     ];
     for (mut args, name) in cases {
         let out_path = odd(name);
