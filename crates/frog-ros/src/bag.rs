@@ -54,7 +54,7 @@ pub enum BagError {
     #[error("--out {out}: the folder {dir} does not exist")]
     OutputFolder { out: PathBuf, dir: PathBuf },
     /// The output's name or what is already there rules it out (a usage
-    /// error, found before anything is read or written).
+    /// error; the tools check it before any work, [`BagWriter::check_output`]).
     #[error("--out {path}: cannot write a bag there: {reason}")]
     OutputName { path: PathBuf, reason: String },
 }
@@ -958,8 +958,11 @@ pub struct BagWriter {
 }
 
 impl BagWriter {
-    /// Starts a bag at `out` (bare `.mcap` or a directory, [`BagLayout::for_path`]).
-    pub fn create(out: &Path) -> Result<Self, BagError> {
+    /// Whether a bag can be written at `out`: its folder exists, its name
+    /// is UTF-8 (and a directory's has no control characters), and nothing
+    /// is in the way that a bag may not replace. Called by the tools before
+    /// any work, and by [`Self::create`]; returns the bag's file name.
+    pub fn check_output(out: &Path) -> Result<String, BagError> {
         let layout = BagLayout::for_path(out);
         let err = |reason: String| BagError::OutputName {
             path: out.to_path_buf(),
@@ -1004,6 +1007,17 @@ impl BagWriter {
         if layout == BagLayout::Bare && out.is_dir() {
             return Err(err("it is a directory".into()));
         }
+        Ok(name)
+    }
+
+    /// Starts a bag at `out` (bare `.mcap` or a directory, [`BagLayout::for_path`]).
+    pub fn create(out: &Path) -> Result<Self, BagError> {
+        let layout = BagLayout::for_path(out);
+        let name = Self::check_output(out)?;
+        let parent = out
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
         let staging = parent.join(frog_eval::io::staging_name(std::ffi::OsStr::new(&name)));
         let cleanup = |reason: String| {
             let _ = std::fs::remove_file(&staging);

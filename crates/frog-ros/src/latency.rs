@@ -106,18 +106,22 @@ const WARMUP_SEC: i32 = 1;
 /// run is never credited to the next.
 const MEASURE_SEC: i32 = 1000;
 
-/// Whether process `pid` (a child) has exited: gone, or a zombie not yet
-/// waited for. Read from `/proc`, so the playing loop can stop early
-/// without holding the child's handle.
-fn process_exited(pid: u32) -> bool {
-    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        // `pid (comm) S ...`: the state follows the last ')'.
-        Ok(stat) => stat
-            .rsplit_once(')')
-            .and_then(|(_, rest)| rest.trim_start().chars().next())
-            .is_none_or(|state| matches!(state, 'Z' | 'X')),
-        Err(_) => true,
+/// Whether this process's child `pid` has exited (a zombie not yet waited
+/// for, or already reaped), asked of the kernel without reaping it
+/// (`waitid` with `WNOWAIT`), so the playing loop can stop early while the
+/// child's handle stays where it is. A pid that is not a child of this
+/// process counts as exited (there is nothing to wait for).
+fn child_exited(pid: u32) -> bool {
+    // SAFETY: `info` is a plain C struct the call fills; zeroed first, as
+    // WNOHANG leaves it untouched when the child is still running.
+    let mut info: libc::siginfo_t = unsafe { std::mem::zeroed() };
+    let flags = libc::WEXITED | libc::WNOHANG | libc::WNOWAIT;
+    let rc = unsafe { libc::waitid(libc::P_PID, pid as libc::id_t, &mut info, flags) };
+    if rc != 0 {
+        return std::io::Error::last_os_error().raw_os_error() == Some(libc::ECHILD);
     }
+    // SAFETY: filled (or left zero) by the successful call above.
+    unsafe { info.si_pid() != 0 }
 }
 
 fn rss_kib(pid: u32) -> Option<u64> {
@@ -384,7 +388,7 @@ pub fn run_latency(
                     if interrupted.load(Ordering::Relaxed) {
                         break;
                     }
-                    if k % 256 == 255 && process_exited(node_pid) {
+                    if k % 256 == 255 && child_exited(node_pid) {
                         // Told apart from drops after the run.
                         break;
                     }
@@ -437,8 +441,14 @@ pub fn run_latency(
                 Some(rate) => {
                     progress(&format!("playing {} scans at {rate} Hz", request.scans));
                     runs.push(play(rate, request.scans));
-                    if let Ok(Some(status)) = node_process.0.try_wait() {
-                        return finish(Err(LatencyError::NodeDiedDuringRun(status.to_string())));
+                    // Interrupted (Ctrl-C reaches the node too): the runs so
+                    // far, not a dead node.
+                    if !interrupted.load(Ordering::Relaxed) {
+                        if let Ok(Some(status)) = node_process.0.try_wait() {
+                            return finish(Err(LatencyError::NodeDiedDuringRun(
+                                status.to_string(),
+                            )));
+                        }
                     }
                 }
                 None => {
@@ -453,7 +463,7 @@ pub fn run_latency(
                         }
                         progress(&format!("trying {rate:.0} Hz"));
                         let run = play(rate, trial(rate));
-                        if process_exited(node_pid) {
+                        if !interrupted.load(Ordering::Relaxed) && child_exited(node_pid) {
                             node_gone.set(true);
                             return false;
                         }
@@ -560,17 +570,22 @@ mod tests {
     }
 
     #[test]
-    fn this_process_is_running_and_a_missing_one_has_exited() {
-        assert!(!process_exited(std::process::id()));
-        // Beyond any pid_max (2^22).
-        assert!(process_exited(u32::MAX - 1));
-        // A child that has exited but is not waited for yet (a zombie).
-        let mut child = std::process::Command::new("true").spawn().unwrap();
+    fn a_child_is_running_until_it_exits_and_is_not_reaped_by_asking() {
+        let mut child = std::process::Command::new("sleep")
+            .arg("30")
+            .spawn()
+            .unwrap();
+        assert!(!child_exited(child.id()));
+        child.kill().unwrap();
         let t = Instant::now();
-        while !process_exited(child.id()) && t.elapsed() < Duration::from_secs(10) {
+        while !child_exited(child.id()) && t.elapsed() < Duration::from_secs(10) {
             std::thread::sleep(Duration::from_millis(10));
         }
-        assert!(process_exited(child.id()));
-        child.wait().unwrap();
+        assert!(child_exited(child.id()));
+        // Asking did not reap it: its status is still there to wait for.
+        assert!(child.try_wait().unwrap().is_some());
+        // Reaped, or never a child: nothing to wait for.
+        assert!(child_exited(child.id()));
+        assert!(child_exited(std::process::id()));
     }
 }

@@ -27,11 +27,8 @@ enum Command {
     /// with ratios against baselines measured in the same run.
     Bench(BenchArgs),
     /// The ROS 2 people detector node (LaserScan in; PersonDetectionList,
-    /// MarkerArray and PoseArray out).
-    #[command(
-        long_about = NODE_HELP,
-        after_help = "Parameters and their defaults: frog-ros node --help"
-    )]
+    /// MarkerArray and PoseArray out; --help lists its parameters).
+    #[command(long_about = NODE_HELP)]
     Node(NodeArgs),
     /// The detector over every scan of a rosbag2 (MCAP) bag: a new MCAP
     /// with the scans and the three output topics, and/or the benchmark .npz.

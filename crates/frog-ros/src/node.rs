@@ -473,14 +473,17 @@ impl<T> ScanQueue<T> {
 }
 
 /// Scans a publisher sent that never reached the node: gaps in each
-/// publisher's sequence numbers (DDS numbers every sample a writer sends),
-/// lost in transport (best effort) or overwritten in the DDS reader's
-/// history before the node took them. Without it, those losses would be
-/// invisible: the queue counts only what reached it.
+/// publisher's sequence numbers (DDS numbers the samples a writer sends 1,
+/// 2, 3, ...), lost in transport (best effort) or overwritten in DDS
+/// before the node took them. Without it, those losses would be invisible:
+/// the queue counts only what reached it. A sample that arrives late (after
+/// a later one) fills the gap it left; samples taken but undecodable are
+/// counted elsewhere (skipped), so they are taken off the next gap.
 #[derive(Debug, Default)]
 pub struct SequenceGaps<K> {
     last: HashMap<K, i64>,
     missed: u64,
+    undecodable: u64,
 }
 
 impl<K: std::hash::Hash + Eq> SequenceGaps<K> {
@@ -488,19 +491,31 @@ impl<K: std::hash::Hash + Eq> SequenceGaps<K> {
     /// all and starts again: a gap is then missed, never invented).
     const MAX_PUBLISHERS: usize = 256;
 
-    /// Notes sample `sequence` of `publisher`; returns the samples missed
-    /// since that publisher's previous one (none for a first sample, or
-    /// a sequence number that went back: a restarted writer).
-    pub fn note(&mut self, publisher: K, sequence: i64) -> u64 {
+    /// Notes sample `sequence` of `publisher`.
+    pub fn note(&mut self, publisher: K, sequence: i64) {
         if self.last.len() >= Self::MAX_PUBLISHERS && !self.last.contains_key(&publisher) {
             self.last.clear();
         }
-        let gap = match self.last.insert(publisher, sequence) {
-            Some(previous) if sequence > previous => (sequence - previous - 1) as u64,
-            _ => 0,
-        };
-        self.missed += gap;
-        gap
+        let undecodable = std::mem::take(&mut self.undecodable);
+        match self.last.get_mut(&publisher) {
+            None => {
+                self.last.insert(publisher, sequence);
+            }
+            Some(last) if sequence > *last => {
+                let gap = (sequence - *last - 1) as u64;
+                self.missed += gap.saturating_sub(undecodable);
+                *last = sequence;
+            }
+            // Late: it was counted as missed when the later one came.
+            Some(last) if sequence < *last => self.missed = self.missed.saturating_sub(1),
+            Some(_) => {}
+        }
+    }
+
+    /// Notes a sample taken but not decodable (its number unknown): the
+    /// next gap is one smaller.
+    pub fn note_undecodable(&mut self) {
+        self.undecodable += 1;
     }
 
     /// Samples missed so far.
@@ -646,9 +661,10 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
         QosProfile::subscription_default()
     }
     .history(History::KeepLast {
-        // Deep enough that a receiving task held up for a few scans loses
-        // none (what it loses is counted as missed), capped: each sample
-        // held there may be a huge scan.
+        // The depth readers announce: that of the queue, within 4..16. What
+        // rustdds holds is not bounded by it (its topic cache keeps up to
+        // 64 samples, a resource limit ros2-client gives no way to lower);
+        // what never reaches the node is counted as missed.
         depth: config.queue_size.clamp(4, 16),
     });
     let out_qos = QosProfile::publisher_default().history(History::KeepLast { depth: 10 });
@@ -771,6 +787,11 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
                         }
                         if ok {
                             published.fetch_add(1, Ordering::Relaxed);
+                        } else {
+                            // Counted, so that every scan received is
+                            // published, dropped or skipped.
+                            skipped.fetch_add(1, Ordering::Relaxed);
+                            skips.report("publish failed", &"a detection message could not be published (DDS)");
                         }
                         if period > 0.0 && latencies.len() < 1_000_000 {
                             latencies.push(received_at.elapsed().as_secs_f64() * 1e3);
@@ -809,10 +830,8 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
                 match item {
                     Ok((mut scan, info)) => {
                         received.fetch_add(1, Ordering::Relaxed);
-                        let gap = gaps.note(info.publisher_gid(), info.sequence_number());
-                        if gap > 0 {
-                            missed.fetch_add(gap, Ordering::Relaxed);
-                        }
+                        gaps.note(info.publisher_gid(), info.sequence_number());
+                        missed.store(gaps.missed(), Ordering::Relaxed);
                         // Bounded in bytes too (with the queue's beam
                         // budget): a queue of huge scans would hold gigabytes.
                         if scan.ranges.len() > frog_core::resample::MAX_SCAN_BEAMS {
@@ -827,7 +846,10 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
                         queue.push(scan, Instant::now(), beams);
                     }
                     Err(e) => {
+                        // Received too: received = published + dropped + skipped.
+                        received.fetch_add(1, Ordering::Relaxed);
                         skipped.fetch_add(1, Ordering::Relaxed);
+                        gaps.note_undecodable();
                         undecodable.report("undecodable message", &format!("{e:?}"));
                     }
                 }
@@ -1028,11 +1050,12 @@ mod tests {
 
     #[test]
     fn age_counts_from_arrival_to_the_pop_not_to_the_push() {
-        // Both fresh when pushed; the first goes stale while waiting.
+        // Both fresh when pushed (a check at push would drop nothing); the
+        // older goes stale while both wait.
         let q = ScanQueue::with_limits(8, Some(Duration::from_millis(20)), usize::MAX);
         q.push(1, Instant::now(), 1);
-        std::thread::sleep(Duration::from_millis(40));
         q.push(2, Instant::now(), 1);
+        std::thread::sleep(Duration::from_millis(40));
         assert_eq!(q.pop().map(|(i, _)| i), Some(2));
         assert_eq!(q.dropped(), 1);
     }
@@ -1069,22 +1092,35 @@ mod tests {
     #[test]
     fn sequence_gaps_count_samples_never_received() {
         let mut g = SequenceGaps::default();
-        assert_eq!(g.note('a', 1), 0);
-        assert_eq!(g.note('a', 2), 0);
-        assert_eq!(g.note('a', 5), 2);
+        g.note('a', 1);
+        g.note('a', 2);
+        g.note('a', 5);
+        assert_eq!(g.missed(), 2);
         // Another publisher has its own numbers.
-        assert_eq!(g.note('b', 100), 0);
-        assert_eq!(g.note('b', 101), 0);
-        // A restarted writer (numbers going back) is no gap.
-        assert_eq!(g.note('a', 1), 0);
-        assert_eq!(g.note('a', 3), 1);
-        assert_eq!(g.missed(), 3);
+        g.note('b', 100);
+        g.note('b', 101);
+        assert_eq!(g.missed(), 2);
+        // A late sample fills its gap; a repeat changes nothing.
+        g.note('a', 4);
+        g.note('a', 5);
+        assert_eq!(g.missed(), 1);
+        g.note('a', 6);
+        assert_eq!(g.missed(), 1);
+        // Reordered, nothing lost: 7, 9, 8, 10.
+        for s in [7, 9, 8, 10] {
+            g.note('a', s);
+        }
+        assert_eq!(g.missed(), 1);
+        // An undecodable sample (taken, counted as skipped) is no gap.
+        g.note_undecodable();
+        g.note('a', 12);
+        assert_eq!(g.missed(), 1);
         // Past the publisher cap, all are forgotten: gaps missed, none invented.
         let mut g = SequenceGaps::default();
         for k in 0..300 {
             g.note(k, 10);
         }
-        assert_eq!(g.note(0, 11), 0);
+        g.note(0, 11);
         assert_eq!(g.missed(), 0);
     }
 

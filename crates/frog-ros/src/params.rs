@@ -56,10 +56,10 @@ impl ParamValue {
 
     fn type_name(&self) -> &'static str {
         match self {
-            Self::Bool(_) => "bool",
-            Self::Integer(_) => "integer",
-            Self::Double(_) => "double",
-            Self::String(_) => "string",
+            Self::Bool(_) => "a bool",
+            Self::Integer(_) => "an integer",
+            Self::Double(_) => "a double",
+            Self::String(_) => "a string",
         }
     }
 }
@@ -408,7 +408,7 @@ impl<'a> Params<'a> {
     fn type_error(name: &str, v: &ParamValue, expected: &'static str) -> ParamError {
         ParamError::Type {
             name: name.to_string(),
-            value: format!("{} (a {})", v.shown(), v.type_name()),
+            value: format!("{} ({})", v.shown(), v.type_name()),
             expected,
         }
     }

@@ -233,6 +233,10 @@ pub fn run_replay(
             });
         }
     }
+    if let Some(out) = &request.out {
+        // Before the model is loaded and any scan read.
+        BagWriter::check_output(out)?;
+    }
     if let Some(npz) = &request.npz {
         if let Some(dir) = frog_eval::io::missing_output_folder(npz) {
             return Err(ToolError::Usage(format!(
@@ -531,6 +535,8 @@ pub fn run_h52bag(
         )));
     }
     refuse_overwriting_input("--out", out, dataset)?;
+    // Before the dataset is read.
+    BagWriter::check_output(out)?;
     let data = read_dataset_arrays(dataset)?;
     let w = data.num_beams;
     let geometry = match recorded_geometry(dataset, w)? {

@@ -82,14 +82,11 @@ pub fn written_at(path: &Path) -> Option<PathBuf> {
 
 /// Whether an HDF5 file can be written at `path`: the HDF5 library (through
 /// the `hdf5` crate) opens only UTF-8 paths, the temporary file beside the
-/// output included, so an output whose path (links followed, made
-/// absolute) is in another encoding is refused before any work.
+/// output included, which is named from the path links lead to; so such a
+/// path in another encoding is refused before any work. (A relative path
+/// is opened as given: a working directory of any name is fine.)
 pub fn hdf5_path_is_utf8(path: &Path) -> bool {
-    let target = follow_links(path);
-    std::path::absolute(&target)
-        .unwrap_or(target)
-        .to_str()
-        .is_some()
+    follow_links(path).to_str().is_some()
 }
 
 /// The message for an HDF5 output `flag path` that [`hdf5_path_is_utf8`]

@@ -160,19 +160,38 @@ def test_latency_fails_when_the_node_dies_mid_run(frog_ros):
     """A node that dies during the run is an error (exit 1, said so), not
     thousands of "dropped" scans with exit 0; the run stops early."""
     import os
+    import signal
     import time
 
     run = [frog_ros, "latency", "--scans", "20000", "--rate", "800"]
-    # The node is the latency process's child, named by its remap.
-    # (The bracket keeps the pattern from matching this shell's own command line.)
-    cmd = NETNS + "(sleep 8; pkill -f '__node:=frog_latency_nod[e]') & " + " ".join(_quote(a) for a in run)
-    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "ORT_DYLIB_PATH": os.environ.get("ORT_DYLIB_PATH", ""), "RUST_LOG": "error"}
-    started = time.monotonic()
-    p = subprocess.run(["unshare", "--net", "sh", "-c", cmd], capture_output=True, text=True, timeout=120, env=env)
-    took = time.monotonic() - started
-    out = p.stdout + p.stderr
+    # `unshare` and `sh` exec the latency process in place: its pid is the
+    # Popen's, and the node is its child.
+    cmd = NETNS + "exec " + " ".join(_quote(a) for a in run)
+    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "RUST_LOG": "error"}
+    env.update({k: v for k, v in os.environ.items() if k in ("ORT_DYLIB_PATH", "HOME")})
+    p = subprocess.Popen(["unshare", "--net", "sh", "-c", cmd], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=env)
+    try:
+        seen = []
+        deadline = time.monotonic() + 120
+        for line in p.stderr:
+            seen.append(line)
+            if "playing 20000 scans" in line or time.monotonic() > deadline:
+                break
+        assert any("playing 20000 scans" in l for l in seen), "".join(seen)
+        time.sleep(2.0)  # well inside the 25 s run
+        children = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
+        assert len(children) == 1, children
+        os.kill(int(children[0]), signal.SIGKILL)
+        killed = time.monotonic()
+        rest_out, rest_err = p.communicate(timeout=60)
+        took = time.monotonic() - killed
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    out = "".join(seen) + rest_out + rest_err
     assert p.returncode == 1, out
-    assert "the node exited" in out and "panicked" not in out, out
-    assert "dropped of 20000" not in out, out
-    # 20,000 scans at 800 Hz take 25 s: the run stopped when the node died.
-    assert took < 22.0, (took, out)
+    assert "the node exited during the run" in out and "panicked" not in out, out
+    # The rest of the 25 s run was not played to a dead node.
+    assert took < 10.0, (took, out)
