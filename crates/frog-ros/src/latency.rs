@@ -79,6 +79,8 @@ pub struct LatencyReport {
     pub node_rss_start_kib: Option<u64>,
     pub node_rss_end_kib: Option<u64>,
     pub node_exit_code: Option<i32>,
+    /// Stopped by Ctrl-C: the runs so far (the last one as far as it went).
+    pub interrupted: bool,
 }
 
 /// Why the test could not run.
@@ -92,6 +94,10 @@ pub enum LatencyError {
         "the node exited during the run ({0}): its scans would count as dropped; run `frog-ros node` by hand to see why"
     )]
     NodeDiedDuringRun(String),
+    #[error(
+        "the node answered none of the {0} scans of a run: it is stopped or hung, or its DDS stopped (rustdds does not survive SIGSTOP/SIGCONT); restart it"
+    )]
+    NodeSilent(usize),
     #[error("no detections came back within {0} s: is DDS blocked (multicast on loopback)?")]
     NoAnswer(u64),
     #[error("DDS: {0}")]
@@ -188,7 +194,8 @@ pub fn run_latency(
     if let Some(r) = request.rate {
         if !(r.is_finite() && (1.0..=100_000.0).contains(&r)) {
             return Err(LatencyError::Usage(format!(
-                "--rate {r}: expected 1 to 100000 scans per second, or max"
+                "--rate {}: expected 1 to 100000 scans per second, or max",
+                crate::params::show_number(r)
             )));
         }
     }
@@ -222,7 +229,19 @@ pub fn run_latency(
         args.push(p);
     }
     args.extend(["-r".into(), "__node:=frog_latency_node".into()]);
-    let child = Command::new(&request.node_exe)
+    let mut command = Command::new(&request.node_exe);
+    // The node goes when this process goes, however (a second Ctrl-C, a
+    // SIGKILL): never an orphan holding its DDS participant.
+    // SAFETY: prctl is async-signal-safe; nothing else runs in the child
+    // before exec.
+    unsafe {
+        use std::os::unix::process::CommandExt;
+        command.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            Ok(())
+        });
+    }
+    let child = command
         .args(&args)
         .env("ROS_DOMAIN_ID", domain.to_string())
         .env("ROS_LOCALHOST_ONLY", if localhost_only { "1" } else { "0" })
@@ -376,6 +395,8 @@ pub fn run_latency(
                 let period = Duration::from_secs_f64(1.0 / rate);
                 let mut sent_at = vec![0u64; count];
                 let t0 = Instant::now();
+                let mut sent = 0;
+                let mut checked = t0;
                 for (k, slot) in sent_at.iter_mut().enumerate() {
                     let due = t0 + period * k as u32;
                     let now = Instant::now();
@@ -385,14 +406,21 @@ pub fn run_latency(
                     let msg = make_scan(k, MEASURE_SEC + run);
                     *slot = epoch.elapsed().as_nanos() as u64;
                     let _ = publisher.publish(msg);
+                    sent = k + 1;
                     if interrupted.load(Ordering::Relaxed) {
                         break;
                     }
-                    if k % 256 == 255 && child_exited(node_pid) {
-                        // Told apart from drops after the run.
-                        break;
+                    // Twice a second whatever the rate (a syscall).
+                    if checked.elapsed() > Duration::from_millis(500) {
+                        checked = Instant::now();
+                        if child_exited(node_pid) {
+                            // Told apart from drops after the run.
+                            break;
+                        }
                     }
                 }
+                // An interrupted run is what was sent, not what was meant.
+                let count = sent;
                 let send_seconds = t0.elapsed().as_secs_f64();
                 // Stragglers: until all answered or a second of silence.
                 let mut last_count = 0;
@@ -435,6 +463,9 @@ pub fn run_latency(
                     achieved_hz: count as f64 / send_seconds.max(1e-9),
                 }
             };
+            // A node that answers nothing (stopped, hung, its DDS gone) is
+            // not a measurement: its scans would read as drops.
+            let silent = |run: &LatencyRun| run.sent > 0 && run.received == 0;
 
             let mut max_rate = None;
             match request.rate {
@@ -448,6 +479,9 @@ pub fn run_latency(
                             return finish(Err(LatencyError::NodeDiedDuringRun(
                                 status.to_string(),
                             )));
+                        }
+                        if runs.last().is_some_and(silent) {
+                            return finish(Err(LatencyError::NodeSilent(request.scans)));
                         }
                     }
                 }
@@ -463,8 +497,11 @@ pub fn run_latency(
                         }
                         progress(&format!("trying {rate:.0} Hz"));
                         let run = play(rate, trial(rate));
-                        if !interrupted.load(Ordering::Relaxed) && child_exited(node_pid) {
+                        if !interrupted.load(Ordering::Relaxed)
+                            && (child_exited(node_pid) || silent(&run))
+                        {
                             node_gone.set(true);
+                            runs.push(run);
                             return false;
                         }
                         let ok = run.dropped == 0 && run.achieved_hz >= 0.97 * rate;
@@ -507,10 +544,10 @@ pub fn run_latency(
                         good = Some(lo);
                     }
                     if node_gone.get() {
-                        let status = node_process.0.try_wait().ok().flatten();
-                        return finish(Err(LatencyError::NodeDiedDuringRun(
-                            status.map_or_else(|| "unknown".into(), |s| s.to_string()),
-                        )));
+                        return finish(Err(match node_process.0.try_wait() {
+                            Ok(Some(status)) => LatencyError::NodeDiedDuringRun(status.to_string()),
+                            _ => LatencyError::NodeSilent(runs.last().map_or(0, |r| r.sent)),
+                        }));
                     }
                     max_rate = good;
                 }
@@ -524,6 +561,14 @@ pub fn run_latency(
     );
     let (max_rate, _) = result?;
     let rss_end = rss_kib(node_pid);
+    let was_interrupted = interrupted.load(Ordering::Relaxed);
+    if !was_interrupted {
+        // Gone before it was asked to stop: after the last run, but the
+        // measurement is not to be trusted.
+        if let Ok(Some(status)) = node_process.0.try_wait() {
+            return Err(LatencyError::NodeDiedDuringRun(status.to_string()));
+        }
+    }
     let exit = node_process.stop();
     drop(subscription);
     drop(publisher);
@@ -537,6 +582,7 @@ pub fn run_latency(
         node_rss_start_kib: rss_start,
         node_rss_end_kib: rss_end,
         node_exit_code: exit,
+        interrupted: was_interrupted,
     })
 }
 

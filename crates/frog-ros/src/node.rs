@@ -315,7 +315,7 @@ pub enum NodeError {
     Param(#[from] ParamError),
     #[error(transparent)]
     Detect(#[from] DetectError),
-    #[error("{name} = {given}: model {model} was trained with {name} {trained} (its input normalisation); leave {name} unset or use a model trained for it")]
+    #[error("{name} = {}: model {model} was trained with {name} {trained} (its input normalisation); leave {name} unset or use a model trained for it", crate::params::show_number(*given))]
     Normalisation {
         name: &'static str,
         given: f64,

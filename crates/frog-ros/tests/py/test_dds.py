@@ -195,3 +195,41 @@ def test_latency_fails_when_the_node_dies_mid_run(frog_ros):
     assert "the node exited during the run" in out and "panicked" not in out, out
     # The rest of the 25 s run was not played to a dead node.
     assert took < 10.0, (took, out)
+
+
+def test_the_node_answers_again_after_a_stop_and_resume(frog_ros):
+    """SIGSTOP then SIGCONT (Ctrl-Z and fg, a debugger, a paused
+    container) ends rustdds's network loops (epoll_wait returns EINTR):
+    the node restarts itself in place and answers again within the run."""
+    import json
+    import os
+    import signal
+    import time
+
+    run = [frog_ros, "latency", "--scans", "6000", "--rate", "200", "--json"]
+    cmd = NETNS + "exec " + " ".join(_quote(a) for a in run)
+    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "RUST_LOG": "error"}
+    env.update({k: v for k, v in os.environ.items() if k in ("ORT_DYLIB_PATH", "HOME")})
+    p = subprocess.Popen(["unshare", "--net", "sh", "-c", cmd], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=env)
+    try:
+        seen = []
+        for line in p.stderr:
+            seen.append(line)
+            if "playing 6000 scans" in line:
+                break
+        assert any("playing 6000 scans" in l for l in seen), "".join(seen)
+        time.sleep(3.0)  # the run takes 30 s
+        (node,) = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
+        os.kill(int(node), signal.SIGSTOP)
+        time.sleep(0.3)
+        os.kill(int(node), signal.SIGCONT)
+        out, err = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 0, "".join(seen) + err
+    (r,) = json.loads([l for l in out.splitlines() if l.startswith("{")][-1])["runs"]
+    # Deaf after the resume, it would answer only the first ~3 s (~600).
+    assert r["received"] >= 0.8 * r["sent"], r
