@@ -160,6 +160,7 @@ impl NodeProcess {
             }
             std::thread::sleep(Duration::from_millis(20));
         }
+        tracing::warn!("the node did not stop within 10 s of SIGINT (stopped or hung?): killed");
         let _ = self.0.kill();
         self.0.wait().ok().and_then(|s| s.code())
     }
