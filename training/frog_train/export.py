@@ -150,10 +150,12 @@ def _remove(path: Path) -> None:
         pass
 
 
-def load_onnx_model(path: str | Path):
+def load_onnx_model(path: str | Path, report: bool = True):
     """The network of an fp32 ONNX file of ``frog_train export`` (kind,
     geometry and input features from its metadata, weights from its
-    tensors, checked against its own outputs), its config and metadata."""
+    tensors, checked against its own outputs), its config and metadata;
+    ``report`` prints where the weights came from (``fit --init-lfe`` says
+    it itself, once, not on every rank)."""
     import onnx
 
     from .fit import load_initial_weights
@@ -190,7 +192,9 @@ def load_onnx_model(path: str | Path):
     config = FitConfig(model=meta["kind"], input_features=input_features, channels=channels, init=str(path),
                        **_validation_scenes(path, meta))
     model = build_model(config, geometry)
-    print(load_initial_weights(model, config, geometry, path, context="export"), flush=True)
+    loaded = load_initial_weights(model, config, geometry, path, context="export")
+    if report:
+        print(loaded, flush=True)
     model.eval()
     return model, config, geometry, meta
 

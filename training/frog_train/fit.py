@@ -601,7 +601,7 @@ def load_lfe_weights(model: torch.nn.Module, geometry, path: str | Path) -> str:
         raise SystemExit(f"{label}: {'a directory, expected a file' if path.is_dir() else 'no such file'}")
     try:
         if path.suffix.lower() == ".onnx":
-            source, _, source_geometry, _ = load_onnx_model(path)
+            source, _, source_geometry, _ = load_onnx_model(path, report=False)
         else:
             source, _, source_geometry, _ = load_checkpoint(path)
     except SystemExit as e:

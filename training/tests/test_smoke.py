@@ -986,7 +986,7 @@ def test_auxiliary_beam_labels_train_lfe_ppn_and_never_reach_the_graph(monkeypat
         fit(FitConfig(out=str(tmp_path / "peaks"), model="lfe-peaks", epochs=1, segmentation_weight=0.5, **small))
 
 
-def test_init_lfe_starts_lfe_ppn_from_another_models_encoder(tmp_path):
+def test_init_lfe_starts_lfe_ppn_from_another_models_encoder(tmp_path, capsys):
     """``fit --init-lfe``: the LFE's tensors come from the other model
     (widened to a second input feature with zero weights), the head stays
     fresh; refused with --init, for other channels or another sensor."""
@@ -1010,7 +1010,10 @@ def test_init_lfe_starts_lfe_ppn_from_another_models_encoder(tmp_path):
         torch.manual_seed(0)
         net = build_model(config, geometry)
         fresh = {k: v.clone() for k, v in net.state_dict().items()}
+        capsys.readouterr()
         assert "LFE from" in load_lfe_weights(net, geometry, path)
+        # Said once by fit (rank 0), not by the loader on every rank.
+        assert "weights from" not in capsys.readouterr().out
         got = net.state_dict()
         for k, v in got.items():
             if not k.startswith("lfe."):
