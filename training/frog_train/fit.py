@@ -407,22 +407,34 @@ def _widened(name: str, source: torch.Tensor, target: torch.Tensor) -> torch.Ten
     return source
 
 
-def _refuse_narrowing(label: str, source, target) -> None:
+def _kind(model: torch.nn.Module) -> str:
+    """The model kind's name (``lfe-peaks`` or ``lfe-ppn``)."""
+    net = model.module if isinstance(model, DistributedDataParallel) else model
+    return "lfe-peaks" if isinstance(net, LfePeaks) else "lfe-ppn"
+
+
+def _refuse_narrowing(label: str, source, target, kind: str = "lfe-ppn") -> None:
     """A model trained with more input features than this run's network
-    takes: say which option to add (rather than a shape list)."""
+    takes: say which option to add (rather than a shape list), or, for a
+    kind that takes one feature only, that it cannot start from it."""
     if source is None or target is None or len(source.shape) != 3 or len(target.shape) != 3:
         return
     if source.shape[1] > target.shape[1]:
+        if source.shape[1] == 2 and kind != "lfe-ppn":
+            raise SystemExit(
+                f"{label}: trained with --input-features 2, which only LFE-PPN takes; "
+                f"an {kind} run starts from a one-feature model"
+            )
         if source.shape[1] == 2:
             raise SystemExit(f"{label}: trained with --input-features 2: add --input-features 2")
         raise SystemExit(f"{label}: its first layer takes {source.shape[1]} inputs; frog_train models take 1 or 2")
 
 
-def _matched(label: str, source: dict, own: dict) -> tuple[dict, list[str], list[str]]:
+def _matched(label: str, source: dict, own: dict, kind: str = "lfe-ppn") -> tuple[dict, list[str], list[str]]:
     """The ``source`` tensors that fit this network's (``own``), the input
     layer widened (``_widened``); also the names ``source`` lacks and those
     it has in another shape."""
-    _refuse_narrowing(label, source.get(_INPUT_LAYER[1]), own.get(_INPUT_LAYER[1]))
+    _refuse_narrowing(label, source.get(_INPUT_LAYER[1]), own.get(_INPUT_LAYER[1]), kind)
     loaded, absent, shapes = {}, [], []
     for name, value in own.items():
         if name not in source:
@@ -441,7 +453,7 @@ def _load_fitting(model: torch.nn.Module, label: str, source: dict, own: dict, w
     tensors, or a part of them; the input layer widened); refuses, saying
     ``what``, when some of ``own`` (but ``ignored``) are missing or shaped
     otherwise, or any value is not finite. Returns how many were loaded."""
-    weights, absent, shapes = _matched(label, source, own)
+    weights, absent, shapes = _matched(label, source, own, _kind(model))
     absent = [n for n in absent if n not in ignored]
     if absent or shapes:
         raise SystemExit(
@@ -521,7 +533,7 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
         n: v.squeeze(2) if v.dim() == 4 and v.shape[2] == 1 and n in own and own[n].dim() == 3 else v
         for n, v in tensors.items()
     }
-    loaded, absent, shapes = _matched(label, tensors, own)
+    loaded, absent, shapes = _matched(label, tensors, own, _kind(model))
     # The file has no batch counters; what else it lacks was folded or is missing.
     missing = [n for n in absent + shapes if not n.endswith("num_batches_tracked") and n not in training_only]
     folded = {n for n, p in model.named_parameters() if n in missing and p.numel() == 1}

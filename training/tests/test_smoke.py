@@ -1035,6 +1035,8 @@ def test_init_lfe_starts_lfe_ppn_from_another_models_encoder(tmp_path, capsys):
         ({"channels": (8, 16, 32)}, "other --channels"),
         ({"geometry": "720,270,0.2,10"}, "another sensor"),
         ({"init_lfe": str(tmp_path / "none.onnx")}, "no such file"),
+        # The two-feature LFE-PPN just trained, into LFE-Peaks (one feature only).
+        ({"model": "lfe-peaks", "input_features": 1, "init_lfe": str(tmp_path / "ppn.onnx")}, "which only LFE-PPN takes"),
     ]:
         with pytest.raises(SystemExit, match=why):
             fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "refused"), **changes}))
