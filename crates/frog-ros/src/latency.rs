@@ -95,7 +95,7 @@ pub enum LatencyError {
     )]
     NodeDiedDuringRun(String),
     #[error(
-        "the node answered none of the {0} scans of a run: it is stopped or hung, or its DDS stopped (rustdds does not survive SIGSTOP/SIGCONT); restart it"
+        "the node answered none of the {0} scans of a run: it is stopped or hung (or this test's own DDS is)"
     )]
     NodeSilent(usize),
     #[error("no detections came back within {0} s: is DDS blocked (multicast on loopback)?")]
@@ -104,6 +104,8 @@ pub enum LatencyError {
     Dds(String),
     #[error("{0}")]
     Usage(String),
+    #[error("interrupted before any run")]
+    Interrupted,
 }
 
 const PREFIX: &str = "/frog_latency";
@@ -237,8 +239,13 @@ pub fn run_latency(
     // before exec.
     unsafe {
         use std::os::unix::process::CommandExt;
-        command.pre_exec(|| {
+        let parent = libc::getpid();
+        command.pre_exec(move || {
             libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            // Gone before the line above: the signal will never come.
+            if libc::getppid() != parent {
+                libc::_exit(1);
+            }
             Ok(())
         });
     }
@@ -367,7 +374,7 @@ pub fn run_latency(
             let mut i = 0;
             while warm_answers.load(Ordering::Relaxed) < 20 {
                 if interrupted.load(Ordering::Relaxed) {
-                    return finish(Err(LatencyError::Usage("interrupted".into())));
+                    return finish(Err(LatencyError::Interrupted));
                 }
                 if let Ok(Some(status)) = node_process.0.try_wait() {
                     return finish(Err(LatencyError::NodeDied(status.to_string())));
@@ -505,7 +512,11 @@ pub fn run_latency(
                             runs.push(run);
                             return false;
                         }
-                        let ok = run.dropped == 0 && run.achieved_hz >= 0.97 * rate;
+                        // A trial cut short by Ctrl-C (which reaches the node
+                        // too) says nothing of the rate: reported, not used.
+                        let ok = !interrupted.load(Ordering::Relaxed)
+                            && run.dropped == 0
+                            && run.achieved_hz >= 0.97 * rate;
                         runs.push(run);
                         std::thread::sleep(Duration::from_millis(300));
                         ok
@@ -550,7 +561,8 @@ pub fn run_latency(
                             _ => LatencyError::NodeSilent(runs.last().map_or(0, |r| r.sent)),
                         }));
                     }
-                    max_rate = good;
+                    // Interrupted: no rate was shown to be the highest.
+                    max_rate = good.filter(|_| !interrupted.load(Ordering::Relaxed));
                 }
             }
             let code = finish(Ok((max_rate, None)));

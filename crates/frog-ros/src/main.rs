@@ -388,46 +388,6 @@ fn spinner(quiet: bool, template: &str) -> ProgressBar {
     bar
 }
 
-/// Set by SIGCONT: the process was stopped (Ctrl-Z, a debugger, a paused
-/// container) and resumed.
-static RESUMED: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_sigcont(_: libc::c_int) {
-    RESUMED.store(true, Ordering::SeqCst);
-}
-
-/// A stop and resume leaves rustdds deaf for good: its network threads
-/// wait in `epoll_wait`, which returns EINTR after SIGSTOP/SIGCONT (never
-/// restarted, signal(7)), and rustdds ends its event loops on that error.
-/// The node would keep running and publish nothing. So on SIGCONT the node
-/// starts again in place: the same process (pid, arguments, environment),
-/// a fresh DDS participant, after a warning with this run's counts gone.
-fn restart_in_place_when_resumed() {
-    // SAFETY: the handler only stores to an atomic (async-signal-safe).
-    unsafe {
-        libc::signal(libc::SIGCONT, on_sigcont as *const () as libc::sighandler_t);
-    }
-    std::thread::spawn(|| loop {
-        std::thread::sleep(std::time::Duration::from_millis(50));
-        if RESUMED.load(Ordering::SeqCst) && !SHUTDOWN.load(Ordering::SeqCst) {
-            tracing::warn!(
-                "resumed after a stop (SIGCONT): DDS (rustdds) does not survive one; restarting the node in place"
-            );
-            use std::os::unix::process::CommandExt;
-            let mut args = std::env::args_os();
-            let arg0 = args.next().unwrap_or_else(|| "frog-ros".into());
-            // `exec` returns only on failure: then the node is deaf, so it
-            // stops rather than pretend (a supervisor can restart it).
-            let e = std::process::Command::new("/proc/self/exe")
-                .arg0(arg0)
-                .args(args)
-                .exec();
-            eprintln!("frog-ros: error: cannot restart after a stop ({e}); exiting");
-            unsafe { libc::_exit(1) };
-        }
-    });
-}
-
 fn node(args: NodeArgs) -> i32 {
     use frog_ros::node::{run_node, NodeConfig};
     use frog_ros::params::RosArgs;
@@ -449,7 +409,6 @@ fn node(args: NodeArgs) -> i32 {
             return 2;
         }
     };
-    restart_in_place_when_resumed();
     match run_node(&config, SHUTDOWN.clone()) {
         Ok(s) => {
             tracing::info!(
@@ -654,6 +613,7 @@ fn latency(args: LatencyArgs, quiet: bool) -> i32 {
             report_error(&e);
             match e {
                 frog_ros::latency::LatencyError::Usage(_) => 2,
+                frog_ros::latency::LatencyError::Interrupted => 130,
                 _ => 1,
             }
         }

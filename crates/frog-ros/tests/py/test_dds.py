@@ -233,3 +233,40 @@ def test_the_node_answers_again_after_a_stop_and_resume(frog_ros):
     (r,) = json.loads([l for l in out.splitlines() if l.startswith("{")][-1])["runs"]
     # Deaf after the resume, it would answer only the first ~3 s (~600).
     assert r["received"] >= 0.8 * r["sent"], r
+
+
+def test_latency_interrupted_reports_the_runs_so_far_and_exits_130(frog_ros):
+    """Ctrl-C mid-run: the run as far as it was sent (not 20,000 scans of
+    which most "dropped"), said to be interrupted, exit 130; the node is
+    stopped with it."""
+    import os
+    import re
+    import signal
+    import time
+
+    run = [frog_ros, "latency", "--scans", "20000", "--rate", "800"]
+    cmd = NETNS + "exec " + " ".join(_quote(a) for a in run)
+    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "RUST_LOG": "error"}
+    env.update({k: v for k, v in os.environ.items() if k in ("ORT_DYLIB_PATH", "HOME")})
+    p = subprocess.Popen(["unshare", "--net", "sh", "-c", cmd], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=env)
+    try:
+        seen = []
+        for line in p.stderr:
+            seen.append(line)
+            if "playing 20000 scans" in line:
+                break
+        time.sleep(3.0)
+        (node,) = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
+        os.kill(p.pid, signal.SIGINT)
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 130, "".join(seen) + out + err
+    assert "interrupted" in err, err
+    (sent,) = re.findall(r"dropped of (\d+)", out)
+    assert 0 < int(sent) < 20000, out
+    # The node was stopped with the test (not left running).
+    assert not os.path.exists(f"/proc/{node}") or open(f"/proc/{node}/stat").read().split()[2] == "Z"
