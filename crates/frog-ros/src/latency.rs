@@ -185,7 +185,9 @@ fn test_scans(geometry: &frog_core::ScanGeometry, count: usize) -> Vec<Vec<f32>>
     scans
 }
 
-/// Runs the test.
+/// Runs the test. The node it starts gets SIGTERM when the thread that
+/// called this ends (PR_SET_PDEATHSIG follows the spawning thread), so
+/// call it from a thread that outlives the test (the binary: its main one).
 pub fn run_latency(
     request: &LatencyRequest,
     interrupted: Arc<AtomicBool>,
@@ -393,6 +395,9 @@ pub fn run_latency(
                 std::thread::sleep(Duration::from_millis(5));
             }
             std::thread::sleep(Duration::from_millis(300));
+            if interrupted.load(Ordering::Relaxed) {
+                return finish(Err(LatencyError::Interrupted));
+            }
             rss_start = rss_kib(node_pid);
 
             let play = |rate: f64, count: usize| -> LatencyRun {

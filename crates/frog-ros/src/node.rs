@@ -4,7 +4,8 @@
 //! them in a bounded queue ([`ScanQueue`]: when full, the oldest scan is
 //! dropped and counted, so the node never queues without bound; a scan
 //! that waited longer than `max_scan_age` with a newer one behind it is
-//! dropped too, so a deep queue never makes detections stale); one
+//! dropped too, so a deep queue does not make detections many scans old:
+//! at most about `max_scan_age` behind the scan's arrival); one
 //! inference thread takes the scans in arrival order, runs the
 //! [`LaserScanDetector`] (any scanner: geometry from each message) and
 //! publishes `PersonDetectionList`, `MarkerArray` and (unless disabled)
@@ -478,7 +479,9 @@ impl<T> ScanQueue<T> {
 /// before the node took them. Without it, those losses would be invisible:
 /// the queue counts only what reached it. A sample that arrives late (after
 /// a later one) fills the gap it left; samples taken but undecodable are
-/// counted elsewhere (skipped), so they are taken off the next gap.
+/// counted elsewhere (skipped), so they are taken off the next gaps. Exact
+/// for a few publishers; past [`Self::MAX_PUBLISHERS`] the table starts
+/// again, and a late sample just after that may count one gap too many.
 #[derive(Debug, Default)]
 pub struct SequenceGaps<K> {
     last: HashMap<K, i64>,
@@ -496,14 +499,17 @@ impl<K: std::hash::Hash + Eq> SequenceGaps<K> {
         if self.last.len() >= Self::MAX_PUBLISHERS && !self.last.contains_key(&publisher) {
             self.last.clear();
         }
-        let undecodable = std::mem::take(&mut self.undecodable);
         match self.last.get_mut(&publisher) {
             None => {
                 self.last.insert(publisher, sequence);
             }
             Some(last) if sequence > *last => {
+                // Undecodable samples carry no publisher: they fill the
+                // next gaps, whoever's.
                 let gap = (sequence - *last - 1) as u64;
-                self.missed += gap.saturating_sub(undecodable);
+                let filled = gap.min(self.undecodable);
+                self.undecodable -= filled;
+                self.missed += gap - filled;
                 *last = sequence;
             }
             // Late: it was counted as missed when the later one came.
@@ -780,18 +786,24 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
                 match result {
                     Ok(dets) => {
                         let out = build_outputs(&scan.header, &dets, &config.output_frame, radius);
-                        let mut ok = people_pub.publish(out.people).is_ok();
-                        ok &= marker_pub.publish(out.markers).is_ok();
+                        // Published when its detections went out; a failed
+                        // marker or pose message is logged, not a loss of
+                        // the scan.
+                        let people_ok = people_pub.publish(out.people).is_ok();
+                        let mut extras_ok = marker_pub.publish(out.markers).is_ok();
                         if let Some(p) = &pose_pub {
-                            ok &= p.publish(out.poses).is_ok();
+                            extras_ok &= p.publish(out.poses).is_ok();
                         }
-                        if ok {
+                        if people_ok {
                             published.fetch_add(1, Ordering::Relaxed);
                         } else {
                             // Counted, so that every scan received is
                             // published, dropped or skipped.
                             skipped.fetch_add(1, Ordering::Relaxed);
-                            skips.report("publish failed", &"a detection message could not be published (DDS)");
+                            skips.report("publish failed", &"a PersonDetectionList could not be published (DDS)");
+                        }
+                        if !extras_ok {
+                            skips.report("marker or pose publish failed", &"a MarkerArray or PoseArray could not be published (DDS)");
                         }
                         if period > 0.0 && latencies.len() < 1_000_000 {
                             latencies.push(received_at.elapsed().as_secs_f64() * 1e3);
@@ -1027,10 +1039,13 @@ mod tests {
         // dropped it would wait for more; none come).
         q.push(5, old, 1);
         let lone = std::thread::scope(|scope| {
-            let popped = scope.spawn(|| q.pop());
-            std::thread::sleep(Duration::from_millis(100));
+            let (sent, got) = std::sync::mpsc::channel();
+            let queue = &q;
+            scope.spawn(move || sent.send(queue.pop()).unwrap());
+            // Closed only if the pop waits (the bug): it then gives None.
+            let lone = got.recv_timeout(Duration::from_secs(10)).ok();
             q.close();
-            popped.join().unwrap()
+            lone.unwrap_or_else(|| got.recv().unwrap())
         });
         assert_eq!(lone, Some((5, old)));
         // Without an age bound nothing is dropped for age.
@@ -1111,10 +1126,14 @@ mod tests {
             g.note('a', s);
         }
         assert_eq!(g.missed(), 1);
-        // An undecodable sample (taken, counted as skipped) is no gap.
+        // An undecodable sample (taken, counted as skipped) is no gap,
+        // whichever publisher's gap it fills, however late.
         g.note_undecodable();
+        g.note('b', 102);
         g.note('a', 12);
         assert_eq!(g.missed(), 1);
+        g.note('a', 15);
+        assert_eq!(g.missed(), 3);
         // Past the publisher cap, all are forgotten: gaps missed, none invented.
         let mut g = SequenceGaps::default();
         for k in 0..300 {

@@ -39,13 +39,14 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-def in_netns(args: list, timeout: float) -> subprocess.CompletedProcess:
+def in_netns(args: list, timeout: float, extra_env: dict | None = None) -> subprocess.CompletedProcess:
     """Runs `args` inside a fresh loopback-only network namespace."""
     cmd = NETNS + " ".join(_quote(a) for a in args) + " && ip -br addr"
     env = {"CYCLONEDDS_URI": CYCLONE, "PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "ROS_DISTRO": "jazzy"}
     import os
 
     env.update({k: v for k, v in os.environ.items() if k in ("ORT_DYLIB_PATH", "VIRTUAL_ENV", "FROG_MODELS", "HOME")})
+    env.update(extra_env or {})
     p = subprocess.run(["unshare", "--net", "sh", "-c", cmd], capture_output=True, text=True, env=env, timeout=timeout)
     if p.returncode != 0:
         pytest.fail(f"netns run exited {p.returncode}:\n{p.stdout}\n{p.stderr}")
@@ -133,8 +134,17 @@ def test_latency_times_every_scan_through_a_running_node(frog_ros):
     reads as the issue asks, `--json` carries the same run, and
     `--node-param` reaches the node."""
     p = in_netns([frog_ros, "latency", "--scans", "300", "--rate", "100", "--json", "--node-param", "queue_size:=8"],
-                 timeout=120)
+                 timeout=120, extra_env={"RUST_LOG": "info,rustdds=error"})
     report = json.loads([l for l in p.stdout.splitlines() if l.startswith("{")][-1])
+    # The node's own counts (its shutdown line): every scan it received is
+    # published, dropped or skipped; none lost on loopback.
+    import re as _re
+
+    (counts,) = _re.findall(r"shut down: (\d+) scans received, (\d+) published, (\d+) dropped, (\d+) skipped, (\d+) missed",
+                            p.stderr)
+    received, published, dropped, skipped, missed = map(int, counts)
+    assert received == published + dropped + skipped and received >= 300, counts
+    assert missed == 0, counts
     (r,) = report["runs"]
     assert r["rate_hz"] == 100.0 and r["sent"] == 300 and r["received"] + r["dropped"] == 300
     assert r["received"] >= 290, r  # 100 Hz is far below what the node sustains
@@ -198,15 +208,16 @@ def test_latency_fails_when_the_node_dies_mid_run(frog_ros):
 
 
 def test_the_node_answers_again_after_a_stop_and_resume(frog_ros):
-    """SIGSTOP then SIGCONT (Ctrl-Z and fg, a debugger, a paused
-    container) ends rustdds's network loops (epoll_wait returns EINTR):
-    the node restarts itself in place and answers again within the run."""
+    """SIGSTOP then SIGCONT (Ctrl-Z and fg) makes epoll_wait return EINTR,
+    which ended rustdds 0.15.1's network loops for good: with the
+    vendored patch (vendor/README.md) the node answers again within the
+    run."""
     import json
     import os
     import signal
     import time
 
-    run = [frog_ros, "latency", "--scans", "6000", "--rate", "200", "--json"]
+    run = [frog_ros, "latency", "--scans", "3000", "--rate", "100", "--json"]
     cmd = NETNS + "exec " + " ".join(_quote(a) for a in run)
     env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "RUST_LOG": "error"}
     env.update({k: v for k, v in os.environ.items() if k in ("ORT_DYLIB_PATH", "HOME")})
@@ -216,9 +227,9 @@ def test_the_node_answers_again_after_a_stop_and_resume(frog_ros):
         seen = []
         for line in p.stderr:
             seen.append(line)
-            if "playing 6000 scans" in line:
+            if "playing 3000 scans" in line:
                 break
-        assert any("playing 6000 scans" in l for l in seen), "".join(seen)
+        assert any("playing 3000 scans" in l for l in seen), "".join(seen)
         time.sleep(3.0)  # the run takes 30 s
         (node,) = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
         os.kill(int(node), signal.SIGSTOP)
@@ -231,7 +242,7 @@ def test_the_node_answers_again_after_a_stop_and_resume(frog_ros):
             p.wait()
     assert p.returncode == 0, "".join(seen) + err
     (r,) = json.loads([l for l in out.splitlines() if l.startswith("{")][-1])["runs"]
-    # Deaf after the resume, it would answer only the first ~3 s (~600).
+    # Deaf after the resume, it would answer only the first ~3 s (~300).
     assert r["received"] >= 0.8 * r["sent"], r
 
 
