@@ -502,7 +502,7 @@ pub fn run_latency(
                     // Bracket the highest rate without drops (up by half from
                     // 400 Hz while nothing drops, else down by half), then bisect.
                     let trial =
-                        |rate: f64| (rate * 4.0).max(500.0).min(request.scans as f64) as usize;
+                        |rate: f64| (rate * 10.0).max(500.0).min(request.scans as f64) as usize;
                     let node_gone = std::cell::Cell::new(false);
                     let mut try_rate = |rate: f64, runs: &mut Vec<LatencyRun>| -> bool {
                         if node_gone.get() {

@@ -757,6 +757,8 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
     let spinner = node.spinner().map_err(|e| dds(&e))?;
     executor.spawn(spinner.spin()).detach();
 
+    // Borrowed by the worker (subscription counts); dropped in order below.
+    let node_ref = &node;
     let worker_result = std::thread::scope(|scope| -> Result<(), NodeError> {
         let worker = scope.spawn(|| {
             let mut skips = RateLimitedLog::new(Duration::from_secs(60));
@@ -790,9 +792,18 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
                         // marker or pose message is logged, not a loss of
                         // the scan.
                         let people_ok = people_pub.publish(out.people).is_ok();
-                        let mut extras_ok = marker_pub.publish(out.markers).is_ok();
+                        // Markers and poses only for someone listening (as
+                        // rclcpp nodes check get_subscription_count): their
+                        // serialisation and send are most of the publishing
+                        // time, and RViz or a tracker is often not there.
+                        let mut extras_ok = true;
+                        if marker_pub.get_subscription_count(node_ref) > 0 {
+                            extras_ok &= marker_pub.publish(out.markers).is_ok();
+                        }
                         if let Some(p) = &pose_pub {
-                            extras_ok &= p.publish(out.poses).is_ok();
+                            if p.get_subscription_count(node_ref) > 0 {
+                                extras_ok &= p.publish(out.poses).is_ok();
+                            }
                         }
                         if people_ok {
                             published.fetch_add(1, Ordering::Relaxed);
