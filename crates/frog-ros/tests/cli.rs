@@ -20,7 +20,7 @@ fn model(name: &str) -> String {
 /// "unable to lock file" (seen under load).
 static HDF5_OR_SPAWN: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-fn frog_ros(args: &[&str], env: &[(&str, &str)]) -> Output {
+fn frog_ros<S: AsRef<std::ffi::OsStr>>(args: &[S], env: &[(&str, &str)]) -> Output {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_frog-ros"));
     cmd.args(args);
     for (k, v) in env {
@@ -983,18 +983,6 @@ fn output_names_that_are_not_utf8_are_usage_errors() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let (data, bag) = dataset_and_bag(d, 20);
-    let run = |args: &[&OsStr]| {
-        let mut cmd = Command::new(env!("CARGO_BIN_EXE_frog-ros"));
-        cmd.args(args)
-            .stdin(std::process::Stdio::null())
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped());
-        let child = {
-            let _guard = HDF5_OR_SPAWN.lock().unwrap_or_else(|e| e.into_inner());
-            cmd.spawn().expect("binary runs")
-        };
-        child.wait_with_output().expect("binary runs")
-    };
     let odd = |name: &[u8]| d.join(OsStr::from_bytes(name));
     let ppn = model("tiny-ppn.onnx");
     let replay = vec![
@@ -1020,7 +1008,7 @@ fn output_names_that_are_not_utf8_are_usage_errors() {
     for (mut args, name) in cases {
         let out_path = odd(name);
         args.push(out_path.as_os_str());
-        let out = run(&args);
+        let out = frog_ros(&args, &[]);
         assert_usage_error(&out, &["--out", "not UTF-8"]);
         assert!(!out_path.exists(), "{out_path:?} written");
     }

@@ -166,6 +166,47 @@ def test_latency_times_every_scan_through_a_running_node(frog_ros):
     assert bad.returncode != 0 and "queue_size" in bad.stdout + bad.stderr, (bad.stdout, bad.stderr)
 
 
+class _PlayingLatency:
+    """`frog-ros latency ARGS` in its own loopback-only namespace, started
+    and read until it plays its measured run (`unshare` and `sh` exec it in
+    place: its pid is the Popen's, and the node is its only child)."""
+
+    def __init__(self, frog_ros, scans: int, rate: int, *extra: str):
+        import os
+
+        run = [frog_ros, "latency", "--scans", str(scans), "--rate", str(rate), *extra]
+        env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "RUST_LOG": "error"}
+        env.update({k: v for k, v in os.environ.items() if k in ("ORT_DYLIB_PATH", "HOME")})
+        self.p = subprocess.Popen(["unshare", "--net", "sh", "-c", NETNS + "exec " + " ".join(_quote(a) for a in run)],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        self.seen = []
+        for line in self.p.stderr:
+            self.seen.append(line)
+            if f"playing {scans} scans" in line:
+                break
+        else:
+            self.close()
+            pytest.fail("latency never started playing:\n" + "".join(self.seen))
+
+    def node(self) -> int:
+        children = subprocess.run(["pgrep", "-P", str(self.p.pid)], capture_output=True, text=True).stdout.split()
+        assert len(children) == 1, children
+        return int(children[0])
+
+    def finish(self, timeout: float) -> tuple[int, str, str]:
+        """Exit code, stdout and all of stderr."""
+        try:
+            out, err = self.p.communicate(timeout=timeout)
+        finally:
+            self.close()
+        return self.p.returncode, out, "".join(self.seen) + err
+
+    def close(self):
+        if self.p.poll() is None:
+            self.p.kill()
+            self.p.wait()
+
+
 def test_latency_fails_when_the_node_dies_mid_run(frog_ros):
     """A node that dies during the run is an error (exit 1, said so), not
     thousands of "dropped" scans with exit 0; the run stops early."""
@@ -173,38 +214,16 @@ def test_latency_fails_when_the_node_dies_mid_run(frog_ros):
     import signal
     import time
 
-    run = [frog_ros, "latency", "--scans", "20000", "--rate", "800"]
-    # `unshare` and `sh` exec the latency process in place: its pid is the
-    # Popen's, and the node is its child.
-    cmd = NETNS + "exec " + " ".join(_quote(a) for a in run)
-    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "RUST_LOG": "error"}
-    env.update({k: v for k, v in os.environ.items() if k in ("ORT_DYLIB_PATH", "HOME")})
-    p = subprocess.Popen(["unshare", "--net", "sh", "-c", cmd], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, env=env)
-    try:
-        seen = []
-        deadline = time.monotonic() + 120
-        for line in p.stderr:
-            seen.append(line)
-            if "playing 20000 scans" in line or time.monotonic() > deadline:
-                break
-        assert any("playing 20000 scans" in l for l in seen), "".join(seen)
-        time.sleep(2.0)  # well inside the 25 s run
-        children = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
-        assert len(children) == 1, children
-        os.kill(int(children[0]), signal.SIGKILL)
-        killed = time.monotonic()
-        rest_out, rest_err = p.communicate(timeout=60)
-        took = time.monotonic() - killed
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
-    out = "".join(seen) + rest_out + rest_err
-    assert p.returncode == 1, out
-    assert "the node exited during the run" in out and "panicked" not in out, out
+    run = _PlayingLatency(frog_ros, 20000, 800)
+    time.sleep(2.0)  # well inside the 25 s run
+    os.kill(run.node(), signal.SIGKILL)
+    killed = time.monotonic()
+    code, out, err = run.finish(timeout=60)
+    took = time.monotonic() - killed
+    assert code == 1, out + err
+    assert "the node exited during the run" in err and "panicked" not in err, err
     # The rest of the 25 s run was not played to a dead node.
-    assert took < 10.0, (took, out)
+    assert took < 10.0, (took, err)
 
 
 def test_the_node_answers_again_after_a_stop_and_resume(frog_ros):
@@ -217,30 +236,14 @@ def test_the_node_answers_again_after_a_stop_and_resume(frog_ros):
     import signal
     import time
 
-    run = [frog_ros, "latency", "--scans", "3000", "--rate", "100", "--json"]
-    cmd = NETNS + "exec " + " ".join(_quote(a) for a in run)
-    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "RUST_LOG": "error"}
-    env.update({k: v for k, v in os.environ.items() if k in ("ORT_DYLIB_PATH", "HOME")})
-    p = subprocess.Popen(["unshare", "--net", "sh", "-c", cmd], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, env=env)
-    try:
-        seen = []
-        for line in p.stderr:
-            seen.append(line)
-            if "playing 3000 scans" in line:
-                break
-        assert any("playing 3000 scans" in l for l in seen), "".join(seen)
-        time.sleep(3.0)  # the run takes 30 s
-        (node,) = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
-        os.kill(int(node), signal.SIGSTOP)
-        time.sleep(0.3)
-        os.kill(int(node), signal.SIGCONT)
-        out, err = p.communicate(timeout=120)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
-    assert p.returncode == 0, "".join(seen) + err
+    run = _PlayingLatency(frog_ros, 3000, 100, "--json")
+    time.sleep(3.0)  # the run takes 30 s
+    node = run.node()
+    os.kill(node, signal.SIGSTOP)
+    time.sleep(0.3)
+    os.kill(node, signal.SIGCONT)
+    code, out, err = run.finish(timeout=120)
+    assert code == 0, err
     (r,) = json.loads([l for l in out.splitlines() if l.startswith("{")][-1])["runs"]
     # Deaf after the resume, it would answer only the first ~3 s (~300).
     assert r["received"] >= 0.8 * r["sent"], r
@@ -255,27 +258,12 @@ def test_latency_interrupted_reports_the_runs_so_far_and_exits_130(frog_ros):
     import signal
     import time
 
-    run = [frog_ros, "latency", "--scans", "20000", "--rate", "800"]
-    cmd = NETNS + "exec " + " ".join(_quote(a) for a in run)
-    env = {"PATH": "/usr/sbin:/usr/bin:/sbin:/bin", "RUST_LOG": "error"}
-    env.update({k: v for k, v in os.environ.items() if k in ("ORT_DYLIB_PATH", "HOME")})
-    p = subprocess.Popen(["unshare", "--net", "sh", "-c", cmd], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, env=env)
-    try:
-        seen = []
-        for line in p.stderr:
-            seen.append(line)
-            if "playing 20000 scans" in line:
-                break
-        time.sleep(3.0)
-        (node,) = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
-        os.kill(p.pid, signal.SIGINT)
-        out, err = p.communicate(timeout=60)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
-    assert p.returncode == 130, "".join(seen) + out + err
+    run = _PlayingLatency(frog_ros, 20000, 800)
+    time.sleep(3.0)
+    node = run.node()
+    os.kill(run.p.pid, signal.SIGINT)
+    code, out, err = run.finish(timeout=60)
+    assert code == 130, out + err
     assert "interrupted" in err, err
     (sent,) = re.findall(r"dropped of (\d+)", out)
     assert 0 < int(sent) < 20000, out
