@@ -113,36 +113,15 @@ impl NodeConfig {
         default_model: PathBuf,
     ) -> Result<Self, ParamError> {
         let p = Params::new(&args.params, PARAMETERS)?.with_raw(&args.raw);
-        let positive = |name: &str| -> Result<Option<f64>, ParamError> {
-            match p.double(name)? {
-                Some(v) if !(v > 0.0) => Err(ParamError::Type {
-                    name: name.into(),
-                    value: crate::params::show_number(v),
-                    expected: "a positive number",
-                }),
-                v => Ok(v),
-            }
-        };
-        let scan_near = match p.double("scan_near")? {
-            Some(v) if v < 0.0 => {
-                return Err(ParamError::Type {
-                    name: "scan_near".into(),
-                    value: crate::params::show_number(v),
-                    expected: "a distance >= 0",
-                })
-            }
-            v => v,
-        };
-        let score_threshold = match p.double("score_threshold")? {
-            Some(v) if !(0.0..=1.0).contains(&v) => {
-                return Err(ParamError::Type {
-                    name: "score_threshold".into(),
-                    value: crate::params::show_number(v),
-                    expected: "a probability in [0, 1]",
-                })
-            }
-            v => v.map(|v| v as f32),
-        };
+        let positive = |name: &str| p.double_in(name, |v| v > 0.0, "a positive number");
+        let scan_near = p.double_in("scan_near", |v| v >= 0.0, "a distance >= 0")?;
+        let score_threshold = p
+            .double_in(
+                "score_threshold",
+                |v| (0.0..=1.0).contains(&v),
+                "a probability in [0, 1]",
+            )?
+            .map(|v| v as f32);
         let frame = p.string("output_frame").filter(|f| !f.is_empty());
         let output_frame = OutputFrame::new(
             frame,
@@ -210,28 +189,18 @@ impl NodeConfig {
                     "a whole number of scans from 1 to 1000",
                 )?
                 .unwrap_or(DEFAULT_QUEUE_SIZE as i64) as usize,
-            max_scan_age: match p.double("max_scan_age")? {
-                // Under a millisecond would drop every waiting scan but the
-                // newest: the opposite of 0 (no bound), so refused.
-                Some(v) if !(v == 0.0 || (0.001..=3600.0).contains(&v)) => {
-                    return Err(ParamError::Type {
-                        name: "max_scan_age".into(),
-                        value: crate::params::show_number(v),
-                        expected: "0 (no age bound) or seconds from 0.001 to 3600",
-                    })
-                }
-                v => v.unwrap_or(DEFAULT_MAX_SCAN_AGE),
-            },
-            stats_period: match p.double("stats_period")? {
-                Some(v) if v < 0.0 => {
-                    return Err(ParamError::Type {
-                        name: "stats_period".into(),
-                        value: crate::params::show_number(v),
-                        expected: "seconds >= 0",
-                    })
-                }
-                v => v.unwrap_or(10.0),
-            },
+            // Under a millisecond would drop every waiting scan but the
+            // newest: the opposite of 0 (no bound), so refused.
+            max_scan_age: p
+                .double_in(
+                    "max_scan_age",
+                    |v| v == 0.0 || (0.001..=3600.0).contains(&v),
+                    "0 (no age bound) or seconds from 0.001 to 3600",
+                )?
+                .unwrap_or(DEFAULT_MAX_SCAN_AGE),
+            stats_period: p
+                .double_in("stats_period", |v| v >= 0.0, "seconds >= 0")?
+                .unwrap_or(10.0),
             node_name,
             namespace,
             remaps: args.remaps.clone(),

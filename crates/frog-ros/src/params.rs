@@ -447,6 +447,24 @@ impl<'a> Params<'a> {
         }
     }
 
+    /// A finite double for which `accept` holds, else an error saying it
+    /// was `expected` (the value shown as given, [`show_number`]).
+    pub fn double_in(
+        &self,
+        name: &str,
+        accept: impl Fn(f64) -> bool,
+        expected: &'static str,
+    ) -> Result<Option<f64>, ParamError> {
+        match self.double(name)? {
+            Some(v) if !accept(v) => Err(ParamError::Type {
+                name: name.to_string(),
+                value: show_number(v),
+                expected,
+            }),
+            v => Ok(v),
+        }
+    }
+
     /// A boolean.
     pub fn bool(&self, name: &str) -> Result<Option<bool>, ParamError> {
         match self.get(name) {
