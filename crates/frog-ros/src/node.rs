@@ -339,6 +339,15 @@ struct Queued<T> {
     weight: usize,
 }
 
+impl<T> QueueState<T> {
+    /// Takes the oldest item off, its weight given back.
+    fn take_oldest(&mut self) -> Option<Queued<T>> {
+        let q = self.items.pop_front()?;
+        self.weight -= q.weight;
+        Some(q)
+    }
+}
+
 impl<T> ScanQueue<T> {
     /// A queue holding at most `capacity` (>= 1) items, with no age or
     /// weight bound.
@@ -375,10 +384,9 @@ impl<T> ScanQueue<T> {
         let mut s = self.lock();
         let mut dropped = 0;
         while s.items.len() >= self.capacity || s.weight.saturating_add(weight) > self.max_weight {
-            let Some(old) = s.items.pop_front() else {
+            if s.take_oldest().is_none() {
                 break;
-            };
-            s.weight -= old.weight;
+            }
             dropped += 1;
         }
         s.dropped += dropped;
@@ -410,14 +418,11 @@ impl<T> ScanQueue<T> {
                         .front()
                         .is_some_and(|q| now.saturating_duration_since(q.arrived) > max_age)
                 {
-                    if let Some(old) = s.items.pop_front() {
-                        s.weight -= old.weight;
-                    }
+                    s.take_oldest();
                     s.dropped += 1;
                 }
             }
-            if let Some(q) = s.items.pop_front() {
-                s.weight -= q.weight;
+            if let Some(q) = s.take_oldest() {
                 return Some((q.item, q.arrived));
             }
             s = self.ready.wait(s).unwrap_or_else(|e| e.into_inner());
