@@ -132,6 +132,16 @@ fn child_exited(pid: u32) -> bool {
     unsafe { info.si_pid() != 0 }
 }
 
+/// Why `run` cannot stand as a measurement: the node gone (with its exit
+/// status) or silent (it answered none of the run's scans: stopped, hung,
+/// its DDS gone), whose scans would otherwise read as drops.
+fn run_failure(node: &mut NodeProcess, run: &LatencyRun) -> Option<LatencyError> {
+    if let Ok(Some(status)) = node.0.try_wait() {
+        return Some(LatencyError::NodeDiedDuringRun(status.to_string()));
+    }
+    (run.sent > 0 && run.received == 0).then_some(LatencyError::NodeSilent(run.sent))
+}
+
 fn rss_kib(pid: u32) -> Option<u64> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     status
@@ -476,26 +486,22 @@ pub fn run_latency(
                     achieved_hz: count as f64 / send_seconds.max(1e-9),
                 }
             };
-            // A node that answers nothing (stopped, hung, its DDS gone) is
-            // not a measurement: its scans would read as drops.
-            let silent = |run: &LatencyRun| run.sent > 0 && run.received == 0;
 
             let mut max_rate = None;
             match request.rate {
                 Some(rate) => {
                     progress(&format!("playing {} scans at {rate} Hz", request.scans));
-                    runs.push(play(rate, request.scans));
+                    let run = play(rate, request.scans);
                     // Interrupted (Ctrl-C reaches the node too): the runs so
                     // far, not a dead node.
-                    if !interrupted.load(Ordering::Relaxed) {
-                        if let Ok(Some(status)) = node_process.0.try_wait() {
-                            return finish(Err(LatencyError::NodeDiedDuringRun(
-                                status.to_string(),
-                            )));
-                        }
-                        if runs.last().is_some_and(silent) {
-                            return finish(Err(LatencyError::NodeSilent(request.scans)));
-                        }
+                    let failure = if interrupted.load(Ordering::Relaxed) {
+                        None
+                    } else {
+                        run_failure(&mut node_process, &run)
+                    };
+                    runs.push(run);
+                    if let Some(e) = failure {
+                        return finish(Err(e));
                     }
                 }
                 None => {
@@ -503,19 +509,19 @@ pub fn run_latency(
                     // 400 Hz while nothing drops, else down by half), then bisect.
                     let trial =
                         |rate: f64| (rate * 10.0).max(500.0).min(request.scans as f64) as usize;
-                    let node_gone = std::cell::Cell::new(false);
+                    let failure = std::cell::RefCell::new(None);
                     let mut try_rate = |rate: f64, runs: &mut Vec<LatencyRun>| -> bool {
-                        if node_gone.get() {
+                        if failure.borrow().is_some() {
                             return false;
                         }
                         progress(&format!("trying {rate:.0} Hz"));
                         let run = play(rate, trial(rate));
-                        if !interrupted.load(Ordering::Relaxed)
-                            && (child_exited(node_pid) || silent(&run))
-                        {
-                            node_gone.set(true);
-                            runs.push(run);
-                            return false;
+                        if !interrupted.load(Ordering::Relaxed) {
+                            if let Some(e) = run_failure(&mut node_process, &run) {
+                                *failure.borrow_mut() = Some(e);
+                                runs.push(run);
+                                return false;
+                            }
                         }
                         // A trial cut short by Ctrl-C (which reaches the node
                         // too) says nothing of the rate: reported, not used.
@@ -528,7 +534,7 @@ pub fn run_latency(
                     };
                     let (mut good, mut bad) = (None::<f64>, None::<f64>);
                     let mut rate = 400.0;
-                    while !interrupted.load(Ordering::Relaxed) && !node_gone.get() {
+                    while !interrupted.load(Ordering::Relaxed) && failure.borrow().is_none() {
                         if try_rate(rate, &mut runs) {
                             good = Some(rate);
                             if bad.is_some() || rate >= 100_000.0 {
@@ -546,7 +552,7 @@ pub fn run_latency(
                     if let (Some(mut lo), Some(mut hi)) = (good, bad) {
                         for _ in 0..4 {
                             if interrupted.load(Ordering::Relaxed)
-                                || node_gone.get()
+                                || failure.borrow().is_some()
                                 || hi - lo <= 0.05 * lo
                             {
                                 break;
@@ -560,11 +566,8 @@ pub fn run_latency(
                         }
                         good = Some(lo);
                     }
-                    if node_gone.get() {
-                        return finish(Err(match node_process.0.try_wait() {
-                            Ok(Some(status)) => LatencyError::NodeDiedDuringRun(status.to_string()),
-                            _ => LatencyError::NodeSilent(runs.last().map_or(0, |r| r.sent)),
-                        }));
+                    if let Some(e) = failure.take() {
+                        return finish(Err(e));
                     }
                     // Interrupted: no rate was shown to be the highest.
                     max_rate = good.filter(|_| !interrupted.load(Ordering::Relaxed));
