@@ -411,8 +411,8 @@ fn sim_command(args: &SimArgs) -> anyhow::Result<()> {
         .into());
     }
     // The output must be writable before minutes of simulation are spent.
-    if !io::hdf5_path_is_utf8(&args.out) {
-        return Err(UsageError(io::non_utf8_hdf5_message("--out", &args.out)).into());
+    if let Some(why) = io::non_utf8_hdf5_output("--out", &args.out) {
+        return Err(UsageError(why).into());
     }
     if let Some(dir) = io::missing_output_folder(&args.out) {
         return Err(UsageError(format!(
@@ -833,8 +833,8 @@ fn check_scan_count(scans: usize) -> Result<(), UsageError> {
 
 fn synth_command(args: &SynthArgs) -> anyhow::Result<()> {
     check_scan_count(args.scans)?;
-    if !io::hdf5_path_is_utf8(&args.dataset) {
-        return Err(UsageError(io::non_utf8_hdf5_message("--dataset", &args.dataset)).into());
+    if let Some(why) = io::non_utf8_hdf5_output("--dataset", &args.dataset) {
+        return Err(UsageError(why).into());
     }
     if !(0.0..=1.0).contains(&args.validation_fraction) {
         return Err(UsageError(format!(
@@ -868,12 +868,12 @@ fn synth_command(args: &SynthArgs) -> anyhow::Result<()> {
 /// `frog-eval bench`: see [`BenchArgs`].
 pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     check_scan_count(args.scans)?;
-    if let Some(dir) = args
+    if let Some(why) = args
         .workdir
         .as_deref()
-        .filter(|d| !io::hdf5_path_is_utf8(d))
+        .and_then(|d| io::non_utf8_hdf5_output("--workdir", d))
     {
-        return Err(UsageError(io::non_utf8_hdf5_message("--workdir", dir)).into());
+        return Err(UsageError(why).into());
     }
     let tmp;
     let dir = match &args.workdir {

@@ -363,10 +363,8 @@ pub fn run_bag2h5(
     out: &Path,
     mut progress: impl FnMut(usize),
 ) -> Result<usize, ToolError> {
-    if !frog_eval::io::hdf5_path_is_utf8(out) {
-        return Err(ToolError::Usage(frog_eval::io::non_utf8_hdf5_message(
-            "--out", out,
-        )));
+    if let Some(why) = frog_eval::io::non_utf8_hdf5_output("--out", out) {
+        return Err(ToolError::Usage(why));
     }
     if let Some(dir) = frog_eval::io::missing_output_folder(out) {
         return Err(ToolError::Usage(format!(

@@ -80,22 +80,19 @@ pub fn written_at(path: &Path) -> Option<PathBuf> {
     Some(dir.canonicalize().ok()?.join(name))
 }
 
-/// Whether an HDF5 file can be written at `path`: the HDF5 library (through
-/// the `hdf5` crate) opens only UTF-8 paths, the temporary file beside the
-/// output included, which is named from the path links lead to; so such a
-/// path in another encoding is refused before any work. (A relative path
-/// is opened as given: a working directory of any name is fine.)
-pub fn hdf5_path_is_utf8(path: &Path) -> bool {
-    follow_links(path).to_str().is_some()
-}
-
-/// The message for an HDF5 output `flag path` that [`hdf5_path_is_utf8`]
-/// refuses.
-pub fn non_utf8_hdf5_message(flag: &str, path: &Path) -> String {
-    format!(
-        "{flag} {}: a path that is not UTF-8; the HDF5 library writes only under UTF-8 names: rename it (or the folder)",
-        path.display()
-    )
+/// Why an HDF5 file cannot be written at `path` (given as `flag`), if it
+/// cannot: the HDF5 library (through the `hdf5` crate) opens only UTF-8
+/// paths, the temporary file beside the output included, which is named
+/// from the path links lead to; so such a path in another encoding is
+/// refused before any work. (A relative path is opened as given: a working
+/// directory of any name is fine.)
+pub fn non_utf8_hdf5_output(flag: &str, path: &Path) -> Option<String> {
+    follow_links(path).to_str().is_none().then(|| {
+        format!(
+            "{flag} {}: a path that is not UTF-8; the HDF5 library writes only under UTF-8 names: rename it (or the folder)",
+            path.display()
+        )
+    })
 }
 
 /// `path` with symbolic links followed as far as they lead (at most 40, as
