@@ -701,34 +701,47 @@ def _quantize_to(fp32: Path, out: Path, tmp: Path, Reader, geometry, config: Fit
     import onnx
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
 
-    # LFE-PPN's window gathers (convolutions with the fixed `unfold`
-    # identity kernel) carry measured ranges in metres into the head: at 8
-    # bits over 0-10 m they would be 4 cm steps, so they stay float.
-    graph = onnx.load(str(fp32)).graph
-    if loose := _computed_convolution_weights(graph):
+    proto = onnx.load(str(fp32))
+    if loose := _computed_convolution_weights(proto.graph):
         # The quantiser would calibrate such weights as activations (one
         # scale each), silently: LFE-PPN's fused head is written that way.
         raise SystemExit(
             f"{fp32}: convolutions whose weights are computed in the graph ({', '.join(loose[:4])}): quantise an "
             "unfused export (frog_train export --int8 does)"
         )
-    gathers = [n.name for n in graph.node if n.op_type == "Conv" and len(n.input) > 1 and n.input[1] == "unfold"]
-    quantize_static(
-        str(fp32), str(tmp), Reader(), quant_format=QuantFormat.QDQ,
-        activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8, per_channel=True,
-        # Only the network's convolutions (all the compute): the head's
-        # arithmetic (ranges in metres, the sigmoid, the grid) stays float,
-        # or one 8-bit scale would have to cover both probabilities and offsets.
-        op_types_to_quantize=["Conv"],
-        nodes_to_exclude=gathers,
-        # Activation ranges from the 99.99th percentile, not the extremes:
-        # with min-max a few outlying activations of the calibration scans
-        # set the 8-bit steps of every scan (the 17 Dec LFE-PPN:
-        # validation mAP 0.429 with min-max, 0.520 with the percentile;
-        # fp32 0.592).
-        calibrate_method=CalibrationMethod.Percentile,
-        extra_options={"CalibPercentile": 99.99},
-    )
+    # The batch norms (after each ReLU, so ONNX Runtime cannot fold them
+    # into a convolution) become what they are, per-channel 1x1 depthwise
+    # convolutions, which the quantiser takes: a float batch norm between
+    # two int8 convolutions made every layer dequantise, normalise,
+    # quantise and transpose to and from ONNX Runtime's int8 layout (the
+    # 20 Dec LFE-PPN: int8 1.7-2x the fp32 time per scan; with these and
+    # the network's ReLU, max pools, residual sums and feature concat
+    # quantised too, 1.3-1.45x, validation mAP 0.503 -> 0.502).
+    _batch_norms_as_convolutions(proto.graph)
+    _, excluded = _quantised_region(proto.graph)
+    staged = _temp_beside(tmp, "bn")
+    try:
+        onnx.save(proto, str(staged))
+        quantize_static(
+            str(staged), str(tmp), Reader(), quant_format=QuantFormat.QDQ,
+            activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8, per_channel=True,
+            # Only the network (convolutions and what runs between them):
+            # the head's arithmetic after the last convolutions (ranges in
+            # metres, the 1e4 mask of the attention, the sigmoid, the grid)
+            # stays float, or one 8-bit scale would have to cover both
+            # probabilities and offsets.
+            op_types_to_quantize=sorted(QUANTISED_OPS),
+            nodes_to_exclude=excluded,
+            # Activation ranges from the 99.99th percentile, not the extremes:
+            # with min-max a few outlying activations of the calibration scans
+            # set the 8-bit steps of every scan (the 17 Dec LFE-PPN:
+            # validation mAP 0.429 with min-max, 0.520 with the percentile;
+            # fp32 0.592).
+            calibrate_method=CalibrationMethod.Percentile,
+            extra_options={"CalibPercentile": 99.99},
+        )
+    finally:
+        _remove(staged)
     proto = onnx.load(str(tmp))
     fp = onnx.load(str(fp32))
     del proto.metadata_props[:]
@@ -748,6 +761,81 @@ def _quantize_to(fp32: Path, out: Path, tmp: Path, Reader, geometry, config: Fit
             entry.value = json.dumps(metrics)
     onnx.save(proto, str(tmp))
     os.replace(tmp, out)
+
+
+#: Operators the int8 copy quantises inside the network (Conv: every
+#: network convolution, the batch norms rewritten as convolutions included).
+QUANTISED_OPS = frozenset({"Conv", "Relu", "MaxPool", "Add", "Concat"})
+
+
+def _batch_norms_as_convolutions(graph) -> None:
+    """Rewrites, in place, each inference batch norm of a planar tensor
+    ``(B, C, 1, W)`` whose parameters are initializers as the convolution
+    it computes: ``x * scale + shift`` per channel, a 1x1 depthwise Conv
+    (scale and shift folded in float64, then stored as float32)."""
+    from onnx import helper, numpy_helper
+
+    init = {t.name: t for t in graph.initializer}
+    nodes = []
+    for n in graph.node:
+        if n.op_type != "BatchNormalization" or len(n.output) != 1 or not all(i in init for i in n.input[1:5]):
+            nodes.append(n)
+            continue
+        eps = next((a.f for a in n.attribute if a.name == "epsilon"), 1e-5)
+        gamma, beta, mean, var = (numpy_helper.to_array(init[i]).astype(np.float64) for i in n.input[1:5])
+        scale = gamma / np.sqrt(var + eps)
+        shift = beta - mean * scale
+        c = scale.size
+        name = n.name or n.output[0]
+        weight, bias = f"{name}.as_conv.weight", f"{name}.as_conv.bias"
+        graph.initializer.append(numpy_helper.from_array(scale.astype(np.float32).reshape(c, 1, 1, 1), weight))
+        graph.initializer.append(numpy_helper.from_array(shift.astype(np.float32), bias))
+        nodes.append(helper.make_node("Conv", [n.input[0], weight, bias], list(n.output), name=f"{name}.as_conv",
+                                      group=c, kernel_shape=[1, 1]))
+    del graph.node[:]
+    graph.node.extend(nodes)
+
+
+def _quantised_region(graph) -> tuple[set[str], list[str]]:
+    """The nodes of :data:`QUANTISED_OPS` the int8 copy quantises (those
+    between the network's first convolutions and its last: a descendant of
+    one and an ancestor of another), and the names of the others of those
+    types, for ``nodes_to_exclude``. The network's convolutions are all but
+    LFE-PPN's window gathers (the fixed ``unfold`` kernel: measured ranges
+    in metres, which 8 bits over 0-10 m would make 4 cm steps)."""
+    # The quantiser excludes nodes by name: every node gets one.
+    for k, n in enumerate(graph.node):
+        if not n.name:
+            n.name = f"{n.op_type}_{k}"
+    producer = {o: n for n in graph.node for o in n.output}
+    consumers: dict[str, list] = {}
+    for n in graph.node:
+        for i in n.input:
+            consumers.setdefault(i, []).append(n)
+    convs = [n for n in graph.node if n.op_type == "Conv" and not (len(n.input) > 1 and n.input[1] == "unfold")]
+
+    def walk(starts, step):
+        seen, todo = set(), list(starts)
+        while todo:
+            n = todo.pop()
+            for m in step(n):
+                if id(m) not in seen:
+                    seen.add(id(m))
+                    todo.append(m)
+        return seen
+
+    below = walk(convs, lambda n: [m for o in n.output for m in consumers.get(o, [])])
+    above = walk(convs, lambda n: [producer[i] for i in n.input if i in producer])
+    network = {id(n) for n in convs} | (below & above)
+    names, excluded = set(), []
+    for n in graph.node:
+        if n.op_type not in QUANTISED_OPS:
+            continue
+        if id(n) in network:
+            names.add(n.name)
+        else:
+            excluded.append(n.name)
+    return names, excluded
 
 
 def validate_onnx(path: Path, geometry, config: FitConfig) -> dict:

@@ -753,16 +753,33 @@ def test_lfe_ppn_is_written_with_its_head_fused_and_keeps_every_weight(monkeypat
     x = np.random.default_rng(1).uniform(0, 1, size=(2, 720, 1)).astype(np.float32)
     np.testing.assert_array_equal(ort.InferenceSession(str(again)).run(None, {"scan": x})[0], session.run(None, {"scan": x})[0])
     # The int8 copy: every network convolution quantised (its weight through
-    # DequantizeLinear; the window gathers stay float), nothing fused.
+    # DequantizeLinear; the window gathers stay float), nothing fused, the
+    # batch norms rewritten as the per-channel convolutions they compute.
     q = onnx.load(str(int8)).graph
     made_by = {o: n.op_type for n in q.node for o in n.output}
     convs = [n for n in q.node if n.op_type == "Conv" and n.input[1] != "unfold"]
     # The fused file: the LFE's, two gathers, the head's local depthwise and
     # pointwise, its context pointwise and one output convolution; unfused:
-    # the LFE's, the head's depthwise and pointwise, out, attend and sector.
-    assert len(convs) == ops.count("Conv") - 2 - 4 + 5
+    # the LFE's, the head's depthwise and pointwise, out, attend and sector,
+    # and ten batch norms (the LFE's nine and the head's).
+    assert len(convs) == ops.count("Conv") - 2 - 4 + 5 + 10
+    assert "BatchNormalization" not in [n.op_type for n in q.node]
     assert all(made_by.get(n.input[1]) == "DequantizeLinear" for n in convs)
     assert not any("fused_buffers" in name for n in q.node for name in n.input)
+    # Quantised between the network's convolutions: the ReLUs gone into
+    # their convolutions' 8-bit ranges (zero at the bottom), the max pools,
+    # residual sums and feature concat reading dequantised tensors; the
+    # head's arithmetic after the output convolutions stays float: the
+    # attention's masked sum, the sigmoid, the grid.
+    assert "Relu" not in [n.op_type for n in q.node]
+    network = [n for n in q.node if n.op_type == "MaxPool"] + [n for n in q.node if n.name in ("node_add", "node_add_1", "node_add_2", "node_cat_1")]
+    assert len(network) == 3 + 4 and all(made_by.get(i) == "DequantizeLinear" for n in network for i in n.input), network
+    for op in ("Softmax", "Sigmoid"):
+        (n,) = [n for n in q.node if n.op_type == op]
+        assert made_by.get(n.input[0]) != "DequantizeLinear", op
+    (grid,) = [n for n in q.node if "grid" in n.output]
+    assert grid.op_type == "Concat" and all(made_by.get(i) != "DequantizeLinear" for i in grid.input)
+    assert [o.name for o in q.output] == ["grid"] and made_by["grid"] == "Concat"
     for path in (first, int8):
         assert frog_py.Detector(path).kind == "lfe-ppn"
     # The quantiser itself refuses a fused file (it would calibrate the

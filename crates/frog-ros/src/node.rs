@@ -733,6 +733,13 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
 
     // Borrowed by the worker (subscription counts); dropped in order below.
     let node_ref = &node;
+    // ros2-client logs an error for every get_subscription_count of a
+    // publisher that no reader has matched yet (it has no entry for it
+    // until the first match): two lines per scan while nobody listens. So
+    // the count is asked only once a reader has matched (it stays right
+    // after that reader leaves).
+    let markers_matched = AtomicBool::new(false);
+    let poses_matched = AtomicBool::new(false);
     let worker_result = std::thread::scope(|scope| -> Result<(), NodeError> {
         let worker = scope.spawn(|| {
             let mut skips = RateLimitedLog::new(Duration::from_secs(60));
@@ -771,11 +778,15 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
                         // serialisation and send are most of the publishing
                         // time, and RViz or a tracker is often not there.
                         let mut extras_ok = true;
-                        if marker_pub.get_subscription_count(node_ref) > 0 {
+                        if markers_matched.load(Ordering::Relaxed)
+                            && marker_pub.get_subscription_count(node_ref) > 0
+                        {
                             extras_ok &= marker_pub.publish(out.markers).is_ok();
                         }
                         if let Some(p) = &pose_pub {
-                            if p.get_subscription_count(node_ref) > 0 {
+                            if poses_matched.load(Ordering::Relaxed)
+                                && p.get_subscription_count(node_ref) > 0
+                            {
                                 extras_ok &= p.publish(out.poses).is_ok();
                             }
                         }
@@ -857,7 +868,23 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
                 smol::Timer::after(Duration::from_millis(20)).await;
             }
         };
-        smol::block_on(executor.run(futures::future::select(Box::pin(receive), Box::pin(stop))));
+        let matches = async {
+            let markers = async {
+                marker_pub.wait_for_subscription(node_ref).await;
+                markers_matched.store(true, Ordering::Relaxed);
+            };
+            let poses = async {
+                if let Some(p) = &pose_pub {
+                    p.wait_for_subscription(node_ref).await;
+                    poses_matched.store(true, Ordering::Relaxed);
+                }
+            };
+            futures::join!(markers, poses);
+            // Done watching; the node runs on until received or stopped.
+            futures::future::pending::<()>().await
+        };
+        let run = futures::future::select(Box::pin(stop), Box::pin(matches));
+        smol::block_on(executor.run(futures::future::select(Box::pin(receive), run)));
         queue.close();
         worker
             .join()
