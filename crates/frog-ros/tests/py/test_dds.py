@@ -144,6 +144,11 @@ def test_latency_times_every_scan_through_a_running_node(frog_ros):
                             p.stderr)
     received, published, dropped, skipped, missed = map(int, counts)
     assert received == published + dropped + skipped and received >= 300, counts
+    # Nobody subscribes to the markers or poses here: the node must not log
+    # (ros2-client logged two errors per scan for a publisher no reader had
+    # matched yet, when the node asked it for the subscription count).
+    errors = [line for line in p.stderr.splitlines() if "ERROR" in line]
+    assert not errors, errors[:3]
     assert missed == 0, counts
     (r,) = report["runs"]
     assert r["rate_hz"] == 100.0 and r["sent"] == 300 and r["received"] + r["dropped"] == 300
