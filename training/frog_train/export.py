@@ -714,34 +714,33 @@ def _quantize_to(fp32: Path, out: Path, tmp: Path, Reader, geometry, config: Fit
     # convolutions, which the quantiser takes: a float batch norm between
     # two int8 convolutions made every layer dequantise, normalise,
     # quantise and transpose to and from ONNX Runtime's int8 layout (the
-    # 20 Dec LFE-PPN: int8 1.7-2x the fp32 time per scan; with these and
-    # the network's ReLU, max pools, residual sums and feature concat
-    # quantised too, 1.3-1.45x, validation mAP 0.503 -> 0.502).
-    _batch_norms_as_convolutions(proto.graph)
-    _, excluded = _quantised_region(proto.graph)
-    staged = _temp_beside(tmp, "bn")
-    try:
-        onnx.save(proto, str(staged))
-        quantize_static(
-            str(staged), str(tmp), Reader(), quant_format=QuantFormat.QDQ,
-            activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8, per_channel=True,
-            # Only the network (convolutions and what runs between them):
-            # the head's arithmetic after the last convolutions (ranges in
-            # metres, the 1e4 mask of the attention, the sigmoid, the grid)
-            # stays float, or one 8-bit scale would have to cover both
-            # probabilities and offsets.
-            op_types_to_quantize=sorted(QUANTISED_OPS),
-            nodes_to_exclude=excluded,
-            # Activation ranges from the 99.99th percentile, not the extremes:
-            # with min-max a few outlying activations of the calibration scans
-            # set the 8-bit steps of every scan (the 17 Dec LFE-PPN:
-            # validation mAP 0.429 with min-max, 0.520 with the percentile;
-            # fp32 0.592).
-            calibrate_method=CalibrationMethod.Percentile,
-            extra_options={"CalibPercentile": 99.99},
-        )
-    finally:
-        _remove(staged)
+    # 20 Dec LFE-PPN: int8 1.55-1.76x fp32's time per scan in `frog-ros
+    # bench`; with these and the network's ReLU, max pools, residual sums
+    # and feature concat quantised too, 1.15x, 0.75x the previous copy's,
+    # validation mAP 0.503 -> 0.502).
+    rewritten = _batch_norms_as_convolutions(proto)
+    excluded = _quantised_region(proto.graph, rewritten)
+    # Given the model itself, the quantiser works in a temporary folder of
+    # its own (given a path, it writes its shape-inferred copy beside it).
+    quantize_static(
+        proto, str(tmp), Reader(), quant_format=QuantFormat.QDQ,
+        activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8, per_channel=True,
+        # Only the network (convolutions and what runs between them):
+        # the head's arithmetic after the output convolutions (ranges in
+        # metres, the 1e4 mask of the attention, the sigmoid, the grid)
+        # stays float, or one 8-bit scale would have to cover both
+        # probabilities and offsets (the output convolutions' own results
+        # pass through 8 bits, as they always did: each its own scale).
+        op_types_to_quantize=sorted(QUANTISED_OPS),
+        nodes_to_exclude=excluded,
+        # Activation ranges from the 99.99th percentile, not the extremes:
+        # with min-max a few outlying activations of the calibration scans
+        # set the 8-bit steps of every scan (the 17 Dec LFE-PPN:
+        # validation mAP 0.429 with min-max, 0.520 with the percentile;
+        # fp32 0.592).
+        calibrate_method=CalibrationMethod.Percentile,
+        extra_options={"CalibPercentile": 99.99},
+    )
     proto = onnx.load(str(tmp))
     fp = onnx.load(str(fp32))
     del proto.metadata_props[:]
@@ -768,57 +767,88 @@ def _quantize_to(fp32: Path, out: Path, tmp: Path, Reader, geometry, config: Fit
 QUANTISED_OPS = frozenset({"Conv", "Relu", "MaxPool", "Add", "Concat"})
 
 
-def _batch_norms_as_convolutions(graph) -> None:
-    """Rewrites, in place, each inference batch norm of a planar tensor
-    ``(B, C, 1, W)`` whose parameters are initializers as the convolution
-    it computes: ``x * scale + shift`` per channel, a 1x1 depthwise Conv
-    (scale and shift folded in float64, then stored as float32)."""
-    from onnx import helper, numpy_helper
+def _batch_norms_as_convolutions(model) -> set[str]:
+    """Rewrites, in place, each inference batch norm of ``model`` that reads
+    a float planar tensor ``(B, C, 1, W)`` (rank from shape inference) with
+    its parameters as initializers, as the convolution it computes:
+    ``x * scale + shift`` per channel, a 1x1 depthwise Conv (scale and shift
+    folded in float64, stored as float32). Any other batch norm (another
+    rank, ``spatial=0``, training outputs, computed parameters) is left as
+    it is. Returns the new convolutions' names."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
 
+    graph = model.graph
+    typed = onnx.shape_inference.infer_shapes(model).graph
+    ranks = {v.name: (v.type.tensor_type.elem_type, len(v.type.tensor_type.shape.dim))
+             for v in [*typed.value_info, *typed.input, *typed.output] if v.type.tensor_type.HasField("shape")}
     init = {t.name: t for t in graph.initializer}
-    nodes = []
+    names = {n.name for n in graph.node}
+    rewritten, nodes = set(), []
     for n in graph.node:
-        if n.op_type != "BatchNormalization" or len(n.output) != 1 or not all(i in init for i in n.input[1:5]):
+        attrs = {a.name: a for a in n.attribute}
+        if (n.op_type != "BatchNormalization" or len(n.output) != 1 or len(n.input) != 5
+                or not all(i in init for i in n.input[1:])
+                or ranks.get(n.input[0]) != (TensorProto.FLOAT, 4)
+                or ("spatial" in attrs and attrs["spatial"].i != 1)
+                or ("training_mode" in attrs and attrs["training_mode"].i != 0)):
             nodes.append(n)
             continue
-        eps = next((a.f for a in n.attribute if a.name == "epsilon"), 1e-5)
+        eps = attrs["epsilon"].f if "epsilon" in attrs else 1e-5
         gamma, beta, mean, var = (numpy_helper.to_array(init[i]).astype(np.float64) for i in n.input[1:5])
         scale = gamma / np.sqrt(var + eps)
         shift = beta - mean * scale
         c = scale.size
-        name = n.name or n.output[0]
-        weight, bias = f"{name}.as_conv.weight", f"{name}.as_conv.bias"
+        name = f"{n.name or n.output[0]}.as_conv"
+        while name in names:
+            name += "_"
+        names.add(name)
+        weight, bias = f"{name}.weight", f"{name}.bias"
         graph.initializer.append(numpy_helper.from_array(scale.astype(np.float32).reshape(c, 1, 1, 1), weight))
         graph.initializer.append(numpy_helper.from_array(shift.astype(np.float32), bias))
-        nodes.append(helper.make_node("Conv", [n.input[0], weight, bias], list(n.output), name=f"{name}.as_conv",
+        nodes.append(helper.make_node("Conv", [n.input[0], weight, bias], list(n.output), name=name,
                                       group=c, kernel_shape=[1, 1]))
+        rewritten.add(name)
     del graph.node[:]
     graph.node.extend(nodes)
+    # The batch norms' own parameters, now read by nothing.
+    used = {i for n in graph.node for i in n.input}
+    kept = [t for t in graph.initializer if t.name in used or t.name in {i.name for i in graph.input}]
+    del graph.initializer[:]
+    graph.initializer.extend(kept)
+    return rewritten
 
 
-def _quantised_region(graph) -> tuple[set[str], list[str]]:
-    """The nodes of :data:`QUANTISED_OPS` the int8 copy quantises (those
-    between the network's first convolutions and its last: a descendant of
-    one and an ancestor of another), and the names of the others of those
-    types, for ``nodes_to_exclude``. The network's convolutions are all but
-    LFE-PPN's window gathers (the fixed ``unfold`` kernel: measured ranges
-    in metres, which 8 bits over 0-10 m would make 4 cm steps)."""
-    # The quantiser excludes nodes by name: every node gets one.
+def _quantised_region(graph, rewritten: set[str] = frozenset()) -> list[str]:
+    """The names of the nodes of :data:`QUANTISED_OPS` the int8 copy must
+    not quantise (``nodes_to_exclude``): all but those between the
+    network's convolutions (a descendant of one and an ancestor of
+    another). The network's convolutions are the graph's own, not the batch
+    norms rewritten as convolutions (``rewritten``: quantised only between
+    two others) and not LFE-PPN's window gathers (the fixed ``unfold``
+    kernel: measured ranges in metres, which 8 bits over 0-10 m would make
+    4 cm steps), which are always excluded. Nodes without a name get one
+    (the quantiser excludes by name)."""
+    names = {n.name for n in graph.node}
     for k, n in enumerate(graph.node):
         if not n.name:
-            n.name = f"{n.op_type}_{k}"
+            name = f"{n.op_type}_{k}"
+            while name in names:
+                name += "_"
+            n.name = name
+            names.add(name)
     producer = {o: n for n in graph.node for o in n.output}
     consumers: dict[str, list] = {}
     for n in graph.node:
         for i in n.input:
             consumers.setdefault(i, []).append(n)
-    convs = [n for n in graph.node if n.op_type == "Conv" and not (len(n.input) > 1 and n.input[1] == "unfold")]
+    gathers = {n.name for n in graph.node if n.op_type == "Conv" and len(n.input) > 1 and n.input[1] == "unfold"}
+    convs = [n for n in graph.node if n.op_type == "Conv" and n.name not in gathers and n.name not in rewritten]
 
     def walk(starts, step):
         seen, todo = set(), list(starts)
         while todo:
-            n = todo.pop()
-            for m in step(n):
+            for m in step(todo.pop()):
                 if id(m) not in seen:
                     seen.add(id(m))
                     todo.append(m)
@@ -826,16 +856,9 @@ def _quantised_region(graph) -> tuple[set[str], list[str]]:
 
     below = walk(convs, lambda n: [m for o in n.output for m in consumers.get(o, [])])
     above = walk(convs, lambda n: [producer[i] for i in n.input if i in producer])
-    network = {id(n) for n in convs} | (below & above)
-    names, excluded = set(), []
-    for n in graph.node:
-        if n.op_type not in QUANTISED_OPS:
-            continue
-        if id(n) in network:
-            names.add(n.name)
-        else:
-            excluded.append(n.name)
-    return names, excluded
+    network = ({id(n) for n in convs} | (below & above))
+    return [n.name for n in graph.node
+            if n.op_type in QUANTISED_OPS and (id(n) not in network or n.name in gathers)]
 
 
 def validate_onnx(path: Path, geometry, config: FitConfig) -> dict:

@@ -772,13 +772,17 @@ def test_lfe_ppn_is_written_with_its_head_fused_and_keeps_every_weight(monkeypat
     # head's arithmetic after the output convolutions stays float: the
     # attention's masked sum, the sigmoid, the grid.
     assert "Relu" not in [n.op_type for n in q.node]
-    network = [n for n in q.node if n.op_type == "MaxPool"] + [n for n in q.node if n.name in ("node_add", "node_add_1", "node_add_2", "node_cat_1")]
-    assert len(network) == 3 + 4 and all(made_by.get(i) == "DequantizeLinear" for n in network for i in n.input), network
-    for op in ("Softmax", "Sigmoid"):
-        (n,) = [n for n in q.node if n.op_type == op]
-        assert made_by.get(n.input[0]) != "DequantizeLinear", op
-    (grid,) = [n for n in q.node if "grid" in n.output]
-    assert grid.op_type == "Concat" and all(made_by.get(i) != "DequantizeLinear" for i in grid.input)
+    network = [n for n in q.node if n.op_type == "MaxPool"]
+    assert len(network) == 3 and all(made_by.get(n.input[0]) == "DequantizeLinear" for n in network)
+    # What is quantised, by what made it: every convolution's result (the
+    # 27 of the unfused file but the two gathers, and the ten batch norms),
+    # the scan entering the first ones, the max pools, the three residual
+    # sums, the feature concat and the head's (with the broadcast context
+    # it reads). A quantised head sum, product or sigmoid would add to it.
+    node_of = {o: n for n in q.node for o in n.output}
+    quantised = sorted(node_of[n.input[0]].op_type for n in q.node if n.op_type == "QuantizeLinear")
+    want = ["Add"] * 3 + ["Concat"] * 2 + ["Conv"] * (len(convs)) + ["Expand"] + ["MaxPool"] * 3 + ["Unsqueeze"]
+    assert quantised == sorted(want), quantised
     assert [o.name for o in q.output] == ["grid"] and made_by["grid"] == "Concat"
     for path in (first, int8):
         assert frog_py.Detector(path).kind == "lfe-ppn"
@@ -1058,3 +1062,71 @@ def test_init_lfe_starts_lfe_ppn_from_another_models_encoder(tmp_path, capsys):
         with pytest.raises(SystemExit, match=why):
             fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "refused"), **changes}))
     assert not (tmp_path / "refused").exists()
+
+
+def test_batch_norms_become_the_convolutions_they_compute_and_only_the_network_is_quantised():
+    """The int8 copy's graph rewrite: a planar float batch norm becomes a
+    1x1 depthwise convolution computing the same values (any epsilon);
+    others (another rank, computed parameters) stay as they are; and the
+    quantised region ends at the network's last own convolution: a batch
+    norm after it stays float, as does the window gather."""
+    import onnx
+    import onnxruntime as ort
+    from onnx import TensorProto, helper, numpy_helper
+
+    from frog_train.export import _batch_norms_as_convolutions, _quantised_region
+
+    rng = np.random.default_rng(3)
+    c, w = 4, 11
+
+    def tensor(name, *shape, low=-1.0, high=1.0):
+        return numpy_helper.from_array(rng.uniform(low, high, size=shape).astype(np.float32), name)
+
+    def bn(name, x, y, eps=None):
+        params = [f"{name}.{p}" for p in ("g", "b", "m", "v")]
+        inits = [tensor(params[0], c), tensor(params[1], c), tensor(params[2], c), tensor(params[3], c, low=0.01, high=2.0)]
+        kw = {} if eps is None else {"epsilon": eps}
+        return helper.make_node("BatchNormalization", [x, *params], [y], name=name, **kw), inits
+
+    nodes, inits = [], [tensor("k1", c, 1, 1, 3), tensor("k2", c, c, 1, 1), tensor("k3", c, c, 1, 1)]
+    nodes.append(helper.make_node("Conv", ["x", "k1"], ["a"], name="dw", group=c, pads=[0, 1, 0, 1]))
+    nodes.append(helper.make_node("Relu", ["a"], ["r"], name="relu"))
+    n, i = bn("bn_mid", "r", "m", eps=1e-3)
+    nodes.append(n)
+    inits += i
+    nodes.append(helper.make_node("Conv", ["m", "k2"], ["p"], name="pw"))
+    nodes.append(helper.make_node("Add", ["p", "m"], ["s"], name="residual"))
+    nodes.append(helper.make_node("Conv", ["s", "k3"], ["o"], name="out"))
+    n, i = bn("bn_after", "o", "y")  # after the last convolution: stays float
+    nodes.append(n)
+    inits += i
+    nodes.append(helper.make_node("Add", ["y", "x"], ["z"], name="head_sum"))  # head arithmetic
+    # A 3D batch norm on the side: not planar, left alone.
+    nodes.append(helper.make_node("Squeeze", ["z", "axis2"], ["z3"], name="squeeze"))
+    inits.append(numpy_helper.from_array(np.array([2], dtype=np.int64), "axis2"))
+    n, i = bn("bn_3d", "z3", "out3")
+    nodes.append(n)
+    inits += i
+    graph = helper.make_graph(nodes, "g", [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1, c, 1, w])],
+                              [helper.make_tensor_value_info("out3", TensorProto.FLOAT, [1, c, w])], inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], ir_version=8)
+    x = rng.uniform(-2, 2, size=(1, c, 1, w)).astype(np.float32)
+
+    def run(m):
+        return ort.InferenceSession(m.SerializeToString(), providers=["CPUExecutionProvider"]).run(None, {"x": x})[0]
+
+    want = run(model)
+    rewritten = _batch_norms_as_convolutions(model)
+    assert rewritten == {"bn_mid.as_conv", "bn_after.as_conv"}
+    ops = {n.name: n.op_type for n in model.graph.node}
+    assert ops["bn_3d"] == "BatchNormalization" and ops["bn_mid.as_conv"] == "Conv"
+    # The parameters of the rewritten batch norms are gone; the 3D one's kept.
+    names = {t.name for t in model.graph.initializer}
+    assert "bn_mid.g" not in names and "bn_3d.g" in names
+    np.testing.assert_allclose(run(model), want, rtol=1e-5, atol=1e-5)
+    excluded = set(_quantised_region(model.graph, rewritten))
+    # Between the network's own convolutions: the ReLU, the rewritten batch
+    # norm and the residual sum; after the last one: the batch norm there
+    # and the head's sum stay float.
+    assert {"relu", "bn_mid.as_conv", "residual", "dw", "pw", "out"}.isdisjoint(excluded)
+    assert {"bn_after.as_conv", "head_sum"} <= excluded

@@ -869,14 +869,10 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
             }
         };
         let matches = async {
-            let markers = async {
-                marker_pub.wait_for_subscription(node_ref).await;
-                markers_matched.store(true, Ordering::Relaxed);
-            };
+            let markers = first_match(&marker_pub, node_ref, &markers_matched);
             let poses = async {
                 if let Some(p) = &pose_pub {
-                    p.wait_for_subscription(node_ref).await;
-                    poses_matched.store(true, Ordering::Relaxed);
+                    first_match(p, node_ref, &poses_matched).await;
                 }
             };
             futures::join!(markers, poses);
@@ -908,6 +904,25 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
     drop(context);
     worker_result?;
     Ok(summary)
+}
+
+/// Sets `matched` once a reader has matched `publisher`. ros2-client's
+/// wait hears of the match through a bounded event channel that drops
+/// events when full (a burst of discovery traffic), so it is re-armed every
+/// second: each new wait first reads the node's match table itself.
+async fn first_match<M: serde::Serialize>(
+    publisher: &ros2_client::Publisher<M>,
+    node: &ros2_client::Node,
+    matched: &AtomicBool,
+) {
+    loop {
+        let wait = std::pin::pin!(publisher.wait_for_subscription(node));
+        let tick = smol::Timer::after(Duration::from_secs(1));
+        if let futures::future::Either::Left(_) = futures::future::select(wait, tick).await {
+            matched.store(true, Ordering::Relaxed);
+            return;
+        }
+    }
 }
 
 #[cfg(test)]
