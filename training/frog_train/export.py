@@ -784,6 +784,9 @@ def _batch_norms_as_convolutions(model) -> set[str]:
              for v in [*typed.value_info, *typed.input, *typed.output] if v.type.tensor_type.HasField("shape")}
     init = {t.name: t for t in graph.initializer}
     names = {n.name for n in graph.node}
+    # New initializers never take a name in use (one that did would
+    # silently replace the tensor another node reads).
+    taken = set(init) | {i.name for i in graph.input} | {o for n in graph.node for o in n.output}
     rewritten, nodes = set(), []
     for n in graph.node:
         attrs = {a.name: a for a in n.attribute}
@@ -800,10 +803,11 @@ def _batch_norms_as_convolutions(model) -> set[str]:
         shift = beta - mean * scale
         c = scale.size
         name = f"{n.name or n.output[0]}.as_conv"
-        while name in names:
+        while name in names or f"{name}.weight" in taken or f"{name}.bias" in taken:
             name += "_"
         names.add(name)
         weight, bias = f"{name}.weight", f"{name}.bias"
+        taken |= {weight, bias}
         graph.initializer.append(numpy_helper.from_array(scale.astype(np.float32).reshape(c, 1, 1, 1), weight))
         graph.initializer.append(numpy_helper.from_array(shift.astype(np.float32), bias))
         nodes.append(helper.make_node("Conv", [n.input[0], weight, bias], list(n.output), name=name,
@@ -857,6 +861,12 @@ def _quantised_region(graph, rewritten: set[str] = frozenset()) -> list[str]:
     below = walk(convs, lambda n: [m for o in n.output for m in consumers.get(o, [])])
     above = walk(convs, lambda n: [producer[i] for i in n.input if i in producer])
     network = ({id(n) for n in convs} | (below & above))
+    # The output convolutions' results (logits, offsets in anchor depths,
+    # the attention) pass through 8 bits like every quantised tensor (each
+    # its own scale). Leaving those convolutions float was measured and not
+    # kept: validation mAP 0.501 against 0.502 (LFE-PPN), 0.5297 against
+    # 0.5295 (LFE-Peaks, whose confidences then take thousands of values
+    # instead of 170), the same time per scan.
     return [n.name for n in graph.node
             if n.op_type in QUANTISED_OPS and (id(n) not in network or n.name in gathers)]
 

@@ -1100,7 +1100,10 @@ def test_batch_norms_become_the_convolutions_they_compute_and_only_the_network_i
     n, i = bn("bn_after", "o", "y")  # after the last convolution: stays float
     nodes.append(n)
     inits += i
-    nodes.append(helper.make_node("Add", ["y", "x"], ["z"], name="head_sum"))  # head arithmetic
+    # A tensor already named as the rewrite would name its weight: kept.
+    inits.append(tensor("bn_mid.as_conv.weight", c, 1, 1, 1))
+    nodes.append(helper.make_node("Mul", ["x", "bn_mid.as_conv.weight"], ["xm"], name="clash"))
+    nodes.append(helper.make_node("Add", ["y", "xm"], ["z"], name="head_sum"))  # head arithmetic
     # A 3D batch norm on the side: not planar, left alone.
     nodes.append(helper.make_node("Squeeze", ["z", "axis2"], ["z3"], name="squeeze"))
     inits.append(numpy_helper.from_array(np.array([2], dtype=np.int64), "axis2"))
@@ -1117,9 +1120,10 @@ def test_batch_norms_become_the_convolutions_they_compute_and_only_the_network_i
 
     want = run(model)
     rewritten = _batch_norms_as_convolutions(model)
-    assert rewritten == {"bn_mid.as_conv", "bn_after.as_conv"}
+    assert rewritten == {"bn_mid.as_conv_", "bn_after.as_conv"}
     ops = {n.name: n.op_type for n in model.graph.node}
-    assert ops["bn_3d"] == "BatchNormalization" and ops["bn_mid.as_conv"] == "Conv"
+    assert ops["bn_3d"] == "BatchNormalization" and ops["bn_mid.as_conv_"] == "Conv"
+    assert len({t.name for t in model.graph.initializer}) == len(model.graph.initializer)
     # The parameters of the rewritten batch norms are gone; the 3D one's kept.
     names = {t.name for t in model.graph.initializer}
     assert "bn_mid.g" not in names and "bn_3d.g" in names
@@ -1128,5 +1132,5 @@ def test_batch_norms_become_the_convolutions_they_compute_and_only_the_network_i
     # Between the network's own convolutions: the ReLU, the rewritten batch
     # norm and the residual sum; after the last one: the batch norm there
     # and the head's sum stay float.
-    assert {"relu", "bn_mid.as_conv", "residual", "dw", "pw", "out"}.isdisjoint(excluded)
+    assert {"relu", "bn_mid.as_conv_", "residual", "dw", "pw", "out"}.isdisjoint(excluded)
     assert {"bn_after.as_conv", "head_sum"} <= excluded
