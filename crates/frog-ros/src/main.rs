@@ -61,7 +61,7 @@ Parameters (-p name:=value):
                    person radius of a detection (3; 0: all kept)
   output_frame     publish in this frame (default: the scan's own)
   laser_x, laser_y, laser_yaw  the laser's pose in output_frame (0; FROG: laser_x 0.22)
-  queue_size       scans waiting at most; beyond, the oldest is dropped (16)
+  queue_size       scans waiting at most; beyond, the oldest is dropped (64)
   max_scan_age     seconds a scan may wait while a newer one waits; beyond, it is
                    dropped (0.1; 0: no age bound; else 0.001 to 3600; the newest
                    scan always runs)

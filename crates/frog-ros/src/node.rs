@@ -55,10 +55,13 @@ pub const PARAMETERS: &[&str] = &[
     "stats_period",
 ];
 
-/// Default `queue_size`: 20 ms of scans at 800 Hz, enough to ride out a
+/// Default `queue_size`: 80 ms of scans at 800 Hz, enough to ride out a
 /// busy machine's scheduling stalls (with 2 scans, 800 Hz on the 2-core
-/// development VM dropped 33-126 of 20,000; with 16, none).
-pub const DEFAULT_QUEUE_SIZE: usize = 16;
+/// development VM dropped 33-126 of 20,000; with 16, none while it ran
+/// fast, 41-287 in a slow spell of 20-40 ms stalls; with 64, none in
+/// either). Staleness is `max_scan_age`'s to bound: for a scanner under
+/// 640 Hz the age bound acts first, and the count is only a memory bound.
+pub const DEFAULT_QUEUE_SIZE: usize = 64;
 
 /// Default `max_scan_age` in seconds: what bounds staleness once the
 /// queue is deep (16 scans of a 15 Hz scanner would be a second).
@@ -947,7 +950,7 @@ mod tests {
         assert_eq!(c.output_frame, OutputFrame::default());
         assert_eq!(c.model_file, PathBuf::from("m.onnx"));
         assert_eq!(c.namespace, "/");
-        assert_eq!(c.queue_size, 16);
+        assert_eq!(c.queue_size, 64);
         assert_eq!(c.max_scan_age, 0.1);
     }
 
