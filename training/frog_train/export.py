@@ -29,7 +29,7 @@ import torch
 
 import frog_py
 
-from .fit import FitConfig, build_model, checkpoint_weights, validation_range
+from .fit import FitConfig, build_model, checkpoint_weights, strict_json, validation_range
 from .model import FUSED_HEAD, TRAINING_ONLY, LfePpn
 from .geometry import geometry_from_text, geometry_record
 
@@ -110,7 +110,7 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
         + (f"; fine-tuned from {Path(config.init).name}" if config.init else "")
         + (f"; LFE from {Path(config.init_lfe).name}" if config.init_lfe else "")
         + (f"; weights averaged (EMA, decay {config.ema:g} per step)" if averaged_steps(saved) > 0 else ""),
-        "validation": json.dumps(best) if best else "{}",
+        "validation": strict_json(best) if best else "{}",
         "producer": "frog_train export",
         "input_features": str(config.input_features),
     }
@@ -640,9 +640,9 @@ def _write_outputs(model, config: FitConfig, geometry, meta: dict[str, str], out
             # own weight, LFE-PPN's head batch norm apart (what the int8
             # copies have always been calibrated on).
             _write_onnx(model, config, geometry, meta, unfused, fused=False)
-            quantize(unfused, staged_int8, geometry, config)
+            quantize(unfused, staged_int8, geometry, config, name=int8)
         else:
-            quantize(staged, staged_int8, geometry, config)
+            quantize(staged, staged_int8, geometry, config, name=int8)
         _replace_pair(staged, out, staged_int8, int8)
     finally:
         for path in (staged, staged_int8, unfused):
@@ -673,9 +673,12 @@ def _replace_pair(staged: Path, out: Path, staged_int8: Path, int8: Path) -> Non
         _remove(kept)
 
 
-def quantize(fp32: Path, out: str | Path, geometry, config: FitConfig, scans: int = 512) -> None:
+def quantize(fp32: Path, out: str | Path, geometry, config: FitConfig, scans: int = 512,
+             name: str | Path | None = None) -> None:
     """Static int8 QDQ quantisation calibrated on simulated scans (seed
-    distinct from training and validation)."""
+    distinct from training and validation). ``name``: the file the user
+    asked for, named in errors (default ``out``; the export writes to a
+    staged file beside it)."""
     from onnxruntime.quantization import CalibrationDataReader
 
     calibration = frog_py.simulate(scans, seed=987_654_321, geometry=geometry, scene_length=8)["scans"]
@@ -692,12 +695,12 @@ def quantize(fp32: Path, out: str | Path, geometry, config: FitConfig, scans: in
     out = Path(out)
     tmp = _temp_beside(out, "int8")
     try:
-        _quantize_to(fp32, out, tmp, Reader, geometry, config)
+        _quantize_to(fp32, out, tmp, Reader, geometry, config, out if name is None else name)
     finally:
         _remove(tmp)
 
 
-def _quantize_to(fp32: Path, out: Path, tmp: Path, Reader, geometry, config: FitConfig) -> None:
+def _quantize_to(fp32: Path, out: Path, tmp: Path, Reader, geometry, config: FitConfig, name) -> None:
     import onnx
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
 
@@ -720,27 +723,34 @@ def _quantize_to(fp32: Path, out: Path, tmp: Path, Reader, geometry, config: Fit
     # validation mAP 0.503 -> 0.502).
     rewritten = _batch_norms_as_convolutions(proto)
     excluded = _quantised_region(proto.graph, rewritten)
-    # Given the model itself, the quantiser works in a temporary folder of
-    # its own (given a path, it writes its shape-inferred copy beside it).
-    quantize_static(
-        proto, str(tmp), Reader(), quant_format=QuantFormat.QDQ,
-        activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8, per_channel=True,
-        # Only the network (convolutions and what runs between them):
-        # the head's arithmetic after the output convolutions (ranges in
-        # metres, the 1e4 mask of the attention, the sigmoid, the grid)
-        # stays float, or one 8-bit scale would have to cover both
-        # probabilities and offsets (the output convolutions' own results
-        # pass through 8 bits, as they always did: each its own scale).
-        op_types_to_quantize=sorted(QUANTISED_OPS),
-        nodes_to_exclude=excluded,
-        # Activation ranges from the 99.99th percentile, not the extremes:
-        # with min-max a few outlying activations of the calibration scans
-        # set the 8-bit steps of every scan (the 17 Dec LFE-PPN:
-        # validation mAP 0.429 with min-max, 0.520 with the percentile;
-        # fp32 0.592).
-        calibrate_method=CalibrationMethod.Percentile,
-        extra_options={"CalibPercentile": 99.99},
-    )
+    try:
+        # Given the model itself, the quantiser works in a temporary folder
+        # of its own (given a path, it writes its shape-inferred copy beside it).
+        quantize_static(
+            proto, str(tmp), Reader(), quant_format=QuantFormat.QDQ,
+            activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8, per_channel=True,
+            # Only the network (convolutions and what runs between them):
+            # the head's arithmetic after the output convolutions (ranges in
+            # metres, the 1e4 mask of the attention, the sigmoid, the grid)
+            # stays float, or one 8-bit scale would have to cover both
+            # probabilities and offsets (the output convolutions' own results
+            # pass through 8 bits, as they always did: each its own scale).
+            op_types_to_quantize=sorted(QUANTISED_OPS),
+            nodes_to_exclude=excluded,
+            # Activation ranges from the 99.99th percentile, not the extremes:
+            # with min-max a few outlying activations of the calibration scans
+            # set the 8-bit steps of every scan (the 17 Dec LFE-PPN:
+            # validation mAP 0.429 with min-max, 0.520 with the percentile;
+            # fp32 0.592).
+            calibrate_method=CalibrationMethod.Percentile,
+            extra_options={"CalibPercentile": 99.99},
+        )
+    except OSError:
+        raise  # the caller's "not written: <reason>"
+    except Exception as e:
+        # The quantiser's own failures (an operator it cannot take, a
+        # calibration that found no range) as one line naming the model.
+        raise SystemExit(f"{name}: not written: int8 quantisation failed: {type(e).__name__}: {e}") from None
     proto = onnx.load(str(tmp))
     fp = onnx.load(str(fp32))
     del proto.metadata_props[:]
@@ -757,7 +767,7 @@ def _quantize_to(fp32: Path, out: Path, tmp: Path, Reader, geometry, config: Fit
         if entry.key == "score_threshold" and 0.0 <= metrics["threshold_05"] <= 1.0:
             entry.value = repr(metrics["threshold_05"])
         if entry.key == "validation":
-            entry.value = json.dumps(metrics)
+            entry.value = strict_json(metrics)
     onnx.save(proto, str(tmp))
     os.replace(tmp, out)
 

@@ -132,6 +132,23 @@ class FitConfig:
     (models/README.md, 20 Dec)."""
 
 
+def strict_json(value, **kwargs) -> str:
+    """``value`` as strict JSON: a NaN or infinite metric (an untrained
+    model's mAP over no detections) becomes ``null``, which every JSON
+    reader takes, where Python's ``NaN`` is not JSON."""
+
+    def finite(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: finite(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [finite(x) for x in v]
+        return v
+
+    return json.dumps(finite(value), allow_nan=False, **kwargs)
+
+
 class Stop:
     """Set by SIGINT/SIGTERM; the loop saves and leaves at the next batch."""
 
@@ -918,7 +935,7 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         state["best_map"] = 0.0 if math.isnan(metrics["map"]) else metrics["map"]
         state["best_epoch"] = 0
         checkpoint(out / "best.pt", best=True)
-        (out / "history.json").write_text(json.dumps(state["history"], indent=1))
+        (out / "history.json").write_text(strict_json(state["history"], indent=1))
         print(f"epoch 0 (--init {config.init}): val mAP {metrics['map']:.4f} (AP@0.5 {metrics['ap_05']:.4f})", flush=True)
     while state["epoch"] < config.epochs:
         epoch = state["epoch"]
@@ -993,7 +1010,7 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
                 state["best_map"], state["best_epoch"] = metrics["map"], epoch + 1
                 checkpoint(out / "best.pt", best=True)
             checkpoint(last)
-            (out / "history.json").write_text(json.dumps(state["history"], indent=1))
+            (out / "history.json").write_text(strict_json(state["history"], indent=1))
             print(
                 f"epoch {epoch + 1}/{config.epochs}: loss {metrics['loss']:.4f}, val mAP {metrics['map']:.4f} "
                 f"(AP@0.5 {metrics['ap_05']:.4f}, Peak-F1 {metrics['peak_f1']:.4f}){' best' if improved else ''}, "

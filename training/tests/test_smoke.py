@@ -695,6 +695,17 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(monkeypatch, tmp_pa
         export(first, tmp_path / "p.onnx", int8=tmp_path / "p-int8.onnx")
     assert not (tmp_path / "p.onnx").exists() and not (tmp_path / "p-int8.onnx").exists()
     assert not list(tmp_path.glob("*.tmp.onnx"))
+    # The quantiser's own failure: one line naming the int8 file, neither written.
+    import onnxruntime.quantization
+
+    def failing_quantiser(*_args, **_kwargs):
+        raise RuntimeError("no range for tensor x")
+
+    monkeypatch.setattr(onnxruntime.quantization, "quantize_static", failing_quantiser)
+    with pytest.raises(SystemExit, match=r"p-int8\.onnx: not written: int8 quantisation failed: RuntimeError: no range"):
+        export(first, tmp_path / "p.onnx", int8=tmp_path / "p-int8.onnx")
+    assert not (tmp_path / "p.onnx").exists() and not (tmp_path / "p-int8.onnx").exists()
+    assert not list(tmp_path.glob("*.tmp*"))
 
 
 def test_lfe_ppn_is_written_with_its_head_fused_and_keeps_every_weight(monkeypatch, tmp_path):
@@ -1134,3 +1145,15 @@ def test_batch_norms_become_the_convolutions_they_compute_and_only_the_network_i
     # and the head's sum stay float.
     assert {"relu", "bn_mid.as_conv_", "residual", "dw", "pw", "out"}.isdisjoint(excluded)
     assert {"bn_after.as_conv", "head_sum"} <= excluded
+
+
+def test_metadata_json_is_strict():
+    """A NaN metric (an untrained model's mAP over no detections) is written
+    as JSON's null, not Python's NaN, which JSON readers refuse."""
+    import json
+
+    from frog_train.fit import strict_json
+
+    text = strict_json({"map": float("nan"), "curve": [1.0, float("inf")], "n": 3})
+    assert text == '{"map": null, "curve": [1.0, null], "n": 3}'
+    assert json.loads(text)["map"] is None
