@@ -612,7 +612,7 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
     # above is the one a link leads to).
     targets = Path(out).resolve(), (Path(int8).resolve() if int8 else None)
     try:
-        return _write_outputs(model, config, geometry, meta, *targets)
+        return _write_outputs(model, config, geometry, meta, *targets, names=f"{out} and {int8}" if int8 else str(out))
     except OSError as e:
         # A folder that turned out unwritable (an immutable one passes the
         # check above), a full disk, a staged file unreadable: one line,
@@ -622,8 +622,10 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
         raise SystemExit(f"{names}: not written: {e.strerror or e}") from None
 
 
-def _write_outputs(model, config: FitConfig, geometry, meta: dict[str, str], out: Path, int8) -> dict[str, str]:
-    """Writes the model to ``out`` and, with ``int8``, its int8 copy."""
+def _write_outputs(model, config: FitConfig, geometry, meta: dict[str, str], out: Path, int8,
+                   names: str | None = None) -> dict[str, str]:
+    """Writes the model to ``out`` and, with ``int8``, its int8 copy
+    (``names``: the two as the user gave them, for errors)."""
     if not int8:
         return _write_onnx(model, config, geometry, meta, out)
     # Both files or neither: the fp32 model and its int8 copy are written
@@ -640,9 +642,9 @@ def _write_outputs(model, config: FitConfig, geometry, meta: dict[str, str], out
             # own weight, LFE-PPN's head batch norm apart (what the int8
             # copies have always been calibrated on).
             _write_onnx(model, config, geometry, meta, unfused, fused=False)
-            quantize(unfused, staged_int8, geometry, config, name=int8)
+            quantize(unfused, staged_int8, geometry, config, name=names or f"{out} and {int8}")
         else:
-            quantize(staged, staged_int8, geometry, config, name=int8)
+            quantize(staged, staged_int8, geometry, config, name=names or f"{out} and {int8}")
         _replace_pair(staged, out, staged_int8, int8)
     finally:
         for path in (staged, staged_int8, unfused):
@@ -796,8 +798,9 @@ def _batch_norms_as_convolutions(model) -> set[str]:
     names = {n.name for n in graph.node}
     # New initializers never take a name in use (one that did would
     # silently replace the tensor another node reads).
-    taken = set(init) | {i.name for i in graph.input} | {o for n in graph.node for o in n.output}
-    rewritten, nodes = set(), []
+    taken = (set(init) | {i.name for i in graph.input} | {o for n in graph.node for o in n.output}
+             | {i for n in graph.node for i in _node_inputs(n)})
+    rewritten, replaced, nodes = set(), set(), []
     for n in graph.node:
         attrs = {a.name: a for a in n.attribute}
         if (n.op_type != "BatchNormalization" or len(n.output) != 1 or len(n.input) != 5
@@ -823,14 +826,31 @@ def _batch_norms_as_convolutions(model) -> set[str]:
         nodes.append(helper.make_node("Conv", [n.input[0], weight, bias], list(n.output), name=name,
                                       group=c, kernel_shape=[1, 1]))
         rewritten.add(name)
+        replaced.update(n.input[1:5])
     del graph.node[:]
     graph.node.extend(nodes)
-    # The batch norms' own parameters, now read by nothing.
-    used = {i for n in graph.node for i in n.input}
-    kept = [t for t in graph.initializer if t.name in used or t.name in {i.name for i in graph.input}]
+    # The rewritten batch norms' own parameters, unless something else
+    # still reads them (a node, a subgraph, the graph's inputs or outputs).
+    used = {i for n in graph.node for i in _node_inputs(n)} | {v.name for v in [*graph.input, *graph.output]}
+    kept = [t for t in graph.initializer if t.name not in replaced or t.name in used]
     del graph.initializer[:]
     graph.initializer.extend(kept)
     return rewritten
+
+
+def _node_inputs(node) -> set[str]:
+    """The names ``node`` reads, those of its subgraphs (If, Loop, Scan)
+    included."""
+    from onnx import AttributeProto
+
+    names = set(node.input)
+    for a in node.attribute:
+        graphs = [a.g] if a.type == AttributeProto.GRAPH else list(a.graphs) if a.type == AttributeProto.GRAPHS else []
+        for g in graphs:
+            for n in g.node:
+                names |= _node_inputs(n)
+            names |= {v.name for v in g.output}
+    return names
 
 
 def _quantised_region(graph, rewritten: set[str] = frozenset()) -> list[str]:

@@ -695,14 +695,14 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(monkeypatch, tmp_pa
         export(first, tmp_path / "p.onnx", int8=tmp_path / "p-int8.onnx")
     assert not (tmp_path / "p.onnx").exists() and not (tmp_path / "p-int8.onnx").exists()
     assert not list(tmp_path.glob("*.tmp.onnx"))
-    # The quantiser's own failure: one line naming the int8 file, neither written.
+    # The quantiser's own failure: one line naming both files, neither written.
     import onnxruntime.quantization
 
     def failing_quantiser(*_args, **_kwargs):
         raise RuntimeError("no range for tensor x")
 
     monkeypatch.setattr(onnxruntime.quantization, "quantize_static", failing_quantiser)
-    with pytest.raises(SystemExit, match=r"p-int8\.onnx: not written: int8 quantisation failed: RuntimeError: no range"):
+    with pytest.raises(SystemExit, match=r"p\.onnx and \S*p-int8\.onnx: not written: int8 quantisation failed: RuntimeError: no range"):
         export(first, tmp_path / "p.onnx", int8=tmp_path / "p-int8.onnx")
     assert not (tmp_path / "p.onnx").exists() and not (tmp_path / "p-int8.onnx").exists()
     assert not list(tmp_path.glob("*.tmp*"))
@@ -786,7 +786,7 @@ def test_lfe_ppn_is_written_with_its_head_fused_and_keeps_every_weight(monkeypat
     network = [n for n in q.node if n.op_type == "MaxPool"]
     assert len(network) == 3 and all(made_by.get(n.input[0]) == "DequantizeLinear" for n in network)
     # What is quantised, by what made it: every convolution's result (the
-    # 27 of the unfused file but the two gathers, and the ten batch norms),
+    # 28 of the unfused file but the two gathers, and the ten batch norms),
     # the scan entering the first ones, the max pools, the three residual
     # sums, the feature concat and the head's (with the broadcast context
     # it reads). A quantised head sum, product or sigmoid would add to it.
@@ -1076,11 +1076,11 @@ def test_init_lfe_starts_lfe_ppn_from_another_models_encoder(tmp_path, capsys):
 
 
 def test_batch_norms_become_the_convolutions_they_compute_and_only_the_network_is_quantised():
-    """The int8 copy's graph rewrite: a planar float batch norm becomes a
-    1x1 depthwise convolution computing the same values (any epsilon);
-    others (another rank, computed parameters) stay as they are; and the
-    quantised region ends at the network's last own convolution: a batch
-    norm after it stays float, as does the window gather."""
+    """The int8 copy's graph rewrite: a rank-4 float batch norm becomes a
+    1x1 depthwise convolution computing the same values (any epsilon),
+    under a name no tensor has, its parameters dropped unless read
+    elsewhere; a 3D one stays as it is; and the quantised region ends at the
+    network's last own convolution: a batch norm after it stays float."""
     import onnx
     import onnxruntime as ort
     from onnx import TensorProto, helper, numpy_helper
@@ -1114,6 +1114,8 @@ def test_batch_norms_become_the_convolutions_they_compute_and_only_the_network_i
     # A tensor already named as the rewrite would name its weight: kept.
     inits.append(tensor("bn_mid.as_conv.weight", c, 1, 1, 1))
     nodes.append(helper.make_node("Mul", ["x", "bn_mid.as_conv.weight"], ["xm"], name="clash"))
+    # A batch norm's parameter read by another node too: kept.
+    nodes.append(helper.make_node("Add", ["bn_after.b", "bn_after.b"], ["bb"], name="shared"))
     nodes.append(helper.make_node("Add", ["y", "xm"], ["z"], name="head_sum"))  # head arithmetic
     # A 3D batch norm on the side: not planar, left alone.
     nodes.append(helper.make_node("Squeeze", ["z", "axis2"], ["z3"], name="squeeze"))
@@ -1137,7 +1139,7 @@ def test_batch_norms_become_the_convolutions_they_compute_and_only_the_network_i
     assert len({t.name for t in model.graph.initializer}) == len(model.graph.initializer)
     # The parameters of the rewritten batch norms are gone; the 3D one's kept.
     names = {t.name for t in model.graph.initializer}
-    assert "bn_mid.g" not in names and "bn_3d.g" in names
+    assert "bn_mid.g" not in names and "bn_3d.g" in names and "bn_after.b" in names
     np.testing.assert_allclose(run(model), want, rtol=1e-5, atol=1e-5)
     excluded = set(_quantised_region(model.graph, rewritten))
     # Between the network's own convolutions: the ReLU, the rewritten batch
@@ -1157,3 +1159,33 @@ def test_metadata_json_is_strict():
     text = strict_json({"map": float("nan"), "curve": [1.0, float("inf")], "n": 3})
     assert text == '{"map": null, "curve": [1.0, null], "n": 3}'
     assert json.loads(text)["map"] is None
+
+
+def test_nan_metrics_reach_history_and_metadata_as_null(monkeypatch, tmp_path):
+    """What fit writes (history.json) and export writes (the `validation`
+    metadata) from NaN metrics is strict JSON, NaN as null."""
+    import json
+
+    import onnx
+
+    from frog_train import fit as fit_module
+
+    real = fit_module.validate
+
+    def nan_metrics(*args, **kwargs):
+        m = real(*args, **kwargs)
+        return {**m, "peak_f1": float("nan"), "eer": float("inf")}
+
+    monkeypatch.setattr(fit_module, "validate", nan_metrics)
+    config = FitConfig(model="lfe-ppn", out=str(tmp_path / "run"), epochs=1, epoch_scans=64, val_scans=32,
+                       threads=1, channels=(8, 16, 24), max_batches=2)
+    fit(config)
+
+    def strict(text):
+        return json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} is not JSON"))
+
+    history = strict((tmp_path / "run" / "history.json").read_text())
+    assert history[-1]["peak_f1"] is None and history[-1]["eer"] is None
+    export(tmp_path / "run" / "best.pt", tmp_path / "m.onnx")
+    meta = {p.key: p.value for p in onnx.load(str(tmp_path / "m.onnx")).metadata_props}
+    assert strict(meta["validation"])["peak_f1"] is None

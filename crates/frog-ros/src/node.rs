@@ -56,15 +56,16 @@ pub const PARAMETERS: &[&str] = &[
 ];
 
 /// Default `queue_size`: 80 ms of scans at 800 Hz, enough to ride out a
-/// busy machine's scheduling stalls (with 2 scans, 800 Hz on the 2-core
-/// development VM dropped 33-126 of 20,000; with 16, none while it ran
-/// fast, 41-287 in a slow spell of 20-40 ms stalls; with 64, none in
-/// either). Staleness is `max_scan_age`'s to bound: for a scanner under
-/// 640 Hz the age bound acts first, and the count is only a memory bound.
+/// busy machine's scheduling stalls (at 800 Hz over 20,000 scans on the
+/// 2-core development VM: 2 scans dropped 33-126; 16 none while it ran
+/// fast, 41 and 162 in a slow spell of 20-40 ms stalls, where 64 dropped
+/// none, two runs each). Staleness is `max_scan_age`'s to bound: for a
+/// scanner under 640 Hz the age bound acts first. The price: a node that
+/// cannot keep up at 800 Hz publishes detections up to 80 ms old, not 20.
 pub const DEFAULT_QUEUE_SIZE: usize = 64;
 
 /// Default `max_scan_age` in seconds: what bounds staleness once the
-/// queue is deep (16 scans of a 15 Hz scanner would be a second).
+/// queue is deep (64 scans of a 15 Hz scanner would be four seconds).
 pub const DEFAULT_MAX_SCAN_AGE: f64 = 0.1;
 
 /// Beams the queue holds at most together (twice the largest scan taken:
@@ -736,13 +737,8 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
 
     // Borrowed by the worker (subscription counts); dropped in order below.
     let node_ref = &node;
-    // ros2-client logs an error for every get_subscription_count of a
-    // publisher that no reader has matched yet (it has no entry for it
-    // until the first match): two lines per scan while nobody listens. So
-    // the count is asked only once a reader has matched (it stays right
-    // after that reader leaves).
-    let markers_matched = AtomicBool::new(false);
-    let poses_matched = AtomicBool::new(false);
+    let mut marker_listeners = Listeners::new(node_ref, &marker_topic);
+    let mut pose_listeners = pose_topic.as_ref().map(|t| Listeners::new(node_ref, t));
     let worker_result = std::thread::scope(|scope| -> Result<(), NodeError> {
         let worker = scope.spawn(|| {
             let mut skips = RateLimitedLog::new(Duration::from_secs(60));
@@ -781,15 +777,11 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
                         // serialisation and send are most of the publishing
                         // time, and RViz or a tracker is often not there.
                         let mut extras_ok = true;
-                        if markers_matched.load(Ordering::Relaxed)
-                            && marker_pub.get_subscription_count(node_ref) > 0
-                        {
+                        if marker_listeners.any() {
                             extras_ok &= marker_pub.publish(out.markers).is_ok();
                         }
-                        if let Some(p) = &pose_pub {
-                            if poses_matched.load(Ordering::Relaxed)
-                                && p.get_subscription_count(node_ref) > 0
-                            {
+                        if let (Some(p), Some(listeners)) = (&pose_pub, pose_listeners.as_mut()) {
+                            if listeners.any() {
                                 extras_ok &= p.publish(out.poses).is_ok();
                             }
                         }
@@ -871,19 +863,7 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
                 smol::Timer::after(Duration::from_millis(20)).await;
             }
         };
-        let matches = async {
-            let markers = first_match(&marker_pub, node_ref, &markers_matched);
-            let poses = async {
-                if let Some(p) = &pose_pub {
-                    first_match(p, node_ref, &poses_matched).await;
-                }
-            };
-            futures::join!(markers, poses);
-            // Done watching; the node runs on until received or stopped.
-            futures::future::pending::<()>().await
-        };
-        let run = futures::future::select(Box::pin(stop), Box::pin(matches));
-        smol::block_on(executor.run(futures::future::select(Box::pin(receive), run)));
+        smol::block_on(executor.run(futures::future::select(Box::pin(receive), Box::pin(stop))));
         queue.close();
         worker
             .join()
@@ -909,22 +889,44 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
     Ok(summary)
 }
 
-/// Sets `matched` once a reader has matched `publisher`. ros2-client's
-/// wait hears of the match through a bounded event channel that drops
-/// events when full (a burst of discovery traffic), so it is re-armed every
-/// second: each new wait first reads the node's match table itself.
-async fn first_match<M: serde::Serialize>(
-    publisher: &ros2_client::Publisher<M>,
-    node: &ros2_client::Node,
-    matched: &AtomicBool,
-) {
-    loop {
-        let wait = std::pin::pin!(publisher.wait_for_subscription(node));
-        let tick = smol::Timer::after(Duration::from_secs(1));
-        if let futures::future::Either::Left(_) = futures::future::select(wait, tick).await {
-            matched.store(true, Ordering::Relaxed);
-            return;
+/// Whether anyone subscribes to one of the node's topics, refreshed at
+/// most every [`LISTENERS_PERIOD`]: markers and poses go out only then (as
+/// rclcpp nodes check `get_subscription_count`: their serialisation and
+/// send are most of the publishing time, and RViz or a tracker is often
+/// not there). From the participant's discovered readers of the topic
+/// (`Node::subscription_count`): ros2-client's `get_subscription_count`
+/// logs an error on every call until a reader has matched (two lines per
+/// scan while nobody listened), and waiting for the match creates an
+/// event channel per wait that it keeps until the graph next changes.
+struct Listeners<'a> {
+    node: &'a ros2_client::Node,
+    /// The topic's fully qualified ROS 2 name (`/ns/name`).
+    topic: String,
+    listening: bool,
+    checked: Option<Instant>,
+}
+
+/// How soon a new subscriber to the markers or poses is served.
+const LISTENERS_PERIOD: Duration = Duration::from_millis(500);
+
+impl<'a> Listeners<'a> {
+    fn new(node: &'a ros2_client::Node, topic: &ros2_client::dds::rustdds::Topic) -> Self {
+        use ros2_client::dds::rustdds::TopicDescription;
+        let dds = topic.name();
+        Self {
+            node,
+            topic: format!("/{}", dds.strip_prefix("rt/").unwrap_or(&dds)),
+            listening: false,
+            checked: None,
         }
+    }
+
+    fn any(&mut self) -> bool {
+        if self.checked.is_none_or(|t| t.elapsed() >= LISTENERS_PERIOD) {
+            self.listening = self.node.subscription_count(&self.topic) > 0;
+            self.checked = Some(Instant::now());
+        }
+        self.listening
     }
 }
 
