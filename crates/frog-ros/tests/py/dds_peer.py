@@ -118,6 +118,10 @@ def run_peer(args, node) -> int:
     )
     if node.poll() is not None:
         raise SystemExit(f"dds_peer: the node exited with {node.returncode}")
+    # The node looks up who listens to its markers and poses at most every
+    # 0.5 s (and learns of these readers through its own discovery, which
+    # may trail ours): past that, every scan's markers and poses go out.
+    time.sleep(1.2)
 
     w = scans.shape[1]
 
