@@ -477,16 +477,37 @@ def _check_written(path: Path, model, meta: dict[str, str], width: int, fused: b
         raise SystemExit(f"{path}: the network computes NaN or infinite outputs on test scans (its weights?); nothing written")
     if got.shape != want.shape:
         raise SystemExit(f"{path}: the exported graph's output has shape {got.shape}, the network's {want.shape}; nothing written")
-    # Per value, with a share relative to it: float32 rounding grows with
-    # the values (LFE-PPN's offsets and logits reach hundreds for an
-    # untrained network), and the probabilities get no allowance from them.
-    excess = np.abs(got - want) - (1e-4 + 1e-5 * np.abs(want))
-    if not (excess <= 0).all():  # NaN out of the graph fails too
-        error = float(np.nanmax(np.abs(got - want))) if np.isfinite(got).any() else math.nan
+    if (error := export_mismatch(got, want)) is not None:
         raise SystemExit(
             f"{path}: the exported graph differs from the network by up to {error:.3g} "
-            f"(tolerance 1e-4 + 1e-5 of each value{', and computes NaN or infinity' if not np.isfinite(got).all() else ''}); nothing written"
+            f"(tolerance {EXPORT_TOLERANCE}{', and computes NaN or infinity' if not np.isfinite(got).all() else ''}); nothing written"
         )
+
+
+EXPORT_TOLERANCE = ("1e-4 for probabilities, 1e-3 for LFE-PPN's offsets (anchor depths and widths: a third of a "
+                    "millimetre at 0.33 m), plus 1e-5 of each value")
+
+
+def export_mismatch(got: np.ndarray, want: np.ndarray) -> float | None:
+    """The largest difference between an exported graph's outputs ``got``
+    and the network's ``want``, if any value is beyond
+    :data:`EXPORT_TOLERANCE` (or not finite); None when they agree.
+
+    Per value, with a share relative to it: float32 rounding grows with the
+    values (LFE-PPN's offsets and logits reach hundreds for an untrained
+    network). LFE-PPN's offsets (grid channels 1 and 2) also get 1e-3
+    outright: they are differences of terms of tens of anchor depths (the
+    range over the depth, the head's context correction at the last
+    sector), whose float32 rounding leaves 1e-4-2e-4 on an offset near 0
+    (a trained 20 Dec checkpoint: 1.6e-4 at sector 119, anchor 29, where
+    1e-4 refused it). The probabilities get no allowance from that."""
+    base = np.full(want.shape, 1e-4, dtype=np.float64)
+    if want.ndim == 4 and want.shape[-1] == 3:
+        base[..., 1:] = 1e-3
+    excess = np.abs(got.astype(np.float64) - want) - (base + 1e-5 * np.abs(want))
+    if (excess <= 0).all():  # NaN out of the graph fails too
+        return None
+    return float(np.nanmax(np.abs(got - want))) if np.isfinite(got).any() else math.nan
 
 
 def _restore_weight_names(proto, model) -> None:

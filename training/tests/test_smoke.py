@@ -1189,3 +1189,27 @@ def test_nan_metrics_reach_history_and_metadata_as_null(monkeypatch, tmp_path):
     export(tmp_path / "run" / "best.pt", tmp_path / "m.onnx")
     meta = {p.key: p.value for p in onnx.load(str(tmp_path / "m.onnx")).metadata_props}
     assert strict(meta["validation"])["peak_f1"] is None
+
+
+def test_export_check_allows_offset_rounding_not_probability_errors():
+    """The export's comparison of graph and network: LFE-PPN's offsets may
+    differ by float32 rounding of terms tens of anchor depths large (1e-3),
+    its probabilities and LFE-Peaks' confidences by 1e-4 only; NaN fails."""
+    from frog_train.export import export_mismatch
+
+    want = np.zeros((1, 2, 3, 3), np.float32)
+    want[..., 0] = 0.5
+    got = want.copy()
+    assert export_mismatch(got, want) is None
+    got[0, 1, 2, 1] += 1.6e-4  # a trained checkpoint's offset at the last sector
+    assert export_mismatch(got, want) is None
+    got[0, 1, 2, 1] += 2e-3
+    assert export_mismatch(got, want) == pytest.approx(2.16e-3, rel=1e-3)
+    got = want.copy()
+    got[0, 0, 0, 0] += 2e-4  # a probability
+    assert export_mismatch(got, want) == pytest.approx(2e-4, rel=1e-2)
+    peaks = np.full((2, 720), 0.3, np.float32)
+    assert export_mismatch(peaks + 2e-4, peaks) is not None and export_mismatch(peaks + 5e-5, peaks) is None
+    got = want.copy()
+    got[0, 0, 0, 2] = np.nan
+    assert export_mismatch(got, want) is not None
