@@ -632,14 +632,15 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
     # Written through links, as the Rust tools write (the folder checked
     # above is the one a link leads to).
     targets = Path(out).resolve(), (Path(int8).resolve() if int8 else None)
+    # The outputs as given, for errors (a staged file's name would be a
+    # temporary one, gone by then).
+    names = f"{out} and {int8}" if int8 else str(out)
     try:
-        return _write_outputs(model, config, geometry, meta, *targets, names=f"{out} and {int8}" if int8 else str(out))
+        return _write_outputs(model, config, geometry, meta, *targets, names=names)
     except OSError as e:
         # A folder that turned out unwritable (an immutable one passes the
         # check above), a full disk, a staged file unreadable: one line,
-        # the outputs as they were. The error's own file name would be a
-        # temporary one, gone by now: the outputs are named instead.
-        names = f"{out} and {int8}" if int8 else str(out)
+        # the outputs as they were.
         raise SystemExit(f"{names}: not written: {e.strerror or e}") from None
 
 
@@ -653,6 +654,7 @@ def _write_outputs(model, config: FitConfig, geometry, meta: dict[str, str], out
     # beside their names and renamed only once both exist, so a failure of
     # the quantisation (or its validation) leaves the previous pair as it
     # was, never a new fp32 file beside an old int8 one.
+    names = names or f"{out} and {int8}"
     int8 = Path(int8)
     staged, staged_int8 = _temp_beside(out, "fp32"), _temp_beside(int8, "int8-staged")
     unfused = _temp_beside(int8, "unfused")
@@ -663,9 +665,9 @@ def _write_outputs(model, config: FitConfig, geometry, meta: dict[str, str], out
             # own weight, LFE-PPN's head batch norm apart (what the int8
             # copies have always been calibrated on).
             _write_onnx(model, config, geometry, meta, unfused, fused=False)
-            quantize(unfused, staged_int8, geometry, config, name=names or f"{out} and {int8}")
+            quantize(unfused, staged_int8, geometry, config, name=names)
         else:
-            quantize(staged, staged_int8, geometry, config, name=names or f"{out} and {int8}")
+            quantize(staged, staged_int8, geometry, config, name=names)
         _replace_pair(staged, out, staged_int8, int8)
     finally:
         for path in (staged, staged_int8, unfused):
@@ -802,7 +804,8 @@ QUANTISED_OPS = frozenset({"Conv", "Relu", "MaxPool", "Add", "Concat"})
 
 def _batch_norms_as_convolutions(model) -> set[str]:
     """Rewrites, in place, each inference batch norm of ``model`` that reads
-    a float planar tensor ``(B, C, 1, W)`` (rank from shape inference) with
+    a rank-4 float tensor (the planar layout's ``(B, C, 1, W)``; rank from
+    shape inference) with
     its parameters as initializers, as the convolution it computes:
     ``x * scale + shift`` per channel, a 1x1 depthwise Conv (scale and shift
     folded in float64, stored as float32). Any other batch norm (another

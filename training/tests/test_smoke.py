@@ -1115,7 +1115,7 @@ def test_batch_norms_become_the_convolutions_they_compute_and_only_the_network_i
     inits.append(tensor("bn_mid.as_conv.weight", c, 1, 1, 1))
     nodes.append(helper.make_node("Mul", ["x", "bn_mid.as_conv.weight"], ["xm"], name="clash"))
     # A batch norm's parameter read by another node too: kept.
-    nodes.append(helper.make_node("Add", ["bn_after.b", "bn_after.b"], ["bb"], name="shared"))
+    nodes.append(helper.make_node("Add", ["bn_after.b", "bn_after.b"], ["bb"], name="param_reader"))
     nodes.append(helper.make_node("Add", ["y", "xm"], ["z"], name="head_sum"))  # head arithmetic
     # A 3D batch norm on the side: not planar, left alone.
     nodes.append(helper.make_node("Squeeze", ["z", "axis2"], ["z3"], name="squeeze"))

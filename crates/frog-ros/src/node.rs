@@ -738,7 +738,9 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
     // Borrowed by the worker (subscription counts); dropped in order below.
     let node_ref = &node;
     let mut marker_listeners = Listeners::new(node_ref, &marker_topic);
-    let mut pose_listeners = pose_topic.as_ref().map(|t| Listeners::new(node_ref, t));
+    let mut poses = pose_pub
+        .as_ref()
+        .zip(pose_topic.as_ref().map(|t| Listeners::new(node_ref, t)));
     let worker_result = std::thread::scope(|scope| -> Result<(), NodeError> {
         let worker = scope.spawn(|| {
             let mut skips = RateLimitedLog::new(Duration::from_secs(60));
@@ -772,15 +774,13 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
                         // marker or pose message is logged, not a loss of
                         // the scan.
                         let people_ok = people_pub.publish(out.people).is_ok();
-                        // Markers and poses only for someone listening (as
-                        // rclcpp nodes check get_subscription_count): their
-                        // serialisation and send are most of the publishing
-                        // time, and RViz or a tracker is often not there.
+                        // Markers and poses only for someone listening
+                        // ([`Listeners`]).
                         let mut extras_ok = true;
                         if marker_listeners.any() {
                             extras_ok &= marker_pub.publish(out.markers).is_ok();
                         }
-                        if let (Some(p), Some(listeners)) = (&pose_pub, pose_listeners.as_mut()) {
+                        if let Some((p, listeners)) = poses.as_mut() {
                             if listeners.any() {
                                 extras_ok &= p.publish(out.poses).is_ok();
                             }
