@@ -8,29 +8,46 @@ import numpy as np
 import frog_py
 
 
-def ticks_during(call):
-    """How often a busy Python thread ran while `call` was executing."""
-    count, stop = [0], threading.Event()
+def share_during(call):
+    """The share of `call`'s wall time in which a busy Python thread ran.
+
+    The spinner adds up only the short steps between its own iterations: a
+    step longer than `GAP` means it was waiting for the GIL (or for a core),
+    and that wait is not counted. A call that holds the GIL throughout
+    leaves it a few switch intervals at either end, a share near 0 however
+    fast the machine; a call that releases it leaves it most of the call,
+    or a third when the call's own threads take both cores. A share, not a
+    count: a count of iterations measured the machine's speed as much as the
+    GIL (a slow CI spell made a held GIL's count pass the threshold).
+    """
+    from time import perf_counter
+
+    GAP = 5e-4
+    ran, started, stop = [0.0], threading.Event(), threading.Event()
 
     def spin():
+        last = perf_counter()
+        started.set()
         while not stop.is_set():
-            count[0] += 1
+            now = perf_counter()
+            if now - last < GAP:
+                ran[0] += now - last
+            last = now
 
     old = sys.getswitchinterval()
     sys.setswitchinterval(1e-4)
     t = threading.Thread(target=spin)
     t.start()
     try:
-        while count[0] == 0:  # the spinner is running
-            pass
-        before = count[0]
+        started.wait()
+        ran_before, t0 = ran[0], perf_counter()
         call()
-        during = count[0] - before
+        t1, ran_after = perf_counter(), ran[0]
     finally:
         stop.set()
         t.join()
         sys.setswitchinterval(old)
-    return during
+    return (ran_after - ran_before) / (t1 - t0)
 
 
 def big_case(scans=20000, seed=0):
@@ -42,34 +59,34 @@ def big_case(scans=20000, seed=0):
     return gt, np.cumsum(gn) - gn, gn, det, np.cumsum(dn) - dn, dn
 
 
-# A thread switch around the call lets the spinner run a few thousand times
-# even when the GIL is held throughout; a released GIL gives it millions.
-RELEASED = 50_000
+# Between a held GIL's share (about 0.01 here, a few switch intervals over a
+# call of a second) and a released one's (0.3 to 1.0).
+RELEASED = 0.15
 
 
 def test_the_probe_sees_a_held_gil():
     values = list(np.random.default_rng(2).uniform(size=1_000_000))
-    assert ticks_during(lambda: sorted(values)) < RELEASED
+    assert share_during(lambda: sorted(values)) < RELEASED
 
 
 def test_evaluate_releases_the_gil():
     args = big_case()
-    assert ticks_during(lambda: frog_py.evaluate(*args)) > RELEASED
+    assert share_during(lambda: frog_py.evaluate(*args)) > RELEASED
 
 
 def test_decode_releases_the_gil():
     grid = frog_py.AnchorGrid()
     outputs = np.random.default_rng(1).uniform(0, 1, (256, 120, 30, 3)).astype(np.float32)
-    assert ticks_during(lambda: grid.decode(outputs, 0.01)) > RELEASED
+    assert share_during(lambda: grid.decode(outputs, 0.01)) > RELEASED
 
 
 def test_simulate_releases_the_gil():
-    assert ticks_during(lambda: frog_py.simulate(3000, seed=1)) > RELEASED
+    assert share_during(lambda: frog_py.simulate(3000, seed=1)) > RELEASED
 
 
 def test_segmentation_labels_release_the_gil():
     d = frog_py.simulate(3000, seed=2)
-    assert ticks_during(lambda: frog_py.segmentation_labels(d["scans"], d["circles"], d["circle_idx"], d["circle_num"])) > RELEASED
+    assert share_during(lambda: frog_py.segmentation_labels(d["scans"], d["circles"], d["circle_idx"], d["circle_num"])) > RELEASED
 
 
 def test_ctrl_c_during_long_work_is_a_keyboard_interrupt():
