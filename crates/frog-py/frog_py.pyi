@@ -412,7 +412,11 @@ class Detector:
     recommended ``score_threshold`` come from the model's metadata unless
     given. ``min_support``: detections with fewer of the scan's returns
     within a person's radius of them are dropped (3, the beams a person
-    needs to be annotated; 0 keeps SPEC section 6's decoding alone). ONNX
+    needs to be annotated; 0 keeps SPEC section 6's decoding alone).
+    ``calibrate``: a model file that stores a score calibration
+    (``score_calibration`` metadata, ``frog_core::calibration``) reports
+    calibrated scores, and ``score_threshold`` applies to them; ``False``
+    reports the network's scores (decoded at ``score_threshold``). ONNX
     Runtime is found through ``ORT_DYLIB_PATH``, the active virtual
     environment or ``python3 -c "import onnxruntime"``.
 
@@ -432,6 +436,7 @@ class Detector:
         nms_distance: float | None = None,
         peak_score: Literal["peak", "mean"] | None = None,
         min_support: int = 3,
+        calibrate: bool = True,
     ) -> None: ...
     @property
     def kind(self) -> Literal["lfe-ppn", "lfe-peaks"]: ...
@@ -443,6 +448,10 @@ class Detector:
     @property
     def min_support(self) -> int:
         """Fewest scan returns within a person's radius of a kept detection."""
+    @property
+    def calibrated(self) -> bool:
+        """Whether the scores reported are calibrated (``calibrate`` and a
+        model that stores a calibration)."""
     @property
     def metadata(self) -> dict[str, str]:
         """The model's ``metadata_props``."""
@@ -456,7 +465,8 @@ class Detector:
         here): ``(B, S, A, 3)`` grids or ``(B, W)`` confidences."""
     def detect(self, scans: F32) -> Ragged:
         """Detections ``(rows, idx, num)`` of ``(W,)`` or ``(B, W)`` ranges:
-        normalise, infer, then decode + NMS or LFE-Peaks (mean score)."""
+        normalise, infer, then decode + NMS or LFE-Peaks (mean score), the
+        support rule and, when calibrated, the score calibration."""
 
 def legs(scans: F32, geometry: ScanGeometry | None = None) -> Ragged:
     """The classical leg-pair baseline (``frog_core::legs``): leg-sized

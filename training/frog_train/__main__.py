@@ -1,4 +1,4 @@
-"""Command line: ``python -m frog_train {fit,export} ...``."""
+"""Command line: ``python -m frog_train {fit,export,calibrate} ...``."""
 
 from __future__ import annotations
 
@@ -50,11 +50,21 @@ def _export_parser(sub) -> None:
     p.add_argument("--score-threshold", type=float, default=None, help="recommended threshold (default: validation Peak-F1 at 0.5 m)")
 
 
+def _calibrate_parser(sub) -> None:
+    from .calibrate import DEFAULT_FLOOR
+
+    p = sub.add_parser("calibrate", help="fit an exported model's score calibration on fresh simulated scans, store it in the file")
+    p.add_argument("model", help="an exported .onnx model (fp32 or int8)")
+    p.add_argument("--out", required=True, help="ONNX file to write (may be MODEL itself: written through a temporary file)")
+    p.add_argument("--floor", type=float, default=DEFAULT_FLOOR, help="network score a candidate needs (0.01)")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m frog_train", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     _fit_parser(sub)
     _export_parser(sub)
+    _calibrate_parser(sub)
     args = parser.parse_args(argv)
     if args.command == "fit":
         from .fit import FitConfig, fit
@@ -65,6 +75,17 @@ def main(argv: list[str] | None = None) -> int:
         config = FitConfig(**values)
         state = fit(config, resume=args.resume)
         print(f"best validation mAP {state['best_map']:.4f} at epoch {state['best_epoch']}")
+        return 0
+    if args.command == "calibrate":
+        from .calibrate import calibrate
+
+        try:
+            result = calibrate(args.model, args.out, args.floor)
+        except (ValueError, OSError, RuntimeError) as e:
+            print(f"frog_train calibrate: {args.out}: not written: {e}", file=sys.stderr)
+            return 1
+        pairs = ", ".join(f"{b:.4f} -> {a:.4f}" for b, a in zip(result["map_before"], result["map_after"]))
+        print(f"wrote {args.out}: calibration mAP {pairs}; score_threshold {result['threshold']:.3f}")
         return 0
     from .export import export
 

@@ -5,7 +5,8 @@
 //! oracles ([`matching`]), and the detector geometry shared by training,
 //! offline detection and the ROS node: scan geometry and normalisation
 //! ([`geometry`]), the PPN anchor grid, targets, decoding and NMS ([`ppn`]),
-//! LFE-Peaks post-processing ([`peaks`]), fitting scans from any scanner
+//! LFE-Peaks post-processing ([`peaks`]), score calibration
+//! ([`calibration`]), fitting scans from any scanner
 //! to a model's beams ([`resample`]), a classical leg-pair detector
 //! as the baseline ([`legs`]), 2D ray casting against
 //! segments and circles ([`raycast`]) and the scene simulator built on it
@@ -21,6 +22,7 @@
 // rewriting it as `x < bound` would let NaN through.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod calibration;
 pub mod geometry;
 pub mod legs;
 pub mod matching;

@@ -3,8 +3,10 @@
 
 use crate::model::{check_contract, show, ContractError, DeclaredShape, ModelKind, ModelMetadata};
 use crate::runtime::{runtime_with_hint, RuntimeError};
+use frog_core::calibration::ScoreCalibration;
 use frog_core::geometry::normalize_into;
 use frog_core::peaks::{lfe_peaks, PeakParams, PeakScore};
+use frog_core::support::Beams;
 use frog_core::{AnchorGrid, Detection, PerScan, ScanGeometry};
 use ort::session::Session;
 use ort::value::{TensorElementType, TensorRef, ValueType};
@@ -84,7 +86,8 @@ pub struct DetectorOptions {
     /// ONNX Runtime intra-op threads (1 is fastest for single scans).
     pub intra_threads: usize,
     /// Detections below this score are dropped. `None`: the model's
-    /// recommended `score_threshold`, else 0.5.
+    /// recommended `score_threshold` (`score_threshold_uncalibrated` when a
+    /// calibrated file runs with `calibrate` off), else 0.5.
     pub score_threshold: Option<f32>,
     /// The sensor; `None`: the model's metadata, else the known sensor of
     /// its input width.
@@ -98,6 +101,11 @@ pub struct DetectorOptions {
     /// only where 3 beams end on their legs, so by default 3 (0 keeps all:
     /// SPEC 6's decoding alone).
     pub min_support: usize,
+    /// Whether a model's stored score calibration is applied
+    /// ([`frog_core::calibration`]; a model without one is unchanged).
+    /// `score_threshold` is compared with the score reported: the calibrated
+    /// one when this is on.
+    pub calibrate: bool,
 }
 
 /// [`DetectorOptions::min_support`]'s default: the annotation rule's beams.
@@ -115,6 +123,7 @@ impl Default for DetectorOptions {
             nms_distance: None,
             peak_score: None,
             min_support: DEFAULT_MIN_SUPPORT,
+            calibrate: true,
         }
     }
 }
@@ -130,6 +139,10 @@ pub struct Detector {
     grid: Option<AnchorGrid>,
     metadata: ModelMetadata,
     threshold: f32,
+    /// The network score a candidate needs before calibration: the
+    /// calibration's floor, or `threshold` without one.
+    decode_threshold: f32,
+    calibration: Option<ScoreCalibration>,
     nms_distance: f64,
     min_support: usize,
     peaks: PeakParams,
@@ -309,16 +322,24 @@ impl Detector {
             score: options.peak_score.unwrap_or(PeakScore::Mean),
             ..PeakParams::default()
         };
+        let calibration = metadata.calibration.filter(|_| options.calibrate);
+        // A calibrated file's `score_threshold` is for calibrated scores.
+        let recommended = match (metadata.calibration, calibration) {
+            (Some(_), None) => metadata
+                .score_threshold_uncalibrated
+                .or(metadata.score_threshold),
+            _ => metadata.score_threshold,
+        };
+        let threshold = options.score_threshold.or(recommended).unwrap_or(0.5);
         Ok(Self {
             session,
             path: path.to_path_buf(),
             kind,
             geometry,
             grid,
-            threshold: options
-                .score_threshold
-                .or(metadata.score_threshold)
-                .unwrap_or(0.5),
+            threshold,
+            decode_threshold: calibration.map_or(threshold, |c| c.floor),
+            calibration: calibration.map(|c| c.map),
             nms_distance: options
                 .nms_distance
                 .unwrap_or(2.0 * geometry.person_radius()),
@@ -488,23 +509,29 @@ impl Detector {
         Ok(())
     }
 
+    /// Whether scores are calibrated ([`DetectorOptions::calibrate`] and a
+    /// model that has a calibration).
+    pub fn calibrated(&self) -> bool {
+        self.calibration.is_some()
+    }
+
     /// Detections of one scan (`W` ranges), by descending score.
     pub fn detect(&mut self, ranges: &[f32]) -> Result<Vec<Detection>, DetectError> {
-        self.detect_with(ranges, self.min_support)
+        self.detect_with(ranges, true)
     }
 
-    /// [`Detector::detect`] without the support rule, for callers that
-    /// check support against another scan (the original of a resampled
-    /// window: [`crate::LaserScanDetector`]).
+    /// The candidates of one scan before the support rule and the score
+    /// calibration (network scores, at or above the decoding threshold),
+    /// for callers that count support in another scan (the original of a
+    /// resampled window: [`crate::LaserScanDetector`]) and then call
+    /// [`Detector::finish`].
     pub fn detect_unsupported(&mut self, ranges: &[f32]) -> Result<Vec<Detection>, DetectError> {
-        self.detect_with(ranges, 0)
+        self.detect_with(ranges, false)
     }
 
-    fn detect_with(
-        &mut self,
-        ranges: &[f32],
-        min_support: usize,
-    ) -> Result<Vec<Detection>, DetectError> {
+    /// `finish`: [`Detector::finish`] the candidates in `ranges` (else the
+    /// caller does, in its own scan).
+    fn detect_with(&mut self, ranges: &[f32], finish: bool) -> Result<Vec<Detection>, DetectError> {
         let w = self.geometry.num_beams();
         if ranges.len() != w {
             return Err(DetectError::ScanWidth {
@@ -514,34 +541,34 @@ impl Detector {
             });
         }
         self.infer(ranges)?;
-        self.post_process(ranges, 0, min_support)
+        self.post_process(ranges, 0, finish)
     }
 
     /// Detections of `B` scans (`B * W` ranges) in one inference call.
     pub fn detect_batch(&mut self, scans: &[f32]) -> Result<PerScan<Detection>, DetectError> {
-        self.detect_batch_with(scans, self.min_support)
+        self.detect_batch_with(scans, true)
     }
 
-    /// [`Detector::detect_batch`] without the support rule (see
+    /// [`Detector::detect_batch`]'s candidates (see
     /// [`Detector::detect_unsupported`]).
     pub fn detect_batch_unsupported(
         &mut self,
         scans: &[f32],
     ) -> Result<PerScan<Detection>, DetectError> {
-        self.detect_batch_with(scans, 0)
+        self.detect_batch_with(scans, false)
     }
 
     fn detect_batch_with(
         &mut self,
         scans: &[f32],
-        min_support: usize,
+        finish: bool,
     ) -> Result<PerScan<Detection>, DetectError> {
         self.infer(scans)?;
         let batch = scans.len() / self.geometry.num_beams();
         let w = self.geometry.num_beams();
         let mut per_scan = Vec::with_capacity(batch);
         for b in 0..batch {
-            per_scan.push(self.post_process(&scans[b * w..(b + 1) * w], b, min_support)?);
+            per_scan.push(self.post_process(&scans[b * w..(b + 1) * w], b, finish)?);
         }
         Ok(PerScan::from_scans(per_scan))
     }
@@ -550,17 +577,49 @@ impl Detector {
         &self,
         ranges: &[f32],
         b: usize,
-        min_support: usize,
+        finish: bool,
     ) -> Result<Vec<Detection>, DetectError> {
         let mut dets = self.decode(ranges, b)?;
-        frog_core::support::retain_supported(
-            &self.geometry,
-            ranges,
-            &mut dets,
-            self.geometry.person_radius(),
-            min_support,
-        );
+        if finish {
+            self.finish(
+                &Beams::of(&self.geometry, ranges),
+                1.0,
+                self.min_support,
+                &mut dets,
+            );
+        }
         Ok(dets)
+    }
+
+    /// Candidates to detections: drops those with fewer than `min_support`
+    /// returns of `beams` within a person's radius, calibrates the scores
+    /// (when calibrated: `support_scale` turns the count into the model's
+    /// beams, the scan's increment over the model's) and keeps those at or
+    /// above the score threshold, by descending score.
+    pub fn finish(
+        &self,
+        beams: &Beams,
+        support_scale: f64,
+        min_support: usize,
+        detections: &mut Vec<Detection>,
+    ) {
+        let radius = self.geometry.person_radius();
+        let Some(calibration) = &self.calibration else {
+            beams.retain_supported(detections, radius, min_support);
+            return;
+        };
+        let threshold = self.threshold;
+        detections.retain_mut(|d| {
+            let support = beams.support(d.x as f64, d.y as f64, radius);
+            if support < min_support {
+                return false;
+            }
+            let range = (d.x as f64).hypot(d.y as f64);
+            d.score = calibration.apply(d.score, support as f64 * support_scale, range);
+            d.score >= threshold
+        });
+        // Stable: equal calibrated scores keep the decoder's order.
+        detections.sort_by(|a, b| b.score.total_cmp(&a.score));
     }
 
     /// Detections of scan `b` of the last inference: SPEC 6's decoding and
@@ -570,7 +629,7 @@ impl Detector {
         let out = &self.output[b * n..(b + 1) * n];
         match &self.grid {
             Some(grid) => grid
-                .decode_with(out, self.threshold, self.nms_distance)
+                .decode_with(out, self.decode_threshold, self.nms_distance)
                 .map_err(|e| DetectError::Decode {
                     path: self.path.clone(),
                     reason: e.to_string(),
@@ -583,7 +642,7 @@ impl Detector {
                             reason: e.to_string(),
                         }
                     })?;
-                dets.retain(|d| d.score >= self.threshold);
+                dets.retain(|d| d.score >= self.decode_threshold);
                 Ok(dets)
             }
         }

@@ -10,6 +10,7 @@
 //! checked against the geometry at load time and every output shape again
 //! after each run.
 
+use frog_core::calibration::ScoreCalibration;
 use frog_core::{AnchorGrid, ScanGeometry};
 use std::collections::HashMap;
 
@@ -45,11 +46,37 @@ pub struct ModelMetadata {
     pub geometry: Option<ScanGeometry>,
     /// Recommended `score_threshold` (Peak-F1 threshold at 0.5 m on validation).
     pub score_threshold: Option<f32>,
+    /// `score_threshold_uncalibrated`: the recommended threshold of the
+    /// network's own scores, kept when a calibration replaced
+    /// `score_threshold` (used when the calibration is turned off).
+    pub score_threshold_uncalibrated: Option<f32>,
     /// Free text: what the model was trained on.
     pub training_data: Option<String>,
+    /// The score calibration fitted after training, if the file has one
+    /// (`score_calibration`, `score_calibration_weights`,
+    /// `score_calibration_floor`): [`frog_core::calibration`].
+    pub calibration: Option<Calibration>,
     /// Every key and value as stored.
     pub raw: HashMap<String, String>,
 }
+
+/// A model's stored score calibration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Calibration {
+    /// The map from (network score, support, range) to the calibrated score.
+    pub map: ScoreCalibration,
+    /// Network scores below this are not candidates (the decoding threshold
+    /// the calibration was fitted at); `score_threshold` then applies to the
+    /// calibrated score.
+    pub floor: f32,
+}
+
+/// The metadata keys of a stored [`Calibration`].
+pub const CALIBRATION_KEYS: [&str; 3] = [
+    "score_calibration",
+    "score_calibration_weights",
+    "score_calibration_floor",
+];
 
 /// How a model file breaks the contract.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -159,14 +186,46 @@ impl ModelMetadata {
                 })
             }
         };
-        let score_threshold = match number("score_threshold")? {
-            None => None,
-            Some(t) if (0.0..=1.0).contains(&t) => Some(t as f32),
-            Some(t) => {
-                return Err(ContractError::Metadata {
-                    key: "score_threshold",
+        let probability = |key: &'static str| -> Result<Option<f32>, ContractError> {
+            match number(key)? {
+                None => Ok(None),
+                Some(t) if (0.0..=1.0).contains(&t) => Ok(Some(t as f32)),
+                Some(t) => Err(ContractError::Metadata {
+                    key,
                     value: t.to_string(),
                     expected: "a probability in [0, 1]".into(),
+                }),
+            }
+        };
+        let score_threshold = probability("score_threshold")?;
+        let score_threshold_uncalibrated = probability("score_threshold_uncalibrated")?;
+        let calibration = match CALIBRATION_KEYS.map(|k| raw.get(k)) {
+            [None, None, None] => None,
+            [Some(form), Some(weights), Some(floor)] => {
+                let map = ScoreCalibration::parse(form, weights).map_err(|e| {
+                    ContractError::Metadata {
+                        key: "score_calibration_weights",
+                        value: format!("{form} {weights}"),
+                        expected: format!("a calibration this build computes: {e}"),
+                    }
+                })?;
+                let floor = match number("score_calibration_floor")? {
+                    Some(f) if (0.0..=1.0).contains(&f) => f as f32,
+                    _ => {
+                        return Err(ContractError::Metadata {
+                            key: "score_calibration_floor",
+                            value: floor.clone(),
+                            expected: "a probability in [0, 1]".into(),
+                        })
+                    }
+                };
+                Some(Calibration { map, floor })
+            }
+            _ => {
+                return Err(ContractError::Metadata {
+                    key: "score_calibration",
+                    value: raw.get("score_calibration").cloned().unwrap_or_default(),
+                    expected: "all of score_calibration, score_calibration_weights, score_calibration_floor, or none".into(),
                 })
             }
         };
@@ -174,7 +233,9 @@ impl ModelMetadata {
             kind,
             geometry,
             score_threshold,
+            score_threshold_uncalibrated,
             training_data: raw.get("training_data").cloned(),
+            calibration,
             raw,
         })
     }
@@ -443,6 +504,81 @@ mod tests {
         assert!(matches!(
             ModelMetadata::parse(raw),
             Err(ContractError::Geometry(_))
+        ));
+    }
+
+    #[test]
+    fn a_calibration_is_all_three_keys_or_none() {
+        let base: HashMap<String, String> = [("kind", "lfe-ppn")]
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect();
+        assert_eq!(
+            ModelMetadata::parse(base.clone()).unwrap().calibration,
+            None
+        );
+        let with = |form: &str, weights: &str, floor: &str| {
+            let mut raw = base.clone();
+            for (k, v) in CALIBRATION_KEYS.iter().zip([form, weights, floor]) {
+                raw.insert(k.to_string(), v.to_string());
+            }
+            ModelMetadata::parse(raw)
+        };
+        let c = with("logistic-v1", "0.5,0,1.5,0,0,0,-3", "0.01")
+            .unwrap()
+            .calibration
+            .unwrap();
+        assert_eq!(c.floor, 0.01);
+        assert_eq!(c.map.weights()[2], 1.5);
+        for (form, weights, floor, key) in [
+            (
+                "logistic-v2",
+                "0.5,0,1.5,0,0,0,-3",
+                "0.01",
+                "score_calibration_weights",
+            ),
+            (
+                "logistic-v1",
+                "0.5,0,1.5",
+                "0.01",
+                "score_calibration_weights",
+            ),
+            (
+                "logistic-v1",
+                "0.5,0,inf,0,0,0,-3",
+                "0.01",
+                "score_calibration_weights",
+            ),
+            (
+                "logistic-v1",
+                "0.5,0,1.5,0,0,0,-3",
+                "1.5",
+                "score_calibration_floor",
+            ),
+            (
+                "logistic-v1",
+                "0.5,0,1.5,0,0,0,-3",
+                "x",
+                "score_calibration_floor",
+            ),
+        ] {
+            match with(form, weights, floor) {
+                Err(ContractError::Metadata { key: k, .. }) => {
+                    assert_eq!(k, key, "{form} {weights} {floor}")
+                }
+                other => panic!("{form} {weights} {floor}: {other:?}"),
+            }
+        }
+        // Two of the three keys.
+        let mut raw = base;
+        raw.insert("score_calibration".into(), "logistic-v1".into());
+        raw.insert("score_calibration_floor".into(), "0.01".into());
+        assert!(matches!(
+            ModelMetadata::parse(raw),
+            Err(ContractError::Metadata {
+                key: "score_calibration",
+                ..
+            })
         ));
     }
 }

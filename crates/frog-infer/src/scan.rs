@@ -229,7 +229,22 @@ impl LaserScanDetector {
             ranges,
             near: g.near(),
         };
-        scan.retain_supported(&mut merged, g.person_radius(), self.detector.min_support());
+        // The calibration counts support in the model's beams. A scan whose
+        // increment is the model's up to float32 angles counts as it (so
+        // the model's own scanner, described clockwise, gives `detect`'s
+        // bits).
+        let ratio = (layout.increment() / g.angle_increment()).abs();
+        let support_scale = if (ratio - 1.0).abs() < 1e-4 {
+            1.0
+        } else {
+            ratio
+        };
+        self.detector.finish(
+            &scan,
+            support_scale,
+            self.detector.min_support(),
+            &mut merged,
+        );
         Ok(merged)
     }
 }

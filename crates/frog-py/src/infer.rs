@@ -48,6 +48,7 @@ pub struct Detector {
     geometry: frog_core::ScanGeometry,
     threshold: f32,
     min_support: usize,
+    calibrated: bool,
     metadata: HashMap<String, String>,
     path: PathBuf,
     library: PathBuf,
@@ -77,7 +78,7 @@ impl Detector {
 #[pymethods]
 impl Detector {
     #[new]
-    #[pyo3(signature = (model, *, threads=1, score_threshold=None, geometry=None, nms_distance=None, peak_score=None, min_support=frog_infer::DEFAULT_MIN_SUPPORT as i64))]
+    #[pyo3(signature = (model, *, threads=1, score_threshold=None, geometry=None, nms_distance=None, peak_score=None, min_support=frog_infer::DEFAULT_MIN_SUPPORT as i64, calibrate=true))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -88,6 +89,7 @@ impl Detector {
         nms_distance: Option<f64>,
         peak_score: Option<&str>,
         min_support: i64,
+        calibrate: bool,
     ) -> PyResult<Self> {
         // Taken as signed 64-bit Python ints, so that a negative one is a
         // ValueError naming the option (not an OverflowError from the
@@ -125,6 +127,7 @@ impl Detector {
             nms_distance,
             peak_score,
             min_support,
+            calibrate,
         };
         let hint = onnxruntime_capi(py);
         let inner = py
@@ -138,6 +141,7 @@ impl Detector {
             geometry: *inner.geometry(),
             threshold: inner.score_threshold(),
             min_support: inner.min_support(),
+            calibrated: inner.calibrated(),
             metadata: inner.metadata().raw.clone(),
             path: model,
             library,
@@ -163,6 +167,12 @@ impl Detector {
     #[getter]
     fn min_support(&self) -> usize {
         self.min_support
+    }
+    /// Whether scores are calibrated: ``calibrate`` and a model file that
+    /// stores a calibration (``score_calibration`` metadata).
+    #[getter]
+    fn calibrated(&self) -> bool {
+        self.calibrated
     }
     #[getter]
     fn metadata(&self) -> HashMap<String, String> {

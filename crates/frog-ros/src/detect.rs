@@ -23,6 +23,8 @@ pub struct DetectRequest {
     pub score_threshold: f32,
     /// Fewest scan returns within a person's radius of a model's detection.
     pub min_support: usize,
+    /// Apply the model's stored score calibration, if any.
+    pub calibrate: bool,
 }
 
 /// Why `detect` failed.
@@ -106,6 +108,7 @@ pub fn run_detect(
         intra_threads: request.threads,
         score_threshold: Some(request.score_threshold),
         min_support: request.min_support,
+        calibrate: request.calibrate,
         ..DetectorOptions::default()
     };
     let mut detector = Detector::load(model, &options)?;

@@ -59,6 +59,8 @@ Parameters (-p name:=value):
   intra_threads    ONNX Runtime threads (1)
   min_support      fewest scan returns (at or beyond the model's near) within the model's
                    person radius of a detection (3; 0: all kept)
+  calibrate_scores apply the model's stored score calibration when it has one (true;
+                   score_threshold then applies to calibrated scores)
   output_frame     publish in this frame (default: the scan's own)
   laser_x, laser_y, laser_yaw  the laser's pose in output_frame (0; FROG: laser_x 0.22)
   queue_size       scans waiting at most; beyond, the oldest is dropped (64)
@@ -108,6 +110,10 @@ struct ReplayArgs {
     #[arg(long, default_value_t = frog_infer::DEFAULT_MIN_SUPPORT as u64,
           value_parser = clap::value_parser!(u64).range(0..=frog_infer::MAX_MIN_SUPPORT as u64))]
     min_support: u64,
+    /// Report the network's own scores even when the model stores a score
+    /// calibration (`--score-threshold` then applies to those).
+    #[arg(long)]
+    no_calibration: bool,
 }
 
 #[derive(clap::Args)]
@@ -205,6 +211,10 @@ struct DetectArgs {
     #[arg(long, default_value_t = frog_infer::DEFAULT_MIN_SUPPORT as u64,
           value_parser = clap::value_parser!(u64).range(0..=frog_infer::MAX_MIN_SUPPORT as u64))]
     min_support: u64,
+    /// Report the network's own scores even when the model stores a score
+    /// calibration (`--score-threshold` then applies to those).
+    #[arg(long)]
+    no_calibration: bool,
 }
 
 /// Set by SIGINT/SIGTERM for the commands that shut down cleanly.
@@ -272,6 +282,7 @@ fn detect(args: DetectArgs, quiet: bool) -> i32 {
         threads,
         score_threshold: args.score_threshold,
         min_support: args.min_support as usize,
+        calibrate: !args.no_calibration,
     };
     let bar = if quiet {
         ProgressBar::hidden()
@@ -458,6 +469,7 @@ fn replay(args: ReplayArgs, quiet: bool) -> i32 {
         threads: args.threads,
         score_threshold: args.score_threshold,
         min_support: args.min_support as usize,
+        calibrate: !args.no_calibration,
     };
     if !(1..=64).contains(&request.threads) {
         eprintln!(

@@ -46,6 +46,7 @@ pub const PARAMETERS: &[&str] = &[
     "reliable_scan",
     "intra_threads",
     "min_support",
+    "calibrate_scores",
     "output_frame",
     "laser_x",
     "laser_y",
@@ -93,6 +94,9 @@ pub struct NodeConfig {
     /// Fewest scan returns within a person's radius of a published
     /// detection (`frog_infer::DetectorOptions::min_support`).
     pub min_support: usize,
+    /// Apply the model's stored score calibration, if it has one
+    /// (`frog_infer::DetectorOptions::calibrate`).
+    pub calibrate_scores: bool,
     pub output_frame: OutputFrame,
     /// Scans waiting for inference at most (the oldest is dropped beyond).
     pub queue_size: usize,
@@ -185,6 +189,7 @@ impl NodeConfig {
                 )?
                 .unwrap_or(frog_infer::DEFAULT_MIN_SUPPORT as i64)
                 as usize,
+            calibrate_scores: p.bool("calibrate_scores")?.unwrap_or(true),
             output_frame,
             queue_size: p
                 .integer(
@@ -570,6 +575,7 @@ pub fn load_detector(config: &NodeConfig) -> Result<LaserScanDetector, NodeError
         score_threshold: config.score_threshold,
         nms_distance: config.person_radius.map(|r| 2.0 * r),
         min_support: config.min_support,
+        calibrate: config.calibrate_scores,
         ..DetectorOptions::default()
     };
     let mut detector = Detector::load(&config.model_file, &options)?;
@@ -949,6 +955,7 @@ mod tests {
         assert!(!c.reliable_scan);
         assert_eq!(c.intra_threads, 1);
         assert_eq!(c.min_support, 3);
+        assert!(c.calibrate_scores);
         assert_eq!(c.output_frame, OutputFrame::default());
         assert_eq!(c.model_file, PathBuf::from("m.onnx"));
         assert_eq!(c.namespace, "/");

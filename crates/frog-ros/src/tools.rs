@@ -188,6 +188,8 @@ pub struct ReplayRequest {
     pub score_threshold: Option<f32>,
     /// Fewest scan returns within a person's radius of a detection.
     pub min_support: usize,
+    /// Apply the model's stored score calibration, if any.
+    pub calibrate: bool,
 }
 
 /// What `replay` did.
@@ -250,6 +252,7 @@ pub fn run_replay(
         intra_threads: request.threads,
         score_threshold: request.score_threshold,
         min_support: request.min_support,
+        calibrate: request.calibrate,
         ..DetectorOptions::default()
     };
     let mut detector = LaserScanDetector::new(Detector::load(&request.model, &options)?);

@@ -288,6 +288,7 @@ fn replay_and_detect_of_a_bag_apply_the_same_range_limits() {
                 threads: 1,
                 score_threshold: Some(0.01),
                 min_support: frog_infer::DEFAULT_MIN_SUPPORT,
+                calibrate: true,
             },
             |_| {},
         )
@@ -313,6 +314,7 @@ fn replay_and_detect_of_a_bag_apply_the_same_range_limits() {
             threads: 1,
             score_threshold: 0.01,
             min_support: frog_infer::DEFAULT_MIN_SUPPORT,
+            calibrate: true,
         },
         |_, _| {},
     )

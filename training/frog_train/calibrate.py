@@ -1,0 +1,239 @@
+"""Score calibration of an exported model: ``python -m frog_train calibrate``.
+
+mAP pools every scan's detections and ranks them by score, so a score must
+mean the same at every range; LFE-PPN's objectness does not (a far person
+with five returns scores 0.01, near clutter 0.3). This fits the logistic
+map of ``frog_core::calibration`` (form ``logistic-v1``: the network's
+logit, the detection's support and its range) to "within 0.3 m of an
+annotated person", on simulated scans drawn for this alone (seeds that
+neither training nor the card's test sets use), and stores it in the
+model's ``metadata_props`` with the Peak-F1 threshold at 0.5 m re-chosen on
+the calibrated scores. The Rust detector (``frog-ros``, the node,
+``frog_py.Detector``) then reports calibrated scores; ``calibrate=False``
+(``--no-calibration``) gives the network's own back.
+
+Only the file writing needs ``onnx``; the features and the fit are NumPy
+and are tested without it.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import frog_py
+
+FORM = "logistic-v1"
+WEIGHTS = 7
+# Network scores below the floor are not candidates: low enough that a far
+# person the network scores 0.01 is one.
+DEFAULT_FLOOR = 0.01
+# What counts as a person for the fit (between the benchmark's 0.1 m and
+# 0.5 m association distances).
+MATCH_DISTANCE = 0.3
+
+
+def features(scores: np.ndarray, support: np.ndarray, ranges: np.ndarray) -> np.ndarray:
+    """``frog_core::calibration::ScoreCalibration::features`` for arrays:
+    ``[lg, ls, lr, ls*lr, lg*ls, lg*lr, 1]`` per detection (float64)."""
+    s = np.asarray(scores, dtype=np.float64)
+    s = np.where(np.isnan(s), 1e-4, np.clip(s, 1e-4, 1.0 - 1e-4))
+    lg = np.log(s / (1.0 - s))
+    sup = np.asarray(support, dtype=np.float64)
+    ls = np.where(sup > 0.0, np.log1p(np.minimum(np.where(sup > 0.0, sup, 0.0), 1e6)), 0.0)
+    r = np.asarray(ranges, dtype=np.float64)
+    lr = np.where(r >= 0.1, np.log(np.minimum(np.where(r >= 0.1, r, 1.0), 1e6)), np.log(0.1))
+    return np.column_stack([lg, ls, lr, ls * lr, lg * ls, lg * lr, np.ones_like(lg)])
+
+
+def ranges_of(rows: np.ndarray) -> np.ndarray:
+    """Each detection row's distance from the sensor, in float64 as the
+    Rust detector computes it."""
+    return np.hypot(rows[:, 1].astype(np.float64), rows[:, 2].astype(np.float64))
+
+
+def apply(weights: np.ndarray, scores, support, ranges) -> np.ndarray:
+    """Calibrated scores (float64) of detections."""
+    z = features(scores, support, ranges) @ np.asarray(weights, dtype=np.float64)
+    return 1.0 / (1.0 + np.exp(-z))
+
+
+def fit_logistic(x: np.ndarray, y: np.ndarray, l2: float = 1e-3, iterations: int = 100) -> np.ndarray:
+    """Weights of an L2-regularised logistic regression of ``y`` (0 or 1)
+    on ``x`` by Newton's method (the Hessian is small: one column per
+    feature)."""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    if x.ndim != 2 or len(x) != len(y) or len(y) == 0:
+        raise ValueError(f"features {x.shape} and labels {y.shape} do not pair up")
+    if not (0 < y.sum() < len(y)):
+        raise ValueError("the calibration data need both people and non-people among the candidates")
+    w = np.zeros(x.shape[1])
+    for _ in range(iterations):
+        p = 1.0 / (1.0 + np.exp(-(x @ w)))
+        gradient = x.T @ (p - y) + l2 * w
+        hessian = (x * (p * (1.0 - p))[:, None]).T @ x + l2 * np.eye(len(w))
+        step = np.linalg.solve(hessian, gradient)
+        w -= step
+        if np.max(np.abs(step)) < 1e-10:
+            break
+    if not np.all(np.isfinite(w)):
+        raise ValueError("the calibration fit did not converge")
+    return w
+
+
+def nearest_annotation(rows: np.ndarray, idx, num, circles: np.ndarray, circle_idx, circle_num) -> np.ndarray:
+    """Per detection row, the distance to the nearest annotated person of
+    its scan (``inf`` where the scan has none)."""
+    near = np.full(len(rows), np.inf)
+    for s in range(len(idx)):
+        a, n = int(idx[s]), int(num[s])
+        g0, gn = int(circle_idx[s]), int(circle_num[s])
+        if n == 0 or gn == 0:
+            continue
+        g = circles[g0:g0 + gn, :2]
+        d = np.hypot(rows[a:a + n, None, 1] - g[None, :, 0], rows[a:a + n, None, 2] - g[None, :, 1])
+        near[a:a + n] = d.min(axis=1)
+    return near
+
+
+@dataclass(frozen=True)
+class CalibrationSet:
+    """One batch of simulated scans the fit uses."""
+    scans: int
+    seed: int
+    scene_length: int
+    blob_people: float
+
+
+# Seeds neither training (seeded by SeedSequence([seed, epoch, rank])) nor
+# the card's held-out sets (90001, 90002, 2718, the second generator) use.
+DEFAULT_SETS = (CalibrationSet(4000, 5555, 50, 0.0), CalibrationSet(3000, 7777, 10, 0.3))
+
+
+def candidates(detector, sets=DEFAULT_SETS):
+    """The uncalibrated candidates of ``detector`` (built with
+    ``calibrate=False`` at the floor) on the calibration scans: per set,
+    ``(data, rows, idx, num, support)``."""
+    out = []
+    for c in sets:
+        data = frog_py.simulate(c.scans, seed=c.seed, geometry=detector.geometry, scene_length=c.scene_length,
+                                val_fraction=0.0, blob_people=c.blob_people)
+        rows, idx, num = detector.detect(data["scans"])
+        support = frog_py.support(data["scans"], rows, idx, num, geometry=detector.geometry)
+        out.append((data, rows, idx, num, support))
+    return out
+
+
+def fit(model: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT_SETS, max_range: float = 10.0) -> dict:
+    """Fits the calibration of ``model``: its weights, the re-chosen
+    threshold and the validation numbers before and after."""
+    detector = frog_py.Detector(model, score_threshold=floor, calibrate=False)
+    xs, ys = [], []
+    found = candidates(detector, sets)
+    for data, rows, idx, num, support in found:
+        near = nearest_annotation(rows, idx, num, data["circles"], data["circle_idx"], data["circle_num"])
+        xs.append(features(rows[:, 0], support, ranges_of(rows)))
+        ys.append((near <= MATCH_DISTANCE).astype(np.float64))
+    weights = fit_logistic(np.vstack(xs), np.concatenate(ys))
+    before, after, thresholds = [], [], []
+    for data, rows, idx, num, support in found:
+        calibrated = rows.copy()
+        calibrated[:, 0] = apply(weights, rows[:, 0], support, ranges_of(rows)).astype(np.float32)
+        gt = np.ascontiguousarray(data["circles"][:, :2])
+        for store, r in ((before, rows), (after, calibrated)):
+            result = frog_py.evaluate(gt, data["circle_idx"], data["circle_num"], np.ascontiguousarray(r), idx, num,
+                                      max_range=max_range)
+            d05 = int(np.argmin(np.abs(result["distances"] - 0.5)))
+            store.append(float(result["mean"]["ap"]))
+            if store is after:
+                thresholds.append(float(result["peak_f1_threshold"][d05]))
+    return {
+        "weights": weights,
+        "floor": float(floor),
+        # The sets' thresholds weighted by their scans.
+        "threshold": float(np.average(thresholds, weights=[c.scans for c in sets])),
+        "map_before": before,
+        "map_after": after,
+        "sets": sets,
+    }
+
+
+def metadata_entries(result: dict, previous_threshold: str | None) -> dict[str, str]:
+    """The ``metadata_props`` a calibrated file carries."""
+    sets = "; ".join(f"frog_py.simulate({c.scans}, seed={c.seed}, scene_length={c.scene_length}, "
+                     f"blob_people={c.blob_people})" for c in result["sets"])
+    entries = {
+        "score_calibration": FORM,
+        "score_calibration_weights": ",".join(repr(float(w)) for w in result["weights"]),
+        "score_calibration_floor": repr(result["floor"]),
+        "score_calibration_data": f"{sets}; a candidate is a person within {MATCH_DISTANCE} m; mAP there "
+                                  + ", ".join(f"{b:.4f} -> {a:.4f}" for b, a in zip(result["map_before"],
+                                                                                   result["map_after"])),
+        "score_threshold": repr(result["threshold"]),
+        "score_threshold_rule": "Peak-F1 threshold at 0.5 m of the calibrated scores on the calibration scans",
+    }
+    if previous_threshold is not None:
+        entries["score_threshold_uncalibrated"] = previous_threshold
+    return entries
+
+
+def calibrate(model: Path, out: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT_SETS) -> dict:
+    """Writes ``out``: ``model`` with its calibration in the metadata (the
+    graph untouched), via a temporary file renamed into place, after the
+    Rust detector loaded it and its scores equalled this module's."""
+    import onnx
+
+    model, out = Path(model), Path(out)
+    if not (0.0 <= floor < 1.0):
+        raise ValueError(f"--floor {floor}: expected a probability in [0, 1)")
+    if not out.parent.is_dir():
+        raise FileNotFoundError(f"{out}: no folder {out.parent} to write into")
+    result = fit(model, floor, sets)
+    proto = onnx.load(str(model))
+    meta = {p.key: p.value for p in proto.metadata_props}
+    previous = meta.get("score_threshold_uncalibrated", meta.get("score_threshold"))
+    meta.update(metadata_entries(result, previous))
+    del proto.metadata_props[:]
+    for key in sorted(meta):
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = key, meta[key]
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+    os.close(fd)
+    try:
+        onnx.save(proto, tmp)
+        check_file(Path(tmp), result)
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return result
+
+
+def check_file(path: Path, result: dict) -> None:
+    """The Rust detector, given the written file, reports this module's
+    calibrated scores (1e-6) on a few calibration scans."""
+    c = result["sets"][0]
+    plain = frog_py.Detector(path, score_threshold=result["floor"], calibrate=False)
+    calibrated = frog_py.Detector(path, score_threshold=0.0)
+    if not calibrated.calibrated:
+        raise RuntimeError(f"{path}: the detector did not take the calibration it was given")
+    data = frog_py.simulate(200, seed=c.seed + 1, geometry=plain.geometry, scene_length=c.scene_length, val_fraction=0.0)
+    rows, idx, num = plain.detect(data["scans"])
+    support = frog_py.support(data["scans"], rows, idx, num, geometry=plain.geometry)
+    want = apply(result["weights"], rows[:, 0], support, ranges_of(rows))
+    got, gidx, gnum = calibrated.detect(data["scans"])
+    if not np.array_equal(gnum, num):
+        raise RuntimeError(f"{path}: the calibrated detector kept {int(gnum.sum())} detections, expected {int(num.sum())}")
+    for s in range(len(num)):
+        a, n = int(idx[s]), int(num[s])
+        mine = sorted(zip(rows[a:a + n, 1].tolist(), rows[a:a + n, 2].tolist(), want[a:a + n].tolist()))
+        b = int(gidx[s])
+        theirs = sorted(zip(got[b:b + n, 1].tolist(), got[b:b + n, 2].tolist(), got[b:b + n, 0].tolist()))
+        for m, t in zip(mine, theirs):
+            if m[:2] != t[:2] or abs(m[2] - t[2]) > 1e-6:
+                raise RuntimeError(f"{path}: scan {s}: calibrated score {t} differs from {m}")

@@ -1,0 +1,108 @@
+"""Score calibration (frog_train.calibrate): the NumPy fit, and the Rust
+detector's calibrated scores against this module's formula (no torch, no
+onnx needed)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import frog_py
+from frog_train import calibrate as cal
+
+MODELS = Path(__file__).resolve().parents[2] / "models"
+
+
+def test_features_are_the_documented_ones():
+    x = cal.features(np.array([0.5, 0.0, np.nan, 1.0]), np.array([3.0, -1.0, 0.0, 1e9]), np.array([2.0, 0.0, np.nan, 5.0]))
+    ls, lr = np.log(4.0), np.log(2.0)
+    np.testing.assert_allclose(x[0], [0.0, ls, lr, ls * lr, 0.0, 0.0, 1.0], atol=1e-12)
+    lg_low = np.log(1e-4 / (1 - 1e-4))
+    # Score 0 and NaN clamp to 1e-4; no support counts 0; range under 0.1 m or NaN: 0.1 m.
+    np.testing.assert_allclose(x[1][:3], [lg_low, 0.0, np.log(0.1)], atol=1e-12)
+    np.testing.assert_allclose(x[2][:3], [lg_low, 0.0, np.log(0.1)], atol=1e-12)
+    # Support above 1e6 counts as 1e6.
+    assert x[3][1] == pytest.approx(np.log1p(1e6))
+
+
+def test_identity_weights_keep_scores():
+    s = np.array([1e-3, 0.2, 0.5, 0.9])
+    np.testing.assert_allclose(cal.apply([1, 0, 0, 0, 0, 0, 0], s, [5, 5, 5, 5], [3, 3, 3, 3]), s, rtol=1e-12)
+
+
+def test_fit_recovers_known_weights():
+    rng = np.random.default_rng(4)
+    n = 60_000
+    s, sup, r = rng.uniform(0.01, 0.99, n), rng.integers(0, 40, n), rng.uniform(0.3, 12, n)
+    truth = np.array([0.8, 0.4, 1.2, -0.2, 0.1, 0.05, -2.5])
+    y = (rng.uniform(size=n) < cal.apply(truth, s, sup, r)).astype(float)
+    w = cal.fit_logistic(cal.features(s, sup, r), y, l2=1e-6)
+    np.testing.assert_allclose(w, truth, atol=0.25)
+
+
+def test_fit_refuses_data_it_cannot_fit():
+    x = cal.features(np.full(10, 0.5), np.full(10, 4.0), np.full(10, 3.0))
+    with pytest.raises(ValueError, match="both people and non-people"):
+        cal.fit_logistic(x, np.ones(10))
+    with pytest.raises(ValueError, match="pair up"):
+        cal.fit_logistic(x, np.ones(9))
+    with pytest.raises(ValueError, match="pair up"):
+        cal.fit_logistic(x[:0], np.ones(0))
+
+
+def test_nearest_annotation_is_per_scan():
+    rows = np.array([[0.9, 1.0, 0.0], [0.5, 5.0, 0.0], [0.4, 1.0, 0.0]], dtype=np.float32)
+    circles = np.array([[1.0, 0.2, 0.4], [9.0, 9.0, 0.4]], dtype=np.float32)
+    # Scan 0: two detections, one annotation at (1, 0.2); scan 1: one detection, none annotated.
+    near = cal.nearest_annotation(rows, np.array([0, 2]), np.array([2, 1]), circles, np.array([0, 2]), np.array([1, 0]))
+    np.testing.assert_allclose(near[:2], [0.2, np.hypot(4.0, 0.2)], rtol=1e-6)
+    assert near[2] == np.inf
+
+
+@pytest.mark.parametrize("name", ["lfe-ppn.onnx", "lfe-ppn-int8.onnx"])
+def test_shipped_calibration_equals_this_formula(name):
+    """The Rust detector's calibrated scores of a shipped file equal
+    `apply` of its own uncalibrated candidates (1e-6), the set kept the
+    same (the calibration reorders; it never drops what clears 0)."""
+    path = MODELS / name
+    det = frog_py.Detector(path)
+    assert det.calibrated
+    meta = det.metadata
+    assert meta["score_calibration"] == cal.FORM
+    weights = np.array([float(w) for w in meta["score_calibration_weights"].split(",")])
+    result = {"weights": weights, "floor": float(meta["score_calibration_floor"]), "sets": (cal.CalibrationSet(0, 4242, 10, 0.0),)}
+    cal.check_file(path, result)
+    # And without calibration the network's scores come back.
+    plain = frog_py.Detector(path, calibrate=False)
+    assert not plain.calibrated
+    assert plain.score_threshold == pytest.approx(float(meta["score_threshold_uncalibrated"]))
+
+
+def test_calibrate_writes_a_file_the_detector_takes(tmp_path):
+    """The command end to end on the shipped fp32 file (small sets): the
+    written file's metadata carries the calibration and the old threshold,
+    and the Rust detector's scores equal the fit's (checked inside
+    `calibrate` before the rename). Needs onnx (the torch extra)."""
+    pytest.importorskip("onnx")
+    from frog_train.__main__ import main
+
+    sets = (cal.CalibrationSet(300, 11, 10, 0.0), cal.CalibrationSet(200, 12, 10, 0.3))
+    out = tmp_path / "calibrated.onnx"
+    result = cal.calibrate(MODELS / "lfe-ppn.onnx", out, sets=sets)
+    det = frog_py.Detector(out)
+    assert det.calibrated and det.score_threshold == pytest.approx(result["threshold"])
+    meta = det.metadata
+    assert meta["score_calibration_floor"] == "0.01"
+    np.testing.assert_array_equal([float(w) for w in meta["score_calibration_weights"].split(",")], result["weights"])
+    # The previous threshold is kept once, not replaced by a calibrated one
+    # when a calibrated file is calibrated again.
+    shipped = frog_py.Detector(MODELS / "lfe-ppn.onnx").metadata["score_threshold_uncalibrated"]
+    assert meta["score_threshold_uncalibrated"] == shipped
+    again = tmp_path / "again.onnx"
+    cal.calibrate(out, again, sets=sets)
+    assert frog_py.Detector(again).metadata["score_threshold_uncalibrated"] == shipped
+    # Bad requests: nothing written, the reason said.
+    assert main(["calibrate", str(MODELS / "lfe-ppn.onnx"), "--out", str(tmp_path / "x.onnx"), "--floor", "1.5"]) == 1
+    assert main(["calibrate", str(tmp_path / "missing.onnx"), "--out", str(tmp_path / "y.onnx")]) == 1
+    assert main(["calibrate", str(MODELS / "lfe-ppn.onnx"), "--out", str(tmp_path / "no" / "z.onnx")]) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["again.onnx", "calibrated.onnx"]
