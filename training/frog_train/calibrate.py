@@ -35,6 +35,13 @@ DEFAULT_FLOOR = 0.01
 # What counts as a person for the fit (between the benchmark's 0.1 m and
 # 0.5 m association distances).
 MATCH_DISTANCE = 0.3
+# frog_core::calibration::MAX_WEIGHT: a file with a larger weight is refused.
+MAX_WEIGHT = 1e6
+# The detector's threshold for a model that recommends none.
+DEFAULT_THRESHOLD = 0.5
+# What a calibrated file carries beyond an uncalibrated one.
+CALIBRATION_METADATA = ("score_calibration", "score_calibration_weights", "score_calibration_floor",
+                        "score_calibration_data", "score_threshold_uncalibrated", "score_threshold_uncalibrated_rule")
 
 
 def features(scores: np.ndarray, support: np.ndarray, ranges: np.ndarray) -> np.ndarray:
@@ -59,7 +66,8 @@ def ranges_of(rows: np.ndarray) -> np.ndarray:
 def apply(weights: np.ndarray, scores, support, ranges) -> np.ndarray:
     """Calibrated scores (float64) of detections."""
     z = features(scores, support, ranges) @ np.asarray(weights, dtype=np.float64)
-    return 1.0 / (1.0 + np.exp(-z))
+    with np.errstate(over="ignore"):  # exp(large) is inf: the score 0, as in Rust
+        return 1.0 / (1.0 + np.exp(-z))
 
 
 def fit_logistic(x: np.ndarray, y: np.ndarray, l2: float = 1e-3, iterations: int = 100) -> np.ndarray:
@@ -74,15 +82,21 @@ def fit_logistic(x: np.ndarray, y: np.ndarray, l2: float = 1e-3, iterations: int
         raise ValueError("the calibration data need both people and non-people among the candidates")
     w = np.zeros(x.shape[1])
     for _ in range(iterations):
-        p = 1.0 / (1.0 + np.exp(-(x @ w)))
+        p = 0.5 * (1.0 + np.tanh(0.5 * (x @ w)))  # the sigmoid, without overflow
         gradient = x.T @ (p - y) + l2 * w
         hessian = (x * (p * (1.0 - p))[:, None]).T @ x + l2 * np.eye(len(w))
-        step = np.linalg.solve(hessian, gradient)
+        try:
+            step = np.linalg.solve(hessian, gradient)
+        except np.linalg.LinAlgError:
+            raise ValueError("the calibration fit did not converge: its Hessian is singular (features that do not "
+                             "vary, or data a threshold separates)") from None
         w -= step
-        if np.max(np.abs(step)) < 1e-10:
+        if np.max(np.abs(step)) < 1e-9 * max(1.0, float(np.max(np.abs(w)))):
             break
-    if not np.all(np.isfinite(w)):
-        raise ValueError("the calibration fit did not converge")
+    else:
+        raise ValueError(f"the calibration fit did not converge in {iterations} Newton steps")
+    if not np.all(np.abs(w) <= MAX_WEIGHT):
+        raise ValueError(f"the calibration fit gave weights {w.tolist()} (at most {MAX_WEIGHT:g} taken)")
     return w
 
 
@@ -129,10 +143,13 @@ def candidates(detector, sets=DEFAULT_SETS):
     return out
 
 
-def fit(model: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT_SETS, max_range: float = 10.0) -> dict:
+def fit(model: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT_SETS) -> dict:
     """Fits the calibration of ``model``: its weights, the re-chosen
     threshold and the validation numbers before and after."""
     detector = frog_py.Detector(model, score_threshold=floor, calibrate=False)
+    # The benchmark's 10 m, or the sensor's far beyond it on simulated
+    # scenes (frog_train.fit.validation_range, which needs torch to import).
+    max_range = max(10.0, float(detector.geometry.far))
     xs, ys = [], []
     found = candidates(detector, sets)
     for data, rows, idx, num, support in found:
@@ -163,8 +180,29 @@ def fit(model: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT_SETS, max_range:
     }
 
 
-def metadata_entries(result: dict, previous_threshold: str | None) -> dict[str, str]:
-    """The ``metadata_props`` a calibrated file carries."""
+def without_calibration(meta: dict[str, str]) -> tuple[dict[str, str], bool]:
+    """``meta`` as it was before ``calibrate`` (its network-score threshold
+    and rule back as ``score_threshold``), and whether it had a calibration:
+    what ``export`` starts from, since a calibration fitted to one network's
+    outputs is wrong for any other (an int8 copy, a new export)."""
+    meta = dict(meta)
+    if not any(k in meta for k in CALIBRATION_METADATA):
+        return meta, False
+    threshold = meta.get("score_threshold_uncalibrated")
+    rule = meta.get("score_threshold_uncalibrated_rule")
+    for key in CALIBRATION_METADATA + ("score_threshold", "score_threshold_rule"):
+        meta.pop(key, None)
+    if threshold is not None:
+        meta["score_threshold"] = threshold
+    if rule is not None:
+        meta["score_threshold_rule"] = rule
+    return meta, True
+
+
+def metadata_entries(result: dict, meta: dict[str, str]) -> dict[str, str]:
+    """``meta`` (the file's ``metadata_props``; a calibrated file's taken
+    back to before its calibration first) with ``result``'s calibration."""
+    meta, _ = without_calibration(meta)
     sets = "; ".join(f"frog_py.simulate({c.scans}, seed={c.seed}, scene_length={c.scene_length}, "
                      f"blob_people={c.blob_people})" for c in result["sets"])
     entries = {
@@ -176,10 +214,14 @@ def metadata_entries(result: dict, previous_threshold: str | None) -> dict[str, 
                                                                                    result["map_after"])),
         "score_threshold": repr(result["threshold"]),
         "score_threshold_rule": "Peak-F1 threshold at 0.5 m of the calibrated scores on the calibration scans",
+        # Always written: with the calibration off, the detector takes this
+        # one and never the calibrated score_threshold.
+        "score_threshold_uncalibrated": meta.get("score_threshold", repr(DEFAULT_THRESHOLD)),
     }
-    if previous_threshold is not None:
-        entries["score_threshold_uncalibrated"] = previous_threshold
-    return entries
+    if "score_threshold_rule" in meta:
+        entries["score_threshold_uncalibrated_rule"] = meta["score_threshold_rule"]
+    meta.update(entries)
+    return meta
 
 
 def calibrate(model: Path, out: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT_SETS) -> dict:
@@ -195,19 +237,28 @@ def calibrate(model: Path, out: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT
         raise FileNotFoundError(f"{out}: no folder {out.parent} to write into")
     result = fit(model, floor, sets)
     proto = onnx.load(str(model))
-    meta = {p.key: p.value for p in proto.metadata_props}
-    previous = meta.get("score_threshold_uncalibrated", meta.get("score_threshold"))
-    meta.update(metadata_entries(result, previous))
+    meta = metadata_entries(result, {p.key: p.value for p in proto.metadata_props})
     del proto.metadata_props[:]
     for key in sorted(meta):
         entry = proto.metadata_props.add()
         entry.key, entry.value = key, meta[key]
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+    # Written where a link points (as export does), with the mode the file
+    # had, or the umask's for a new one (mkstemp's 0600 would hide a model
+    # from a node running as another user).
+    target = out.resolve()
+    if target.exists():
+        mode = target.stat().st_mode & 0o777
+    else:
+        umask = os.umask(0)
+        os.umask(umask)
+        mode = 0o666 & ~umask
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     os.close(fd)
     try:
+        os.chmod(tmp, mode)
         onnx.save(proto, tmp)
         check_file(Path(tmp), result)
-        os.replace(tmp, out)
+        os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

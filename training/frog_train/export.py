@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +30,7 @@ import torch
 
 import frog_py
 
+from .calibrate import without_calibration
 from .fit import FitConfig, build_model, checkpoint_weights, strict_json, validation_range
 from .model import FUSED_HEAD, TRAINING_ONLY, LfePpn
 from .geometry import geometry_from_text, geometry_record
@@ -614,6 +616,12 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
         raise SystemExit(f"--score-threshold {threshold}: expected a probability in [0, 1]")
     if source.suffix.lower() == ".onnx":
         model, config, geometry, meta = load_onnx_model(checkpoint)
+        # A score calibration is fitted to one network's outputs: never
+        # carried into a new export or an int8 copy (calibrate each again).
+        meta, had_calibration = without_calibration(meta)
+        if had_calibration:
+            print(f"{source}: its score calibration is not carried over; run `python -m frog_train calibrate` "
+                  "on each file written", file=sys.stderr)
         if threshold is not None:
             meta["score_threshold"] = repr(float(threshold))
         try:
@@ -930,7 +938,7 @@ def validate_onnx(path: Path, geometry, config: FitConfig) -> dict:
     Rust detector) on the simulated validation scenes of training."""
     scenes = frog_py.simulate(config.val_scans, seed=config.val_seed, geometry=geometry, scene_length=50, val_fraction=0.0,
                               touching_legs=config.val_touching_legs, blob_people=config.val_blob_people)
-    det = frog_py.Detector(path, score_threshold=0.01)
+    det = frog_py.Detector(path, score_threshold=0.01, calibrate=False)
     rows, idx, num = det.detect(scenes["scans"])
     result = frog_py.evaluate(scenes["circles"], scenes["circle_idx"], scenes["circle_num"], rows, idx, num,
                               max_range=validation_range(geometry))

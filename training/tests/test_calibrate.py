@@ -48,6 +48,31 @@ def test_fit_refuses_data_it_cannot_fit():
         cal.fit_logistic(x, np.ones(9))
     with pytest.raises(ValueError, match="pair up"):
         cal.fit_logistic(x[:0], np.ones(0))
+    # Separable data: the weights run off instead of converging.
+    s = np.linspace(0.01, 0.99, 200)
+    with pytest.raises(ValueError, match="converge|weights"):
+        cal.fit_logistic(cal.features(s, np.full(200, 4.0), np.full(200, 3.0)), (s > 0.5).astype(float), l2=0.0)
+
+
+def test_without_calibration_gives_back_the_file_before_it():
+    plain = {"kind": "lfe-ppn", "score_threshold": "0.4", "score_threshold_rule": "support rule"}
+    assert cal.without_calibration(plain) == (plain, False)
+    result = {"weights": np.array([1.0, 0, 0, 0, 0, 0, 0]), "floor": 0.01, "threshold": 0.3,
+              "map_before": [0.5], "map_after": [0.6], "sets": cal.DEFAULT_SETS[:1]}
+    calibrated = cal.metadata_entries(result, plain)
+    assert calibrated["score_threshold"] == "0.3" and calibrated["score_threshold_uncalibrated"] == "0.4"
+    assert calibrated["score_threshold_uncalibrated_rule"] == "support rule"
+    assert calibrated["kind"] == "lfe-ppn"
+    back, had = cal.without_calibration(calibrated)
+    assert had and back == plain
+    # Calibrating a calibrated file starts from the network's threshold again.
+    again = cal.metadata_entries(result, calibrated)
+    assert again["score_threshold_uncalibrated"] == "0.4"
+    # A file that recommended no threshold: the detector's 0.5 is written, so
+    # that with the calibration off the calibrated threshold is never used.
+    bare = cal.metadata_entries(result, {"kind": "lfe-ppn"})
+    assert bare["score_threshold_uncalibrated"] == "0.5"
+    assert cal.without_calibration(bare) == ({"kind": "lfe-ppn", "score_threshold": "0.5"}, True)
 
 
 def test_nearest_annotation_is_per_scan():
@@ -57,6 +82,11 @@ def test_nearest_annotation_is_per_scan():
     near = cal.nearest_annotation(rows, np.array([0, 2]), np.array([2, 1]), circles, np.array([0, 2]), np.array([1, 0]))
     np.testing.assert_allclose(near[:2], [0.2, np.hypot(4.0, 0.2)], rtol=1e-6)
     assert near[2] == np.inf
+
+
+def test_lfe_peaks_is_shipped_uncalibrated():
+    # Calibrated it lost 0.022 on one held-out set (models/README.md).
+    assert not frog_py.Detector(MODELS / "lfe-peaks.onnx").calibrated
 
 
 @pytest.mark.parametrize("name", ["lfe-ppn.onnx", "lfe-ppn-int8.onnx"])
@@ -106,3 +136,15 @@ def test_calibrate_writes_a_file_the_detector_takes(tmp_path):
     assert main(["calibrate", str(tmp_path / "missing.onnx"), "--out", str(tmp_path / "y.onnx")]) == 1
     assert main(["calibrate", str(MODELS / "lfe-ppn.onnx"), "--out", str(tmp_path / "no" / "z.onnx")]) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["again.onnx", "calibrated.onnx"]
+    # Readable by others (not mkstemp's 0600); written through a link.
+    import os
+    import stat
+
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~umask
+    link = tmp_path / "link.onnx"
+    link.symlink_to(again)
+    os.chmod(again, 0o640)
+    cal.calibrate(MODELS / "lfe-ppn.onnx", link, sets=sets)
+    assert link.is_symlink() and stat.S_IMODE(again.stat().st_mode) == 0o640

@@ -26,6 +26,11 @@ pub const FORM: &str = "logistic-v1";
 /// How many weights [`FORM`] has.
 pub const WEIGHTS: usize = 7;
 
+/// The largest weight magnitude taken: far beyond any fit (they are of
+/// order 1-10), small enough that the weighted sum of the bounded features
+/// stays finite, so a calibrated score is never NaN.
+pub const MAX_WEIGHT: f64 = 1e6;
+
 /// The weights of [`FORM`]; see the module documentation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScoreCalibration {
@@ -37,7 +42,7 @@ pub struct ScoreCalibration {
 pub enum CalibrationError {
     #[error("expected {WEIGHTS} comma-separated weights, found {found}")]
     Count { found: usize },
-    #[error("weight {index} is {value:?}, expected a finite number")]
+    #[error("weight {index} is {value:?}, expected a finite number of magnitude at most 1e6")]
     NotFinite { index: usize, value: String },
     #[error("form {found:?} is not one this build computes (expected {FORM:?})")]
     Form { found: String },
@@ -46,7 +51,7 @@ pub enum CalibrationError {
 impl ScoreCalibration {
     /// The calibration with these weights (all finite).
     pub fn new(weights: [f64; WEIGHTS]) -> Result<Self, CalibrationError> {
-        if let Some(index) = weights.iter().position(|w| !w.is_finite()) {
+        if let Some(index) = weights.iter().position(|w| !(w.abs() <= MAX_WEIGHT)) {
             return Err(CalibrationError::NotFinite {
                 index,
                 value: weights[index].to_string(),
@@ -81,7 +86,7 @@ impl ScoreCalibration {
             *slot = text
                 .parse::<f64>()
                 .ok()
-                .filter(|v| v.is_finite())
+                .filter(|v| v.abs() <= MAX_WEIGHT)
                 .ok_or_else(|| CalibrationError::NotFinite {
                     index,
                     value: text.to_string(),
@@ -193,6 +198,9 @@ mod tests {
             })
         );
         assert!(ScoreCalibration::parse(FORM, "1,0,0,0,0,0,1e999").is_err());
+        // Finite but so large that the sum would overflow to inf - inf.
+        assert!(ScoreCalibration::parse(FORM, "1.7e308,0,0,0,0,0,1.7e308").is_err());
+        assert!(ScoreCalibration::parse(FORM, "1e6,0,0,0,0,0,-1e6").is_ok());
         assert!(ScoreCalibration::parse(FORM, "").is_err());
         assert!(ScoreCalibration::new([0.0, f64::INFINITY, 0.0, 0.0, 0.0, 0.0, 0.0]).is_err());
     }
@@ -200,7 +208,7 @@ mod tests {
     proptest! {
         #[test]
         fn calibrated_scores_are_probabilities(
-            w in proptest::array::uniform7(-1e3f64..1e3),
+            w in proptest::array::uniform7(prop_oneof![-1e3f64..1e3, Just(MAX_WEIGHT), Just(-MAX_WEIGHT)]),
             score in prop_oneof![any::<f32>(), 0.0f32..1.0],
             support in prop_oneof![any::<f64>(), 0.0f64..100.0],
             range in prop_oneof![any::<f64>(), 0.0f64..30.0],

@@ -104,7 +104,10 @@ pub struct DetectorOptions {
     /// Whether a model's stored score calibration is applied
     /// ([`frog_core::calibration`]; a model without one is unchanged).
     /// `score_threshold` is compared with the score reported: the calibrated
-    /// one when this is on.
+    /// one when this is on. The calibration was fitted with the default
+    /// support rule, peak score and geometry: other values of those keep
+    /// it, fitted for what they replaced (turn it off, or fit again with
+    /// `frog_train calibrate`).
     pub calibrate: bool,
 }
 
@@ -323,11 +326,10 @@ impl Detector {
             ..PeakParams::default()
         };
         let calibration = metadata.calibration.filter(|_| options.calibrate);
-        // A calibrated file's `score_threshold` is for calibrated scores.
+        // A calibrated file's `score_threshold` is for calibrated scores:
+        // never a default for the network's.
         let recommended = match (metadata.calibration, calibration) {
-            (Some(_), None) => metadata
-                .score_threshold_uncalibrated
-                .or(metadata.score_threshold),
+            (Some(_), None) => metadata.score_threshold_uncalibrated,
             _ => metadata.score_threshold,
         };
         let threshold = options.score_threshold.or(recommended).unwrap_or(0.5);
@@ -595,7 +597,10 @@ impl Detector {
     /// returns of `beams` within a person's radius, calibrates the scores
     /// (when calibrated: `support_scale` turns the count into the model's
     /// beams, the scan's increment over the model's) and keeps those at or
-    /// above the score threshold, by descending score.
+    /// above the score threshold, by descending score. Exactly once, on
+    /// the candidates of [`Detector::detect_unsupported`] or
+    /// [`Detector::detect_batch_unsupported`] (the other `detect` calls
+    /// have done it: again would calibrate calibrated scores).
     pub fn finish(
         &self,
         beams: &Beams,

@@ -10,7 +10,7 @@
 //! checked against the geometry at load time and every output shape again
 //! after each run.
 
-use frog_core::calibration::ScoreCalibration;
+use frog_core::calibration::{CalibrationError, ScoreCalibration};
 use frog_core::{AnchorGrid, ScanGeometry};
 use std::collections::HashMap;
 
@@ -44,7 +44,9 @@ pub struct ModelMetadata {
     pub kind: Option<String>,
     /// The sensor the model was trained for.
     pub geometry: Option<ScanGeometry>,
-    /// Recommended `score_threshold` (Peak-F1 threshold at 0.5 m on validation).
+    /// Recommended `score_threshold`: the Peak-F1 threshold at 0.5 m on
+    /// validation, or, in a file with a [`Calibration`], of the calibrated
+    /// scores on the calibration scans.
     pub score_threshold: Option<f32>,
     /// `score_threshold_uncalibrated`: the recommended threshold of the
     /// network's own scores, kept when a calibration replaced
@@ -203,9 +205,13 @@ impl ModelMetadata {
             [None, None, None] => None,
             [Some(form), Some(weights), Some(floor)] => {
                 let map = ScoreCalibration::parse(form, weights).map_err(|e| {
+                    let (key, value) = match e {
+                        CalibrationError::Form { .. } => ("score_calibration", form.clone()),
+                        _ => ("score_calibration_weights", weights.clone()),
+                    };
                     ContractError::Metadata {
-                        key: "score_calibration_weights",
-                        value: format!("{form} {weights}"),
+                        key,
+                        value,
                         expected: format!("a calibration this build computes: {e}"),
                     }
                 })?;
@@ -535,7 +541,7 @@ mod tests {
                 "logistic-v2",
                 "0.5,0,1.5,0,0,0,-3",
                 "0.01",
-                "score_calibration_weights",
+                "score_calibration",
             ),
             (
                 "logistic-v1",

@@ -632,12 +632,17 @@ pub fn run_node(config: &NodeConfig, shutdown: Arc<AtomicBool>) -> Result<NodeSu
         .person_radius
         .unwrap_or(detector.detector().geometry().person_radius());
     tracing::info!(
-        "model {} ({}, {} beams over {:.1} deg, score threshold {})",
+        "model {} ({}, {} beams over {:.1} deg, score threshold {} on {} scores)",
         config.model_file.display(),
         detector.detector().kind().name(),
         detector.detector().geometry().num_beams(),
         detector.detector().geometry().fov().to_degrees(),
-        detector.detector().score_threshold()
+        detector.detector().score_threshold(),
+        if detector.detector().calibrated() {
+            "calibrated"
+        } else {
+            "network"
+        }
     );
     let dds = |e: &dyn std::fmt::Debug| NodeError::Dds(format!("{e:?}"));
     let context = dds_context(config.domain_id, config.localhost_only).map_err(NodeError::Dds)?;

@@ -375,3 +375,76 @@ fn support_is_counted_in_the_original_scan() {
         assert_eq!(detect(&mut any, &lone), vec![], "one return at {r} m");
     }
 }
+
+/// A 360-degree scanner of 720 beams (twice the model's increment): each
+/// detection's calibrated score is the model's calibration of its network
+/// score, its support in the scan as sent times 2 (the model's beams) and
+/// its range; the same candidates, thresholded after calibration, sorted.
+#[test]
+fn calibration_counts_support_in_the_models_beams_on_other_scanners() {
+    use frog_core::resample::ScanLayout;
+    use frog_core::support::Beams;
+    let g = ScanGeometry::new(720, -PI, TAU / 720.0, 0.2, 10.0, 0.4).unwrap();
+    let data = scenes(g, 20, 40, 21);
+    let model = shipped_detector();
+    let calibration = model
+        .metadata()
+        .calibration
+        .expect("the shipped LFE-PPN is calibrated");
+    let model_increment = model.geometry().angle_increment();
+    let mut calibrated = LaserScanDetector::new(model);
+    assert!(calibrated.detector().calibrated());
+    let threshold = calibrated.detector().score_threshold();
+    let raw_options = DetectorOptions {
+        calibrate: false,
+        score_threshold: Some(calibration.floor),
+        ..DetectorOptions::default()
+    };
+    let mut raw = LaserScanDetector::new(Detector::load(&shipped(), &raw_options).unwrap());
+    assert!(!raw.detector().calibrated());
+    let (amin, amax, inc) = (
+        g.angle_min() as f32,
+        g.beam_angle(719) as f32,
+        g.angle_increment() as f32,
+    );
+    let layout = ScanLayout::from_laser_scan(amin, amax, inc, 720).unwrap();
+    let scale = (layout.increment() / model_increment).abs();
+    assert!((scale - 2.0).abs() < 1e-6, "{scale}");
+    let (mut kept, mut scale_mattered) = (0, false);
+    for ranges in data.scans.chunks(720) {
+        let got = calibrated
+            .detect_laser_scan(amin, amax, inc, None, ranges)
+            .unwrap();
+        let candidates = raw
+            .detect_laser_scan(amin, amax, inc, None, ranges)
+            .unwrap();
+        let beams = Beams {
+            angle_min: layout.angle_min(),
+            increment: layout.increment(),
+            ranges,
+            near: g.near(),
+        };
+        let rescore = |scale: f64| {
+            let mut want: Vec<Detection> = candidates
+                .iter()
+                .map(|d| {
+                    let support = beams.support(d.x as f64, d.y as f64, 0.4) as f64;
+                    let range = (d.x as f64).hypot(d.y as f64);
+                    Detection {
+                        score: calibration.map.apply(d.score, support * scale, range),
+                        ..*d
+                    }
+                })
+                .filter(|d| d.score >= threshold)
+                .collect();
+            want.sort_by(|a, b| b.score.total_cmp(&a.score));
+            want
+        };
+        let want = rescore(scale);
+        assert_eq!(got, want);
+        scale_mattered |= rescore(1.0) != want;
+        kept += got.len();
+    }
+    assert!(kept > 20, "{kept}");
+    assert!(scale_mattered, "the support scale changed no score");
+}
