@@ -77,8 +77,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"best validation mAP {state['best_map']:.4f} at epoch {state['best_epoch']}")
         return 0
     if args.command == "calibrate":
+        import signal
+
         from .calibrate import calibrate
 
+        # SIGTERM as an exception, so the temporary file is removed as on
+        # Ctrl-C (exit status 143, a terminated process's).
+        signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
         try:
             result = calibrate(args.model, args.out, args.floor)
         except (ValueError, OSError, RuntimeError) as e:

@@ -152,6 +152,9 @@ def fit(model: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT_SETS) -> dict:
     max_range = max(10.0, float(detector.geometry.far))
     xs, ys = [], []
     found = candidates(detector, sets)
+    if sum(len(rows) for _, rows, _, _, _ in found) == 0:
+        raise ValueError(f"no candidates at network score >= {floor} on the {sum(c.scans for c in sets)} "
+                         "calibration scans; lower --floor (or the model finds nothing)")
     for data, rows, idx, num, support in found:
         near = nearest_annotation(rows, idx, num, data["circles"], data["circle_idx"], data["circle_num"])
         xs.append(features(rows[:, 0], support, ranges_of(rows)))
@@ -235,6 +238,8 @@ def calibrate(model: Path, out: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT
         raise ValueError(f"--floor {floor}: expected a probability in [0, 1)")
     if not out.parent.is_dir():
         raise FileNotFoundError(f"{out}: no folder {out.parent} to write into")
+    if out.is_dir():
+        raise IsADirectoryError(f"{out}: a directory; expected the ONNX file to write")
     result = fit(model, floor, sets)
     proto = onnx.load(str(model))
     meta = metadata_entries(result, {p.key: p.value for p in proto.metadata_props})
@@ -255,9 +260,10 @@ def calibrate(model: Path, out: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     os.close(fd)
     try:
-        os.chmod(tmp, mode)
         onnx.save(proto, tmp)
         check_file(Path(tmp), result)
+        # Last: a read-only mode set first would refuse the writes above.
+        os.chmod(tmp, mode)
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

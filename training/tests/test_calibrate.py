@@ -84,6 +84,12 @@ def test_nearest_annotation_is_per_scan():
     assert near[2] == np.inf
 
 
+def test_no_candidates_is_said_plainly():
+    tiny = MODELS.parent / "tests" / "models" / "tiny-ppn.onnx"
+    with pytest.raises(ValueError, match="no candidates at network score >= 0.99"):
+        cal.fit(tiny, floor=0.99, sets=(cal.CalibrationSet(50, 3, 10, 0.0),))
+
+
 def test_lfe_peaks_is_shipped_uncalibrated():
     # Calibrated it lost 0.022 on one held-out set (models/README.md).
     assert not frog_py.Detector(MODELS / "lfe-peaks.onnx").calibrated

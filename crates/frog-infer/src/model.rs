@@ -215,24 +215,31 @@ impl ModelMetadata {
                         expected: format!("a calibration this build computes: {e}"),
                     }
                 })?;
+                // Below 1: a floor of 1 would keep no candidate at all.
                 let floor = match number("score_calibration_floor")? {
-                    Some(f) if (0.0..=1.0).contains(&f) => f as f32,
+                    Some(f) if (0.0..1.0).contains(&f) => f as f32,
                     _ => {
                         return Err(ContractError::Metadata {
                             key: "score_calibration_floor",
                             value: floor.clone(),
-                            expected: "a probability in [0, 1]".into(),
+                            expected: "a probability in [0, 1)".into(),
                         })
                     }
                 };
                 Some(Calibration { map, floor })
             }
-            _ => {
+            present => {
+                let missing: Vec<&str> = CALIBRATION_KEYS
+                    .iter()
+                    .zip(present)
+                    .filter(|(_, v)| v.is_none())
+                    .map(|(k, _)| *k)
+                    .collect();
                 return Err(ContractError::Metadata {
                     key: "score_calibration",
-                    value: raw.get("score_calibration").cloned().unwrap_or_default(),
+                    value: format!("(missing {})", missing.join(", ")),
                     expected: "all of score_calibration, score_calibration_weights, score_calibration_floor, or none".into(),
-                })
+                });
             }
         };
         Ok(Self {
@@ -565,6 +572,12 @@ mod tests {
                 "logistic-v1",
                 "0.5,0,1.5,0,0,0,-3",
                 "x",
+                "score_calibration_floor",
+            ),
+            (
+                "logistic-v1",
+                "0.5,0,1.5,0,0,0,-3",
+                "1",
                 "score_calibration_floor",
             ),
         ] {

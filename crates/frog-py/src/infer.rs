@@ -26,18 +26,32 @@ fn detect_error(e: DetectError) -> PyErr {
 /// The `capi` folder of the `onnxruntime` package this interpreter would
 /// import (found without importing it), where the wheel keeps its library:
 /// so a venv's runtime is found even when the venv is not activated.
-fn onnxruntime_capi(py: Python<'_>) -> Option<PathBuf> {
-    let spec = py
-        .import("importlib.util")
-        .ok()?
-        .call_method1("find_spec", ("onnxruntime",))
-        .ok()?;
-    if spec.is_none() {
-        return None;
+/// `Ok(None)` where the lookup finds nothing or fails as an ordinary
+/// exception (a broken package); an interrupt (Ctrl-C, SIGTERM turned into
+/// an exception, `SystemExit`) during it is the caller's, not swallowed.
+fn onnxruntime_capi(py: Python<'_>) -> PyResult<Option<PathBuf>> {
+    let lookup = || -> PyResult<Option<PathBuf>> {
+        let spec = py
+            .import("importlib.util")?
+            .call_method1("find_spec", ("onnxruntime",))?;
+        if spec.is_none() {
+            return Ok(None);
+        }
+        let dirs = spec.getattr("submodule_search_locations")?;
+        let Some(first) = dirs.try_iter()?.next() else {
+            return Ok(None);
+        };
+        Ok(Some(
+            PathBuf::from(first?.extract::<String>()?).join("capi"),
+        ))
+    };
+    match lookup() {
+        Ok(found) => Ok(found),
+        // Exception's subclasses are the lookup failing; the rest of
+        // BaseException (KeyboardInterrupt, SystemExit) is not.
+        Err(e) if e.is_instance_of::<pyo3::exceptions::PyException>(py) => Ok(None),
+        Err(e) => Err(e),
     }
-    let dirs = spec.getattr("submodule_search_locations").ok()?;
-    let first = dirs.try_iter().ok()?.next()?.ok()?;
-    Some(PathBuf::from(first.extract::<String>().ok()?).join("capi"))
 }
 
 /// An ONNX people detector (LFE-PPN or LFE-Peaks).
@@ -129,7 +143,7 @@ impl Detector {
             min_support,
             calibrate,
         };
-        let hint = onnxruntime_capi(py);
+        let hint = onnxruntime_capi(py)?;
         let inner = py
             .detach(|| CoreDetector::load_with_runtime_hint(&model, &options, hint.as_deref()))
             .map_err(detect_error)?;

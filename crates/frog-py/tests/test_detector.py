@@ -306,3 +306,24 @@ def test_big_batches_run_in_chunks_with_the_same_numbers():
     whole = det.infer(x)
     parts = np.concatenate([det.infer(x[i : i + 7]) for i in range(0, 300, 7)])
     np.testing.assert_array_equal(whole, parts)
+
+
+def test_an_interrupt_while_finding_onnxruntime_is_not_swallowed(monkeypatch):
+    """Ctrl-C landing in the runtime lookup (importlib.util.find_spec) is
+    the caller's KeyboardInterrupt; a lookup that merely fails (a broken
+    package raising an ordinary exception) still loads the model through
+    the other ways of finding the runtime."""
+    import importlib.util
+
+    def interrupted(name, *args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(importlib.util, "find_spec", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        frog_py.Detector(MODELS / "tiny-ppn.onnx")
+
+    def broken(name, *args):
+        raise ImportError("a broken onnxruntime package")
+
+    monkeypatch.setattr(importlib.util, "find_spec", broken)
+    assert frog_py.Detector(MODELS / "tiny-ppn.onnx").kind == "lfe-ppn"
