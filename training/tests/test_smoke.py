@@ -1213,3 +1213,36 @@ def test_export_check_allows_offset_rounding_not_probability_errors():
     got = want.copy()
     got[0, 0, 0, 2] = np.nan
     assert export_mismatch(got, want) is not None
+
+
+def test_export_of_a_calibrated_file_drops_its_calibration(tmp_path, capsys):
+    """A score calibration is fitted to one network's outputs: `export` of a
+    calibrated file (rewritten, or its int8 copy) writes neither with it,
+    the network-score threshold back as `score_threshold`, and says so."""
+    import onnx
+
+    config = FitConfig(model="lfe-ppn", out=str(tmp_path / "run"), epochs=1, epoch_scans=64, val_scans=16,
+                       threads=1, channels=(8, 16, 16), max_batches=2)
+    fit(config)
+    first = tmp_path / "first.onnx"
+    export(tmp_path / "run" / "best.pt", first, 0.42)
+    proto = onnx.load(str(first))
+    for key, value in (("score_calibration", "logistic-v1"), ("score_calibration_weights", "1,0,0,0,0,0,0"),
+                       ("score_calibration_floor", "0.01"), ("score_calibration_data", "test"),
+                       ("score_threshold_uncalibrated", "0.42")):
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = key, value
+    for entry in proto.metadata_props:
+        if entry.key == "score_threshold":
+            entry.value = "0.3"
+    calibrated = tmp_path / "calibrated.onnx"
+    onnx.save(proto, str(calibrated))
+    assert frog_py.Detector(calibrated).calibrated
+    capsys.readouterr()
+    export(calibrated, tmp_path / "again.onnx", None, tmp_path / "again-int8.onnx")
+    assert "score calibration is not carried over" in capsys.readouterr().err
+    for name in ("again.onnx", "again-int8.onnx"):
+        meta = {p.key: p.value for p in onnx.load(str(tmp_path / name)).metadata_props}
+        assert not any(k.startswith("score_calibration") or k == "score_threshold_uncalibrated" for k in meta), name
+        assert not frog_py.Detector(tmp_path / name).calibrated
+    assert frog_py.Detector(tmp_path / "again.onnx").score_threshold == pytest.approx(0.42)
