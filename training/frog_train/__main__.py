@@ -78,17 +78,23 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.command == "calibrate":
         import signal
+        import threading
 
         from .calibrate import calibrate
 
-        # SIGTERM as an exception, so the temporary file is removed as on
-        # Ctrl-C (exit status 143, a terminated process's).
-        signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+        # SIGTERM as an exception while the file is written, so the
+        # temporary file is removed as on Ctrl-C (exit status 143, a
+        # terminated process's); signals are the main thread's only.
+        handles = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGTERM, lambda *_: sys.exit(143)) if handles else None
         try:
             result = calibrate(args.model, args.out, args.floor)
         except (ValueError, OSError, RuntimeError) as e:
             print(f"frog_train calibrate: {args.out}: not written: {e}", file=sys.stderr)
             return 1
+        finally:
+            if handles:
+                signal.signal(signal.SIGTERM, previous)
         pairs = ", ".join(f"{b:.4f} -> {a:.4f}" for b, a in zip(result["map_before"], result["map_after"]))
         print(f"wrote {args.out}: calibration mAP {pairs}; score_threshold {result['threshold']:.3f}")
         return 0

@@ -19,7 +19,7 @@ and are tested without it.
 from __future__ import annotations
 
 import os
-import tempfile
+import secrets
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -238,8 +238,16 @@ def calibrate(model: Path, out: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT
         raise ValueError(f"--floor {floor}: expected a probability in [0, 1)")
     if not out.parent.is_dir():
         raise FileNotFoundError(f"{out}: no folder {out.parent} to write into")
-    if out.is_dir():
-        raise IsADirectoryError(f"{out}: a directory; expected the ONNX file to write")
+    # Written where a link points (as export does): what is there must be a
+    # regular file or nothing (a FIFO, a device, /dev/null would be
+    # replaced by a model file).
+    target = out.resolve()
+    for path in (out, target):
+        if path.is_dir():
+            raise IsADirectoryError(f"{out}: a directory; expected the ONNX file to write")
+        if path.exists() and not path.is_file():
+            raise FileExistsError(f"{out}: not a regular file (a device, a FIFO or a socket); "
+                                  "expected the ONNX file to write or a new name")
     result = fit(model, floor, sets)
     proto = onnx.load(str(model))
     meta = metadata_entries(result, {p.key: p.value for p in proto.metadata_props})
@@ -247,26 +255,21 @@ def calibrate(model: Path, out: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT
     for key in sorted(meta):
         entry = proto.metadata_props.add()
         entry.key, entry.value = key, meta[key]
-    # Written where a link points (as export does), with the mode the file
-    # had, or the umask's for a new one (mkstemp's 0600 would hide a model
-    # from a node running as another user).
-    target = out.resolve()
-    if target.exists():
-        mode = target.stat().st_mode & 0o777
-    else:
-        umask = os.umask(0)
-        os.umask(umask)
-        mode = 0o666 & ~umask
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    os.close(fd)
+    # The temporary file is created 0666 less the umask (the kernel applies
+    # it; mkstemp's 0600 would hide a model from a node running as another
+    # user); a file replaced keeps its own mode.
+    mode = target.stat().st_mode & 0o777 if target.exists() else None
+    tmp = target.parent / f".{target.name}.{secrets.token_hex(6)}.tmp"
     try:
-        onnx.save(proto, tmp)
-        check_file(Path(tmp), result)
+        os.close(os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
+        onnx.save(proto, str(tmp))
+        check_file(tmp, result)
         # Last: a read-only mode set first would refuse the writes above.
-        os.chmod(tmp, mode)
+        if mode is not None:
+            os.chmod(tmp, mode)
         os.replace(tmp, target)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
     return result
 

@@ -50,8 +50,15 @@ def test_fit_refuses_data_it_cannot_fit():
         cal.fit_logistic(x[:0], np.ones(0))
     # Separable data: the weights run off instead of converging.
     s = np.linspace(0.01, 0.99, 200)
-    with pytest.raises(ValueError, match="converge|weights"):
+    with pytest.raises(ValueError, match="Hessian is singular"):
         cal.fit_logistic(cal.features(s, np.full(200, 4.0), np.full(200, 3.0)), (s > 0.5).astype(float), l2=0.0)
+    # Too few Newton steps for a fit that needs several.
+    rng = np.random.default_rng(5)
+    x = cal.features(rng.uniform(0.01, 0.99, 500), rng.integers(0, 30, 500), rng.uniform(0.5, 9, 500))
+    y = (rng.uniform(size=500) < 0.3).astype(float)
+    with pytest.raises(ValueError, match="did not converge in 1 Newton steps"):
+        cal.fit_logistic(x, y, iterations=1)
+    assert np.all(np.isfinite(cal.fit_logistic(x, y)))
 
 
 def test_without_calibration_gives_back_the_file_before_it():
@@ -154,3 +161,43 @@ def test_calibrate_writes_a_file_the_detector_takes(tmp_path):
     os.chmod(again, 0o640)
     cal.calibrate(MODELS / "lfe-ppn.onnx", link, sets=sets)
     assert link.is_symlink() and stat.S_IMODE(again.stat().st_mode) == 0o640
+    # Never a FIFO or a device, directly or through a link (refused before
+    # the fit).
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    (tmp_path / "to-fifo.onnx").symlink_to(fifo)
+    for out in (fifo, tmp_path / "to-fifo.onnx", Path("/dev/null")):
+        with pytest.raises(FileExistsError, match="not a regular file"):
+            cal.calibrate(MODELS / "lfe-ppn.onnx", out, sets=sets)
+    assert fifo.is_fifo()
+
+
+def test_sigterm_while_writing_leaves_nothing(tmp_path):
+    """SIGTERM while calibrate writes its file: exit 143, no output, no
+    temporary file (the check of the written file made slow to land the
+    signal inside the write)."""
+    pytest.importorskip("onnx")
+    import signal
+    import subprocess
+    import sys
+
+    script = (
+        "import sys, time\n"
+        "import frog_train.calibrate as cal\n"
+        "from frog_train.__main__ import main\n"
+        "small = (cal.CalibrationSet(200, 11, 10, 0.0),)\n"
+        "fit = cal.fit\n"
+        "cal.fit = lambda model, floor, sets: fit(model, floor, small)\n"
+        "def slow(path, result):\n"
+        "    print('writing', flush=True)\n"
+        "    time.sleep(60)\n"
+        "cal.check_file = slow\n"
+        f"sys.exit(main(['calibrate', {str(MODELS / 'lfe-ppn.onnx')!r}, '--out', {str(tmp_path / 'out.onnx')!r}]))\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         cwd=Path(cal.__file__).resolve().parents[1])
+    assert p.stdout.readline().strip() == "writing", p.stderr.read()
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 143, (out, err)
+    assert list(tmp_path.iterdir()) == []

@@ -216,8 +216,9 @@ impl ModelMetadata {
                     }
                 })?;
                 // Below 1: a floor of 1 would keep no candidate at all.
+                // Checked as the float32 it becomes (0.99999999 rounds to 1).
                 let floor = match number("score_calibration_floor")? {
-                    Some(f) if (0.0..1.0).contains(&f) => f as f32,
+                    Some(f) if f >= 0.0 && (f as f32) < 1.0 => f as f32,
                     _ => {
                         return Err(ContractError::Metadata {
                             key: "score_calibration_floor",
@@ -236,7 +237,7 @@ impl ModelMetadata {
                     .map(|(k, _)| *k)
                     .collect();
                 return Err(ContractError::Metadata {
-                    key: "score_calibration",
+                    key: missing.first().copied().unwrap_or("score_calibration"),
                     value: format!("(missing {})", missing.join(", ")),
                     expected: "all of score_calibration, score_calibration_weights, score_calibration_floor, or none".into(),
                 });
@@ -580,6 +581,12 @@ mod tests {
                 "1",
                 "score_calibration_floor",
             ),
+            (
+                "logistic-v1",
+                "0.5,0,1.5,0,0,0,-3",
+                "0.99999999",
+                "score_calibration_floor",
+            ),
         ] {
             match with(form, weights, floor) {
                 Err(ContractError::Metadata { key: k, .. }) => {
@@ -595,7 +602,7 @@ mod tests {
         assert!(matches!(
             ModelMetadata::parse(raw),
             Err(ContractError::Metadata {
-                key: "score_calibration",
+                key: "score_calibration_weights",
                 ..
             })
         ));

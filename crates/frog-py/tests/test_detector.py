@@ -315,6 +315,11 @@ def test_an_interrupt_while_finding_onnxruntime_is_not_swallowed(monkeypatch):
     the other ways of finding the runtime."""
     import importlib.util
 
+    # The failing lookup leaves ORT_DYLIB_PATH as the way in (the test
+    # command sets it; set here from the wheel so the test stands alone).
+    capi = Path(importlib.util.find_spec("onnxruntime").submodule_search_locations[0]) / "capi"
+    monkeypatch.setenv("ORT_DYLIB_PATH", str(sorted(capi.glob("libonnxruntime.so*"))[-1]))
+
     def interrupted(name, *args):
         raise KeyboardInterrupt
 
