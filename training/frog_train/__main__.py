@@ -59,10 +59,38 @@ def _calibrate_parser(sub) -> None:
     p.add_argument("--floor", type=float, default=DEFAULT_FLOOR, help="network score a candidate needs (0.01)")
 
 
+NEEDS_TORCH = "needs PyTorch and onnx (pip install 'frog-train[torch]')"
+
+
+def _without_torch(sub, name: str) -> None:
+    """``name``'s entry in ``--help`` where PyTorch is missing (``main``
+    answers the command itself with what it needs), so that ``calibrate``
+    (NumPy and onnx only) still runs."""
+    p = sub.add_parser(name, help=f"({NEEDS_TORCH})", add_help=False)
+    p.add_argument("rest", nargs=argparse.REMAINDER)
+
+
+def _has_torch() -> bool:
+    try:
+        import torch  # noqa: F401
+    except ModuleNotFoundError:
+        return False
+    return True
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in ("fit", "export") and not _has_torch():
+        print(f"python -m frog_train {argv[0]}: {NEEDS_TORCH}", file=sys.stderr)
+        return 2
     parser = argparse.ArgumentParser(prog="python -m frog_train", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    _fit_parser(sub)
+    try:
+        _fit_parser(sub)
+    except ModuleNotFoundError as e:
+        if e.name != "torch":
+            raise
+        _without_torch(sub, "fit")
     _export_parser(sub)
     _calibrate_parser(sub)
     args = parser.parse_args(argv)

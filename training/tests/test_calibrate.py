@@ -2,13 +2,17 @@
 detector's calibrated scores against this module's formula (no torch, no
 onnx needed)."""
 
+import sys
 from pathlib import Path
+
+# The package is used from the source tree (no install needed for tests).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
 import pytest
 
-import frog_py
-from frog_train import calibrate as cal
+import frog_py  # noqa: E402
+from frog_train import calibrate as cal  # noqa: E402
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
 
@@ -200,4 +204,32 @@ def test_sigterm_while_writing_leaves_nothing(tmp_path):
     p.send_signal(signal.SIGTERM)
     out, err = p.communicate(timeout=60)
     assert p.returncode == 143, (out, err)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_command_line_runs_calibrate_without_torch(tmp_path, monkeypatch, capsys):
+    """PyTorch hidden: `calibrate` is still there (it needs NumPy and onnx
+    only); `fit` and `export` say what they need, exit 2."""
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_torch(name, *args, **kwargs):
+        if name == "torch" or name.startswith("torch."):
+            raise ModuleNotFoundError("No module named 'torch'", name="torch")
+        return real_import(name, *args, **kwargs)
+
+    import sys
+
+    for mod in [m for m in sys.modules if m == "frog_train.fit" or m == "frog_train.export"]:
+        monkeypatch.delitem(sys.modules, mod)
+    monkeypatch.setattr(builtins, "__import__", no_torch)
+    from frog_train.__main__ import main
+
+    for command in (["fit", "--epochs", "1"], ["export", "x.pt", "--out", str(tmp_path / "x.onnx")]):
+        assert main(command) == 2
+        assert "needs PyTorch" in capsys.readouterr().err
+    # calibrate parses and reaches its own checks (a bad floor: exit 1).
+    assert main(["calibrate", str(MODELS / "lfe-ppn.onnx"), "--out", str(tmp_path / "y.onnx"), "--floor", "2"]) == 1
+    assert "not written" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
