@@ -1,15 +1,17 @@
 //! A model's metadata (any keys and values) and declared input/output
 //! shapes (any names, ranks, dims): parsing and the contract check never
 //! panic, and whatever they accept is consistent: a geometry that
-//! validates, a threshold in [0, 1], an LFE-PPN grid that matches the
-//! geometry's anchor grid.
+//! validates, thresholds in [0, 1], a score calibration whose floor is
+//! below 1 and whose scores are probabilities, an LFE-PPN grid that
+//! matches the geometry's anchor grid.
 #![no_main]
 use frog_infer::model::{check_contract, ModelKind, ModelMetadata};
 use libfuzzer_sys::fuzz_target;
 use std::collections::HashMap;
 
-const KEYS: [&str; 9] = [
+const KEYS: [&str; 13] = [
     "kind", "num_beams", "angle_min", "angle_increment", "near", "far", "person_radius", "score_threshold", "training_data",
+    "score_calibration", "score_calibration_weights", "score_calibration_floor", "score_threshold_uncalibrated",
 ];
 
 fuzz_target!(|data: &[u8]| {
@@ -25,8 +27,14 @@ fuzz_target!(|data: &[u8]| {
         }
     }
     let Ok(meta) = ModelMetadata::parse(raw) else { return };
-    if let Some(t) = meta.score_threshold {
+    for t in [meta.score_threshold, meta.score_threshold_uncalibrated].into_iter().flatten() {
         assert!((0.0..=1.0).contains(&t));
+    }
+    if let Some(c) = meta.calibration {
+        assert!((0.0..1.0).contains(&c.floor));
+        for (score, support, range) in [(0.0f32, 0.0, 0.0), (1.0, 1e9, 1e9), (f32::NAN, f64::NAN, f64::INFINITY), (0.5, 7.0, 4.0)] {
+            assert!((0.0..=1.0).contains(&c.map.apply(score, support, range)));
+        }
     }
     // Declared shapes from the remaining bytes.
     let dims: Vec<Option<usize>> = data
