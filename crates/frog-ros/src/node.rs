@@ -56,6 +56,9 @@ pub const PARAMETERS: &[&str] = &[
     "stats_period",
 ];
 
+/// Largest `person_radius` taken (metres; twice it is the NMS distance).
+pub const MAX_PERSON_RADIUS: f64 = 1000.0;
+
 /// Default `queue_size`: 80 ms of scans at 800 Hz, enough to ride out a
 /// busy machine's scheduling stalls (at 800 Hz over 20,000 scans on the
 /// 2-core development VM: 2 scans dropped 33-126; 16 none while it ran
@@ -176,7 +179,14 @@ impl NodeConfig {
             scan_near,
             scan_far: positive("scan_far")?,
             score_threshold,
-            person_radius: positive("person_radius")?,
+            // Twice it is the NMS distance: bounded so that stays finite
+            // (1e308 was refused as "nms_distance = inf", a name the user
+            // never gave).
+            person_radius: p.double_in(
+                "person_radius",
+                |v| v > 0.0 && v <= MAX_PERSON_RADIUS,
+                "a radius in metres, above 0 and at most 1000",
+            )?,
             reliable_scan: p.bool("reliable_scan")?.unwrap_or(false),
             intra_threads: p
                 .integer("intra_threads", 1..=64, "1 to 64 threads")?
@@ -1016,6 +1026,24 @@ mod tests {
             vec!["scanfront:=/x".to_string(), "typo:=/y".to_string()]
         );
         assert!(config(&["--ros-args", "-p", "intra_threads:=0"]).is_err());
+        for bad in [
+            "person_radius:=1e308",
+            "person_radius:=0",
+            "person_radius:=-0.4",
+            "person_radius:=1000.5",
+        ] {
+            let e = config(&["--ros-args", "-p", bad]).unwrap_err().to_string();
+            assert!(
+                e.contains("person_radius") && e.contains("at most 1000"),
+                "{bad}: {e}"
+            );
+        }
+        assert_eq!(
+            config(&["--ros-args", "-p", "person_radius:=1000"])
+                .unwrap()
+                .person_radius,
+            Some(1000.0)
+        );
         assert!(config(&["--ros-args", "-p", "min_support:=-1"]).is_err());
         assert!(config(&["--ros-args", "-p", "min_support:=2.5"]).is_err());
         assert_eq!(
