@@ -214,6 +214,24 @@ pub fn run_latency(
             )));
         }
     }
+    // The test wires the node's input and output itself: moved elsewhere,
+    // the run would wait a minute for answers that never come.
+    for param in &request.node_params {
+        let Some((name, _)) = param.split_once(":=") else {
+            return Err(LatencyError::Usage(format!(
+                "--node-param {param:?}: expected NAME:=VALUE"
+            )));
+        };
+        let hint = match name.trim() {
+            "laser_topic" | "output_topic" => "the test publishes and listens on its own topics",
+            "model_file" => "give --model instead",
+            _ => continue,
+        };
+        return Err(LatencyError::Usage(format!(
+            "--node-param {param}: the latency test sets {} itself ({hint})",
+            name.trim()
+        )));
+    }
     // The model's sensor, read here so scans fit it without a resample.
     let detector =
         frog_infer::Detector::load(&request.model, &frog_infer::DetectorOptions::default())
@@ -621,6 +639,35 @@ mod tests {
             p99_ms: 0.93,
             max_ms: 2.1,
             achieved_hz,
+        }
+    }
+
+    #[test]
+    fn node_params_that_rewire_the_test_are_refused_before_it_starts() {
+        let request = |param: &str| LatencyRequest {
+            model: PathBuf::from("/nonexistent/model.onnx"),
+            rate: Some(800.0),
+            scans: 100,
+            node_exe: PathBuf::from("/nonexistent/frog-ros"),
+            node_params: vec!["queue_size:=8".into(), param.into()],
+        };
+        for (param, says) in [
+            ("laser_topic:=/scan", "sets laser_topic itself"),
+            ("output_topic:=people", "sets output_topic itself"),
+            (" model_file :=m.onnx", "give --model instead"),
+            ("queue_size=8", "expected NAME:=VALUE"),
+        ] {
+            let stop = Arc::new(AtomicBool::new(false));
+            match run_latency(&request(param), stop, |_| {}) {
+                Err(LatencyError::Usage(m)) => assert!(m.contains(says), "{param}: {m}"),
+                other => panic!("{param}: {other:?}"),
+            }
+        }
+        // Anything else reaches the model check (this model does not exist).
+        let stop = Arc::new(AtomicBool::new(false));
+        match run_latency(&request("pose_topic:="), stop, |_| {}) {
+            Err(LatencyError::Usage(m)) => assert!(m.contains("model"), "{m}"),
+            other => panic!("{other:?}"),
         }
     }
 
