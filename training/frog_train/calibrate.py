@@ -282,9 +282,7 @@ def check_file(path: Path, result: dict) -> None:
     calibrated = frog_py.Detector(path, score_threshold=0.0)
     if not calibrated.calibrated:
         raise RuntimeError(f"{path}: the detector did not take the calibration it was given")
-    data = frog_py.simulate(200, seed=c.seed + 1, geometry=plain.geometry, scene_length=c.scene_length, val_fraction=0.0)
-    rows, idx, num = plain.detect(data["scans"])
-    support = frog_py.support(data["scans"], rows, idx, num, geometry=plain.geometry)
+    [(data, rows, idx, num, support)] = candidates(plain, (CalibrationSet(200, c.seed + 1, c.scene_length, 0.0),))
     want = apply(result["weights"], rows[:, 0], support, ranges_of(rows))
     got, gidx, gnum = calibrated.detect(data["scans"])
     if not np.array_equal(gnum, num):

@@ -583,32 +583,21 @@ impl Detector {
     ) -> Result<Vec<Detection>, DetectError> {
         let mut dets = self.decode(ranges, b)?;
         if finish {
-            self.finish(
-                &Beams::of(&self.geometry, ranges),
-                1.0,
-                self.min_support,
-                &mut dets,
-            );
+            self.finish(&Beams::of(&self.geometry, ranges), 1.0, &mut dets);
         }
         Ok(dets)
     }
 
-    /// Candidates to detections: drops those with fewer than `min_support`
-    /// returns of `beams` within a person's radius, calibrates the scores
+    /// Candidates to detections: drops those with fewer than
+    /// [`Detector::min_support`] returns of `beams` within a person's radius, calibrates the scores
     /// (when calibrated: `support_scale` turns the count into the model's
     /// beams, the scan's increment over the model's) and keeps those at or
     /// above the score threshold, by descending score. Exactly once, on
     /// the candidates of [`Detector::detect_unsupported`] or
     /// [`Detector::detect_batch_unsupported`] (the other `detect` calls
     /// have done it: again would calibrate calibrated scores).
-    pub fn finish(
-        &self,
-        beams: &Beams,
-        support_scale: f64,
-        min_support: usize,
-        detections: &mut Vec<Detection>,
-    ) {
-        let radius = self.geometry.person_radius();
+    pub fn finish(&self, beams: &Beams, support_scale: f64, detections: &mut Vec<Detection>) {
+        let (radius, min_support) = (self.geometry.person_radius(), self.min_support);
         let Some(calibration) = &self.calibration else {
             beams.retain_supported(detections, radius, min_support);
             return;

@@ -239,12 +239,7 @@ impl LaserScanDetector {
         } else {
             ratio
         };
-        self.detector.finish(
-            &scan,
-            support_scale,
-            self.detector.min_support(),
-            &mut merged,
-        );
+        self.detector.finish(&scan, support_scale, &mut merged);
         Ok(merged)
     }
 }
