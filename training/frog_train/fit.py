@@ -84,6 +84,12 @@ class FitConfig:
     """LFE-PPN: positive anchors weigh (anchor distance / this, in metres)
     in the objectness BCE, so far people (few anchors) count about as much
     as near ones (many); 0: unweighted, the paper's loss."""
+    objectness_focal_gamma: float = 0.0
+    """LFE-PPN: weight each anchor's objectness BCE by ``|target - p| **
+    gamma`` (normalised to the BCE's scale, ``losses.hard_weighted_bce``),
+    so that the few anchors the network gets wrong (clutter scored as a
+    person) are not diluted by the thousands of empty ones it already
+    scores near 0; 0: the plain BCE (the paper's loss)."""
     dropout: float = 0.1
     range_dropout: float = 0.02
     channels: tuple[int, int, int] = (32, 64, 128)
@@ -769,6 +775,10 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         raise SystemExit(f"--segmentation-weight {config.segmentation_weight}: LFE-Peaks is a segmentation already (only LFE-PPN takes it)")
     if config.init and config.init_lfe:
         raise SystemExit(f"--init-lfe {config.init_lfe} with --init {config.init}: give one (--init loads every weight, the LFE's too)")
+    if not (config.objectness_focal_gamma >= 0 and math.isfinite(config.objectness_focal_gamma)):
+        raise SystemExit(f"--objectness-focal-gamma {config.objectness_focal_gamma}: expected a finite exponent >= 0 (0: the plain BCE)")
+    if config.objectness_focal_gamma > 0 and config.model != "lfe-ppn":
+        raise SystemExit(f"--objectness-focal-gamma {config.objectness_focal_gamma}: LFE-Peaks has no anchors (only LFE-PPN takes it)")
     if not config.objectness_range_reference >= 0:
         raise SystemExit(f"--objectness-range-reference {config.objectness_range_reference}: expected metres >= 0 (0: unweighted)")
     world = int(os.environ.get("WORLD_SIZE", 1))
@@ -858,6 +868,10 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         if reference != config.objectness_range_reference and lead:
             print(f"--resume: objectness_range_reference {reference} as the run in {last} had it", flush=True)
         config.objectness_range_reference = reference
+        gamma = float(before.get("objectness_focal_gamma", 0.0))
+        if gamma != config.objectness_focal_gamma and lead:
+            print(f"--resume: objectness_focal_gamma {gamma:g} as the run in {last} had it", flush=True)
+        config.objectness_focal_gamma = gamma
         model.load_state_dict(saved["model"])
         optimizer.load_state_dict(saved["optimizer"])
         scheduler.load_state_dict(saved["scheduler"])
@@ -955,7 +969,8 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
                 y, beam_logits = y
             if config.model == "lfe-ppn":
                 loss, _, _ = ppn_loss(y, target, config.regression_weight, positive_weight,
-                                      soft_dice=config.objectness_target == "overlap-dice")
+                                      soft_dice=config.objectness_target == "overlap-dice",
+                                      focal_gamma=config.objectness_focal_gamma)
                 if beam_logits is not None:
                     labels = torch.from_numpy(_beam_labels(batch, geometry)).to(device)
                     auxiliary = segmentation_loss(beam_logits, labels)

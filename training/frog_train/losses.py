@@ -16,13 +16,38 @@ def dice_loss(logits: torch.Tensor, target: torch.Tensor, eps: float = 1.0) -> t
     return 1.0 - (2.0 * (p * target).sum() + eps) / (p.sum() + target.sum() + eps)
 
 
-def bce_dice(logits: torch.Tensor, target: torch.Tensor, bce_weight: torch.Tensor | None = None) -> torch.Tensor:
-    """BCE (each element weighted by ``bce_weight`` when given) + Dice."""
-    return F.binary_cross_entropy_with_logits(logits, target, weight=bce_weight) + dice_loss(logits, target)
+def hard_weighted_bce(logits: torch.Tensor, target: torch.Tensor, weight: torch.Tensor | None, gamma: float) -> torch.Tensor:
+    """BCE with each element weighted by ``|target - p| ** gamma`` (the focal
+    loss's modulation, in the form that also takes soft targets), as a
+    weighted *mean*: ``sum(m w bce) / sum(m w)`` with the modulation ``m``
+    held constant. Divided by its own weights, the term keeps the plain
+    BCE's scale beside Dice and the regression while the easy cells (the
+    thousands of empty anchors the network already scores near 0) stop
+    diluting the few hard ones: clutter scored like a person, and people
+    scored like clutter. ``gamma`` 0 is the plain (weighted) BCE."""
+    bce = F.binary_cross_entropy_with_logits(logits, target, reduction="none")
+    if weight is not None:
+        bce = bce * weight
+    if gamma == 0:
+        return bce.mean()
+    with torch.no_grad():
+        m = (target - torch.sigmoid(logits)).abs().pow(gamma)
+        if weight is not None:
+            m_total = (m * weight).sum()
+        else:
+            m_total = m.sum()
+    return (m * bce).sum() / m_total.clamp_min(1e-12)
+
+
+def bce_dice(logits: torch.Tensor, target: torch.Tensor, bce_weight: torch.Tensor | None = None,
+             focal_gamma: float = 0.0) -> torch.Tensor:
+    """BCE (each element weighted by ``bce_weight`` when given; hard cells
+    weighted more with ``focal_gamma`` > 0, :func:`hard_weighted_bce`) + Dice."""
+    return hard_weighted_bce(logits, target, bce_weight, focal_gamma) + dice_loss(logits, target)
 
 
 def ppn_loss(grid: torch.Tensor, target: torch.Tensor, regression_weight: float = 1.0,
-             positive_weight: torch.Tensor | None = None, soft_dice: bool = False):
+             positive_weight: torch.Tensor | None = None, soft_dice: bool = False, focal_gamma: float = 0.0):
     """``grid`` ``(B, S, A, 3)`` with an objectness logit, ``target`` from
     ``AnchorGrid.encode``, optionally with a fourth channel: a soft
     objectness to learn instead of channel 0's labels, by the BCE alone
@@ -43,7 +68,11 @@ def ppn_loss(grid: torch.Tensor, target: torch.Tensor, regression_weight: float 
     the same in the BCE, where the plain loss taught the network that far
     people hardly matter (it found 11% of those beyond 8 m, LFE-Peaks 48%).
     The Dice term stays unweighted (a set overlap: it already counts each
-    positive cell once, whatever the range), and so does the regression."""
+    positive cell once, whatever the range), and so does the regression.
+
+    ``focal_gamma``: the objectness BCE weights each anchor by how wrong
+    the network is on it (:func:`hard_weighted_bce`); 0, the default, is
+    the plain BCE."""
     logits, labels = grid[..., 0], target[..., 0]
     if soft_dice and target.shape[-1] <= 3:
         raise ValueError("soft_dice: the target has no soft objectness channel (expected (B, S, A, 4))")
@@ -51,13 +80,13 @@ def ppn_loss(grid: torch.Tensor, target: torch.Tensor, regression_weight: float 
     if positive_weight is not None:
         weight = torch.where(labels > 0.5, positive_weight.to(logits.dtype), torch.ones_like(logits))
     if target.shape[-1] > 3 and soft_dice:
-        objectness = bce_dice(logits, target[..., 3], weight)
+        objectness = bce_dice(logits, target[..., 3], weight, focal_gamma)
     elif target.shape[-1] > 3:
         # Soft objectness: BCE only (the labels of channel 0 still choose
         # the anchors the regression trains on).
-        objectness = F.binary_cross_entropy_with_logits(logits, target[..., 3], weight=weight)
+        objectness = hard_weighted_bce(logits, target[..., 3], weight, focal_gamma)
     else:
-        objectness = bce_dice(logits, labels, weight)
+        objectness = bce_dice(logits, labels, weight, focal_gamma)
     positive = labels > 0.5
     if positive.any():
         regression = F.smooth_l1_loss(grid[..., 1:][positive], target[..., 1:3][positive], beta=SMOOTH_L1_BETA)

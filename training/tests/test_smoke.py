@@ -78,6 +78,55 @@ def test_range_weighted_objectness_weighs_positives_only():
     torch.testing.assert_close(objectness, per_anchor.mean() + dice_loss(logits, labels))
 
 
+def test_focal_objectness_weighs_anchors_by_their_error_at_the_bce_scale():
+    from torch.nn import functional as F
+
+    from frog_train.losses import dice_loss, hard_weighted_bce, ppn_loss
+
+    g = torch.Generator().manual_seed(1)
+    grid = torch.randn(2, 4, 3, 3, generator=g)
+    target = torch.zeros(2, 4, 3, 3)
+    target[0, 1, 2, 0] = 1.0
+    weights = torch.tensor([0.5, 1.0, 4.0])
+    # gamma 0 is the plain loss, bit for bit.
+    torch.testing.assert_close(ppn_loss(grid, target, positive_weight=weights, focal_gamma=0.0)[0],
+                               ppn_loss(grid, target, positive_weight=weights)[0], rtol=0, atol=0)
+    logits, labels = grid[..., 0], target[..., 0]
+    w = torch.where(labels > 0.5, weights, torch.ones_like(logits))
+    m = (labels - torch.sigmoid(logits)).abs() ** 2
+    bce = F.binary_cross_entropy_with_logits(logits, labels, reduction="none")
+    want = (m * w * bce).sum() / (m * w).sum() + dice_loss(logits, labels)
+    _, objectness, _ = ppn_loss(grid, target, positive_weight=weights, focal_gamma=2.0)
+    torch.testing.assert_close(objectness, want)
+    # An anchor the network already gets right weighs almost nothing; one it
+    # gets badly wrong, almost all: the term is that anchor's BCE.
+    easy_and_hard = torch.tensor([-12.0, -12.0, -12.0, 6.0])
+    zeros = torch.zeros(4)
+    hard_bce = F.binary_cross_entropy_with_logits(torch.tensor(6.0), torch.tensor(0.0))
+    torch.testing.assert_close(hard_weighted_bce(easy_and_hard, zeros, None, 2.0), hard_bce, rtol=1e-3, atol=0)
+    # The modulation is not differentiated (it only weighs).
+    free = logits.clone().requires_grad_(True)
+    hard_weighted_bce(free, labels, None, 2.0).backward()
+    free2 = logits.clone().requires_grad_(True)
+    (m.detach() * F.binary_cross_entropy_with_logits(free2, labels, reduction="none")).sum().div(m.sum()).backward()
+    torch.testing.assert_close(free.grad, free2.grad)
+
+
+def test_focal_gamma_is_checked_and_kept_by_resume(tmp_path):
+    small = dict(epochs=1, epoch_scans=16, val_scans=8, batch_size=16, threads=1, channels=(8, 16, 16), max_batches=1)
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(SystemExit, match="--objectness-focal-gamma"):
+            fit(FitConfig(out=str(tmp_path / "bad"), objectness_focal_gamma=bad, **small))
+    with pytest.raises(SystemExit, match="only LFE-PPN"):
+        fit(FitConfig(model="lfe-peaks", out=str(tmp_path / "peaks"), objectness_focal_gamma=2.0, **small))
+    fit(FitConfig(out=str(tmp_path / "run"), objectness_focal_gamma=2.0, **small))
+    resumed = FitConfig(out=str(tmp_path / "run"), **{**small, "epochs": 2})
+    fit(resumed, resume=True)
+    assert resumed.objectness_focal_gamma == 2.0
+    saved = torch.load(tmp_path / "run" / "last.pt", weights_only=True)
+    assert saved["config"]["objectness_focal_gamma"] == 2.0
+
+
 def test_overlap_objectness_is_spec_overlap_on_positives_and_keeps_the_regression_anchors():
     from torch.nn import functional as F
 
