@@ -963,6 +963,8 @@ impl BagWriter {
     /// is in the way that a bag may not replace. Called by the tools before
     /// any work, and by [`Self::create`]; returns the bag's file name.
     pub fn check_output(out: &Path) -> Result<String, BagError> {
+        // What a link leads to: the bag is written there (see `create`).
+        let out = &frog_eval::io::follow_links(out);
         let layout = BagLayout::for_path(out);
         let err = |reason: String| BagError::OutputName {
             path: out.to_path_buf(),
@@ -972,8 +974,6 @@ impl BagWriter {
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
-        // The link's own folder: a bag replaces the name it is given (a
-        // link included), where the other writers write through links.
         if !parent.is_dir() {
             return Err(BagError::OutputFolder {
                 out: out.to_path_buf(),
@@ -1011,7 +1011,12 @@ impl BagWriter {
     }
 
     /// Starts a bag at `out` (bare `.mcap` or a directory, [`BagLayout::for_path`]).
+    /// A symbolic link is written through, as every other output: the bag
+    /// it leads to is replaced, the link stays (renaming the staged bag
+    /// onto the link's own name would have replaced the link and left its
+    /// target as it was).
     pub fn create(out: &Path) -> Result<Self, BagError> {
+        let out = &frog_eval::io::follow_links(out);
         let layout = BagLayout::for_path(out);
         let name = Self::check_output(out)?;
         let parent = out
@@ -1366,6 +1371,49 @@ mod tests {
             let err = files(text).unwrap_err();
             assert!(err.contains(why), "{text:?}: {err}");
         }
+    }
+
+    #[test]
+    fn bags_are_written_through_links_and_the_links_stay() {
+        use std::os::unix::fs::symlink;
+        let dir = std::env::temp_dir().join(format!("frog-bag-links-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("real")).unwrap();
+        let write = |out: &Path, messages: u64| {
+            let mut bag = BagWriter::create(out).unwrap();
+            for i in 0..messages {
+                bag.write_raw("/t", "std_msgs/msg/Empty", "", 1 + i, &[0, 1, 0, 0])
+                    .unwrap();
+            }
+            bag.finish().unwrap()
+        };
+        // A bare .mcap behind a link, then a bag directory behind one (an
+        // older bag there, which is replaced).
+        symlink("real/a.mcap", dir.join("a.mcap")).unwrap();
+        assert_eq!(write(&dir.join("a.mcap"), 2), dir.join("real/a.mcap"));
+        write(&dir.join("real/bag"), 1);
+        symlink("real/bag", dir.join("bag")).unwrap();
+        assert_eq!(write(&dir.join("bag"), 3), dir.join("real/bag"));
+        for (link, messages) in [("a.mcap", 2), ("bag", 3)] {
+            let meta = std::fs::symlink_metadata(dir.join(link)).unwrap();
+            assert!(meta.file_type().is_symlink(), "{link} replaced");
+            let read = BagReader::open(&dir.join(link))
+                .unwrap()
+                .filter_map(Result::ok)
+                .count();
+            assert_eq!(read as u64, messages, "{link}");
+        }
+        // Nothing staged is left beside the link or its target.
+        for folder in [dir.clone(), dir.join("real")] {
+            let stray: Vec<_> = std::fs::read_dir(&folder)
+                .unwrap()
+                .filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with('.'))
+                .collect();
+            assert!(stray.is_empty(), "{stray:?}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -96,8 +96,9 @@ pub fn non_utf8_hdf5_output(flag: &str, path: &Path) -> Option<String> {
 }
 
 /// `path` with symbolic links followed as far as they lead (at most 40, as
-/// the kernel): a link to nothing gives the name it points at.
-fn follow_links(path: &Path) -> PathBuf {
+/// the kernel): a link to nothing gives the name it points at. Outputs are
+/// written through links (the link's target is replaced, never the link).
+pub fn follow_links(path: &Path) -> PathBuf {
     let mut path = path.to_path_buf();
     for _ in 0..40 {
         match std::fs::read_link(&path) {
