@@ -1,0 +1,61 @@
+"""``python -m frog_train.heldout``: the card's held-out table (numpy only,
+no torch): each cell is that model's mAP on that set, as frog_py scores it."""
+
+import sys
+from pathlib import Path
+
+# The package is used from the source tree (no install needed for tests).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np
+import pytest
+
+import frog_py
+from frog_train import heldout
+
+MODELS = Path(__file__).resolve().parents[2] / "models"
+
+
+def test_the_table_holds_each_models_map_on_each_set(capsys):
+    model = str(MODELS / "lfe-ppn.onnx")
+    assert heldout.main(["--sets", "test,second", "--share", "0.02", model, "legs"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[0] == f"| set | {model} | legs |" and lines[1] == "|---|---|---|"
+    rows = {line.split(" | ")[0][2:]: [float(c) for c in line.strip(" |").split(" | ")[1:]] for line in lines[2:]}
+    assert list(rows) == ["test", "second"]
+    # Every cell recomputed the direct way.
+    test = frog_py.simulate(60, seed=90001, scene_length=50, val_fraction=0.0)
+    det = frog_py.Detector(model, score_threshold=0.01)
+    gt = np.ascontiguousarray(test["circles"][:, :2])
+    want = frog_py.evaluate(gt, test["circle_idx"], test["circle_num"], *det.detect(test["scans"]), max_range=10.0)
+    assert rows["test"][0] == pytest.approx(want["mean"]["ap"], abs=5e-5)
+    legs = frog_py.evaluate(gt, test["circle_idx"], test["circle_num"], *frog_py.legs(test["scans"]), max_range=10.0)
+    assert rows["test"][1] == pytest.approx(legs["mean"]["ap"], abs=5e-5)
+    assert all(0 <= v <= 1 for r in rows.values() for v in r)
+
+
+def test_without_calibration_the_networks_scores_are_scored(capsys):
+    model = str(MODELS / "lfe-ppn.onnx")
+    heldout.main(["--sets", "test", "--share", "0.02", model])
+    calibrated = capsys.readouterr().out.splitlines()[-1]
+    heldout.main(["--sets", "test", "--share", "0.02", "--no-calibration", model])
+    raw = capsys.readouterr().out.splitlines()[-1]
+    test = frog_py.simulate(60, seed=90001, scene_length=50, val_fraction=0.0)
+    det = frog_py.Detector(model, score_threshold=0.01, calibrate=False)
+    want = heldout.score(det.detect(test["scans"]), test)
+    assert float(raw.strip(" |").split(" | ")[1]) == pytest.approx(want, abs=5e-5)
+    assert raw != calibrated
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--sets", "test,nope", "legs"], "--sets 'test,nope'"),
+    (["--sets", ",", "legs"], "expected names of"),
+    (["--share", "0", "legs"], "--share 0.0"),
+    (["--share", "nan", "legs"], "--share nan"),
+    (["/no/such/model.onnx"], "model.onnx"),
+])
+def test_bad_arguments_exit_2_naming_them(capsys, argv, message):
+    with pytest.raises(SystemExit) as e:
+        heldout.main(argv)
+    assert e.value.code == 2
+    assert message in capsys.readouterr().err
