@@ -57,6 +57,8 @@ def _calibrate_parser(sub) -> None:
     p.add_argument("model", help="an exported .onnx model (fp32 or int8)")
     p.add_argument("--out", required=True, help="ONNX file to write (may be MODEL itself: written through a temporary file)")
     p.add_argument("--floor", type=float, default=DEFAULT_FLOOR, help="network score a candidate needs (0.01)")
+    p.add_argument("--without-range", action="store_true",
+                   help="fit the logit and support terms only (the range terms' weights 0): no prior on where a simulator puts people and clutter")
 
 
 NEEDS_TORCH = "needs PyTorch and onnx (pip install 'frog-train[torch]')"
@@ -116,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         handles = threading.current_thread() is threading.main_thread()
         previous = signal.signal(signal.SIGTERM, lambda *_: sys.exit(143)) if handles else None
         try:
-            result = calibrate(args.model, args.out, args.floor)
+            result = calibrate(args.model, args.out, args.floor, without_range=args.without_range)
         except (ValueError, OSError, RuntimeError) as e:
             print(f"frog_train calibrate: {args.out}: not written: {e}", file=sys.stderr)
             return 1

@@ -39,6 +39,9 @@ MATCH_DISTANCE = 0.3
 MAX_WEIGHT = 1e6
 # The detector's threshold for a model that recommends none.
 DEFAULT_THRESHOLD = 0.5
+# The columns of `features` that hold the range (lr, ls*lr, lg*lr): a fit
+# `without_range` keeps their weights 0.
+RANGE_COLUMNS = (2, 3, 5)
 # What a calibrated file carries beyond an uncalibrated one.
 CALIBRATION_METADATA = ("score_calibration", "score_calibration_weights", "score_calibration_floor",
                         "score_calibration_data", "score_threshold_uncalibrated", "score_threshold_uncalibrated_rule")
@@ -143,9 +146,15 @@ def candidates(detector, sets=DEFAULT_SETS):
     return out
 
 
-def fit(model: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT_SETS) -> dict:
+def fit(model: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT_SETS, without_range: bool = False) -> dict:
     """Fits the calibration of ``model``: its weights, the re-chosen
-    threshold and the validation numbers before and after."""
+    threshold and the validation numbers before and after.
+
+    ``without_range``: the range terms' weights stay 0 (the map of the
+    logit and the support alone). What the range terms learn is where a
+    simulator puts its clutter and its people (at the same network score a
+    far candidate is more often a person in ``frog_core::sim``'s scenes),
+    which need not hold in scenes drawn, or recorded, otherwise."""
     detector = frog_py.Detector(model, score_threshold=floor, calibrate=False)
     # The benchmark's 10 m, or the sensor's far beyond it on simulated
     # scenes (frog_train.fit.validation_range, which needs torch to import).
@@ -159,7 +168,10 @@ def fit(model: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT_SETS) -> dict:
         near = nearest_annotation(rows, idx, num, data["circles"], data["circle_idx"], data["circle_num"])
         xs.append(features(rows[:, 0], support, ranges_of(rows)))
         ys.append((near <= MATCH_DISTANCE).astype(np.float64))
-    weights = fit_logistic(np.vstack(xs), np.concatenate(ys))
+    x = np.vstack(xs)
+    kept = [c for c in range(WEIGHTS) if not (without_range and c in RANGE_COLUMNS)]
+    weights = np.zeros(WEIGHTS)
+    weights[kept] = fit_logistic(x[:, kept], np.concatenate(ys))
     before, after, thresholds = [], [], []
     for data, rows, idx, num, support in found:
         calibrated = rows.copy()
@@ -180,6 +192,7 @@ def fit(model: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT_SETS) -> dict:
         "map_before": before,
         "map_after": after,
         "sets": sets,
+        "without_range": without_range,
     }
 
 
@@ -208,11 +221,12 @@ def metadata_entries(result: dict, meta: dict[str, str]) -> dict[str, str]:
     meta, _ = without_calibration(meta)
     sets = "; ".join(f"frog_py.simulate({c.scans}, seed={c.seed}, scene_length={c.scene_length}, "
                      f"blob_people={c.blob_people})" for c in result["sets"])
+    fitted = "the range terms left 0 (--without-range); " if result.get("without_range") else ""
     entries = {
         "score_calibration": FORM,
         "score_calibration_weights": ",".join(repr(float(w)) for w in result["weights"]),
         "score_calibration_floor": repr(result["floor"]),
-        "score_calibration_data": f"{sets}; a candidate is a person within {MATCH_DISTANCE} m; mAP there "
+        "score_calibration_data": f"{fitted}{sets}; a candidate is a person within {MATCH_DISTANCE} m; mAP there "
                                   + ", ".join(f"{b:.4f} -> {a:.4f}" for b, a in zip(result["map_before"],
                                                                                    result["map_after"])),
         "score_threshold": repr(result["threshold"]),
@@ -227,7 +241,8 @@ def metadata_entries(result: dict, meta: dict[str, str]) -> dict[str, str]:
     return meta
 
 
-def calibrate(model: Path, out: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT_SETS) -> dict:
+def calibrate(model: Path, out: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT_SETS,
+              without_range: bool = False) -> dict:
     """Writes ``out``: ``model`` with its calibration in the metadata (the
     graph untouched), via a temporary file renamed into place, after the
     Rust detector loaded it and its scores equalled this module's."""
@@ -248,7 +263,7 @@ def calibrate(model: Path, out: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT
         if path.exists() and not path.is_file():
             raise FileExistsError(f"{out}: not a regular file (a device, a FIFO or a socket); "
                                   "expected the ONNX file to write or a new name")
-    result = fit(model, floor, sets)
+    result = fit(model, floor, sets, without_range)
     proto = onnx.load(str(model))
     meta = metadata_entries(result, {p.key: p.value for p in proto.metadata_props})
     del proto.metadata_props[:]

@@ -191,7 +191,7 @@ def test_sigterm_while_writing_leaves_nothing(tmp_path):
         "from frog_train.__main__ import main\n"
         "small = (cal.CalibrationSet(200, 11, 10, 0.0),)\n"
         "fit = cal.fit\n"
-        "cal.fit = lambda model, floor, sets: fit(model, floor, small)\n"
+        "cal.fit = lambda model, floor, sets, without_range=False: fit(model, floor, small, without_range)\n"
         "def slow(path, result):\n"
         "    print('writing', flush=True)\n"
         "    time.sleep(60)\n"
@@ -233,3 +233,29 @@ def test_the_command_line_runs_calibrate_without_torch(tmp_path, monkeypatch, ca
     assert main(["calibrate", str(MODELS / "lfe-ppn.onnx"), "--out", str(tmp_path / "y.onnx"), "--floor", "2"]) == 1
     assert "not written" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_fit_without_range_leaves_the_range_weights_zero(tmp_path):
+    """``--without-range``: the range terms' weights are exactly 0 (the
+    others fitted), the metadata says so, and the detector's scores then
+    do not depend on a candidate's range."""
+    sets = (cal.CalibrationSet(300, 11, 10, 0.0), cal.CalibrationSet(200, 12, 10, 0.3))
+    full = cal.fit(MODELS / "lfe-ppn.onnx", sets=sets)
+    plain = cal.fit(MODELS / "lfe-ppn.onnx", sets=sets, without_range=True)
+    assert plain["without_range"] and not full["without_range"]
+    w = plain["weights"]
+    assert [w[c] for c in cal.RANGE_COLUMNS] == [0.0, 0.0, 0.0]
+    assert np.all(w[[0, 1, 4, 6]] != 0) and np.all(full["weights"][list(cal.RANGE_COLUMNS)] != 0)
+    # The same score and support at 1 m and at 9 m: one calibrated score.
+    near, far = cal.apply(w, [0.3, 0.3], [6, 6], [1.0, 9.0])
+    assert near == far
+    meta = cal.metadata_entries(plain, {"kind": "lfe-ppn", "score_threshold": "0.4"})
+    assert meta["score_calibration_data"].startswith("the range terms left 0 (--without-range); ")
+    assert "--without-range" not in cal.metadata_entries(full, {"kind": "lfe-ppn"})["score_calibration_data"]
+    pytest.importorskip("onnx")
+    from frog_train.__main__ import main
+
+    out = tmp_path / "norange.onnx"
+    assert main(["calibrate", str(MODELS / "lfe-ppn.onnx"), "--out", str(out), "--without-range"]) == 0
+    stored = [float(x) for x in frog_py.Detector(out).metadata["score_calibration_weights"].split(",")]
+    assert [stored[c] for c in cal.RANGE_COLUMNS] == [0.0, 0.0, 0.0]
