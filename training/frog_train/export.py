@@ -125,6 +125,9 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
     if config.model == "lfe-ppn":
         # Changes what the scores mean (and so the recommended threshold).
         meta["objectness_target"] = config.objectness_target
+        if getattr(config, "objectness_focal_gamma", 0.0):
+            # So does the loss's weighting of hard anchors.
+            meta["objectness_focal_gamma"] = repr(float(config.objectness_focal_gamma))
     return meta
 
 

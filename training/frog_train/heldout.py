@@ -25,6 +25,7 @@ leg-pair baseline (``frog_py.legs``). numpy only: no torch needed.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Callable
 
@@ -68,6 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     unknown = [s for s in names if s not in SETS]
     if unknown or not names:
         p.error(f"--sets {args.sets!r}: expected names of {', '.join(SETS)}")
+    if len(set(names)) != len(names):
+        p.error(f"--sets {args.sets!r}: a set named twice")
     if not (0 < args.share <= 1):
         p.error(f"--share {args.share}: expected a share in (0, 1]")
     detectors = {}
@@ -78,10 +81,19 @@ def main(argv: list[str] | None = None) -> int:
                 detectors[m] = frog_py.Detector(m, score_threshold=0.01, **kwargs)
     except (ValueError, OSError, RuntimeError) as e:
         p.error(str(e))
+    frog = frog_py.ScanGeometry(720)
+    for m, det in detectors.items():
+        g = det.geometry
+        if (g.num_beams, g.fov, g.near, g.far) != (frog.num_beams, frog.fov, frog.near, frog.far):
+            p.error(f"{m}: a model of {g.num_beams} beams over {math.degrees(g.fov):g} degrees, "
+                    f"{g.near:g}-{g.far:g} m; the held-out sets are FROG scans (720 beams over 180 degrees, "
+                    "0.2-10 m)")
     print("| set | " + " | ".join(args.models) + " |")
     print("|---|" + "---|" * len(args.models))
     for name in names:
         data = SETS[name](args.share)
+        if data["circle_num"].sum() == 0:
+            p.error(f"--share {args.share}: the set {name} drawn so has nobody annotated (the metrics are undefined)")
         cells = []
         for m in args.models:
             det = frog_py.legs(data["scans"]) if m == "legs" else detectors[m].detect(data["scans"])

@@ -4,6 +4,8 @@ Keras loss had its two branches swapped)."""
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch.nn import functional as F
 
@@ -20,23 +22,32 @@ def hard_weighted_bce(logits: torch.Tensor, target: torch.Tensor, weight: torch.
     """BCE with each element weighted by ``|target - p| ** gamma`` (the focal
     loss's modulation, in the form that also takes soft targets), as a
     weighted *mean*: ``sum(m w bce) / sum(m w)`` with the modulation ``m``
-    held constant. Divided by its own weights, the term keeps the plain
-    BCE's scale beside Dice and the regression while the easy cells (the
-    thousands of empty anchors the network already scores near 0) stop
-    diluting the few hard ones: clutter scored like a person, and people
-    scored like clutter. ``gamma`` 0 is the plain (weighted) BCE."""
+    held constant (not differentiated). ``gamma`` 0 is the plain (weighted)
+    BCE, computed as before the option, bit for bit, gradients included.
+
+    Divided by its own weights, the term is the BCE of the anchors the
+    network gets wrong, whatever their number: the thousands of empty
+    anchors it already scores near 0 no longer dilute the few hard ones
+    (clutter scored like a person, people scored like clutter). So its
+    scale is that of the hard anchors' BCE, not the plain mean's: on a
+    mostly right grid at gamma 2 tens of times the plain mean (a review
+    measured 1.05 against 0.029, the gradient about 100 times), which in
+    effect weighs Dice and the regression less; and it keeps that scale as
+    training improves (the divisor shrinks with the errors). Under
+    ``torchrun`` each process normalises by its own batch's weights before
+    the gradients are averaged. The shipped LFE-PPN of 20 Dec (fifth
+    session) was fine-tuned with gamma 2 (models/README.md)."""
+    if not (gamma >= 0 and math.isfinite(gamma)):
+        raise ValueError(f"focal gamma {gamma}: expected a finite exponent >= 0")
+    if gamma == 0:
+        return F.binary_cross_entropy_with_logits(logits, target, weight=weight)
     bce = F.binary_cross_entropy_with_logits(logits, target, reduction="none")
     if weight is not None:
         bce = bce * weight
-    if gamma == 0:
-        return bce.mean()
     with torch.no_grad():
         m = (target - torch.sigmoid(logits)).abs().pow(gamma)
-        if weight is not None:
-            m_total = (m * weight).sum()
-        else:
-            m_total = m.sum()
-    return (m * bce).sum() / m_total.clamp_min(1e-12)
+        total = (m * weight).sum() if weight is not None else m.sum()
+    return (m * bce).sum() / total.clamp_min(1e-12)
 
 
 def bce_dice(logits: torch.Tensor, target: torch.Tensor, bce_weight: torch.Tensor | None = None,

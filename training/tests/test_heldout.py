@@ -50,6 +50,7 @@ def test_without_calibration_the_networks_scores_are_scored(capsys):
 @pytest.mark.parametrize("argv, message", [
     (["--sets", "test,nope", "legs"], "--sets 'test,nope'"),
     (["--sets", ",", "legs"], "expected names of"),
+    (["--sets", "test,test", "legs"], "a set named twice"),
     (["--share", "0", "legs"], "--share 0.0"),
     (["--share", "nan", "legs"], "--share nan"),
     (["/no/such/model.onnx"], "model.onnx"),
@@ -59,3 +60,19 @@ def test_bad_arguments_exit_2_naming_them(capsys, argv, message):
         heldout.main(argv)
     assert e.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_a_model_of_another_sensor_is_refused_before_any_row(capsys, tmp_path):
+    onnx = pytest.importorskip("onnx")
+    model = onnx.load(str(MODELS.parent / "tests" / "models" / "tiny-peaks.onnx"))
+    for p in model.metadata_props:
+        if p.key == "far":
+            p.value = "25.0"
+    other = tmp_path / "far25.onnx"
+    onnx.save(model, str(other))
+    assert frog_py.Detector(other).geometry.far == 25.0
+    with pytest.raises(SystemExit) as e:
+        heldout.main(["--sets", "test", "--share", "0.01", str(other)])
+    assert e.value.code == 2
+    out, err = capsys.readouterr()
+    assert "0.2-25 m; the held-out sets are FROG scans" in err and out == ""

@@ -88,11 +88,18 @@ def test_focal_objectness_weighs_anchors_by_their_error_at_the_bce_scale():
     target = torch.zeros(2, 4, 3, 3)
     target[0, 1, 2, 0] = 1.0
     weights = torch.tensor([0.5, 1.0, 4.0])
-    # gamma 0 is the plain loss, bit for bit.
-    torch.testing.assert_close(ppn_loss(grid, target, positive_weight=weights, focal_gamma=0.0)[0],
-                               ppn_loss(grid, target, positive_weight=weights)[0], rtol=0, atol=0)
     logits, labels = grid[..., 0], target[..., 0]
     w = torch.where(labels > 0.5, weights, torch.ones_like(logits))
+    # gamma 0 is the loss before the option, bit for bit, gradients too.
+    mine, theirs = logits.clone().requires_grad_(True), logits.clone().requires_grad_(True)
+    got = hard_weighted_bce(mine, labels, w, 0.0)
+    want0 = F.binary_cross_entropy_with_logits(theirs, labels, weight=w)
+    got.backward()
+    want0.backward()
+    assert torch.equal(got, want0) and torch.equal(mine.grad, theirs.grad)
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="focal gamma"):
+            hard_weighted_bce(logits, labels, None, bad)
     m = (labels - torch.sigmoid(logits)).abs() ** 2
     bce = F.binary_cross_entropy_with_logits(logits, labels, reduction="none")
     want = (m * w * bce).sum() / (m * w).sum() + dice_loss(logits, labels)
@@ -125,6 +132,10 @@ def test_focal_gamma_is_checked_and_kept_by_resume(tmp_path):
     assert resumed.objectness_focal_gamma == 2.0
     saved = torch.load(tmp_path / "run" / "last.pt", weights_only=True)
     assert saved["config"]["objectness_focal_gamma"] == 2.0
+    # The exported file says how its scores were trained; without the option, nothing.
+    assert export(tmp_path / "run" / "best.pt", tmp_path / "run.onnx")["objectness_focal_gamma"] == "2.0"
+    fit(FitConfig(out=str(tmp_path / "plain"), **small))
+    assert "objectness_focal_gamma" not in export(tmp_path / "plain" / "best.pt", tmp_path / "plain.onnx")
 
 
 def test_overlap_objectness_is_spec_overlap_on_positives_and_keeps_the_regression_anchors():

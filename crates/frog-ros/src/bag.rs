@@ -963,22 +963,53 @@ impl BagWriter {
     /// is in the way that a bag may not replace. Called by the tools before
     /// any work, and by [`Self::create`]; returns the bag's file name.
     pub fn check_output(out: &Path) -> Result<String, BagError> {
-        // What a link leads to: the bag is written there (see `create`).
-        let out = &frog_eval::io::follow_links(out);
-        let layout = BagLayout::for_path(out);
-        let err = |reason: String| BagError::OutputName {
-            path: out.to_path_buf(),
-            reason,
+        Self::check_target(out).map(|(_, name)| name)
+    }
+
+    /// [`Self::check_output`], and where the bag goes: `given` with its
+    /// symbolic links followed (the bag is written through a link, as
+    /// every other output). Errors name `given`, and the link's target.
+    fn check_target(given: &Path) -> Result<(PathBuf, String), BagError> {
+        let out = &frog_eval::io::follow_links_strict(given).map_err(|e| BagError::OutputName {
+            path: given.to_path_buf(),
+            reason: format!("cannot follow it: {e}"),
+        })?;
+        let through = if out != given {
+            format!(" (it is a link to {})", out.display())
+        } else {
+            String::new()
         };
+        let err = |reason: String| BagError::OutputName {
+            path: given.to_path_buf(),
+            reason: format!("{reason}{through}"),
+        };
+        let layout = BagLayout::for_path(out);
+        if layout != BagLayout::for_path(given) {
+            // `latest.mcap -> runs/x` would write a bag directory under a
+            // bare file's name, or the reverse: neither is what was asked.
+            return Err(err(
+                "the link's name and its target's disagree on the kind of bag (a name ending in .mcap is one bare file, any other name a rosbag2 directory): give the target itself, or a link named like it".into(),
+            ));
+        }
+        let special = out.starts_with("/proc")
+            || std::fs::symlink_metadata(out).is_ok_and(|m| !m.is_file() && !m.is_dir());
+        if special {
+            return Err(err(
+                "not a regular file (a stream, a FIFO, a device or a socket): a bag is written to a new file, then renamed into place".into(),
+            ));
+        }
         let parent = out
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
         if !parent.is_dir() {
             return Err(BagError::OutputFolder {
-                out: out.to_path_buf(),
+                out: given.to_path_buf(),
                 dir: parent.to_path_buf(),
             });
+        }
+        if out.file_name().is_none() {
+            return Err(err("it names no file (it ends in .. or is /)".into()));
         }
         let name = out
             .file_name()
@@ -1007,7 +1038,7 @@ impl BagWriter {
         if layout == BagLayout::Bare && out.is_dir() {
             return Err(err("it is a directory".into()));
         }
-        Ok(name)
+        Ok((out.clone(), name))
     }
 
     /// Starts a bag at `out` (bare `.mcap` or a directory, [`BagLayout::for_path`]).
@@ -1016,9 +1047,9 @@ impl BagWriter {
     /// onto the link's own name would have replaced the link and left its
     /// target as it was).
     pub fn create(out: &Path) -> Result<Self, BagError> {
-        let out = &frog_eval::io::follow_links(out);
+        let (target, name) = Self::check_target(out)?;
+        let out = &target;
         let layout = BagLayout::for_path(out);
-        let name = Self::check_output(out)?;
         let parent = out
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
@@ -1403,6 +1434,57 @@ mod tests {
                 .count();
             assert_eq!(read as u64, messages, "{link}");
         }
+        // A dangling relative link in another folder: created where it
+        // points, relative to the link's folder.
+        std::fs::create_dir_all(dir.join("links")).unwrap();
+        symlink("../real/new.mcap", dir.join("links/new.mcap")).unwrap();
+        write(&dir.join("links/new.mcap"), 1);
+        assert!(dir.join("real/new.mcap").is_file());
+        assert!(std::fs::symlink_metadata(dir.join("links/new.mcap"))
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        // Refused before any work, naming the path given and the target: a
+        // loop, a link whose name and target disagree on the kind of bag, a
+        // FIFO behind a link, a link to "..".
+        symlink("loop-b.mcap", dir.join("loop-a.mcap")).unwrap();
+        symlink("loop-a.mcap", dir.join("loop-b.mcap")).unwrap();
+        symlink("real/x", dir.join("latest.mcap")).unwrap();
+        symlink("real/a.mcap", dir.join("bag-named")).unwrap();
+        let fifo = dir.join("real/fifo.mcap");
+        assert!(std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success());
+        symlink("real/fifo.mcap", dir.join("to-fifo.mcap")).unwrap();
+        symlink("..", dir.join("up")).unwrap();
+        for (name, want) in [
+            (
+                "loop-a.mcap",
+                "cannot follow it: too many levels of symbolic links",
+            ),
+            ("latest.mcap", "disagree on the kind of bag"),
+            ("bag-named", "disagree on the kind of bag"),
+            ("to-fifo.mcap", "not a regular file"),
+            ("real/fifo.mcap", "not a regular file"),
+            ("up", "names no file"),
+        ] {
+            let given = dir.join(name);
+            let err = BagWriter::check_output(&given).unwrap_err().to_string();
+            assert!(err.contains(want), "{name}: {err}");
+            assert!(
+                err.starts_with(&format!("--out {}", given.display())),
+                "{name}: {err}"
+            );
+            assert!(BagWriter::create(&given).is_err(), "{name}");
+        }
+        let err = BagWriter::check_output(&dir.join("latest.mcap"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("(it is a link to "), "{err}");
+        assert!(!dir.join("real/x").exists() && fifo.exists());
+        std::fs::remove_file(&fifo).unwrap();
         // Nothing staged is left beside the link or its target.
         for folder in [dir.clone(), dir.join("real")] {
             let stray: Vec<_> = std::fs::read_dir(&folder)

@@ -109,6 +109,18 @@ pub fn follow_links(path: &Path) -> PathBuf {
     path
 }
 
+/// [`follow_links`], but a chain still a link after 40 steps is a loop and
+/// an error (the kernel's `ELOOP`), not a name to write at.
+pub fn follow_links_strict(path: &Path) -> std::io::Result<PathBuf> {
+    let end = follow_links(path);
+    if std::fs::symlink_metadata(&end).is_ok_and(|m| m.file_type().is_symlink()) {
+        return Err(std::io::Error::other(
+            "too many levels of symbolic links (a link loop)",
+        ));
+    }
+    Ok(end)
+}
+
 /// Where the link at `link`, reading `target`, points: a relative target
 /// is relative to the link's folder.
 fn link_target(link: &Path, target: PathBuf) -> PathBuf {
