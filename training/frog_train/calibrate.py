@@ -27,6 +27,8 @@ import numpy as np
 
 import frog_py
 
+from .paths import leads_through_proc
+
 FORM = "logistic-v1"
 WEIGHTS = 7
 # Network scores below the floor are not candidates: low enough that a far
@@ -256,7 +258,12 @@ def calibrate(model: Path, out: Path, floor: float = DEFAULT_FLOOR, sets=DEFAULT
     # Written where a link points (as export does): what is there must be a
     # regular file or nothing (a FIFO, a device, /dev/null would be
     # replaced by a model file).
+    if leads_through_proc(out):
+        raise FileExistsError(f"{out}: it leads through /proc to a stream (as /dev/stdout does), not to a file that "
+                              "can be replaced: the model is written to a temporary file, then renamed into place")
     target = out.resolve()
+    if not target.parent.is_dir():
+        raise FileNotFoundError(f"{out}: a link to {target}, whose folder {target.parent} does not exist")
     for path in (out, target):
         if path.is_dir():
             raise IsADirectoryError(f"{out}: a directory; expected the ONNX file to write")

@@ -32,8 +32,9 @@ import frog_py
 
 from .calibrate import without_calibration
 from .fit import FitConfig, build_model, checkpoint_weights, strict_json, validation_range
-from .model import FUSED_HEAD, TRAINING_ONLY, LfePpn
 from .geometry import geometry_from_text, geometry_record
+from .model import FUSED_HEAD, TRAINING_ONLY, LfePpn
+from .paths import leads_through_proc
 
 OUTPUT_NAMES = {"lfe-ppn": "grid", "lfe-peaks": "confidence"}
 # FitConfig fields that draw the validation scenes (recorded in the metadata).
@@ -137,6 +138,9 @@ def _unwritable_output(*paths) -> str | None:
     for p in paths:
         if not p:
             continue
+        if leads_through_proc(p):
+            return (f"{p}: it leads through /proc to a stream (as /dev/stdout does), not to a file that can be "
+                    "replaced: a model is written to a temporary file, then renamed into place; give a file name")
         folder = Path(p).resolve().parent
         if not folder.is_dir():
             return f"{p}: no such folder for the output ({folder})"

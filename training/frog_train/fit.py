@@ -39,6 +39,10 @@ from .model import POINTS_PER_SECTOR, TRAINING_ONLY, LfePeaks, LfePpn, parameter
 KINDS = ("lfe-ppn", "lfe-peaks")
 
 
+MAX_FOCAL_GAMMA = 10.0
+"""The largest ``--objectness-focal-gamma`` taken."""
+
+
 @dataclass
 class FitConfig:
     model: str = "lfe-ppn"
@@ -775,8 +779,11 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         raise SystemExit(f"--segmentation-weight {config.segmentation_weight}: LFE-Peaks is a segmentation already (only LFE-PPN takes it)")
     if config.init and config.init_lfe:
         raise SystemExit(f"--init-lfe {config.init_lfe} with --init {config.init}: give one (--init loads every weight, the LFE's too)")
-    if not (config.objectness_focal_gamma >= 0 and math.isfinite(config.objectness_focal_gamma)):
-        raise SystemExit(f"--objectness-focal-gamma {config.objectness_focal_gamma}: expected a finite exponent >= 0 (0: the plain BCE)")
+    if not (0 <= config.objectness_focal_gamma <= MAX_FOCAL_GAMMA):
+        # Far above it every anchor's weight underflows to 0 but those wrong
+        # to float precision: the objectness term silently drops out.
+        raise SystemExit(f"--objectness-focal-gamma {config.objectness_focal_gamma}: expected an exponent in "
+                         f"[0, {MAX_FOCAL_GAMMA:g}] (0: the plain BCE; the focal loss's usual 1-5)")
     if config.objectness_focal_gamma > 0 and config.model != "lfe-ppn":
         raise SystemExit(f"--objectness-focal-gamma {config.objectness_focal_gamma}: LFE-Peaks has no anchors (only LFE-PPN takes it)")
     if not config.objectness_range_reference >= 0:

@@ -88,17 +88,25 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"{m}: a model of {g.num_beams} beams over {math.degrees(g.fov):g} degrees, "
                     f"{g.near:g}-{g.far:g} m; the held-out sets are FROG scans (720 beams over 180 degrees, "
                     "0.2-10 m)")
-    print("| set | " + " | ".join(args.models) + " |")
-    print("|---|" + "---|" * len(args.models))
+    # Every cell first, the table after: a model that fails on a set's
+    # scans (a NaN output, a grid off the contract) is one error line, not
+    # a traceback under half a table.
+    rows = []
     for name in names:
         data = SETS[name](args.share)
         if data["circle_num"].sum() == 0:
             p.error(f"--share {args.share}: the set {name} drawn so has nobody annotated (the metrics are undefined)")
         cells = []
         for m in args.models:
-            det = frog_py.legs(data["scans"]) if m == "legs" else detectors[m].detect(data["scans"])
+            try:
+                det = frog_py.legs(data["scans"]) if m == "legs" else detectors[m].detect(data["scans"])
+            except (ValueError, RuntimeError) as e:
+                p.error(f"{m} on the set {name}: {e}")
             cells.append(f"{score(det, data):.4f}")
-        print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+        rows.append(f"| {name} | " + " | ".join(cells) + " |")
+    print("| set | " + " | ".join(args.models) + " |")
+    print("|---|" + "---|" * len(args.models))
+    print("\n".join(rows), flush=True)
     return 0
 
 

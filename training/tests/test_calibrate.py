@@ -174,6 +174,16 @@ def test_calibrate_writes_a_file_the_detector_takes(tmp_path):
         with pytest.raises(FileExistsError, match="not a regular file"):
             cal.calibrate(MODELS / "lfe-ppn.onnx", out, sets=sets)
     assert fifo.is_fifo()
+    # Never through /proc (`--out /dev/stdout >> log` would replace the
+    # log), and a link into a missing folder is named as such; both before
+    # the fit (which the tiny floor would fail).
+    (tmp_path / "to-stdout.onnx").symlink_to("/dev/stdout")
+    for out in (Path("/dev/stdout"), tmp_path / "to-stdout.onnx", Path("/proc/self/fd/1")):
+        with pytest.raises(FileExistsError, match="leads through /proc to a stream"):
+            cal.calibrate(MODELS / "lfe-ppn.onnx", out, floor=0.999999, sets=sets)
+    (tmp_path / "dangling.onnx").symlink_to(tmp_path / "nowhere" / "x.onnx")
+    with pytest.raises(FileNotFoundError, match="whose folder .*nowhere does not exist"):
+        cal.calibrate(MODELS / "lfe-ppn.onnx", tmp_path / "dangling.onnx", floor=0.999999, sets=sets)
 
 
 def test_sigterm_while_writing_leaves_nothing(tmp_path):

@@ -48,18 +48,22 @@ def test_without_calibration_the_networks_scores_are_scored(capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
+    (["--sets", "test", "--share", "0.01", "legs", str(MODELS.parent / "tests" / "models" / "logit-ppn.onnx")],
+     "logit-ppn.onnx on the set test: "),
     (["--sets", "test,nope", "legs"], "--sets 'test,nope'"),
     (["--sets", ",", "legs"], "expected names of"),
     (["--sets", "test,test", "legs"], "a set named twice"),
     (["--share", "0", "legs"], "--share 0.0"),
     (["--share", "nan", "legs"], "--share nan"),
     (["/no/such/model.onnx"], "model.onnx"),
+    ([str(MODELS.parent / "tests" / "models" / "nan-ppn.onnx")], "nan-ppn.onnx on the set test: "),
 ])
 def test_bad_arguments_exit_2_naming_them(capsys, argv, message):
     with pytest.raises(SystemExit) as e:
         heldout.main(argv)
     assert e.value.code == 2
-    assert message in capsys.readouterr().err
+    out, err = capsys.readouterr()
+    assert message in err and out == ""
 
 
 def test_a_model_of_another_sensor_is_refused_before_any_row(capsys, tmp_path):

@@ -121,7 +121,7 @@ def test_focal_objectness_weighs_anchors_by_their_error_at_the_bce_scale():
 
 def test_focal_gamma_is_checked_and_kept_by_resume(tmp_path):
     small = dict(epochs=1, epoch_scans=16, val_scans=8, batch_size=16, threads=1, channels=(8, 16, 16), max_batches=1)
-    for bad in (-1.0, float("nan"), float("inf")):
+    for bad in (-1.0, float("nan"), float("inf"), 10.5, 1e308):
         with pytest.raises(SystemExit, match="--objectness-focal-gamma"):
             fit(FitConfig(out=str(tmp_path / "bad"), objectness_focal_gamma=bad, **small))
     with pytest.raises(SystemExit, match="only LFE-PPN"):
@@ -720,8 +720,10 @@ def test_export_rewrites_an_onnx_model_in_the_current_layout(monkeypatch, tmp_pa
     (tmp_path / "loop-a.onnx").symlink_to(tmp_path / "loop-b.onnx")
     (tmp_path / "loop-b.onnx").symlink_to(tmp_path / "loop-a.onnx")
     os.mkfifo(tmp_path / "fifo.onnx")
+    (tmp_path / "to-stdout.onnx").symlink_to("/dev/stdout")
     for bad, why in [(tmp_path / "loop-a.onnx", "cannot follow it"), (tmp_path / "fifo.onnx", "not a regular file"),
-                     (tmp_path / os.fsdecode(b"bad\xff.onnx"), "not UTF-8")]:
+                     (tmp_path / os.fsdecode(b"bad\xff.onnx"), "not UTF-8"),
+                     (tmp_path / "to-stdout.onnx", "leads through /proc to a stream")]:
         with pytest.raises(SystemExit, match=why):
             export(first, bad)
         with pytest.raises(SystemExit, match=why):

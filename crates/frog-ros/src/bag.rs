@@ -974,7 +974,7 @@ impl BagWriter {
             path: given.to_path_buf(),
             reason: format!("cannot follow it: {e}"),
         })?;
-        let through = if out != given {
+        let through = if *out != given.components().collect::<PathBuf>() {
             format!(" (it is a link to {})", out.display())
         } else {
             String::new()
@@ -983,19 +983,18 @@ impl BagWriter {
             path: given.to_path_buf(),
             reason: format!("{reason}{through}"),
         };
+        let special = std::fs::symlink_metadata(out).is_ok_and(|m| !m.is_file() && !m.is_dir());
+        if special {
+            return Err(err(
+                "not a regular file (a FIFO, a device or a socket): a bag is written to a new file, then renamed into place".into(),
+            ));
+        }
         let layout = BagLayout::for_path(out);
         if layout != BagLayout::for_path(given) {
             // `latest.mcap -> runs/x` would write a bag directory under a
             // bare file's name, or the reverse: neither is what was asked.
             return Err(err(
                 "the link's name and its target's disagree on the kind of bag (a name ending in .mcap is one bare file, any other name a rosbag2 directory): give the target itself, or a link named like it".into(),
-            ));
-        }
-        let special = out.starts_with("/proc")
-            || std::fs::symlink_metadata(out).is_ok_and(|m| !m.is_file() && !m.is_dir());
-        if special {
-            return Err(err(
-                "not a regular file (a stream, a FIFO, a device or a socket): a bag is written to a new file, then renamed into place".into(),
             ));
         }
         let parent = out
@@ -1459,6 +1458,7 @@ mod tests {
             .success());
         symlink("real/fifo.mcap", dir.join("to-fifo.mcap")).unwrap();
         symlink("..", dir.join("up")).unwrap();
+        symlink("/dev/stdout", dir.join("stdout.mcap")).unwrap();
         for (name, want) in [
             (
                 "loop-a.mcap",
@@ -1469,6 +1469,7 @@ mod tests {
             ("to-fifo.mcap", "not a regular file"),
             ("real/fifo.mcap", "not a regular file"),
             ("up", "names no file"),
+            ("stdout.mcap", "leads through /proc to a stream"),
         ] {
             let given = dir.join(name);
             let err = BagWriter::check_output(&given).unwrap_err().to_string();
@@ -1485,6 +1486,13 @@ mod tests {
         assert!(err.contains("(it is a link to "), "{err}");
         assert!(!dir.join("real/x").exists() && fifo.exists());
         std::fs::remove_file(&fifo).unwrap();
+        // A trailing slash names the link, which is followed as without it.
+        let slashed = PathBuf::from(format!("{}/", dir.join("bag").display()));
+        assert_eq!(write(&slashed, 2), dir.join("real/bag"));
+        assert!(std::fs::symlink_metadata(dir.join("bag"))
+            .unwrap()
+            .file_type()
+            .is_symlink());
         // Nothing staged is left beside the link or its target.
         for folder in [dir.clone(), dir.join("real")] {
             let stray: Vec<_> = std::fs::read_dir(&folder)

@@ -109,16 +109,31 @@ pub fn follow_links(path: &Path) -> PathBuf {
     path
 }
 
-/// [`follow_links`], but a chain still a link after 40 steps is a loop and
-/// an error (the kernel's `ELOOP`), not a name to write at.
+/// [`follow_links`] for an output that is replaced by a rename: a chain
+/// still a link after 40 steps is a loop (the kernel's `ELOOP`), and a chain
+/// through `/proc` (`/dev/stdout` is a link to `/proc/self/fd/1`) leads to
+/// a stream, whatever file that stream was redirected to: both errors,
+/// never a name to write at. Trailing slashes are dropped first (`bag/`
+/// names the link `bag`, not the folder it leads to, for a rename).
 pub fn follow_links_strict(path: &Path) -> std::io::Result<PathBuf> {
-    let end = follow_links(path);
-    if std::fs::symlink_metadata(&end).is_ok_and(|m| m.file_type().is_symlink()) {
-        return Err(std::io::Error::other(
-            "too many levels of symbolic links (a link loop)",
-        ));
+    let mut path: PathBuf = path.components().collect();
+    for _ in 0..40 {
+        if path.starts_with("/proc") {
+            return Err(std::io::Error::other(
+                "it leads through /proc to a stream (as /dev/stdout does), not to a file that can be replaced",
+            ));
+        }
+        match std::fs::symlink_metadata(&path) {
+            Ok(meta) if meta.file_type().is_symlink() => {
+                let target = std::fs::read_link(&path)?;
+                path = link_target(&path, target);
+            }
+            _ => return Ok(path),
+        }
     }
-    Ok(end)
+    Err(std::io::Error::other(
+        "too many levels of symbolic links (a link loop)",
+    ))
 }
 
 /// Where the link at `link`, reading `target`, points: a relative target

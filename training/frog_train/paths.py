@@ -1,0 +1,24 @@
+"""Where an output lands (no torch: ``calibrate`` and ``export`` share it)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def leads_through_proc(path) -> bool:
+    """Whether ``path``'s chain of symbolic links (at most 40) passes
+    through ``/proc``: ``/dev/stdout`` is a link to ``/proc/self/fd/1``,
+    which leads to whatever stdout was redirected to (``>> log``); renaming
+    a model onto that would replace the log, not write to the stream."""
+    path = Path(path)
+    if not path.is_absolute():
+        path = Path.cwd() / path  # not normalised: ".." after a link is the link target's parent
+    for _ in range(40):
+        if path == Path("/proc") or Path("/proc") in path.parents:
+            return True
+        if not path.is_symlink():
+            return False
+        target = Path(os.readlink(path))
+        path = target if target.is_absolute() else path.parent / target
+    return False
