@@ -101,17 +101,22 @@ def test_no_candidates_is_said_plainly():
         cal.fit(tiny, floor=0.99, sets=(cal.CalibrationSet(50, 3, 10, 0.0),))
 
 
-def test_lfe_peaks_is_shipped_uncalibrated():
-    # Calibrated it lost 0.022 on one held-out set (models/README.md).
-    assert not frog_py.Detector(MODELS / "lfe-peaks.onnx").calibrated
+@pytest.mark.parametrize("name", ["lfe-peaks.onnx", "lfe-ppn.onnx", "lfe-ppn-int8.onnx"])
+def test_the_shipped_files_are_uncalibrated(name):
+    # Calibrated each lost on two or three of the five held-out sets
+    # (models/README.md): a calibration is shipped only where it loses on
+    # at most one.
+    det = frog_py.Detector(MODELS / name)
+    assert not det.calibrated and "score_calibration" not in det.metadata
 
 
-@pytest.mark.parametrize("name", ["lfe-ppn.onnx", "lfe-ppn-int8.onnx"])
-def test_shipped_calibration_equals_this_formula(name):
-    """The Rust detector's calibrated scores of a shipped file equal
-    `apply` of its own uncalibrated candidates (1e-6), the set kept the
-    same (the calibration reorders; it never drops what clears 0)."""
-    path = MODELS / name
+def test_a_calibrated_files_scores_equal_this_formula():
+    """The Rust detector's calibrated scores of a calibrated file (the
+    shipped LFE-PPN's network, calibrated by `frog_train calibrate`:
+    tests/models/lfe-ppn-calibrated.onnx) equal `apply` of its own
+    uncalibrated candidates (1e-6), the set kept the same (the calibration
+    reorders; it never drops what clears 0)."""
+    path = MODELS.parent / "tests" / "models" / "lfe-ppn-calibrated.onnx"
     det = frog_py.Detector(path)
     assert det.calibrated
     meta = det.metadata
@@ -143,7 +148,7 @@ def test_calibrate_writes_a_file_the_detector_takes(tmp_path):
     np.testing.assert_array_equal([float(w) for w in meta["score_calibration_weights"].split(",")], result["weights"])
     # The previous threshold is kept once, not replaced by a calibrated one
     # when a calibrated file is calibrated again.
-    shipped = frog_py.Detector(MODELS / "lfe-ppn.onnx").metadata["score_threshold_uncalibrated"]
+    shipped = frog_py.Detector(MODELS / "lfe-ppn.onnx").metadata["score_threshold"]
     assert meta["score_threshold_uncalibrated"] == shipped
     again = tmp_path / "again.onnx"
     cal.calibrate(out, again, sets=sets)

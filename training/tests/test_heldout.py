@@ -35,7 +35,7 @@ def test_the_table_holds_each_models_map_on_each_set(capsys):
 
 
 def test_without_calibration_the_networks_scores_are_scored(capsys):
-    model = str(MODELS / "lfe-ppn.onnx")
+    model = str(MODELS.parent / "tests" / "models" / "lfe-ppn-calibrated.onnx")
     heldout.main(["--sets", "test", "--share", "0.02", model])
     calibrated = capsys.readouterr().out.splitlines()[-1]
     heldout.main(["--sets", "test", "--share", "0.02", "--no-calibration", model])

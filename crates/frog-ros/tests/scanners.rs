@@ -18,6 +18,14 @@ fn shipped_detector() -> Detector {
     Detector::load(&shipped(), &DetectorOptions::default()).unwrap()
 }
 
+/// The shipped LFE-PPN's network with a score calibration in its metadata
+/// (`python -m frog_train calibrate`; the shipped files carry none since
+/// the fifth session of 20 Dec, models/README.md).
+fn calibrated_model() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/models/lfe-ppn-calibrated.onnx")
+}
+
 /// `scans` simulated scans of `geometry` in scenes of `scene_length`.
 fn scenes(geometry: ScanGeometry, scene_length: usize, scans: usize, seed: u64) -> SimData {
     let config = SimConfig {
@@ -386,11 +394,11 @@ fn calibration_counts_support_in_the_models_beams_on_other_scanners() {
     use frog_core::support::Beams;
     let g = ScanGeometry::new(720, -PI, TAU / 720.0, 0.2, 10.0, 0.4).unwrap();
     let data = scenes(g, 20, 40, 21);
-    let model = shipped_detector();
+    let model = Detector::load(&calibrated_model(), &DetectorOptions::default()).unwrap();
     let calibration = model
         .metadata()
         .calibration
-        .expect("the shipped LFE-PPN is calibrated");
+        .expect("the test model is calibrated");
     let model_increment = model.geometry().angle_increment();
     let mut calibrated = LaserScanDetector::new(model);
     assert!(calibrated.detector().calibrated());
@@ -400,7 +408,8 @@ fn calibration_counts_support_in_the_models_beams_on_other_scanners() {
         score_threshold: Some(calibration.floor),
         ..DetectorOptions::default()
     };
-    let mut raw = LaserScanDetector::new(Detector::load(&shipped(), &raw_options).unwrap());
+    let mut raw =
+        LaserScanDetector::new(Detector::load(&calibrated_model(), &raw_options).unwrap());
     assert!(!raw.detector().calibrated());
     let (amin, amax, inc) = (
         g.angle_min() as f32,
