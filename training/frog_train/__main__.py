@@ -112,6 +112,10 @@ def main(argv: list[str] | None = None) -> int:
 
         from .calibrate import calibrate
 
+        if not (0.0 <= args.floor < 1.0):
+            # A usage error like argparse's own (exit 2), before any work.
+            print(f"frog_train calibrate: --floor {args.floor}: expected a probability in [0, 1)", file=sys.stderr)
+            return 2
         # SIGTERM as an exception while the file is written, so the
         # temporary file is removed as on Ctrl-C (exit status 143, a
         # terminated process's); signals are the main thread's only.

@@ -104,7 +104,8 @@ def main(argv: list[str] | None = None) -> int:
                 p.error(f"{m} on the set {name}: {e}")
             cells.append(f"{score(det, data):.4f}")
         rows.append(f"| {name} | " + " | ".join(cells) + " |")
-    print("| set | " + " | ".join(args.models) + " |")
+    # A model path is a table cell: its own "|" must not split the row.
+    print("| set | " + " | ".join(m.replace("|", "\\|") for m in args.models) + " |")
     print("|---|" + "---|" * len(args.models))
     print("\n".join(rows), flush=True)
     return 0

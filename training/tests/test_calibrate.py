@@ -154,7 +154,9 @@ def test_calibrate_writes_a_file_the_detector_takes(tmp_path):
     cal.calibrate(out, again, sets=sets)
     assert frog_py.Detector(again).metadata["score_threshold_uncalibrated"] == shipped
     # Bad requests: nothing written, the reason said.
-    assert main(["calibrate", str(MODELS / "lfe-ppn.onnx"), "--out", str(tmp_path / "x.onnx"), "--floor", "1.5"]) == 1
+    # A bad floor is a usage error, as argparse's own (exit 2).
+    assert main(["calibrate", str(MODELS / "lfe-ppn.onnx"), "--out", str(tmp_path / "x.onnx"), "--floor", "1.5"]) == 2
+    assert main(["calibrate", str(MODELS / "lfe-ppn.onnx"), "--out", str(tmp_path / "x.onnx"), "--floor", "nan"]) == 2
     assert main(["calibrate", str(tmp_path / "missing.onnx"), "--out", str(tmp_path / "y.onnx")]) == 1
     assert main(["calibrate", str(MODELS / "lfe-ppn.onnx"), "--out", str(tmp_path / "no" / "z.onnx")]) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["again.onnx", "calibrated.onnx"]
@@ -244,9 +246,9 @@ def test_the_command_line_runs_calibrate_without_torch(tmp_path, monkeypatch, ca
     for command in (["fit", "--epochs", "1"], ["export", "x.pt", "--out", str(tmp_path / "x.onnx")]):
         assert main(command) == 2
         assert "needs PyTorch" in capsys.readouterr().err
-    # calibrate parses and reaches its own checks (a bad floor: exit 1).
-    assert main(["calibrate", str(MODELS / "lfe-ppn.onnx"), "--out", str(tmp_path / "y.onnx"), "--floor", "2"]) == 1
-    assert "not written" in capsys.readouterr().err
+    # calibrate imports and reaches its own checks (a bad floor: exit 2).
+    assert main(["calibrate", str(MODELS / "lfe-ppn.onnx"), "--out", str(tmp_path / "y.onnx"), "--floor", "2"]) == 2
+    assert "--floor 2.0: expected a probability" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
 
 
