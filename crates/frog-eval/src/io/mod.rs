@@ -116,19 +116,47 @@ pub fn follow_links(path: &Path) -> PathBuf {
 /// never a name to write at. Trailing slashes are dropped first (`bag/`
 /// names the link `bag`, not the folder it leads to, for a rename).
 pub fn follow_links_strict(path: &Path) -> std::io::Result<PathBuf> {
-    let mut path: PathBuf = path.components().collect();
+    match walk_links(path.components().collect())? {
+        LinkEnd::Proc => Err(std::io::Error::other(
+            "it leads through /proc to a stream (as /dev/stdout does), not to a file that can be replaced",
+        )),
+        // An unreadable end (a folder without search permission) is still
+        // the name to write at: the writer reports why it cannot.
+        LinkEnd::Found(path, _) | LinkEnd::Missing(path) | LinkEnd::Unreadable(path, _) => Ok(path),
+    }
+}
+
+/// Where a chain of symbolic links ends ([`walk_links`]).
+enum LinkEnd {
+    /// Under `/proc` (`/dev/stdout` leads to `/proc/self/fd/1`): a stream.
+    Proc,
+    /// Something that is not a link, with its metadata.
+    Found(PathBuf, std::fs::Metadata),
+    /// Nothing there (yet): the name a writer creates.
+    Missing(PathBuf),
+    /// A name whose metadata cannot be read, and why.
+    Unreadable(PathBuf, std::io::Error),
+}
+
+/// Follows the symbolic links from `path` (at most 40, as the kernel): the
+/// one walk behind [`follow_links_strict`] and every atomic writer. A chain
+/// still a link after 40 steps is a loop (the kernel's `ELOOP`), an error.
+/// `path` is walked as given (a trailing slash kept: the caller decides).
+fn walk_links(mut path: PathBuf) -> std::io::Result<LinkEnd> {
     for _ in 0..40 {
         if path.starts_with("/proc") {
-            return Err(std::io::Error::other(
-                "it leads through /proc to a stream (as /dev/stdout does), not to a file that can be replaced",
-            ));
+            return Ok(LinkEnd::Proc);
         }
         match std::fs::symlink_metadata(&path) {
             Ok(meta) if meta.file_type().is_symlink() => {
                 let target = std::fs::read_link(&path)?;
                 path = link_target(&path, target);
             }
-            _ => return Ok(path),
+            Ok(meta) => return Ok(LinkEnd::Found(path, meta)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Ok(LinkEnd::Missing(path))
+            }
+            Err(e) => return Ok(LinkEnd::Unreadable(path, e)),
         }
     }
     Err(std::io::Error::other(
@@ -233,31 +261,16 @@ enum OutputTarget {
 /// there, to a file descriptor, not to a file that may be replaced) are
 /// special; a directory is an error.
 fn output_target(path: &Path) -> std::io::Result<OutputTarget> {
-    let mut path = path.to_path_buf();
-    for _ in 0..40 {
-        if path.starts_with("/proc") {
-            return Ok(OutputTarget::Special);
-        }
-        match std::fs::symlink_metadata(&path) {
-            Ok(meta) if meta.file_type().is_symlink() => {
-                let target = std::fs::read_link(&path)?;
-                path = link_target(&path, target);
-            }
-            Ok(meta) if meta.is_dir() => {
-                return Err(std::io::Error::new(
-                    std::io::ErrorKind::IsADirectory,
-                    "is a directory",
-                ))
-            }
-            Ok(meta) if !meta.is_file() => return Ok(OutputTarget::Special),
-            Ok(_) => return Ok(OutputTarget::Regular(path)),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                return Ok(OutputTarget::Regular(path))
-            }
-            Err(e) => return Err(e),
-        }
+    match walk_links(path.to_path_buf())? {
+        LinkEnd::Proc => Ok(OutputTarget::Special),
+        LinkEnd::Found(_, meta) if meta.is_dir() => Err(std::io::Error::new(
+            std::io::ErrorKind::IsADirectory,
+            "is a directory",
+        )),
+        LinkEnd::Found(_, meta) if !meta.is_file() => Ok(OutputTarget::Special),
+        LinkEnd::Found(path, _) | LinkEnd::Missing(path) => Ok(OutputTarget::Regular(path)),
+        LinkEnd::Unreadable(_, e) => Err(e),
     }
-    Err(std::io::Error::other("too many levels of symbolic links"))
 }
 
 #[cfg(test)]
@@ -303,6 +316,58 @@ mod tests {
         write_atomically(&path, b"bytes").unwrap();
         assert_eq!(std::fs::read(&path).unwrap(), b"bytes");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn writers_and_the_strict_walk_follow_links_the_same_way() {
+        use std::os::unix::fs::symlink;
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        std::fs::create_dir(d.join("real")).unwrap();
+        // A dangling relative link: written at its target, the link kept.
+        symlink("real/out.npz", d.join("out.npz")).unwrap();
+        write_atomically(&d.join("out.npz"), b"x").unwrap();
+        assert_eq!(std::fs::read(d.join("real/out.npz")).unwrap(), b"x");
+        assert!(std::fs::symlink_metadata(d.join("out.npz"))
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(
+            follow_links_strict(&d.join("out.npz")).unwrap(),
+            d.join("real/out.npz")
+        );
+        // A loop: the same error from both, nothing written.
+        symlink("b", d.join("a")).unwrap();
+        symlink("a", d.join("b")).unwrap();
+        for e in [
+            write_atomically(&d.join("a"), b"x").unwrap_err(),
+            follow_links_strict(&d.join("a")).unwrap_err(),
+        ] {
+            assert!(
+                e.to_string()
+                    .contains("too many levels of symbolic links (a link loop)"),
+                "{e}"
+            );
+        }
+        // Through /proc: written in place by the writers, refused by the strict walk.
+        symlink("/proc/self/fd/1", d.join("stdout")).unwrap();
+        assert!(matches!(
+            output_target(&d.join("stdout")).unwrap(),
+            OutputTarget::Special
+        ));
+        assert!(follow_links_strict(&d.join("stdout"))
+            .unwrap_err()
+            .to_string()
+            .contains("/proc"));
+        // A link to a folder: an error for a writer; the strict walk names the folder.
+        symlink("real", d.join("folder")).unwrap();
+        let e = write_atomically(&d.join("folder"), b"x").unwrap_err();
+        assert_eq!(e.kind(), std::io::ErrorKind::IsADirectory);
+        assert_eq!(
+            follow_links_strict(&d.join("folder/")).unwrap(),
+            d.join("real")
+        );
+        assert_eq!(std::fs::read_dir(d.join("real")).unwrap().count(), 1);
     }
 
     #[test]
