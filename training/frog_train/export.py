@@ -112,7 +112,8 @@ def metadata(config: FitConfig, geometry, saved: dict, threshold: float | None) 
         "training_data": f"{data}; seed {config.seed}; {state['epoch']} epochs of {config.epoch_scans} scans"
         + (f"; fine-tuned from {Path(config.init).name}" if config.init else "")
         + (f"; LFE from {Path(config.init_lfe).name}" if config.init_lfe else "")
-        + (f"; weights averaged (EMA, decay {config.ema:g} per step)" if averaged_steps(saved) > 0 else ""),
+        + (f"; weights averaged (EMA, decay {config.ema:g} per step)" if averaged_steps(saved) > 0 else "")
+        + f"; dropout {config.dropout:g}",
         "validation": strict_json(best) if best else "{}",
         "producer": "frog_train export",
         "input_features": str(config.input_features),

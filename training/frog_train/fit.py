@@ -95,6 +95,13 @@ class FitConfig:
     person) are not diluted by the thousands of empty ones it already
     scores near 0; 0: the plain BCE (the paper's loss)."""
     dropout: float = 0.1
+    """Dropout after each LFE layer's batch norm (the paper's layer order:
+    ReLU, batch norm, dropout). 0.1 has been the default since the first
+    release (earlier runs keep it). On fresh simulated scenes every epoch
+    0 does better: dropout's train-time variance reaches the next batch
+    norm, whose statistics then do not hold at inference (the 20 Dec focal
+    LFE-PPN fine-tuned with 0: validation 0.604 -> 0.70; its int8 copy
+    then lost 0.01 to quantisation instead of 0.03)."""
     range_dropout: float = 0.02
     channels: tuple[int, int, int] = (32, 64, 128)
     device: str = "auto"
@@ -786,6 +793,10 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
                          f"[0, {MAX_FOCAL_GAMMA:g}] (0: the plain BCE; the focal loss's usual 1-5)")
     if config.objectness_focal_gamma > 0 and config.model != "lfe-ppn":
         raise SystemExit(f"--objectness-focal-gamma {config.objectness_focal_gamma}: LFE-Peaks has no anchors (only LFE-PPN takes it)")
+    if not 0.0 <= config.dropout < 1.0:
+        raise SystemExit(f"--dropout {config.dropout}: expected a probability in [0, 1) (0: none; 1 would drop every feature)")
+    if not 0.0 <= config.range_dropout <= 1.0:
+        raise SystemExit(f"--range-dropout {config.range_dropout}: expected a share of each scan's returns in [0, 1] (0: none)")
     if not config.objectness_range_reference >= 0:
         raise SystemExit(f"--objectness-range-reference {config.objectness_range_reference}: expected metres >= 0 (0: unweighted)")
     world = int(os.environ.get("WORLD_SIZE", 1))

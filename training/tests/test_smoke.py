@@ -119,6 +119,23 @@ def test_focal_objectness_weighs_anchors_by_their_error_at_the_bce_scale():
     torch.testing.assert_close(free.grad, free2.grad)
 
 
+def test_dropout_is_checked_and_recorded(tmp_path):
+    small = dict(epochs=1, epoch_scans=16, val_scans=8, batch_size=16, threads=1, channels=(8, 16, 16), max_batches=1)
+    for bad in (-0.1, 1.0, 1.5, float("nan")):
+        with pytest.raises(SystemExit, match="--dropout"):
+            fit(FitConfig(out=str(tmp_path / "bad"), dropout=bad, **small))
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(SystemExit, match="--range-dropout"):
+            fit(FitConfig(out=str(tmp_path / "bad"), range_dropout=bad, **small))
+    assert not (tmp_path / "bad").exists()
+    from frog_train.export import load_checkpoint
+
+    fit(FitConfig(out=str(tmp_path / "run"), dropout=0.0, **small))
+    model, _, _, _ = load_checkpoint(tmp_path / "run" / "best.pt")
+    assert all(m.p == 0.0 for m in model.modules() if isinstance(m, torch.nn.Dropout))
+    assert export(tmp_path / "run" / "best.pt", tmp_path / "run.onnx")["training_data"].endswith("; dropout 0")
+
+
 def test_focal_gamma_is_checked_and_kept_by_resume(tmp_path):
     small = dict(epochs=1, epoch_scans=16, val_scans=8, batch_size=16, threads=1, channels=(8, 16, 16), max_batches=1)
     for bad in (-1.0, float("nan"), float("inf"), 10.5, 1e308):
