@@ -422,6 +422,8 @@ impl AnchorGrid {
             .iter()
             .map(|o| o.iter().cloned().fold(0.0, f64::max) >= positive_overlap)
             .collect();
+        // A column of `overlaps` per annotation (the rows are anchors).
+        #[allow(clippy::needless_range_loop)]
         for g in 0..xy.len() {
             let best = (0..n).map(|i| overlaps[i][g]).fold(0.0, f64::max);
             if best > 0.0 {

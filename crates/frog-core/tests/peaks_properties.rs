@@ -213,9 +213,10 @@ proptest! {
         // Smooth bumps of confidence, like a network's output.
         let mut confidence = vec![0.0f32; 720];
         for &(at, half, height) in &bumps {
-            for i in at.saturating_sub(half)..(at + half).min(720) {
+            let (start, end) = (at.saturating_sub(half), (at + half).min(720));
+            for (i, c) in confidence.iter_mut().enumerate().take(end).skip(start) {
                 let t = 1.0 - (i as f32 - at as f32).abs() / half as f32;
-                confidence[i] = confidence[i].max(height * t);
+                *c = c.max(height * t);
             }
         }
         let mean = PeakParams { score: PeakScore::Mean, ..PeakParams::default() };

@@ -145,6 +145,42 @@ pub fn check_distances(
     Ok(())
 }
 
+/// A `--geometry` value: `frog`, `drow`, `360` (an RPLidar-like 360-beam
+/// scanner, 0.15-12 m) or `W,FOV_DEG,NEAR,FAR` (centred, person radius
+/// 0.4 m). The error text names the flag and what was expected.
+pub fn parse_geometry(text: &str) -> Result<frog_core::ScanGeometry, String> {
+    use frog_core::ScanGeometry;
+    let invalid = |e: frog_core::geometry::GeometryError| format!("--geometry {text}: {e}");
+    match text.trim().to_ascii_lowercase().as_str() {
+        "frog" => Ok(ScanGeometry::frog()),
+        "drow" => Ok(ScanGeometry::drow()),
+        "360" => ScanGeometry::from_laser_scan(
+            -std::f32::consts::PI,
+            (std::f64::consts::TAU / 360.0) as f32,
+            360,
+            0.15,
+            12.0,
+            0.4,
+        )
+        .map_err(invalid),
+        custom => {
+            let parts: Vec<&str> = custom.split(',').map(str::trim).collect();
+            let bad = || {
+                format!(
+                    "--geometry {text}: expected frog, drow, 360 or W,FOV_DEG,NEAR,FAR (e.g. 1080,270,0.05,25)"
+                )
+            };
+            let [w, fov, near, far] = parts.as_slice() else {
+                return Err(bad());
+            };
+            let w: usize = w.parse().map_err(|_| bad())?;
+            let num = |v: &str| v.parse::<f64>().map_err(|_| bad());
+            ScanGeometry::centred(w, num(fov)?.to_radians(), num(near)?, num(far)?, 0.4)
+                .map_err(invalid)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -196,42 +232,6 @@ mod tests {
                 with(|o| o.range_bin_width = bad),
                 Err(OptionsError::RangeBin(_))
             ));
-        }
-    }
-}
-
-/// A `--geometry` value: `frog`, `drow`, `360` (an RPLidar-like 360-beam
-/// scanner, 0.15-12 m) or `W,FOV_DEG,NEAR,FAR` (centred, person radius
-/// 0.4 m). The error text names the flag and what was expected.
-pub fn parse_geometry(text: &str) -> Result<frog_core::ScanGeometry, String> {
-    use frog_core::ScanGeometry;
-    let invalid = |e: frog_core::geometry::GeometryError| format!("--geometry {text}: {e}");
-    match text.trim().to_ascii_lowercase().as_str() {
-        "frog" => Ok(ScanGeometry::frog()),
-        "drow" => Ok(ScanGeometry::drow()),
-        "360" => ScanGeometry::from_laser_scan(
-            -std::f32::consts::PI,
-            (std::f64::consts::TAU / 360.0) as f32,
-            360,
-            0.15,
-            12.0,
-            0.4,
-        )
-        .map_err(invalid),
-        custom => {
-            let parts: Vec<&str> = custom.split(',').map(str::trim).collect();
-            let bad = || {
-                format!(
-                    "--geometry {text}: expected frog, drow, 360 or W,FOV_DEG,NEAR,FAR (e.g. 1080,270,0.05,25)"
-                )
-            };
-            let [w, fov, near, far] = parts.as_slice() else {
-                return Err(bad());
-            };
-            let w: usize = w.parse().map_err(|_| bad())?;
-            let num = |v: &str| v.parse::<f64>().map_err(|_| bad());
-            ScanGeometry::centred(w, num(fov)?.to_radians(), num(near)?, num(far)?, 0.4)
-                .map_err(invalid)
         }
     }
 }

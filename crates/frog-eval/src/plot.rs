@@ -338,6 +338,9 @@ mod tests {
     /// is the same on both axes (checked inside `draw_scan` in test builds)
     /// and a 1 m annotation's drawn ring spans 2 m of the axis in pixels.
     #[test]
+    // Scanners' fields of view as their drivers state them, rounded (not
+    // the constants): the picture must not need exact ones.
+    #[allow(clippy::approx_constant)]
     fn scan_picture_circles_have_true_radii() {
         for (fov, extent) in [
             ((-1.5708, 1.5708), 10.0),

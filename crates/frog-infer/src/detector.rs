@@ -496,7 +496,7 @@ impl Detector {
         if let Some(i) = data
             .iter()
             .step_by(stride)
-            .position(|&v| v < 0.0 || v > 1.0)
+            .position(|&v| !(0.0..=1.0).contains(&v))
         {
             let flat = i * stride;
             let (scan, index) = locate(flat);

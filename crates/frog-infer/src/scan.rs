@@ -293,9 +293,9 @@ mod tests {
     #[test]
     fn limits_wider_than_the_model_change_nothing() {
         let wide = RangeLimits::from_laser_scan(0.02, 30.0).unwrap();
-        assert!(!wide.relevant_to(0.2, 10.0).is_some());
+        assert!(wide.relevant_to(0.2, 10.0).is_none());
         let exact = RangeLimits::from_laser_scan(0.0, 10.0).unwrap();
-        assert!(!exact.relevant_to(0.2, 10.0).is_some());
+        assert!(exact.relevant_to(0.2, 10.0).is_none());
         assert!(RangeLimits::from_laser_scan(0.3, 30.0)
             .unwrap()
             .relevant_to(0.2, 10.0)
@@ -304,24 +304,24 @@ mod tests {
             .unwrap()
             .relevant_to(0.2, 10.0)
             .is_some());
-        assert!(!RangeLimits::from_laser_scan(0.1, f32::INFINITY)
+        assert!(RangeLimits::from_laser_scan(0.1, f32::INFINITY)
             .unwrap()
             .relevant_to(0.2, 10.0)
-            .is_some());
+            .is_none());
         assert!(RangeLimits::from_laser_scan(f32::NAN, 8.0)
             .unwrap()
             .relevant_to(0.2, 10.0)
             .is_some());
         // The model's own interval, as a float32 message states it
         // (0.2f32 > 0.2f64): nothing to apply.
-        assert!(!RangeLimits::from_laser_scan(0.2, 10.0)
+        assert!(RangeLimits::from_laser_scan(0.2, 10.0)
             .unwrap()
             .relevant_to(0.2, 10.0)
-            .is_some());
-        assert!(!RangeLimits::from_laser_scan(0.1, 5.6)
+            .is_none());
+        assert!(RangeLimits::from_laser_scan(0.1, 5.6)
             .unwrap()
             .relevant_to(0.1, 5.6)
-            .is_some());
+            .is_none());
         // One float32 step inside is a tighter bound (positive floats:
         // the next bit pattern is the next float).
         assert!(
@@ -378,9 +378,9 @@ mod tests {
         fn limits_matter_exactly_when_tighter_at_float32(near in 0.0f64..5.0, span in 0.01f64..95.0, wider in 0.0f32..1.0) {
             let far = near + span;
             let stated = RangeLimits::from_laser_scan(near as f32, far as f32).unwrap();
-            proptest::prop_assert!(!stated.relevant_to(near, far).is_some());
+            proptest::prop_assert!(stated.relevant_to(near, far).is_none());
             let wide = RangeLimits::from_laser_scan((near as f32 - wider).max(0.0), far as f32 + wider).unwrap();
-            proptest::prop_assert!(!wide.relevant_to(near, far).is_some());
+            proptest::prop_assert!(wide.relevant_to(near, far).is_none());
             let inside = RangeLimits::from_laser_scan(f32::from_bits((near as f32).to_bits() + 1), far as f32).unwrap();
             proptest::prop_assert!(inside.relevant_to(near, far).is_some());
         }

@@ -9,6 +9,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 /// `n` simulated scans as `read_dataset` returns a file's arrays.
+// The Python keyword arguments, one parameter each (pyo3 maps them so).
+#[allow(clippy::too_many_arguments)]
 #[pyfunction]
 #[pyo3(signature = (n, *, seed=0, geometry=None, scene_length=50, val_fraction=0.2, touching_legs=0.0, blob_people=0.0))]
 pub fn simulate<'py>(

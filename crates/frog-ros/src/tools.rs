@@ -553,7 +553,7 @@ pub fn run_h52bag(
         .timestamps
         .iter()
         .enumerate()
-        .find(|(_, &t)| !(t >= 0.0 && t < 2_147_483_648.0))
+        .find(|(_, &t)| !(0.0..2_147_483_648.0).contains(&t))
     {
         return Err(ToolError::Timestamp {
             dataset: dataset.to_path_buf(),

@@ -366,6 +366,9 @@ fn the_leg_baseline_needs_no_onnx_runtime() {
     );
 }
 
+/// A command line, its environment, and what its error must say.
+type Case<'a> = (Vec<&'a str>, Vec<(&'a str, &'a str)>, Vec<&'a str>);
+
 #[test]
 fn bad_input_exits_2_with_a_clear_message() {
     let dir = tempfile::tempdir().unwrap();
@@ -387,7 +390,7 @@ fn bad_input_exits_2_with_a_clear_message() {
         model("bad-grid-at-run.onnx"),
         model("nan-ppn.onnx"),
     );
-    let cases: Vec<(Vec<&str>, Vec<(&str, &str)>, Vec<&str>)> = vec![
+    let cases: Vec<Case> = vec![
         (
             vec!["--dataset", &data, "--model", "/no/such.onnx"],
             vec![],
@@ -567,11 +570,14 @@ fn bench_reports_latency_against_its_baseline() {
     assert_eq!(out.status.code(), Some(2));
 }
 
+/// Arguments, environment, and what the refusal must say.
+type Refusal<'a> = (&'a [&'a str], &'a [(&'a str, &'a str)], &'a [&'a str]);
+
 /// The node and the latency test refuse bad configuration before any DDS
 /// participant exists (so these run safely outside a network namespace).
 #[test]
 fn node_and_latency_refuse_bad_configuration() {
-    let bad: &[(&[&str], &[(&str, &str)], &[&str])] = &[
+    let bad: &[Refusal] = &[
         (
             &["node", "--ros-args", "-p", "score_treshold:=0.5"],
             &[],
