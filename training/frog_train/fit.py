@@ -98,10 +98,10 @@ class FitConfig:
     """Dropout after each LFE layer's batch norm (the paper's layer order:
     ReLU, batch norm, dropout). 0.1 has been the default since the first
     release (earlier runs keep it). On fresh simulated scenes every epoch
-    0 does better: dropout's train-time variance reaches the next batch
-    norm, whose statistics then do not hold at inference (the 20 Dec focal
-    LFE-PPN fine-tuned with 0: validation 0.604 -> 0.70; its int8 copy
-    then lost 0.01 to quantisation instead of 0.03)."""
+    0 did better in every fine-tuning measured (models/README.md, 21 Dec):
+    dropout's train-time variance reaches the next batch norm, whose
+    statistics then do not hold at inference. Also LFE-Peaks' decoder's.
+    Kept by ``--resume`` (the run's own), as ``range_dropout`` is."""
     range_dropout: float = 0.02
     channels: tuple[int, int, int] = (32, 64, 128)
     device: str = "auto"
@@ -890,6 +890,16 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         if gamma != config.objectness_focal_gamma and lead:
             print(f"--resume: objectness_focal_gamma {gamma:g} as the run in {last} had it", flush=True)
         config.objectness_focal_gamma = gamma
+        # The run's dropouts too (the network's layers were built from this
+        # command line's: set to the run's before any step).
+        for key, default in (("dropout", 0.1), ("range_dropout", 0.02)):
+            kept = float(before.get(key, default))
+            if kept != getattr(config, key) and lead:
+                print(f"--resume: {key} {kept:g} as the run in {last} had it", flush=True)
+            setattr(config, key, kept)
+        for layer in model.modules():
+            if isinstance(layer, torch.nn.Dropout):
+                layer.p = config.dropout
         model.load_state_dict(saved["model"])
         optimizer.load_state_dict(saved["optimizer"])
         scheduler.load_state_dict(saved["scheduler"])

@@ -134,6 +134,12 @@ def test_dropout_is_checked_and_recorded(tmp_path):
     model, _, _, _ = load_checkpoint(tmp_path / "run" / "best.pt")
     assert all(m.p == 0.0 for m in model.modules() if isinstance(m, torch.nn.Dropout))
     assert export(tmp_path / "run" / "best.pt", tmp_path / "run.onnx")["training_data"].endswith("; dropout 0")
+    # --resume trains on with the run's dropouts, whatever the command line says.
+    resumed = FitConfig(out=str(tmp_path / "run"), **{**small, "epochs": 2, "dropout": 0.3, "range_dropout": 0.5})
+    fit(resumed, resume=True)
+    assert (resumed.dropout, resumed.range_dropout) == (0.0, 0.02)
+    saved = torch.load(tmp_path / "run" / "last.pt", weights_only=True)
+    assert (saved["config"]["dropout"], saved["config"]["range_dropout"]) == (0.0, 0.02)
 
 
 def test_focal_gamma_is_checked_and_kept_by_resume(tmp_path):
