@@ -14,11 +14,25 @@ def leads_through_proc(path) -> bool:
     path = Path(path)
     if not path.is_absolute():
         path = Path.cwd() / path  # not normalised: ".." after a link is the link target's parent
-    for _ in range(40):
-        if path == Path("/proc") or Path("/proc") in path.parents:
+    for _ in range(41):  # 40 links, then where the 40th leads (the kernel's limit)
+        if _in_proc(path):
             return True
         if not path.is_symlink():
             return False
         target = Path(os.readlink(path))
         path = target if target.is_absolute() else path.parent / target
     return False
+
+
+def _in_proc(path: Path) -> bool:
+    """``path`` is under ``/proc`` by its name or by its folder's, links and
+    ``..`` resolved (``/dev/fd/1`` is ``/proc/self/fd/1`` through the link
+    ``/dev/fd``, as is ``/tmp/../proc/self/fd/1``); the Rust writers'
+    ``frog_eval::io`` rule."""
+    if path == Path("/proc") or Path("/proc") in path.parents:
+        return True
+    try:
+        real = Path(os.path.realpath(path.parent, strict=True))
+    except (OSError, RuntimeError):
+        return False
+    return real == Path("/proc") or Path("/proc") in real.parents

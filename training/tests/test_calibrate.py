@@ -185,7 +185,11 @@ def test_calibrate_writes_a_file_the_detector_takes(tmp_path):
     # log), and a link into a missing folder is named as such; both before
     # the fit (which the tiny floor would fail).
     (tmp_path / "to-stdout.onnx").symlink_to("/dev/stdout")
-    for out in (Path("/dev/stdout"), tmp_path / "to-stdout.onnx", Path("/proc/self/fd/1")):
+    # Also through a folder that leads there (/dev/fd is a link to
+    # /proc/self/fd) or through ".." (the Rust writers' rule).
+    (tmp_path / "to-fd.onnx").symlink_to("/dev/fd/1")
+    for out in (Path("/dev/stdout"), tmp_path / "to-stdout.onnx", Path("/proc/self/fd/1"), Path("/dev/fd/1"),
+                tmp_path / "to-fd.onnx", Path("/tmp/../proc/self/fd/1")):
         with pytest.raises(FileExistsError, match="leads through /proc to a stream"):
             cal.calibrate(MODELS / "lfe-ppn.onnx", out, floor=0.999999, sets=sets)
     (tmp_path / "dangling.onnx").symlink_to(tmp_path / "nowhere" / "x.onnx")

@@ -465,7 +465,9 @@ fn sim_command(args: &SimArgs) -> anyhow::Result<()> {
     .with_context(|| format!("{}: cannot write the dataset", args.out.display()))?;
     bar.finish_and_clear();
     if !quiet {
-        println!(
+        // Status, not a result: stderr, so that `--out /dev/stdout > d.h5`
+        // gets the file and nothing else.
+        eprintln!(
             "wrote {}: {} scans of {} beams, {} people annotated, {} validation scans, in {:.2} s",
             args.out.display(),
             args.scans,
@@ -854,7 +856,8 @@ fn synth_command(args: &SynthArgs) -> anyhow::Result<()> {
     synth::write_dataset(&args.dataset, &set).map_err(anyhow::Error::msg)?;
     synth::write_detections_npz(&args.detections, &set.detections)
         .with_context(|| format!("{}: cannot write detections", args.detections.display()))?;
-    println!(
+    // Status on stderr (either output may be /dev/stdout).
+    eprintln!(
         "wrote {} ({} scans, {} people) and {} ({} detections)",
         args.dataset.display(),
         args.scans,

@@ -1554,3 +1554,48 @@ fn hdf5_outputs_under_names_that_are_not_utf8_are_usage_errors() {
     let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
     assert!(left.is_empty(), "left behind: {left:?}");
 }
+
+/// `--out /dev/stdout > d.h5` (and synth's outputs the same way) gives the
+/// file and nothing else: the "wrote ..." status goes to stderr.
+#[test]
+fn outputs_to_stdout_hold_only_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |args: &[&str], stdout: &Path| {
+        let _guard = HDF5_AND_CHILDREN.lock().unwrap_or_else(|e| e.into_inner());
+        let out = Command::new(env!("CARGO_BIN_EXE_frog-eval"))
+            .args(args)
+            .stdout(std::fs::File::create(stdout).unwrap())
+            .output()
+            .expect("binary runs");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(String::from_utf8_lossy(&out.stderr).contains("wrote"));
+    };
+    let sim = tmp.path().join("sim.h5");
+    run(&["sim", "--scans", "20", "--out", "/dev/stdout"], &sim);
+    let arrays = frog_eval::io::dataset::read_dataset_arrays(&sim).unwrap();
+    assert_eq!(arrays.scans.len() / 720, 20);
+    let dataset = tmp.path().join("synth.h5");
+    let detections = tmp.path().join("synth.npz");
+    run(
+        &[
+            "synth",
+            "--scans",
+            "20",
+            "--dataset",
+            dataset.to_str().unwrap(),
+            "--detections",
+            "/dev/stdout",
+        ],
+        &detections,
+    );
+    let scored = run_pair(dataset.to_str().unwrap(), detections.to_str().unwrap());
+    assert!(
+        scored.status.success(),
+        "{}",
+        String::from_utf8_lossy(&scored.stderr)
+    );
+}

@@ -100,7 +100,8 @@ pub fn non_utf8_hdf5_output(flag: &str, path: &Path) -> Option<String> {
 /// written through links (the link's target is replaced, never the link).
 pub fn follow_links(path: &Path) -> PathBuf {
     let mut path = path.to_path_buf();
-    for _ in 0..40 {
+    // 40 links, then the name they lead to (the kernel follows 40).
+    for _ in 0..=MAX_LINKS {
         match std::fs::read_link(&path) {
             Ok(target) => path = link_target(&path, target),
             Err(_) => break,
@@ -143,8 +144,9 @@ enum LinkEnd {
 /// still a link after 40 steps is a loop (the kernel's `ELOOP`), an error.
 /// `path` is walked as given (a trailing slash kept: the caller decides).
 fn walk_links(mut path: PathBuf) -> std::io::Result<LinkEnd> {
-    for _ in 0..40 {
-        if path.starts_with("/proc") {
+    // Up to 40 links, then what the 40th leads to (the kernel's limit).
+    for _ in 0..=MAX_LINKS {
+        if in_proc(&path) {
             return Ok(LinkEnd::Proc);
         }
         match std::fs::symlink_metadata(&path) {
@@ -162,6 +164,24 @@ fn walk_links(mut path: PathBuf) -> std::io::Result<LinkEnd> {
     Err(std::io::Error::other(
         "too many levels of symbolic links (a link loop)",
     ))
+}
+
+/// The links the kernel follows in one path before `ELOOP`.
+const MAX_LINKS: usize = 40;
+
+/// Whether `path` names something under `/proc`: by its own name, or by
+/// its folder's, links and `..` resolved (`/dev/fd/1` is
+/// `/proc/self/fd/1` through the link `/dev/fd`; so is
+/// `/tmp/../proc/self/fd/1`).
+fn in_proc(path: &Path) -> bool {
+    if path.starts_with("/proc") {
+        return true;
+    }
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    dir.canonicalize().is_ok_and(|d| d.starts_with("/proc"))
 }
 
 /// Where the link at `link`, reading `target`, points: a relative target
@@ -359,6 +379,34 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("/proc"));
+        // /proc reached through a folder that is a link (/dev/fd) or "..":
+        // the same as /dev/stdout.
+        for stream in ["/dev/fd/1", "/tmp/../proc/self/fd/1"] {
+            let stream = Path::new(stream);
+            if stream.parent().is_some_and(Path::exists) {
+                assert!(
+                    matches!(output_target(stream).unwrap(), OutputTarget::Special),
+                    "{stream:?}"
+                );
+                assert!(follow_links_strict(stream).is_err(), "{stream:?}");
+            }
+        }
+        // 40 links are followed (as the kernel does), 41 are a loop.
+        std::fs::write(d.join("real/end"), b"").unwrap();
+        symlink(d.join("real/end"), d.join("c0")).unwrap();
+        for k in 1..=40 {
+            symlink(d.join(format!("c{}", k - 1)), d.join(format!("c{k}"))).unwrap();
+        }
+        assert_eq!(
+            follow_links_strict(&d.join("c39")).unwrap(),
+            d.join("real/end")
+        );
+        assert!(
+            matches!(output_target(&d.join("c39")).unwrap(), OutputTarget::Regular(p) if p == d.join("real/end"))
+        );
+        assert_eq!(follow_links(&d.join("c39")), d.join("real/end"));
+        assert!(follow_links_strict(&d.join("c40")).is_err());
+        std::fs::remove_file(d.join("real/end")).unwrap();
         // A link to a folder: an error for a writer; the strict walk names the folder.
         symlink("real", d.join("folder")).unwrap();
         let e = write_atomically(&d.join("folder"), b"x").unwrap_err();
