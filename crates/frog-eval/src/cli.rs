@@ -662,6 +662,23 @@ fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
         );
     }
     let options = options_from(args)?;
+    // Every output checked before any is written: a bad --plot must not
+    // fail after --json has replaced its file.
+    for (flag, path) in [("--json", &args.json), ("--plot", &args.plot)] {
+        if let Some(why) = path.as_deref().and_then(|p| io::output_problem(flag, p)) {
+            return Err(UsageError(why).into());
+        }
+    }
+    if let Some(dir) = &args.curves {
+        // A folder is made there (curves are files inside it).
+        if std::fs::symlink_metadata(dir).is_ok() && !dir.is_dir() {
+            return Err(UsageError(format!(
+                "--curves {}: exists and is not a folder (or a link to one); the curves are files written inside a folder",
+                dir.display()
+            ))
+            .into());
+        }
+    }
     let started = Instant::now();
     let mut names: Vec<(String, PathBuf)> = Vec::new();
     for arg in &args.detections {
@@ -845,6 +862,15 @@ fn synth_command(args: &SynthArgs) -> anyhow::Result<()> {
         ))
         .into());
     }
+    // Both outputs checked before either is written.
+    for (flag, path) in [
+        ("--dataset", &args.dataset),
+        ("--detections", &args.detections),
+    ] {
+        if let Some(why) = io::output_problem(flag, path) {
+            return Err(UsageError(why).into());
+        }
+    }
     let config = synth::SynthConfig {
         scans: args.scans,
         seed: args.seed,
@@ -853,7 +879,14 @@ fn synth_command(args: &SynthArgs) -> anyhow::Result<()> {
         ..synth::SynthConfig::frog_test_split()
     };
     let set = synth::generate(&config);
-    synth::write_dataset(&args.dataset, &set).map_err(anyhow::Error::msg)?;
+    synth::write_dataset(&args.dataset, &set).map_err(|e| {
+        // HDF5's errors name the file already; the rename's do not.
+        let shown = args.dataset.display().to_string();
+        match e.to_string() {
+            m if m.contains(&shown) => anyhow::Error::msg(m),
+            m => anyhow::anyhow!("{shown}: cannot write the dataset: {m}"),
+        }
+    })?;
     synth::write_detections_npz(&args.detections, &set.detections)
         .with_context(|| format!("{}: cannot write detections", args.detections.display()))?;
     // Status on stderr (either output may be /dev/stdout).

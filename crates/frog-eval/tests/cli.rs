@@ -1599,3 +1599,65 @@ fn outputs_to_stdout_hold_only_the_file() {
         String::from_utf8_lossy(&scored.stderr)
     );
 }
+
+/// Every output is checked before any is written: a bad later output (a
+/// link loop, a missing folder, a directory) fails the command, exit 2,
+/// before an earlier one has replaced its file.
+#[test]
+fn a_bad_output_fails_before_any_output_is_replaced() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let (dataset, detections) = sample();
+    let old_json = d.join("old.json");
+    std::fs::write(&old_json, b"old").unwrap();
+    std::os::unix::fs::symlink("b.svg", d.join("a.svg")).unwrap();
+    std::os::unix::fs::symlink("a.svg", d.join("b.svg")).unwrap();
+    std::fs::create_dir(d.join("dir.svg")).unwrap();
+    let json = old_json.to_str().unwrap();
+    let bad_plots = [
+        (d.join("a.svg"), "a link loop"),
+        (d.join("missing/x.svg"), "does not exist"),
+        (d.join("dir.svg"), "is a directory"),
+    ];
+    for (plot, why) in &bad_plots {
+        let out = frog_eval(&[
+            "--dataset",
+            &dataset,
+            "--detections",
+            &detections,
+            "--json",
+            json,
+            "--plot",
+            plot.to_str().unwrap(),
+        ]);
+        assert_bad_input(&out, &["--plot", why]);
+        assert_eq!(std::fs::read(&old_json).unwrap(), b"old");
+    }
+    // --curves at a file: refused up front, the file kept.
+    let out = frog_eval(&[
+        "--dataset",
+        &dataset,
+        "--detections",
+        &detections,
+        "--json",
+        json,
+        "--curves",
+        json,
+    ]);
+    assert_bad_input(&out, &["--curves", "not a folder"]);
+    assert_eq!(std::fs::read(&old_json).unwrap(), b"old");
+    // synth: a bad --detections leaves an existing --dataset as it was.
+    let old_h5 = d.join("old.h5");
+    std::fs::write(&old_h5, b"old").unwrap();
+    let out = frog_eval(&[
+        "synth",
+        "--scans",
+        "5",
+        "--dataset",
+        old_h5.to_str().unwrap(),
+        "--detections",
+        d.join("a.svg").to_str().unwrap(),
+    ]);
+    assert_bad_input(&out, &["--detections", "a link loop"]);
+    assert_eq!(std::fs::read(&old_h5).unwrap(), b"old");
+}

@@ -52,6 +52,30 @@ pub fn missing_output_folder(path: &Path) -> Option<PathBuf> {
     (!dir.is_dir()).then(|| dir.to_path_buf())
 }
 
+/// Why an output cannot be written at `path` (given as `flag`), checked
+/// before any work, so that no output is replaced when a later one of the
+/// same command would fail: a link loop, a directory, a folder that does
+/// not exist. Streams (`/dev/stdout`, FIFOs) pass: they are written in place.
+pub fn output_problem(flag: &str, path: &Path) -> Option<String> {
+    let shown = path.display();
+    match output_target(path) {
+        Err(e) => Some(format!("{flag} {shown}: {e}")),
+        Ok(OutputTarget::Special) => None,
+        Ok(OutputTarget::Regular(target)) => {
+            let dir = target
+                .parent()
+                .filter(|d| !d.as_os_str().is_empty())
+                .unwrap_or(Path::new("."));
+            (!dir.is_dir()).then(|| {
+                format!(
+                    "{flag} {shown}: the folder {} does not exist",
+                    dir.display()
+                )
+            })
+        }
+    }
+}
+
 /// Whether `a` and `b` name the same file: the same file once links are
 /// followed when both exist, otherwise the same name in the same existing
 /// folder (two outputs not written yet). Checked before a tool writes, so
