@@ -104,8 +104,12 @@ def main(argv: list[str] | None = None) -> int:
                 p.error(f"{m} on the set {name}: {e}")
             cells.append(f"{score(det, data):.4f}")
         rows.append(f"| {name} | " + " | ".join(cells) + " |")
-    # A model path is a table cell: its own "|" must not split the row.
-    print("| set | " + " | ".join(m.replace("|", "\\|") for m in args.models) + " |")
+    # A model path is a table cell: its own "|" must not split the row,
+    # nor a line break the table.
+    def cell(m: str) -> str:
+        return m.replace("|", "\\|").replace("\n", "\\n").replace("\r", "\\r")
+
+    print("| set | " + " | ".join(cell(m) for m in args.models) + " |")
     print("|---|" + "---|" * len(args.models))
     print("\n".join(rows), flush=True)
     return 0

@@ -85,11 +85,11 @@ def test_a_model_of_another_sensor_is_refused_before_any_row(capsys, tmp_path):
 def test_a_bar_in_a_model_path_does_not_split_the_table(capsys, tmp_path):
     # A path is a Markdown cell: its "|" is escaped, so the header keeps
     # one cell per model and the rows line up with it.
-    odd = tmp_path / "a|b.onnx"
+    odd = tmp_path / "a|b\nc.onnx"
     odd.symlink_to(MODELS / "lfe-ppn.onnx")
     assert heldout.main(["--sets", "test", "--share", "0.01", str(odd), "legs"]) == 0
     header, rule, row = capsys.readouterr().out.strip().splitlines()
-    assert header == f"| set | {str(odd).replace('|', chr(92) + '|')} | legs |"
+    assert header == f"| set | {str(tmp_path)}/a{chr(92)}|b{chr(92)}nc.onnx | legs |"
     assert rule == "|---|---|---|"
     # Unescaped bars: as many in the header as in the row.
     unescaped = lambda line: line.replace(chr(92) + "|", "").count("|")  # noqa: E731
