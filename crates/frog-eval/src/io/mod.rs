@@ -49,7 +49,17 @@ pub fn missing_output_folder(path: &Path) -> Option<PathBuf> {
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    (!dir.is_dir()).then(|| dir.to_path_buf())
+    folder_missing(dir).then(|| dir.to_path_buf())
+}
+
+/// Whether `dir` is not a folder that exists. A folder this process may
+/// not search is not missing: writing in it fails with "Permission
+/// denied", which says what is wrong.
+fn folder_missing(dir: &Path) -> bool {
+    match std::fs::metadata(dir) {
+        Ok(meta) => !meta.is_dir(),
+        Err(e) => e.kind() != std::io::ErrorKind::PermissionDenied,
+    }
 }
 
 /// Why an output cannot be written at `path` (given as `flag`), checked
@@ -66,7 +76,7 @@ pub fn output_problem(flag: &str, path: &Path) -> Option<String> {
                 .parent()
                 .filter(|d| !d.as_os_str().is_empty())
                 .unwrap_or(Path::new("."));
-            (!dir.is_dir()).then(|| {
+            folder_missing(dir).then(|| {
                 format!(
                     "{flag} {shown}: the folder {} does not exist",
                     dir.display()
