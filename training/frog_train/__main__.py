@@ -32,7 +32,7 @@ def _fit_parser(sub) -> None:
             extra["help"] = "start only the LFE from this model (LFE-Peaks or LFE-PPN, .pt or fp32 .onnx), the rest fresh"
         elif f.name == "dropout":
             extra["help"] = ("dropout after each batch norm of the LFE (and of LFE-Peaks' decoder); default 0.1, as "
-                             "every run before 21 Dec; 0 did better in the fine-tunings of the model card (dropout's "
+                             "every run before 21 Dec; 0 did better where the model card measured it (dropout's "
                              "train-time variance misleads the next batch norm); --resume keeps the run's")
         elif f.name == "objectness_target":
             from .fit import OBJECTNESS_TARGETS

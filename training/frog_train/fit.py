@@ -98,9 +98,10 @@ class FitConfig:
     """Dropout after each LFE layer's batch norm (the paper's layer order:
     ReLU, batch norm, dropout). 0.1 has been the default since the first
     release (earlier runs keep it). On fresh simulated scenes every epoch
-    0 did better in every fine-tuning measured (models/README.md, 21 Dec):
-    dropout's train-time variance reaches the next batch norm, whose
-    statistics then do not hold at inference. Also LFE-Peaks' decoder's.
+    0 did better where measured (models/README.md, 21 Dec: one LFE-PPN
+    fine-tuning and its control); the likely reason: dropout's train-time
+    variance reaches the next batch norm, whose statistics then do not
+    hold at inference. Also LFE-Peaks' decoder's.
     Kept by ``--resume`` (the run's own), as ``range_dropout`` is."""
     range_dropout: float = 0.02
     channels: tuple[int, int, int] = (32, 64, 128)
