@@ -31,8 +31,11 @@ def _in_proc(path: Path) -> bool:
     ``frog_eval::io`` rule."""
     if path == Path("/proc") or Path("/proc") in path.parents:
         return True
+    if not path.parent.exists():
+        return False
     try:
-        real = Path(os.path.realpath(path.parent, strict=True))
-    except (OSError, RuntimeError):
+        # realpath's strict= is Python 3.10's; the package takes 3.9.
+        real = Path(os.path.realpath(path.parent))
+    except (OSError, RuntimeError, ValueError):
         return False
     return real == Path("/proc") or Path("/proc") in real.parents

@@ -647,6 +647,17 @@ fn options_from(args: &EvalArgs) -> Result<EvalOptions, UsageError> {
                 plot.display()
             )));
         }
+        // The plot's panels are the curves at 0.5 and 0.3 m of its protocol
+        // (FROG when evaluated): known before any work.
+        let plotted = if frog { &options.request.frog } else { &options.request.drow };
+        if !plotted
+            .iter()
+            .any(|&d| (d - 0.5).abs() < 0.005 || (d - 0.3).abs() < 0.005)
+        {
+            return Err(UsageError(
+                "--plot needs curves at 0.5 or 0.3 m; add them to --distances".into(),
+            ));
+        }
     }
     Ok(options)
 }
@@ -752,8 +763,8 @@ fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
 
     if !args.quiet {
-        println!(
-            "{}: {} scans, {} ground truths ({} split); evaluated in {:.1} ms",
+        let mut text = format!(
+            "{}: {} scans, {} ground truths ({} split); evaluated in {:.1} ms\n",
             dataset_path.display(),
             ground_truth.num_scans(),
             ground_truth.num_items(),
@@ -762,9 +773,20 @@ fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
         );
         for protocol in [Protocol::Frog, Protocol::Drow] {
             if models.iter().any(|m| m.mean(protocol).is_some()) {
-                println!();
-                print!("{}", report::table(protocol, &models, options.ap_points));
+                text.push('\n');
+                text.push_str(&report::table(protocol, &models, options.ap_points));
             }
+        }
+        // An output sent to a stream (`--json /dev/stdout > r.json`) gets
+        // stdout to itself: the tables go to stderr then.
+        let streamed = [&args.json, &args.plot]
+            .into_iter()
+            .flatten()
+            .any(|p| io::is_stream(p));
+        if streamed {
+            eprint!("{text}");
+        } else {
+            print!("{text}");
         }
     }
     write_outputs(args, dataset_path, &ground_truth, &options, &models)

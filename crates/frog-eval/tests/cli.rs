@@ -1598,6 +1598,28 @@ fn outputs_to_stdout_hold_only_the_file() {
         "{}",
         String::from_utf8_lossy(&scored.stderr)
     );
+    // --json /dev/stdout without -q: the tables go to stderr, the file is JSON.
+    let report = tmp.path().join("r.json");
+    let _guard = HDF5_AND_CHILDREN.lock().unwrap_or_else(|e| e.into_inner());
+    let out = Command::new(env!("CARGO_BIN_EXE_frog-eval"))
+        .args([
+            "--dataset",
+            dataset.to_str().unwrap(),
+            "--detections",
+            detections.to_str().unwrap(),
+        ])
+        .args(["--json", "/dev/stdout"])
+        .stdout(std::fs::File::create(&report).unwrap())
+        .output()
+        .expect("binary runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("FROG protocol"));
+    let text = std::fs::read_to_string(&report).unwrap();
+    serde_json::from_str::<serde_json::Value>(&text).expect("the file is JSON alone");
 }
 
 /// Every output is checked before any is written: a bad later output (a
@@ -1645,6 +1667,34 @@ fn a_bad_output_fails_before_any_output_is_replaced() {
         json,
     ]);
     assert_bad_input(&out, &["--curves", "not a folder"]);
+    assert_eq!(std::fs::read(&old_json).unwrap(), b"old");
+    // A plot with no panel to draw (no curve at 0.5 or 0.3 m): refused up front.
+    let out = frog_eval(&[
+        "--dataset",
+        &dataset,
+        "--detections",
+        &detections,
+        "--distances",
+        "0.4",
+        "--json",
+        json,
+        "--plot",
+        d.join("p.svg").to_str().unwrap(),
+    ]);
+    assert_bad_input(&out, &["--plot needs curves at 0.5 or 0.3 m"]);
+    assert_eq!(std::fs::read(&old_json).unwrap(), b"old");
+    // A name ending in '/' that does not exist yet: refused up front too.
+    let out = frog_eval(&[
+        "--dataset",
+        &dataset,
+        "--detections",
+        &detections,
+        "--json",
+        json,
+        "--plot",
+        d.join("new.svg/").to_str().unwrap(),
+    ]);
+    assert_bad_input(&out, &["--plot", "ends in '/'"]);
     assert_eq!(std::fs::read(&old_json).unwrap(), b"old");
     // synth: a bad --detections leaves an existing --dataset as it was.
     let old_h5 = d.join("old.h5");

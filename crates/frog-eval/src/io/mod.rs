@@ -67,7 +67,14 @@ fn folder_missing(dir: &Path) -> bool {
 /// same command would fail: a link loop, a directory, a folder that does
 /// not exist. Streams (`/dev/stdout`, FIFOs) pass: they are written in place.
 pub fn output_problem(flag: &str, path: &Path) -> Option<String> {
+    use std::os::unix::ffi::OsStrExt;
     let shown = path.display();
+    if path.as_os_str().as_bytes().ends_with(b"/") && !path.is_dir() {
+        // `n.npz/` names a folder: the rename at the end would fail.
+        return Some(format!(
+            "{flag} {shown}: ends in '/', a folder's name; give the file's name"
+        ));
+    }
     match output_target(path) {
         Err(e) => Some(format!("{flag} {shown}: {e}")),
         Ok(OutputTarget::Special) => None,
@@ -84,6 +91,12 @@ pub fn output_problem(flag: &str, path: &Path) -> Option<String> {
             })
         }
     }
+}
+
+/// Whether an output at `path` is written in place to a stream
+/// (`/dev/stdout`, a FIFO, a device): then stdout may be that output.
+pub fn is_stream(path: &Path) -> bool {
+    matches!(output_target(path), Ok(OutputTarget::Special))
 }
 
 /// Whether `a` and `b` name the same file: the same file once links are
@@ -134,8 +147,8 @@ pub fn non_utf8_hdf5_output(flag: &str, path: &Path) -> Option<String> {
 /// written through links (the link's target is replaced, never the link).
 pub fn follow_links(path: &Path) -> PathBuf {
     let mut path = path.to_path_buf();
-    // 40 links, then the name they lead to (the kernel follows 40).
-    for _ in 0..=MAX_LINKS {
+    // Each step follows one link: 40 at most (the kernel's limit).
+    for _ in 0..MAX_LINKS {
         match std::fs::read_link(&path) {
             Ok(target) => path = link_target(&path, target),
             Err(_) => break,
@@ -439,6 +452,7 @@ mod tests {
             matches!(output_target(&d.join("c39")).unwrap(), OutputTarget::Regular(p) if p == d.join("real/end"))
         );
         assert_eq!(follow_links(&d.join("c39")), d.join("real/end"));
+        assert_eq!(follow_links(&d.join("c40")), d.join("c0"));
         assert!(follow_links_strict(&d.join("c40")).is_err());
         std::fs::remove_file(d.join("real/end")).unwrap();
         // A link to a folder: an error for a writer; the strict walk names the folder.
