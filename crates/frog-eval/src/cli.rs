@@ -649,7 +649,11 @@ fn options_from(args: &EvalArgs) -> Result<EvalOptions, UsageError> {
         }
         // The plot's panels are the curves at 0.5 and 0.3 m of its protocol
         // (FROG when evaluated): known before any work.
-        let plotted = if frog { &options.request.frog } else { &options.request.drow };
+        let plotted = if frog {
+            &options.request.frog
+        } else {
+            &options.request.drow
+        };
         if !plotted
             .iter()
             .any(|&d| (d - 0.5).abs() < 0.005 || (d - 0.3).abs() < 0.005)
