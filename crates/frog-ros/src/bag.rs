@@ -997,10 +997,7 @@ impl BagWriter {
                 "the link's name and its target's disagree on the kind of bag (a name ending in .mcap is one bare file, any other name a rosbag2 directory): give the target itself, or a link named like it".into(),
             ));
         }
-        let parent = out
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
+        let parent = frog_eval::io::folder_of(out);
         if !parent.is_dir() {
             return Err(BagError::OutputFolder {
                 out: given.to_path_buf(),
@@ -1049,10 +1046,7 @@ impl BagWriter {
         let (target, name) = Self::check_target(out)?;
         let out = &target;
         let layout = BagLayout::for_path(out);
-        let parent = out
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
+        let parent = frog_eval::io::folder_of(out);
         let staging = parent.join(frog_eval::io::staging_name(std::ffi::OsStr::new(&name)));
         let cleanup = |reason: String| {
             let _ = std::fs::remove_file(&staging);

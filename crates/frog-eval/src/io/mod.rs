@@ -45,11 +45,15 @@ pub fn remove_pending_temporaries() -> usize {
 pub fn missing_output_folder(path: &Path) -> Option<PathBuf> {
     // Where the file will be written: through links, as writers write.
     let path = &follow_links(path);
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    let dir = folder_of(path);
     folder_missing(dir).then(|| dir.to_path_buf())
+}
+
+/// The folder a file at `path` is in: its parent, `.` for a bare name.
+pub fn folder_of(path: &Path) -> &Path {
+    path.parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
 }
 
 /// Whether `dir` is not a folder that exists. A folder this process may
@@ -78,18 +82,12 @@ pub fn output_problem(flag: &str, path: &Path) -> Option<String> {
     match output_target(path) {
         Err(e) => Some(format!("{flag} {shown}: {e}")),
         Ok(OutputTarget::Special) => None,
-        Ok(OutputTarget::Regular(target)) => {
-            let dir = target
-                .parent()
-                .filter(|d| !d.as_os_str().is_empty())
-                .unwrap_or(Path::new("."));
-            folder_missing(dir).then(|| {
-                format!(
-                    "{flag} {shown}: the folder {} does not exist",
-                    dir.display()
-                )
-            })
-        }
+        Ok(OutputTarget::Regular(target)) => missing_output_folder(&target).map(|dir| {
+            format!(
+                "{flag} {shown}: the folder {} does not exist",
+                dir.display()
+            )
+        }),
     }
 }
 
@@ -120,10 +118,7 @@ pub fn same_file(a: &Path, b: &Path) -> bool {
 pub fn written_at(path: &Path) -> Option<PathBuf> {
     let p = follow_links(path);
     let name = p.file_name()?.to_owned();
-    let dir = p
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    let dir = folder_of(&p);
     Some(dir.canonicalize().ok()?.join(name))
 }
 
@@ -224,10 +219,7 @@ fn in_proc(path: &Path) -> bool {
     if path.starts_with("/proc") {
         return true;
     }
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    let dir = folder_of(path);
     dir.canonicalize().is_ok_and(|d| d.starts_with("/proc"))
 }
 
@@ -300,10 +292,7 @@ pub fn write_atomically_with<E: From<std::io::Error>>(
         OutputTarget::Regular(resolved) => resolved,
         OutputTarget::Special => return write(path),
     };
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    let dir = folder_of(path);
     let name = path.file_name().unwrap_or(OsStr::new("out"));
     let tmp = dir.join(staging_name(name));
     let lock = || PENDING.lock().unwrap_or_else(|e| e.into_inner());
