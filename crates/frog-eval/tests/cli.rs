@@ -1560,6 +1560,7 @@ fn hdf5_outputs_under_names_that_are_not_utf8_are_usage_errors() {
 #[test]
 fn outputs_to_stdout_hold_only_the_file() {
     let tmp = tempfile::tempdir().unwrap();
+    // frog-eval with its stdout sent to the file `stdout`; it must succeed.
     let run = |args: &[&str], stdout: &Path| {
         let _guard = HDF5_AND_CHILDREN.lock().unwrap_or_else(|e| e.into_inner());
         let out = Command::new(env!("CARGO_BIN_EXE_frog-eval"))
@@ -1572,26 +1573,25 @@ fn outputs_to_stdout_hold_only_the_file() {
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
-        assert!(String::from_utf8_lossy(&out.stderr).contains("wrote"));
+        String::from_utf8_lossy(&out.stderr).into_owned()
     };
     let sim = tmp.path().join("sim.h5");
-    run(&["sim", "--scans", "20", "--out", "/dev/stdout"], &sim);
+    assert!(run(&["sim", "--scans", "20", "--out", "/dev/stdout"], &sim).contains("wrote"));
     let arrays = frog_eval::io::dataset::read_dataset_arrays(&sim).unwrap();
     assert_eq!(arrays.scans.len() / 720, 20);
     let dataset = tmp.path().join("synth.h5");
     let detections = tmp.path().join("synth.npz");
-    run(
-        &[
-            "synth",
-            "--scans",
-            "20",
-            "--dataset",
-            dataset.to_str().unwrap(),
-            "--detections",
-            "/dev/stdout",
-        ],
-        &detections,
-    );
+    let dataset_arg = dataset.to_str().unwrap();
+    let synth = [
+        "synth",
+        "--scans",
+        "20",
+        "--dataset",
+        dataset_arg,
+        "--detections",
+        "/dev/stdout",
+    ];
+    assert!(run(&synth, &detections).contains("wrote"));
     let scored = run_pair(dataset.to_str().unwrap(), detections.to_str().unwrap());
     assert!(
         scored.status.success(),
@@ -1600,24 +1600,16 @@ fn outputs_to_stdout_hold_only_the_file() {
     );
     // --json /dev/stdout without -q: the tables go to stderr, the file is JSON.
     let report = tmp.path().join("r.json");
-    let _guard = HDF5_AND_CHILDREN.lock().unwrap_or_else(|e| e.into_inner());
-    let out = Command::new(env!("CARGO_BIN_EXE_frog-eval"))
-        .args([
-            "--dataset",
-            dataset.to_str().unwrap(),
-            "--detections",
-            detections.to_str().unwrap(),
-        ])
-        .args(["--json", "/dev/stdout"])
-        .stdout(std::fs::File::create(&report).unwrap())
-        .output()
-        .expect("binary runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(String::from_utf8_lossy(&out.stderr).contains("FROG protocol"));
+    let detections_arg = detections.to_str().unwrap();
+    let args = [
+        "--dataset",
+        dataset_arg,
+        "--detections",
+        detections_arg,
+        "--json",
+        "/dev/stdout",
+    ];
+    assert!(run(&args, &report).contains("FROG protocol"));
     let text = std::fs::read_to_string(&report).unwrap();
     serde_json::from_str::<serde_json::Value>(&text).expect("the file is JSON alone");
 }
@@ -1641,60 +1633,43 @@ fn a_bad_output_fails_before_any_output_is_replaced() {
         (d.join("missing/x.svg"), "does not exist"),
         (d.join("dir.svg"), "is a directory"),
     ];
-    for (plot, why) in &bad_plots {
-        let out = frog_eval(&[
+    // The sample evaluated with `--json old.json` and `extra`.
+    let with_json = |extra: &[&str]| {
+        let mut args = vec![
             "--dataset",
             &dataset,
             "--detections",
             &detections,
             "--json",
             json,
-            "--plot",
-            plot.to_str().unwrap(),
-        ]);
-        assert_bad_input(&out, &["--plot", why]);
+        ];
+        args.extend_from_slice(extra);
+        frog_eval(&args)
+    };
+    for (plot, why) in &bad_plots {
+        assert_bad_input(
+            &with_json(&["--plot", plot.to_str().unwrap()]),
+            &["--plot", why],
+        );
         assert_eq!(std::fs::read(&old_json).unwrap(), b"old");
     }
     // --curves at a file: refused up front, the file kept.
-    let out = frog_eval(&[
-        "--dataset",
-        &dataset,
-        "--detections",
-        &detections,
-        "--json",
-        json,
-        "--curves",
-        json,
-    ]);
-    assert_bad_input(&out, &["--curves", "not a folder"]);
+    assert_bad_input(
+        &with_json(&["--curves", json]),
+        &["--curves", "not a folder"],
+    );
     assert_eq!(std::fs::read(&old_json).unwrap(), b"old");
     // A plot with no panel to draw (no curve at 0.5 or 0.3 m): refused up front.
-    let out = frog_eval(&[
-        "--dataset",
-        &dataset,
-        "--detections",
-        &detections,
-        "--distances",
-        "0.4",
-        "--json",
-        json,
-        "--plot",
-        d.join("p.svg").to_str().unwrap(),
-    ]);
+    let plot = d.join("p.svg");
+    let out = with_json(&["--distances", "0.4", "--plot", plot.to_str().unwrap()]);
     assert_bad_input(&out, &["--plot needs curves at 0.5 or 0.3 m"]);
     assert_eq!(std::fs::read(&old_json).unwrap(), b"old");
     // A name ending in '/' that does not exist yet: refused up front too.
-    let out = frog_eval(&[
-        "--dataset",
-        &dataset,
-        "--detections",
-        &detections,
-        "--json",
-        json,
-        "--plot",
-        d.join("new.svg/").to_str().unwrap(),
-    ]);
-    assert_bad_input(&out, &["--plot", "ends in '/'"]);
+    let slashed = d.join("new.svg/");
+    assert_bad_input(
+        &with_json(&["--plot", slashed.to_str().unwrap()]),
+        &["--plot", "ends in '/'"],
+    );
     assert_eq!(std::fs::read(&old_json).unwrap(), b"old");
     // synth: a bad --detections leaves an existing --dataset as it was.
     let old_h5 = d.join("old.h5");
