@@ -684,15 +684,8 @@ fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
             return Err(UsageError(why).into());
         }
     }
-    if let Some(dir) = &args.curves {
-        // A folder is made there (curves are files inside it).
-        if std::fs::symlink_metadata(dir).is_ok() && !dir.is_dir() {
-            return Err(UsageError(format!(
-                "--curves {}: exists and is not a folder (or a link to one); the curves are files written inside a folder",
-                dir.display()
-            ))
-            .into());
-        }
+    if let Some(why) = args.curves.as_deref().and_then(|d| io::folder_output_problem("--curves", d)) {
+        return Err(UsageError(why).into());
     }
     let started = Instant::now();
     let mut names: Vec<(String, PathBuf)> = Vec::new();

@@ -1034,6 +1034,14 @@ impl BagWriter {
         if layout == BagLayout::Bare && out.is_dir() {
             return Err(err("it is a directory".into()));
         }
+        if layout == BagLayout::Bare && given.as_os_str().as_encoded_bytes().ends_with(b"/") {
+            // `new.mcap/` asks for a folder, and a name ending in .mcap is
+            // one file: writing a plain file there would answer a question
+            // nobody asked (every other writer refuses the '/' too).
+            return Err(err(
+                "it ends in '/', which names a folder, but a name ending in .mcap is one bare file: drop the '/' (or name a bag directory without .mcap)".into(),
+            ));
+        }
         Ok((out.clone(), name))
     }
 
@@ -1483,6 +1491,15 @@ mod tests {
         // A trailing slash names the link, which is followed as without it.
         let slashed = PathBuf::from(format!("{}/", dir.join("bag").display()));
         assert_eq!(write(&slashed, 2), dir.join("real/bag"));
+        // A bare bag's name with a trailing slash asks for a folder: refused
+        // (new, or through a link to a file), nothing written.
+        for name in ["fresh.mcap/", "a.mcap/"] {
+            let slashed = PathBuf::from(format!("{}/{name}", dir.display()));
+            let err = BagWriter::check_output(&slashed).unwrap_err().to_string();
+            assert!(err.contains("ends in '/'"), "{name}: {err}");
+            assert!(BagWriter::create(&slashed).is_err(), "{name}");
+        }
+        assert!(!dir.join("fresh.mcap").exists());
         assert!(std::fs::symlink_metadata(dir.join("bag"))
             .unwrap()
             .file_type()

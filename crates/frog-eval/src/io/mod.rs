@@ -91,6 +91,33 @@ pub fn output_problem(flag: &str, path: &Path) -> Option<String> {
     }
 }
 
+/// Why a folder of outputs cannot be made at `dir` (given as `flag`), if
+/// it cannot: `dir`, or the nearest part of it that exists, is not a
+/// folder (or a link to one). Checked before any work, as
+/// [`output_problem`] is for files: `create_dir_all` would fail only
+/// after the other outputs were written.
+pub fn folder_output_problem(flag: &str, dir: &Path) -> Option<String> {
+    let shown = dir.display();
+    if std::fs::symlink_metadata(dir).is_ok() {
+        return (!dir.is_dir()).then(|| {
+            format!("{flag} {shown}: exists and is not a folder (or a link to one); the outputs are files written inside a folder")
+        });
+    }
+    // Made with its missing parents: the nearest existing one must be a
+    // folder (`file.csv/sub` cannot be made).
+    let existing = dir
+        .ancestors()
+        .skip(1)
+        .filter(|a| !a.as_os_str().is_empty())
+        .find(|a| std::fs::symlink_metadata(a).is_ok())?;
+    (!existing.is_dir()).then(|| {
+        format!(
+            "{flag} {shown}: {} is not a folder, so no folder can be made inside it",
+            existing.display()
+        )
+    })
+}
+
 /// Whether an output at `path` is written in place to a stream
 /// (`/dev/stdout`, a FIFO, a device): then stdout may be that output.
 pub fn is_stream(path: &Path) -> bool {
