@@ -684,7 +684,11 @@ fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
             return Err(UsageError(why).into());
         }
     }
-    if let Some(why) = args.curves.as_deref().and_then(|d| io::folder_output_problem("--curves", d)) {
+    if let Some(why) = args
+        .curves
+        .as_deref()
+        .and_then(|d| io::folder_output_problem("--curves", d))
+    {
         return Err(UsageError(why).into());
     }
     let started = Instant::now();

@@ -1664,13 +1664,18 @@ fn a_bad_output_fails_before_any_output_is_replaced() {
         let inside = old_json.join(sub);
         assert_bad_input(
             &with_json(&["--curves", inside.to_str().unwrap()]),
-            &["--curves", "is not a folder, so no folder can be made inside it"],
+            &[
+                "--curves",
+                "is not a folder, so no folder can be made inside it",
+            ],
         );
         assert_eq!(std::fs::read(&old_json).unwrap(), b"old");
     }
     // A new folder with missing parents is made (nothing refused).
     let curves = d.join("new/curves");
-    assert!(with_json(&["--curves", curves.to_str().unwrap()]).status.success());
+    assert!(with_json(&["--curves", curves.to_str().unwrap()])
+        .status
+        .success());
     assert!(std::fs::read_dir(&curves).unwrap().count() > 0);
     std::fs::write(&old_json, b"old").unwrap();
     // A plot with no panel to draw (no curve at 0.5 or 0.3 m): refused up front.
