@@ -902,14 +902,8 @@ fn synth_command(args: &SynthArgs) -> anyhow::Result<()> {
         ..synth::SynthConfig::frog_test_split()
     };
     let set = synth::generate(&config);
-    synth::write_dataset(&args.dataset, &set).map_err(|e| {
-        // HDF5's errors name the file already; the rename's do not.
-        let shown = args.dataset.display().to_string();
-        match e.to_string() {
-            m if m.contains(&shown) => anyhow::Error::msg(m),
-            m => anyhow::anyhow!("{shown}: cannot write the dataset: {m}"),
-        }
-    })?;
+    // The error names the file.
+    synth::write_dataset(&args.dataset, &set).map_err(anyhow::Error::msg)?;
     synth::write_detections_npz(&args.detections, &set.detections)
         .with_context(|| format!("{}: cannot write detections", args.detections.display()))?;
     // Status on stderr (either output may be /dev/stdout).

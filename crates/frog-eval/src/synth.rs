@@ -190,10 +190,16 @@ fn render_scan(people: &[[f32; 6]], rng: &mut Rng) -> Vec<f32> {
         .collect()
 }
 
-/// Writes the dataset part of `set` as a FROG HDF5 file (gzip-compressed), atomically.
+/// Writes the dataset part of `set` as a FROG HDF5 file (gzip-compressed),
+/// atomically. Every error names `path` once (HDF5's, the temporary
+/// file's and the rename's alike).
 pub fn write_dataset(path: &Path, set: &SynthSet) -> std::io::Result<()> {
-    let hdf5_error = |e: hdf5::Error| {
-        std::io::Error::other(format!("{}: cannot write HDF5: {e}", path.display()))
+    let hdf5_error = |e: hdf5::Error| std::io::Error::other(format!("HDF5: {e}"));
+    let named = |e: std::io::Error| {
+        std::io::Error::new(
+            e.kind(),
+            format!("{}: cannot write the dataset: {e}", path.display()),
+        )
     };
     write_atomically_with(path, |tmp| -> std::io::Result<()> {
         let file = hdf5::File::create(tmp).map_err(hdf5_error)?;
@@ -241,6 +247,7 @@ pub fn write_dataset(path: &Path, set: &SynthSet) -> std::io::Result<()> {
         let closed = file.close();
         written.and(closed).map_err(hdf5_error)
     })
+    .map_err(named)
 }
 
 /// Writes detections in the benchmark's `.npz` layout (`people`, `idxs`, `nums`), atomically.
@@ -261,4 +268,34 @@ pub fn write_detections_npz(path: &Path, detections: &PerScan<Detection>) -> std
         ("nums", npz::NpzMember::U32(&n, &nums)),
     ]);
     write_atomically(path, &bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dataset_write_errors_name_the_file_once() {
+        let tmp = tempfile::tempdir().unwrap();
+        let set = generate(&SynthConfig {
+            scans: 3,
+            ..SynthConfig::frog_test_split()
+        });
+        // HDF5 failing (its folder missing), then the target a directory.
+        let missing = tmp.path().join("missing/d.h5");
+        let dir = tmp.path().join("dir.h5");
+        std::fs::create_dir(&dir).unwrap();
+        for path in [missing, dir] {
+            let err = write_dataset(&path, &set).unwrap_err().to_string();
+            let shown = path.display().to_string();
+            assert_eq!(err.matches(&shown).count(), 1, "{err}");
+            assert!(
+                err.starts_with(&format!("{shown}: cannot write the dataset: ")),
+                "{err}"
+            );
+        }
+        let ok = tmp.path().join("ok.h5");
+        write_dataset(&ok, &set).unwrap();
+        assert_eq!(crate::io::read_dataset(&ok).unwrap().num_scans(), 3);
+    }
 }
