@@ -1704,4 +1704,19 @@ fn a_bad_output_fails_before_any_output_is_replaced() {
     ]);
     assert_bad_input(&out, &["--detections", "a link loop"]);
     assert_eq!(std::fs::read(&old_h5).unwrap(), b"old");
+    // ... and a stream that is not there (a descriptor not open in frog-eval).
+    let out = frog_eval(&[
+        "synth",
+        "--scans",
+        "5",
+        "--dataset",
+        old_h5.to_str().unwrap(),
+        "--detections",
+        "/dev/fd/987",
+    ]);
+    assert_bad_input(
+        &out,
+        &["--detections /dev/fd/987", "nothing is there to write to"],
+    );
+    assert_eq!(std::fs::read(&old_h5).unwrap(), b"old");
 }

@@ -81,7 +81,10 @@ pub fn output_problem(flag: &str, path: &Path) -> Option<String> {
     }
     match output_target(path) {
         Err(e) => Some(format!("{flag} {shown}: {e}")),
-        Ok(OutputTarget::Special) => None,
+        // `/dev/fd/9` with descriptor 9 not open: nothing is there to write to.
+        Ok(OutputTarget::Special) => std::fs::metadata(path)
+            .is_err_and(|e| e.kind() == std::io::ErrorKind::NotFound)
+            .then(|| format!("{flag} {shown}: nothing is there to write to (a file descriptor that is not open?)")),
         Ok(OutputTarget::Regular(target)) => missing_output_folder(&target).map(|dir| {
             format!(
                 "{flag} {shown}: the folder {} does not exist",
