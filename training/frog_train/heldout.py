@@ -104,15 +104,21 @@ def main(argv: list[str] | None = None) -> int:
                 p.error(f"{m} on the set {name}: {e}")
             cells.append(f"{score(det, data):.4f}")
         rows.append(f"| {name} | " + " | ".join(cells) + " |")
-    # A model path is a table cell: its own "|" must not split the row,
-    # nor a line break the table.
-    def cell(m: str) -> str:
-        return m.replace("|", "\\|").replace("\n", "\\n").replace("\r", "\\r")
 
-    print("| set | " + " | ".join(cell(m) for m in args.models) + " |")
+    print("| set | " + " | ".join(_cell(m) for m in args.models) + " |")
     print("|---|" + "---|" * len(args.models))
     print("\n".join(rows), flush=True)
     return 0
+
+
+def _cell(text: str) -> str:
+    """``text`` as one Markdown table cell on one line: its own "|" must
+    not split the row, nor any line break (``str.splitlines``' set: the
+    Unicode separators too) end the table; a backslash is doubled first,
+    so an escape is never read into the path."""
+    out = text.replace("\\", "\\\\").replace("|", "\\|")
+    named = {"\n": "\\n", "\r": "\\r"}
+    return "".join(named.get(c, f"\\u{ord(c):04x}") if len(f"a{c}b".splitlines()) > 1 else c for c in out)
 
 
 if __name__ == "__main__":

@@ -94,3 +94,16 @@ def test_a_bar_in_a_model_path_does_not_split_the_table(capsys, tmp_path):
     # Unescaped bars: as many in the header as in the row.
     unescaped = lambda line: line.replace(chr(92) + "|", "").count("|")  # noqa: E731
     assert unescaped(header) == unescaped(row) == 4
+
+
+def test_a_cell_is_one_line_and_its_escapes_cannot_be_forged():
+    # Every line break str.splitlines knows (a Markdown reader may end a
+    # row at any), escaped; a backslash doubled first, so the path "a\|b"
+    # does not read back as "a|b" with its bar escaped.
+    breaks = "\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029"
+    cell = heldout._cell(f"x{breaks}y")
+    assert len(f"|{cell}|".splitlines()) == 1
+    assert cell == "x\\n\\r\\u000b\\u000c\\u001c\\u001d\\u001e\\u0085\\u2028\\u2029y"
+    assert heldout._cell("a\\|b") == "a\\\\\\|b"
+    assert heldout._cell("a\\nb") == "a\\\\nb"
+    assert heldout._cell("plain/é.onnx") == "plain/é.onnx"
