@@ -100,6 +100,17 @@ def main(argv: list[str] | None = None) -> int:
     _export_parser(sub)
     _calibrate_parser(sub)
     args = parser.parse_args(argv)
+    from .errors import BadInput
+
+    try:
+        return _run(args)
+    except BadInput as e:
+        # A refusal of what was given: exit 2, as argparse's own.
+        print(e.code, file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace) -> int:
     if args.command == "fit":
         from .fit import FitConfig, fit
 

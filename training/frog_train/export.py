@@ -31,6 +31,7 @@ import torch
 import frog_py
 
 from .calibrate import without_calibration
+from .errors import BadInput
 from .fit import FitConfig, build_model, checkpoint_weights, strict_json, validation_range
 from .geometry import geometry_from_text, geometry_record
 from .model import FUSED_HEAD, TRAINING_ONLY, LfePpn
@@ -48,9 +49,9 @@ def load_checkpoint(path: str | Path):
     try:
         saved = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # noqa: BLE001 - pickle and zip errors of many types
-        raise SystemExit(f"{path}: not a frog_train checkpoint (.pt) nor an .onnx model ({type(e).__name__})") from None
+        raise BadInput(f"{path}: not a frog_train checkpoint (.pt) nor an .onnx model ({type(e).__name__})") from None
     if not isinstance(saved, dict) or not all(k in saved for k in ("config", "model", "state")):
-        raise SystemExit(f"{path}: not a frog_train checkpoint (no config, model and state in it)")
+        raise BadInput(f"{path}: not a frog_train checkpoint (no config, model and state in it)")
     try:
         config = FitConfig(**{**saved["config"], "channels": tuple(saved["config"]["channels"])})
         geometry = geometry_from_text(config.geometry)
@@ -59,7 +60,7 @@ def load_checkpoint(path: str | Path):
         # average; its history validated the average: that is the model.
         model.load_state_dict(checkpoint_weights(saved, str(path))[0])
     except (KeyError, TypeError, ValueError, RuntimeError) as e:
-        raise SystemExit(f"{path}: a checkpoint this version cannot rebuild (its config or weights: {e})") from None
+        raise BadInput(f"{path}: a checkpoint this version cannot rebuild (its config or weights: {e})") from None
     model.eval()
     return model, config, geometry, saved
 
@@ -173,21 +174,21 @@ def load_onnx_model(path: str | Path, report: bool = True):
 
     path = Path(path)
     if not path.is_file():
-        raise SystemExit(f"{path}: {'a directory, expected a file' if path.is_dir() else 'no such file'}")
+        raise BadInput(f"{path}: {'a directory, expected a file' if path.is_dir() else 'no such file'}")
     if path.stat().st_size == 0:
-        raise SystemExit(f"{path}: an empty file, not an ONNX model")
+        raise BadInput(f"{path}: an empty file, not an ONNX model")
     try:
         proto = onnx.load(str(path), load_external_data=False)
     except Exception as e:  # noqa: BLE001 - onnx raises several types for a bad file
-        raise SystemExit(f"{path}: not an ONNX model ({e})") from None
+        raise BadInput(f"{path}: not an ONNX model ({e})") from None
     meta = {p.key: p.value for p in proto.metadata_props}
     if "quantization" in meta or any(n.op_type in ("QuantizeLinear", "DequantizeLinear") for n in proto.graph.node):
-        raise SystemExit(f"{path}: a quantised model; export its fp32 original (and --int8 from that)")
+        raise BadInput(f"{path}: a quantised model; export its fp32 original (and --int8 from that)")
     # The LFE's widths: each block's first pointwise convolution's outputs.
     dims = {t.name: list(t.dims) for t in proto.graph.initializer}
     channels = tuple((dims.get(f"lfe.block{i}.convs.0.pointwise.weight") or [0])[0] for i in (1, 2, 3))
     if not all(channels):
-        raise SystemExit(f"{path}: no LFE weights under their names (lfe.block1.convs.0.pointwise.weight ...): not a frog_train model")
+        raise BadInput(f"{path}: no LFE weights under their names (lfe.block1.convs.0.pointwise.weight ...): not a frog_train model")
     try:
         record = {k: float(meta[k]) for k in ("angle_min", "angle_increment", "near", "far", "person_radius")}
         record["num_beams"] = int(meta["num_beams"])
@@ -196,9 +197,9 @@ def load_onnx_model(path: str | Path, report: bool = True):
         if input_features not in (1, 2):
             raise ValueError(f"input_features {input_features}: expected 1 or 2")
     except (KeyError, ValueError) as e:
-        raise SystemExit(f"{path}: its metadata does not describe a frog_train model (kind and sensor geometry): {e}") from None
+        raise BadInput(f"{path}: its metadata does not describe a frog_train model (kind and sensor geometry): {e}") from None
     if meta.get("kind") not in OUTPUT_NAMES:
-        raise SystemExit(f"{path}: metadata kind {meta.get('kind')!r}, expected lfe-ppn or lfe-peaks")
+        raise BadInput(f"{path}: metadata kind {meta.get('kind')!r}, expected lfe-ppn or lfe-peaks")
     config = FitConfig(model=meta["kind"], input_features=input_features, channels=channels, init=str(path),
                        **_validation_scenes(path, meta))
     model = build_model(config, geometry)
@@ -235,7 +236,7 @@ def _validation_scenes(path: Path, meta: dict[str, str]) -> dict:
         values.update({k: float(values[k]) for k in shares})
     except (ValueError, TypeError, RecursionError) as e:
         shown = text if len(text) <= 200 else text[:200] + "..."
-        raise SystemExit(f"{path}: metadata validation_scenes {shown!r} unreadable: {e}") from None
+        raise BadInput(f"{path}: metadata validation_scenes {shown!r} unreadable: {e}") from None
     return values
 
 
@@ -357,7 +358,7 @@ def _derive(proto, model, names: tuple[str, ...], originals: list[str], planar: 
     init = {t.name: t for t in proto.graph.initializer}
     absent = [n for n in names if FUSED_PREFIX + n not in init]
     if absent:
-        raise SystemExit(
+        raise BadInput(
             f"the exported graph holds no {', '.join(FUSED_PREFIX + n for n in absent)}: an exporter this code does not "
             "know; nothing written"
         )
@@ -471,7 +472,7 @@ def _check_written(path: Path, model, meta: dict[str, str], width: int, fused: b
     derived = {FUSED_PREFIX + n for n in _fused_names(model)} if fused else set()
     loose = _computed_convolution_weights(proto.graph, derived)
     if missing or loose:
-        raise SystemExit(
+        raise BadInput(
             f"{path}: the exported graph lost weight names (missing {missing[:4]}, convolutions reading no "
             f"initializer {loose[:4]}): an exporter this code does not know; nothing written"
         )
@@ -484,7 +485,7 @@ def _check_written(path: Path, model, meta: dict[str, str], width: int, fused: b
         model.planar = was_planar
     got = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, {"scan": x})[0]
     if not np.isfinite(want).all():
-        raise SystemExit(f"{path}: the network computes NaN or infinite outputs on test scans (its weights?); nothing written")
+        raise BadInput(f"{path}: the network computes NaN or infinite outputs on test scans (its weights?); nothing written")
     if got.shape != want.shape:
         raise SystemExit(f"{path}: the exported graph's output has shape {got.shape}, the network's {want.shape}; nothing written")
     if (error := export_mismatch(got, want)) is not None:
@@ -590,38 +591,38 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
         if not o:
             continue
         if o is not source and len(os.fsencode(Path(o).name)) > 255:
-            raise SystemExit(f"{o}: a file name of {len(os.fsencode(Path(o).name))} bytes; file systems hold at most 255")
+            raise BadInput(f"{o}: a file name of {len(os.fsencode(Path(o).name))} bytes; file systems hold at most 255")
         try:
             os.fsencode(Path(o).absolute()).decode("utf-8")
         except UnicodeDecodeError:
-            raise SystemExit(f"{o!s}: a path that is not UTF-8; ONNX Runtime opens only UTF-8 paths") from None
+            raise BadInput(f"{o!s}: a path that is not UTF-8; ONNX Runtime opens only UTF-8 paths") from None
         try:
             Path(o).resolve()
             os.stat(o)  # a link loop (Path.resolve stops raising for one in Python 3.13)
         except FileNotFoundError:
             pass
         except (RuntimeError, OSError) as e:
-            raise SystemExit(f"{o}: cannot follow it ({e})") from None
+            raise BadInput(f"{o}: cannot follow it ({e})") from None
     for o in (out, int8):
         if o and Path(o).exists() and not Path(o).is_file() and not Path(o).is_dir():
             # A device or a FIFO would be replaced by a regular file.
-            raise SystemExit(f"{o}: not a regular file (a device, a FIFO?); give a file name to write the model to")
+            raise BadInput(f"{o}: not a regular file (a device, a FIFO?); give a file name to write the model to")
     if not source.is_file():
-        raise SystemExit(f"{source}: {'a directory, expected a file' if source.is_dir() else 'no such file'}")
+        raise BadInput(f"{source}: {'a directory, expected a file' if source.is_dir() else 'no such file'}")
     same = lambda a, b: Path(a).resolve() == Path(b).resolve()  # noqa: E731
     # An .onnx source is read whole before anything is written: rewriting
     # it in place is allowed; a checkpoint is never replaced by a model.
     if same(out, source) and source.suffix.lower() != ".onnx":
-        raise SystemExit(f"--out {out}: that is the checkpoint being exported; write the model elsewhere")
+        raise BadInput(f"--out {out}: that is the checkpoint being exported; write the model elsewhere")
     if int8 and (same(int8, out) or same(int8, source)):
-        raise SystemExit(f"--int8 {int8}: the same file as {'--out' if same(int8, out) else 'the source'}; give the int8 copy its own name")
+        raise BadInput(f"--int8 {int8}: the same file as {'--out' if same(int8, out) else 'the source'}; give the int8 copy its own name")
     if unwritable := _unwritable_output(out, int8):
-        raise SystemExit(unwritable)
+        raise BadInput(unwritable)
     for o in (out, int8):
         if o and Path(o).is_dir():
-            raise SystemExit(f"{o}: a directory; expected the ONNX file to write")
+            raise BadInput(f"{o}: a directory; expected the ONNX file to write")
     if threshold is not None and not (0.0 <= threshold <= 1.0):
-        raise SystemExit(f"--score-threshold {threshold}: expected a probability in [0, 1]")
+        raise BadInput(f"--score-threshold {threshold}: expected a probability in [0, 1]")
     if source.suffix.lower() == ".onnx":
         model, config, geometry, meta = load_onnx_model(checkpoint)
         # A score calibration is fitted to one network's outputs: never
@@ -637,7 +638,7 @@ def export(checkpoint: str | Path, out: str | Path, threshold: float | None = No
         except ValueError:
             kept = math.nan
         if not 0.0 <= kept <= 1.0:
-            raise SystemExit(
+            raise BadInput(
                 f"{source}: metadata score_threshold {meta.get('score_threshold')!r} is not a probability in [0, 1]; "
                 "give --score-threshold"
             )
@@ -749,7 +750,7 @@ def _quantize_to(fp32: Path, out: Path, tmp: Path, Reader, geometry, config: Fit
     if loose := _computed_convolution_weights(proto.graph):
         # The quantiser would calibrate such weights as activations (one
         # scale each), silently: LFE-PPN's fused head is written that way.
-        raise SystemExit(
+        raise BadInput(
             f"{fp32}: convolutions whose weights are computed in the graph ({', '.join(loose[:4])}): quantise an "
             "unfused export (frog_train export --int8 does)"
         )

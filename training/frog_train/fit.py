@@ -32,6 +32,7 @@ from torch.nn.parallel import DistributedDataParallel
 import frog_py
 
 from . import data as frog_data
+from .errors import BadInput
 from .geometry import geometry_from_text, geometry_record
 from .losses import ppn_loss, segmentation_loss
 from .model import POINTS_PER_SECTOR, TRAINING_ONLY, LfePeaks, LfePpn, parameter_count
@@ -196,7 +197,7 @@ def pick_device(name: str) -> torch.device:
 
 def build_model(config: FitConfig, geometry) -> torch.nn.Module:
     if config.input_features not in (1, 2):
-        raise SystemExit(f"--input-features {config.input_features}: expected 1 (the scan) or 2 (the scan and its returns)")
+        raise BadInput(f"--input-features {config.input_features}: expected 1 (the scan) or 2 (the scan and its returns)")
     if config.model == "lfe-ppn":
         grid = frog_py.AnchorGrid(geometry)
         return LfePpn(grid.anchors, tuple(config.channels), dropout=config.dropout,
@@ -205,7 +206,7 @@ def build_model(config: FitConfig, geometry) -> torch.nn.Module:
                       beam_labels=config.segmentation_weight > 0.0)
     if config.model == "lfe-peaks":
         if config.input_features != 1:
-            raise SystemExit(f"--input-features {config.input_features}: only LFE-PPN takes a second input feature")
+            raise BadInput(f"--input-features {config.input_features}: only LFE-PPN takes a second input feature")
         return LfePeaks(tuple(config.channels), dropout=config.dropout)
     raise ValueError(f"--model {config.model!r}: expected one of {', '.join(KINDS)}")
 
@@ -360,13 +361,13 @@ def _load_files(paths: list[str], split: int, geometry, geometry_name: str):
         try:
             d = frog_py.read_dataset(path)
         except (OSError, ValueError) as e:
-            raise SystemExit(f"--data/--val-data: {e}") from None
+            raise BadInput(f"--data/--val-data: {e}") from None
         recorded = d["geometry"]
         scans, circles = frog_data.select(d, split)
         if recorded is not None:
             record = geometry_record(recorded)
             if differ := _same_geometry(record, geometry, BEAM_LAYOUT):
-                raise SystemExit(
+                raise BadInput(
                     f"{path}: its scans' beams are not those of --geometry {geometry_name}: {', '.join(differ)}"
                 )
             if differ := _same_geometry(record, geometry):
@@ -456,13 +457,13 @@ def _refuse_narrowing(label: str, source, target, kind: str = "lfe-ppn") -> None
         return
     if source.shape[1] > target.shape[1]:
         if source.shape[1] == 2 and kind != "lfe-ppn":
-            raise SystemExit(
+            raise BadInput(
                 f"{label}: trained with --input-features 2, which only LFE-PPN takes; "
                 f"an {kind} run starts from a one-feature model"
             )
         if source.shape[1] == 2:
-            raise SystemExit(f"{label}: trained with --input-features 2: add --input-features 2")
-        raise SystemExit(f"{label}: its first layer takes {source.shape[1]} inputs; frog_train models take 1 or 2")
+            raise BadInput(f"{label}: trained with --input-features 2: add --input-features 2")
+        raise BadInput(f"{label}: its first layer takes {source.shape[1]} inputs; frog_train models take 1 or 2")
 
 
 def _matched(label: str, source: dict, own: dict, kind: str = "lfe-ppn") -> tuple[dict, list[str], list[str]]:
@@ -491,7 +492,7 @@ def _load_fitting(model: torch.nn.Module, label: str, source: dict, own: dict, w
     weights, absent, shapes = _matched(label, source, own, _kind(model))
     absent = [n for n in absent if n not in ignored]
     if absent or shapes:
-        raise SystemExit(
+        raise BadInput(
             f"{label}: {what} (other --channels?): "
             f"{'missing ' + ', '.join(absent[:6]) if absent else ''}{' other shapes ' + ', '.join(shapes[:6]) if shapes else ''}"
         )
@@ -504,7 +505,7 @@ def _refuse_non_finite(label: str, weights: dict) -> None:
     """A diverged run's weights (NaN, inf) would train to NaN silently."""
     bad = [n for n, v in weights.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
     if bad:
-        raise SystemExit(f"{label}: non-finite weights (a diverged run?): {', '.join(bad[:6])}")
+        raise BadInput(f"{label}: non-finite weights (a diverged run?): {', '.join(bad[:6])}")
 
 
 def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, path: str | Path, context: str = "--init") -> str:
@@ -520,7 +521,7 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
     path = Path(path)
     label = f"{context} {path}"
     if not path.is_file():
-        raise SystemExit(f"{label}: {'a directory, expected a file' if path.is_dir() else 'no such file'}")
+        raise BadInput(f"{label}: {'a directory, expected a file' if path.is_dir() else 'no such file'}")
     own = _own_tensors(model)
     # Training-only heads (--segmentation-weight) start afresh when the
     # source has none (an exported file never has them).
@@ -531,18 +532,18 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
         except Exception as e:  # noqa: BLE001 - pickle and zip errors of many types
             # The error's type only: torch's own text advises loading with
             # weights_only=False, which would run whatever the file holds.
-            raise SystemExit(f"{label}: not a frog_train checkpoint (.pt) nor an .onnx model ({type(e).__name__})") from None
+            raise BadInput(f"{label}: not a frog_train checkpoint (.pt) nor an .onnx model ({type(e).__name__})") from None
         if not isinstance(saved, dict) or not isinstance(saved.get("model"), dict):
-            raise SystemExit(f"{label}: not a frog_train checkpoint (no 'model' weights in it)")
+            raise BadInput(f"{label}: not a frog_train checkpoint (no 'model' weights in it)")
         if not isinstance(saved.get("config", {}), dict) or not isinstance(saved.get("geometry", {}), dict):
-            raise SystemExit(f"{label}: not a frog_train checkpoint ('config' and 'geometry' must be records)")
+            raise BadInput(f"{label}: not a frog_train checkpoint ('config' and 'geometry' must be records)")
         if not all(isinstance(v, torch.Tensor) for v in saved["model"].values()):
-            raise SystemExit(f"{label}: not a frog_train checkpoint ('model' holds something other than tensors)")
+            raise BadInput(f"{label}: not a frog_train checkpoint ('model' holds something other than tensors)")
         kind = saved.get("config", {}).get("model", config.model)
         if kind != config.model:
-            raise SystemExit(f"{label}: a {kind} checkpoint, but --model is {config.model}")
+            raise BadInput(f"{label}: a {kind} checkpoint, but --model is {config.model}")
         if "geometry" in saved and (differ := _same_geometry(saved["geometry"], geometry)):
-            raise SystemExit(f"{label}: trained for another sensor: {'; '.join(differ)}")
+            raise BadInput(f"{label}: trained for another sensor: {'; '.join(differ)}")
         # A last.pt of an --ema run: its average, what its history
         # validated and what export writes from it.
         source, _ = checkpoint_weights(saved, label)
@@ -554,14 +555,14 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
     try:
         proto = onnx.load(str(path))
     except Exception as e:  # noqa: BLE001 - onnx raises several types for a bad file
-        raise SystemExit(f"{label}: not an ONNX model ({e})") from None
+        raise BadInput(f"{label}: not an ONNX model ({e})") from None
     meta = {p.key: p.value for p in proto.metadata_props}
     if meta.get("kind") != config.model:
-        raise SystemExit(f"{label}: metadata kind {meta.get('kind')!r}, but --model is {config.model}")
+        raise BadInput(f"{label}: metadata kind {meta.get('kind')!r}, but --model is {config.model}")
     if differ := _same_geometry(meta, geometry):
-        raise SystemExit(f"{label}: a model for another sensor (metadata): {'; '.join(differ)}")
+        raise BadInput(f"{label}: a model for another sensor (metadata): {'; '.join(differ)}")
     if "quantization" in meta or any(n.op_type in ("QuantizeLinear", "DequantizeLinear") for n in proto.graph.node):
-        raise SystemExit(f"{label}: a quantised model; start from its fp32 original")
+        raise BadInput(f"{label}: a quantised model; start from its fp32 original")
     tensors = {t.name: torch.from_numpy(numpy_helper.to_array(t).copy()) for t in proto.graph.initializer}
     # The planar layout (frog_train export) holds convolution weights as (O, I, 1, K).
     tensors = {
@@ -586,7 +587,7 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
     folded -= set(recorded)
     unfit = [n for n in missing if n not in folded and n not in recorded]
     if unfit:
-        raise SystemExit(
+        raise BadInput(
             f"{label}: these weights are not in the file or have other shapes (other --channels?): {', '.join(unfit[:8])}"
         )
     _refuse_non_finite(label, loaded)
@@ -599,7 +600,7 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
         session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
         want = torch.from_numpy(session.run(None, {"scan": x})[0])
     except Exception as e:  # noqa: BLE001 - onnxruntime's own exception types
-        raise SystemExit(f"{label}: ONNX Runtime cannot run it on {geometry.num_beams}-beam scans ({e})") from None
+        raise BadInput(f"{label}: ONNX Runtime cannot run it on {geometry.num_beams}-beam scans ({e})") from None
     model.eval()
     model.probabilities = True
     params = [p for n, p in model.named_parameters() if n in folded]
@@ -628,7 +629,7 @@ def load_initial_weights(model: torch.nn.Module, config: FitConfig, geometry, pa
         model.probabilities = False
         model.train()
     if not error < 1e-3:
-        raise SystemExit(f"{label}: the network rebuilt from it differs from the file's outputs by {error:.3g}")
+        raise BadInput(f"{label}: the network rebuilt from it differs from the file's outputs by {error:.3g}")
     fitted = f"; fitted {', '.join(sorted(folded))}" if folded else ""
     fitted += f"; {', '.join(sorted(recorded))} from its metadata" if recorded else ""
     return f"weights from {path} ({len(loaded)} tensors{fitted}; max output difference {error:.2e})"
@@ -645,7 +646,7 @@ def load_lfe_weights(model: torch.nn.Module, geometry, path: str | Path) -> str:
     label = f"--init-lfe {path}"
     path = Path(path)
     if not path.is_file():
-        raise SystemExit(f"{label}: {'a directory, expected a file' if path.is_dir() else 'no such file'}")
+        raise BadInput(f"{label}: {'a directory, expected a file' if path.is_dir() else 'no such file'}")
     try:
         if path.suffix.lower() == ".onnx":
             source, _, source_geometry, _ = load_onnx_model(path, report=False)
@@ -653,9 +654,9 @@ def load_lfe_weights(model: torch.nn.Module, geometry, path: str | Path) -> str:
             source, _, source_geometry, _ = load_checkpoint(path)
     except SystemExit as e:
         # The loaders speak as export; here the file came from this option.
-        raise SystemExit(f"--init-lfe: {e}") from None
+        raise BadInput(f"--init-lfe: {e}") from None
     if differ := _same_geometry(geometry_record(source_geometry), geometry):
-        raise SystemExit(f"{label}: a model for another sensor: {'; '.join(differ)}")
+        raise BadInput(f"{label}: a model for another sensor: {'; '.join(differ)}")
     lfe = {k: v for k, v in source.state_dict().items() if k.startswith("lfe.")}
     own = {k: v for k, v in model.state_dict().items() if k.startswith("lfe.")}
     loaded = _load_fitting(model, label, lfe, own, "its LFE does not fit this network's")
@@ -671,18 +672,18 @@ def checkpoint_weights(saved: dict, label: str) -> tuple[dict, int]:
     ``--resume`` read one checkpoint the same way)."""
     def tensors(value, what: str) -> dict:
         if not isinstance(value, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in value.items()):
-            raise SystemExit(f"{label}: not a frog_train checkpoint ({what} must map names to tensors)")
+            raise BadInput(f"{label}: not a frog_train checkpoint ({what} must map names to tensors)")
         return value
 
     def steps(value, what: str) -> int:
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            raise SystemExit(f"{label}: not a frog_train checkpoint ({what} must be a step count, found {value!r})")
+            raise BadInput(f"{label}: not a frog_train checkpoint ({what} must be a step count, found {value!r})")
         return value
 
     if "ema" in saved:
         average = saved["ema"]
         if not isinstance(average, dict) or "model" not in average or "steps" not in average:
-            raise SystemExit(f"{label}: not a frog_train checkpoint ('ema' must hold 'model' and 'steps')")
+            raise BadInput(f"{label}: not a frog_train checkpoint ('ema' must hold 'model' and 'steps')")
         return tensors(average["model"], "'ema' 'model'"), steps(average["steps"], "'ema' 'steps'")
     return tensors(saved.get("model"), "'model'"), steps(saved.get("averaged_steps", 0), "'averaged_steps'")
 
@@ -704,7 +705,7 @@ class WeightAverage:
 
     def __init__(self, model: torch.nn.Module, decay: float, steps: int = 0):
         if not 0.0 < decay < 1.0:
-            raise SystemExit(f"--ema {decay}: expected a decay in (0, 1), e.g. 0.998 (0: no average)")
+            raise BadInput(f"--ema {decay}: expected a decay in (0, 1), e.g. 0.998 (0: no average)")
         self.decay = decay
         self.steps = steps
         self.model = copy.deepcopy(model)
@@ -763,43 +764,43 @@ def _run_folder_problem(out: Path) -> str | None:
 def fit(config: FitConfig, resume: bool = False) -> dict:
     # Before any data is drawn or weights loaded.
     if config.objectness_target not in OBJECTNESS_TARGETS:
-        raise SystemExit(f"--objectness-target {config.objectness_target!r}: expected one of {', '.join(OBJECTNESS_TARGETS)}")
+        raise BadInput(f"--objectness-target {config.objectness_target!r}: expected one of {', '.join(OBJECTNESS_TARGETS)}")
     if config.model == "lfe-peaks" and config.objectness_target != "binary":
-        raise SystemExit(f"--objectness-target {config.objectness_target}: LFE-Peaks has no anchors (only LFE-PPN takes it)")
+        raise BadInput(f"--objectness-target {config.objectness_target}: LFE-Peaks has no anchors (only LFE-PPN takes it)")
     if not 0.0 <= config.touching_legs <= 1.0:
-        raise SystemExit(f"--touching-legs {config.touching_legs}: expected a share of people in [0, 1]")
+        raise BadInput(f"--touching-legs {config.touching_legs}: expected a share of people in [0, 1]")
     if config.touching_legs > 0.0 and config.data != ["sim"]:
-        raise SystemExit(f"--touching-legs {config.touching_legs}: only simulated training scenes (--data sim) are drawn; files are what they are")
+        raise BadInput(f"--touching-legs {config.touching_legs}: only simulated training scenes (--data sim) are drawn; files are what they are")
     if not 0.0 <= config.blob_people <= 1.0:
-        raise SystemExit(f"--blob-people {config.blob_people}: expected a share of people in [0, 1]")
+        raise BadInput(f"--blob-people {config.blob_people}: expected a share of people in [0, 1]")
     if config.blob_people > 0.0 and config.data != ["sim"]:
-        raise SystemExit(f"--blob-people {config.blob_people}: only simulated training scenes (--data sim) are drawn; files are what they are")
+        raise BadInput(f"--blob-people {config.blob_people}: only simulated training scenes (--data sim) are drawn; files are what they are")
     for flag, share in (("--val-touching-legs", config.val_touching_legs), ("--val-blob-people", config.val_blob_people)):
         if not 0.0 <= share <= 1.0:
-            raise SystemExit(f"{flag} {share}: expected a share of people in [0, 1]")
+            raise BadInput(f"{flag} {share}: expected a share of people in [0, 1]")
         if share > 0.0 and (config.data != ["sim"] or config.val_data):
-            raise SystemExit(f"{flag} {share}: only simulated validation scenes (--data sim, no --val-data) are drawn; files are what they are")
+            raise BadInput(f"{flag} {share}: only simulated validation scenes (--data sim, no --val-data) are drawn; files are what they are")
     if config.ema != 0.0 and not 0.0 < config.ema < 1.0:
-        raise SystemExit(f"--ema {config.ema}: expected a decay in (0, 1), e.g. 0.998 (0: no average)")
+        raise BadInput(f"--ema {config.ema}: expected a decay in (0, 1), e.g. 0.998 (0: no average)")
     if not config.segmentation_weight >= 0 or not math.isfinite(config.segmentation_weight):
-        raise SystemExit(f"--segmentation-weight {config.segmentation_weight}: expected a finite weight >= 0 (0: none)")
+        raise BadInput(f"--segmentation-weight {config.segmentation_weight}: expected a finite weight >= 0 (0: none)")
     if config.model == "lfe-peaks" and config.segmentation_weight > 0.0:
-        raise SystemExit(f"--segmentation-weight {config.segmentation_weight}: LFE-Peaks is a segmentation already (only LFE-PPN takes it)")
+        raise BadInput(f"--segmentation-weight {config.segmentation_weight}: LFE-Peaks is a segmentation already (only LFE-PPN takes it)")
     if config.init and config.init_lfe:
-        raise SystemExit(f"--init-lfe {config.init_lfe} with --init {config.init}: give one (--init loads every weight, the LFE's too)")
+        raise BadInput(f"--init-lfe {config.init_lfe} with --init {config.init}: give one (--init loads every weight, the LFE's too)")
     if not (0 <= config.objectness_focal_gamma <= MAX_FOCAL_GAMMA):
         # Far above it every anchor's weight underflows to 0 but those wrong
         # to float precision: the objectness term silently drops out.
-        raise SystemExit(f"--objectness-focal-gamma {config.objectness_focal_gamma}: expected an exponent in "
+        raise BadInput(f"--objectness-focal-gamma {config.objectness_focal_gamma}: expected an exponent in "
                          f"[0, {MAX_FOCAL_GAMMA:g}] (0: the plain BCE; the focal loss's usual 1-5)")
     if config.objectness_focal_gamma > 0 and config.model != "lfe-ppn":
-        raise SystemExit(f"--objectness-focal-gamma {config.objectness_focal_gamma}: LFE-Peaks has no anchors (only LFE-PPN takes it)")
+        raise BadInput(f"--objectness-focal-gamma {config.objectness_focal_gamma}: LFE-Peaks has no anchors (only LFE-PPN takes it)")
     if not 0.0 <= config.dropout < 1.0:
-        raise SystemExit(f"--dropout {config.dropout}: expected a probability in [0, 1) (0: none; 1 would drop every feature)")
+        raise BadInput(f"--dropout {config.dropout}: expected a probability in [0, 1) (0: none; 1 would drop every feature)")
     if not 0.0 <= config.range_dropout <= 1.0:
-        raise SystemExit(f"--range-dropout {config.range_dropout}: expected a share of each scan's returns in [0, 1] (0: none)")
+        raise BadInput(f"--range-dropout {config.range_dropout}: expected a share of each scan's returns in [0, 1] (0: none)")
     if not config.objectness_range_reference >= 0:
-        raise SystemExit(f"--objectness-range-reference {config.objectness_range_reference}: expected metres >= 0 (0: unweighted)")
+        raise BadInput(f"--objectness-range-reference {config.objectness_range_reference}: expected metres >= 0 (0: unweighted)")
     world = int(os.environ.get("WORLD_SIZE", 1))
     rank = int(os.environ.get("RANK", 0))
     device = pick_device(config.device)
@@ -813,12 +814,12 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
     lead = rank == 0
     out = Path(config.out)
     if reason := _unusable_run_folder(out):
-        raise SystemExit(f"--out {out}: {reason}")
+        raise BadInput(f"--out {out}: {reason}")
     geometry = geometry_from_text(config.geometry)
     if config.model == "lfe-ppn" and geometry.num_beams % POINTS_PER_SECTOR:
         # The grid's sectors are 6 beams (SPEC 6); the exported model and
         # the detector refuse other widths, so refuse before any training.
-        raise SystemExit(
+        raise BadInput(
             f"--geometry {config.geometry}: {geometry.num_beams} beams; LFE-PPN takes a multiple of "
             f"{POINTS_PER_SECTOR} (one sector per {POINTS_PER_SECTOR} beams)"
         )
@@ -833,7 +834,7 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
     else:
         val = _load_files(config.data, frog_data.VALIDATION, geometry, config.geometry)
     if len(val[0]) == 0:
-        raise SystemExit("no validation scans (split = 1 in the files, or --val-data): early stopping needs them")
+        raise BadInput("no validation scans (split = 1 in the files, or --val-data): early stopping needs them")
 
     model = build_model(config, geometry)
     if config.init and not resume:
@@ -857,7 +858,7 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
     last = out / "last.pt"
     if resume:
         if not last.exists():
-            raise SystemExit(f"--resume: no checkpoint at {last}")
+            raise BadInput(f"--resume: no checkpoint at {last}")
         saved = torch.load(last, map_location=device, weights_only=True)
         # What decides the data order and the network must not change
         # under a resumed run (the batches skipped would be the wrong ones).
@@ -873,7 +874,7 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
                   "val_touching_legs": 0.0, "val_blob_people": 0.0, **before}
         changed = [k for k in fixed if k in before and list(np.atleast_1d(before[k])) != list(np.atleast_1d(asdict(config)[k]))]
         if changed:
-            raise SystemExit(f"--resume: {', '.join(changed)} differ from the run in {last}; start a new --out instead")
+            raise BadInput(f"--resume: {', '.join(changed)} differ from the run in {last}; start a new --out instead")
         # The loss of the run, not of this command line's defaults (runs from
         # before the option existed had the unweighted loss).
         average_decay = float(before.get("ema", 0.0))

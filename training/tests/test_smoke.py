@@ -1331,3 +1331,18 @@ def test_export_of_a_calibrated_file_drops_its_calibration(tmp_path, capsys):
         assert not any(k.startswith("score_calibration") or k == "score_threshold_uncalibrated" for k in meta), name
         assert not frog_py.Detector(tmp_path / name).calibrated
     assert frog_py.Detector(tmp_path / "again.onnx").score_threshold == pytest.approx(0.42)
+
+
+def test_refusals_exit_2(tmp_path, capsys):
+    # Bad arguments and input files: exit 2 with the message alone, as
+    # argparse's (and the Rust tools') refusals; a BadInput is still a
+    # SystemExit for scripts calling fit/export.
+    from frog_train.__main__ import main
+    from frog_train.errors import BadInput
+
+    assert issubclass(BadInput, SystemExit)
+    assert main(["fit", "--dropout", "1.5", "--out", str(tmp_path / "run")]) == 2
+    assert "--dropout 1.5" in capsys.readouterr().err
+    assert main(["export", str(tmp_path / "missing.pt"), "--out", str(tmp_path / "m.onnx")]) == 2
+    assert "missing.pt: no such file" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists() and not (tmp_path / "m.onnx").exists()
