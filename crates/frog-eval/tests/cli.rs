@@ -1690,33 +1690,25 @@ fn a_bad_output_fails_before_any_output_is_replaced() {
         &["--plot", "ends in '/'"],
     );
     assert_eq!(std::fs::read(&old_json).unwrap(), b"old");
-    // synth: a bad --detections leaves an existing --dataset as it was.
+    // synth: a bad --detections (a link loop, a descriptor not open in
+    // frog-eval) leaves an existing --dataset as it was.
     let old_h5 = d.join("old.h5");
     std::fs::write(&old_h5, b"old").unwrap();
-    let out = frog_eval(&[
-        "synth",
-        "--scans",
-        "5",
-        "--dataset",
-        old_h5.to_str().unwrap(),
-        "--detections",
-        d.join("a.svg").to_str().unwrap(),
-    ]);
-    assert_bad_input(&out, &["--detections", "a link loop"]);
-    assert_eq!(std::fs::read(&old_h5).unwrap(), b"old");
-    // ... and a stream that is not there (a descriptor not open in frog-eval).
-    let out = frog_eval(&[
-        "synth",
-        "--scans",
-        "5",
-        "--dataset",
-        old_h5.to_str().unwrap(),
-        "--detections",
-        "/dev/fd/987",
-    ]);
-    assert_bad_input(
-        &out,
-        &["--detections /dev/fd/987", "nothing is there to write to"],
-    );
-    assert_eq!(std::fs::read(&old_h5).unwrap(), b"old");
+    let loop_link = d.join("a.svg");
+    for (detections, why) in [
+        (loop_link.to_str().unwrap(), "a link loop"),
+        ("/dev/fd/987", "nothing is there to write to"),
+    ] {
+        let out = frog_eval(&[
+            "synth",
+            "--scans",
+            "5",
+            "--dataset",
+            old_h5.to_str().unwrap(),
+            "--detections",
+            detections,
+        ]);
+        assert_bad_input(&out, &[&format!("--detections {detections}"), why]);
+        assert_eq!(std::fs::read(&old_h5).unwrap(), b"old");
+    }
 }
