@@ -70,7 +70,7 @@ fn ideal_network_output_through_decoding_is_perfect() {
     let grid = AnchorGrid::new(ScanGeometry::frog()).unwrap();
     let (gt, _) = rendered(200);
     let targets = grid.encode_batch(&gt, 0.25).unwrap();
-    let dets = grid.decode_batch(&targets, 0.5, 0.8).unwrap();
+    let dets = grid.decode_batch(&targets, 0.5, 0.8, 0.0).unwrap();
     // People closer than the NMS diameter merge, so allow a few misses.
     assert!(dets.num_items() as f64 >= 0.97 * gt.num_items() as f64);
     let ap = frog_ap(&gt, &dets, 0.3);

@@ -141,7 +141,9 @@ class AnchorGrid:
             TypeError: ``gt`` is not a list or float32 array.
             ValueError: non-finite coordinates, bad layout, overlap not in (0, 1].
         """
-    def decode(self, grid: F32, threshold: float = 0.01, nms_distance: float | None = None) -> Ragged:
+    def decode(
+        self, grid: F32, threshold: float = 0.01, nms_distance: float | None = None, vote_radius: float = 0.0
+    ) -> Ragged:
         """Detections of network outputs ``(S, A, 3)`` or ``(B, S, A, 3)`` float32.
 
         Channel 0 must already be a probability. Candidates with score
@@ -149,6 +151,18 @@ class AnchorGrid:
         greedy NMS dropping anything strictly closer than ``nms_distance``
         (default ``2 * person_radius``) to a kept detection. The result feeds
         ``evaluate`` directly.
+
+        ``vote_radius`` > 0 (metres): position voting after NMS, as
+        ``Detector`` does by default: each kept detection moves to the
+        score-weighted mean position of the candidates (score >=
+        ``min(threshold, 0.01)``, before NMS) strictly closer than
+        ``vote_radius`` to it; scores and order unchanged. 0, the default
+        here: SPEC section 6's decoding exactly.
+
+        Raises:
+            ValueError: a grid of another shape, a NaN threshold, a negative
+                or NaN ``nms_distance``, a negative or non-finite
+                ``vote_radius``.
         """
 
 def peaks(
@@ -413,6 +427,10 @@ class Detector:
     given. ``min_support``: detections with fewer of the scan's returns
     within a person's radius of them are dropped (3, the beams a person
     needs to be annotated; 0 keeps SPEC section 6's decoding alone).
+    ``vote_radius`` (LFE-PPN): each detection NMS keeps moves to the
+    score-weighted mean position of the candidates within this many metres
+    of it (``AnchorGrid.decode``'s ``vote_radius``); ``None``: the person
+    radius; 0: SPEC section 6's positions.
     ``calibrate``: a model file that stores a score calibration
     (``score_calibration`` metadata, ``frog_core::calibration``) reports
     calibrated scores, and ``score_threshold`` applies to them; ``False``
@@ -434,6 +452,7 @@ class Detector:
         score_threshold: float | None = None,
         geometry: ScanGeometry | None = None,
         nms_distance: float | None = None,
+        vote_radius: float | None = None,
         peak_score: Literal["peak", "mean"] | None = None,
         min_support: int = 3,
         calibrate: bool = True,
@@ -448,6 +467,9 @@ class Detector:
     @property
     def min_support(self) -> int:
         """Fewest scan returns within a person's radius of a kept detection."""
+    @property
+    def vote_radius(self) -> float:
+        """LFE-PPN's position voting radius in metres (0: none)."""
     @property
     def calibrated(self) -> bool:
         """Whether the scores reported are calibrated (``calibrate`` and a

@@ -1,9 +1,10 @@
 //! Arbitrary ground truth and network outputs (any float bits): encoding
 //! never panics and equals the literal encoding on valid input; decoding
 //! never panics, returns finite sorted detections, and the grid NMS equals
-//! the literal NMS.
+//! the literal NMS; position voting keeps scores and order, moves each
+//! detection less than its radius, and equals the literal voting.
 #![no_main]
-use frog_core::ppn::{nms, nms_literal, AnchorGrid};
+use frog_core::ppn::{nms, nms_literal, vote, vote_literal, AnchorGrid};
 use frog_core::{Point, ScanGeometry};
 use libfuzzer_sys::fuzz_target;
 
@@ -26,5 +27,18 @@ fuzz_target!(|data: &[u8]| {
         assert!(dets.windows(2).all(|w| !(w[0].score < w[1].score)));
         let r = rest.get(1).map_or(0.7, |v| v.abs() as f64);
         assert_eq!(format!("{:?}", nms(&dets, r)), format!("{:?}", nms_literal(&dets, r)));
+        if let Ok(voted) = grid.decode_voting(&output, threshold, 0.0, r) {
+            assert_eq!(voted.len(), dets.len());
+            for (v, d) in voted.iter().zip(&dets) {
+                assert_eq!(v.score.to_bits(), d.score.to_bits());
+                assert!(v.x.is_finite() && v.y.is_finite());
+                let moved = ((v.x as f64 - d.x as f64).powi(2) + (v.y as f64 - d.y as f64).powi(2)).sqrt();
+                assert!(moved < r + 1e-5 * (1.0 + (d.x as f64).hypot(d.y as f64)), "{d:?} -> {v:?}");
+            }
+        }
+        let (mut fast, mut literal) = (dets.clone(), dets.clone());
+        vote(&mut fast, &dets, r);
+        vote_literal(&mut literal, &dets, r);
+        assert_eq!(format!("{fast:?}"), format!("{literal:?}"));
     }
 });

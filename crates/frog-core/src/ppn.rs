@@ -20,6 +20,12 @@ pub const MAX_ANCHORS: usize = 1 << 24;
 /// Channels per anchor: objectness, distance offset, lateral offset.
 pub const CHANNELS: usize = 3;
 
+/// The lowest score of a candidate that votes on where a detection is
+/// ([`AnchorGrid::decode_voting`]): the evaluation floor, whatever the
+/// threshold detections are reported from, so that a detection's position
+/// does not depend on the threshold.
+pub const VOTE_FLOOR: f32 = 0.01;
+
 /// Why a grid cannot be built or used.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum PpnError {
@@ -50,6 +56,8 @@ pub enum PpnError {
     },
     #[error("NMS distance {0} must be a number >= 0 (metres)")]
     NmsDistance(f64),
+    #[error("vote radius {0} must be a finite number >= 0 (metres; 0: no voting)")]
+    VoteRadius(f64),
     #[error("batch buffer has {found} values for {scans} scans; expected {expected} ({scans} x {grid_len})")]
     BatchSize {
         found: usize,
@@ -481,17 +489,51 @@ impl AnchorGrid {
         threshold: f32,
         nms_distance: f64,
     ) -> Result<Vec<Detection>, PpnError> {
+        self.decode_voting(grid, threshold, nms_distance, 0.0)
+    }
+
+    /// [`AnchorGrid::decode_with`], then position voting: each detection
+    /// kept by NMS moves to the score-weighted mean position of the
+    /// candidates (before NMS, score `>= min(threshold, VOTE_FLOOR)`)
+    /// strictly closer than `vote_radius` to it ([`vote`]); scores, order
+    /// and which detections are kept do not change. `vote_radius` 0: no
+    /// voting, SPEC 6's decoding exactly.
+    ///
+    /// Why: the candidate NMS keeps is the one the network scores highest,
+    /// not the one it places best; near people have dozens of candidates,
+    /// and the kept one is off by 0.3-0.5 m for about 7% of the people the
+    /// shipped LFE-PPN finds, where the best-placed candidate is within
+    /// 0.04 m (models/README.md, "Position voting").
+    pub fn decode_voting(
+        &self,
+        grid: &[f32],
+        threshold: f32,
+        nms_distance: f64,
+        vote_radius: f64,
+    ) -> Result<Vec<Detection>, PpnError> {
         self.check_len(grid.len())?;
         if !(nms_distance >= 0.0) {
             return Err(PpnError::NmsDistance(nms_distance));
         }
+        if !(vote_radius >= 0.0 && vote_radius.is_finite()) {
+            return Err(PpnError::VoteRadius(vote_radius));
+        }
+        let voting = vote_radius > 0.0;
+        // Voters below the threshold are decoded only when voting.
+        let floor = if voting {
+            threshold.min(VOTE_FLOOR)
+        } else {
+            threshold
+        };
         // (descending score key << 32 | flat index, detection): sorting the
         // keys orders by descending score, ties (-0 == 0 included) by index.
         let mut candidates: Vec<(u64, Detection)> = Vec::new();
+        // The voters, in flat index order (the order their votes are summed).
+        let mut voters: Vec<Detection> = Vec::new();
         for (i, cell) in grid.chunks_exact(CHANNELS).enumerate() {
             let score = cell[0];
-            // `!(score >= threshold)` also drops NaN scores.
-            if !(score >= threshold) {
+            // `!(score >= floor)` also drops NaN scores.
+            if !(score >= floor) {
                 continue;
             }
             let (s, a) = (i / self.anchors, i % self.anchors);
@@ -509,29 +551,41 @@ impl AnchorGrid {
             let (sin, cos) = angle.sin_cos();
             let (x, y) = ((dist * cos) as f32, (dist * sin) as f32);
             if x.is_finite() && y.is_finite() {
-                let key = (descending_score_key(score) as u64) << 32 | i as u64;
-                candidates.push((key, Detection { score, x, y }));
+                let detection = Detection { score, x, y };
+                if voting {
+                    voters.push(detection);
+                }
+                if score >= threshold {
+                    let key = (descending_score_key(score) as u64) << 32 | i as u64;
+                    candidates.push((key, detection));
+                }
             }
         }
         // Keys are unique, so an unstable sort gives the one order.
         candidates.sort_unstable_by_key(|c| c.0);
         let sorted: Vec<Detection> = candidates.into_iter().map(|(_, d)| d).collect();
-        Ok(nms(&sorted, nms_distance))
+        let mut kept = nms(&sorted, nms_distance);
+        if voting {
+            vote(&mut kept, &voters, vote_radius);
+        }
+        Ok(kept)
     }
 
     /// Decodes a batch (`B * S * A * 3`, scan-major) in parallel: detections
-    /// per scan, each scan's in descending score order.
+    /// per scan, each scan's in descending score order
+    /// ([`AnchorGrid::decode_voting`]; `vote_radius` 0: no voting).
     pub fn decode_batch(
         &self,
         grids: &[f32],
         threshold: f32,
         nms_distance: f64,
+        vote_radius: f64,
     ) -> Result<PerScan<Detection>, PpnError> {
         let scans = grids.len() / self.grid_len();
         self.check_batch_len(grids.len(), scans)?;
         let per_scan: Vec<Vec<Detection>> = grids
             .par_chunks_exact(self.grid_len())
-            .map(|grid| self.decode_with(grid, threshold, nms_distance))
+            .map(|grid| self.decode_voting(grid, threshold, nms_distance, vote_radius))
             .collect::<Result<_, _>>()?;
         Ok(PerScan::from_scans(per_scan))
     }
@@ -666,6 +720,68 @@ fn is_close(a: &Detection, b: &Detection, min_distance: f64) -> bool {
     (dx * dx + dy * dy).sqrt() < min_distance
 }
 
+/// Position voting: moves each of `kept` to the score-weighted mean position
+/// of the `voters` strictly closer than `radius` to where it was (its own
+/// candidate among them, so it always has a vote); a detection whose voters
+/// all score 0 stays. The sums run in `voters`' order, in `f64`, so the
+/// result does not depend on how the voters are found: [`vote_literal`] is
+/// the same arithmetic over every voter (a property test checks the bits).
+/// Each result is a convex combination of points within `radius`, so a
+/// detection moves less than `radius`.
+pub fn vote(kept: &mut [Detection], voters: &[Detection], radius: f64) {
+    // Below this many distance tests the literal loop is fastest.
+    const SMALL: usize = 4096;
+    if kept.len().saturating_mul(voters.len()) <= SMALL || !(radius > 0.0) {
+        return vote_literal(kept, voters, radius);
+    }
+    // Voters by x: each detection tests only those within `radius` in x
+    // (with a margin: the exact test decides), then sums them in voter order.
+    let mut by_x: Vec<u32> = (0..voters.len() as u32).collect();
+    by_x.sort_unstable_by(|&a, &b| voters[a as usize].x.total_cmp(&voters[b as usize].x));
+    let margin = radius * (1.0 + 1e-9) + 1e-9;
+    let mut close: Vec<u32> = Vec::new();
+    for d in kept.iter_mut() {
+        let (lo, hi) = (d.x as f64 - margin, d.x as f64 + margin);
+        let start = by_x.partition_point(|&i| (voters[i as usize].x as f64) < lo);
+        close.clear();
+        close.extend(
+            by_x[start..]
+                .iter()
+                .take_while(|&&i| (voters[i as usize].x as f64) <= hi)
+                .filter(|&&i| is_close(&voters[i as usize], d, radius)),
+        );
+        close.sort_unstable();
+        *d = voted(*d, close.iter().map(|&i| &voters[i as usize]));
+    }
+}
+
+/// [`vote`] by testing every voter against every detection (its oracle).
+pub fn vote_literal(kept: &mut [Detection], voters: &[Detection], radius: f64) {
+    for d in kept.iter_mut() {
+        let pre = *d;
+        *d = voted(pre, voters.iter().filter(|v| is_close(v, &pre, radius)));
+    }
+}
+
+/// `d` moved to the score-weighted mean of `voters` (summed in their order).
+fn voted<'a>(d: Detection, voters: impl Iterator<Item = &'a Detection>) -> Detection {
+    let (mut w, mut x, mut y) = (0.0f64, 0.0f64, 0.0f64);
+    for v in voters {
+        let s = v.score as f64;
+        w += s;
+        x += s * v.x as f64;
+        y += s * v.y as f64;
+    }
+    if !(w > 0.0) {
+        return d;
+    }
+    Detection {
+        score: d.score,
+        x: (x / w) as f32,
+        y: (y / w) as f32,
+    }
+}
+
 /// The literal greedy NMS: each detection against every kept one (the test
 /// oracle of [`nms`], and its path for short inputs).
 pub fn nms_literal(sorted: &[Detection], min_distance: f64) -> Vec<Detection> {
@@ -785,5 +901,48 @@ mod tests {
         let d = |score, x| Detection { score, x, y: 0.0 };
         let kept = nms(&[d(0.9, 0.0), d(0.8, 0.79), d(0.7, 0.8), d(0.6, 1.7)], 0.8);
         assert_eq!(kept, vec![d(0.9, 0.0), d(0.7, 0.8), d(0.6, 1.7)]);
+    }
+
+    #[test]
+    fn hand_computed_votes() {
+        let d = |score, x| Detection { score, x, y: 0.0 };
+        // Voters strictly within 0.5 m of (1, 0): itself and the one at
+        // 1.25: (0.8 * 1 + 0.2 * 1.25) / 1.0 = 1.05; the one at 1.5 (exactly
+        // 0.5 m) is not strictly closer; the zero-score one weighs nothing.
+        let voters = [
+            d(0.8, 1.0),
+            d(0.2, 1.25),
+            d(0.9, 1.5),
+            d(0.0, 0.9),
+            d(0.5, 3.0),
+        ];
+        let mut kept = vec![d(0.8, 1.0), d(0.5, 3.0), d(0.0, 5.0)];
+        vote(&mut kept, &voters, 0.5);
+        assert!(
+            (kept[0].x - 1.05).abs() < 1e-6 && kept[0].score == 0.8,
+            "{kept:?}"
+        );
+        assert_eq!(kept[1], d(0.5, 3.0));
+        // No voter with weight: the detection stays where it was.
+        assert_eq!(kept[2], d(0.0, 5.0));
+        // Through the decoder: two candidates of one person, the lower one
+        // below the threshold but above the vote floor, still votes.
+        let grid = AnchorGrid::new(ScanGeometry::frog()).unwrap();
+        let mut out = vec![0.0f32; grid.grid_len()];
+        let (s, a) = (60, 5);
+        let i = s * grid.anchors() + a;
+        out[3 * i] = 0.9;
+        out[3 * (i + 1)] = 0.3; // the next anchor out: depth 0.327 m further
+        let plain = grid.decode_with(&out, 0.5, 0.8).unwrap();
+        let voted = grid.decode_voting(&out, 0.5, 0.8, 0.4).unwrap();
+        assert_eq!((plain.len(), voted.len()), (1, 1));
+        let range = |d: &Detection| (d.x as f64).hypot(d.y as f64);
+        let want = grid.anchor_distance(a) + 0.3 / 1.2 * grid.depth();
+        assert!((range(&voted[0]) - want).abs() < 1e-5, "{voted:?}");
+        assert!((range(&plain[0]) - grid.anchor_distance(a)).abs() < 1e-5);
+        assert!(matches!(
+            grid.decode_voting(&out, 0.5, 0.8, f64::NAN),
+            Err(PpnError::VoteRadius(r)) if r.is_nan()
+        ));
     }
 }

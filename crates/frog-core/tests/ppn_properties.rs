@@ -2,7 +2,7 @@
 //! encode -> decode returns the people, and NMS invariants.
 
 use frog_core::geometry::{polar_to_point, ScanGeometry};
-use frog_core::ppn::{nms, nms_literal, AnchorGrid};
+use frog_core::ppn::{nms, nms_literal, vote, vote_literal, AnchorGrid, VOTE_FLOOR};
 use frog_core::{Detection, Point};
 use proptest::prelude::*;
 
@@ -230,7 +230,7 @@ proptest! {
             let one = grid.encode(scene, 0.25).unwrap();
             prop_assert_eq!(&targets[b * grid.grid_len()..(b + 1) * grid.grid_len()], &one[..]);
         }
-        let decoded = grid.decode_batch(&targets, 0.5, 0.8).unwrap();
+        let decoded = grid.decode_batch(&targets, 0.5, 0.8, 0.0).unwrap();
         prop_assert_eq!(decoded.num_scans(), scenes.len());
         for b in 0..scenes.len() {
             let one = grid.decode(&targets[b * grid.grid_len()..(b + 1) * grid.grid_len()], 0.5).unwrap();
@@ -245,7 +245,101 @@ proptest! {
         prop_assert!(bad_point.is_err());
         let bad_overlap = grid.encode(&[Point { x: 1.0, y: 0.0 }], overlap);
         prop_assert!(bad_overlap.is_err());
-        prop_assert!(grid.decode_batch(&vec![0.0; grid.grid_len() + 1], 0.5, 0.8).is_err());
+        prop_assert!(grid.decode_batch(&vec![0.0; grid.grid_len() + 1], 0.5, 0.8, 0.0).is_err());
         prop_assert!(grid.decode_with(&vec![0.0; grid.grid_len()], 0.5, f64::NAN).is_err());
+    }
+}
+
+/// A FROG grid with `cells` (flat anchor index, score, offsets) set, the
+/// rest zero.
+fn sparse_grid(grid: &AnchorGrid, cells: &[(usize, f32, f32, f32)]) -> Vec<f32> {
+    let mut out = vec![0.0f32; grid.grid_len()];
+    for &(i, score, dd, dl) in cells {
+        let i = i % (grid.grid_len() / 3);
+        out[3 * i..3 * i + 3].copy_from_slice(&[score, dd, dl]);
+    }
+    out
+}
+
+fn any_cells() -> impl Strategy<Value = Vec<(usize, f32, f32, f32)>> {
+    // Clustered anchors (a few sectors' worth) so that people have many
+    // candidates, as real outputs do; scores of every size, exact zeros.
+    prop::collection::vec(
+        (
+            prop_oneof![3 => 1500usize..1800, 1 => 0usize..3600],
+            prop_oneof![1 => Just(0.0f32), 1 => 0.0f32..0.02, 4 => 0.0f32..1.0, 1 => Just(1.0f32)],
+            -2.0f32..2.0,
+            -2.0f32..2.0,
+        ),
+        0..400,
+    )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+    #[test]
+    fn vote_equals_literal(
+        kept in prop::collection::vec((0.0f32..1.0, -4.0f32..4.0, -4.0f32..4.0), 0..60),
+        voters in prop::collection::vec((0.0f32..1.0, -4.0f32..4.0, -4.0f32..4.0), 0..600),
+        r in prop_oneof![Just(0.4), Just(0.0), 0.01f64..3.0],
+        quantise in any::<bool>(),
+    ) {
+        // Quantised positions put voters exactly at distance r.
+        let q = |v: f32| if quantise { (v * 5.0).round() * 0.2 } else { v };
+        let det = |(score, x, y): (f32, f32, f32)| Detection { score, x: q(x), y: q(y) };
+        let voters: Vec<Detection> = voters.into_iter().map(det).collect();
+        let mut fast: Vec<Detection> = kept.into_iter().map(det).collect();
+        let mut literal = fast.clone();
+        vote(&mut fast, &voters, r);
+        vote_literal(&mut literal, &voters, r);
+        prop_assert_eq!(format!("{fast:?}"), format!("{literal:?}"));
+    }
+
+    #[test]
+    fn voting_moves_positions_only_and_never_beyond_its_radius(
+        cells in any_cells(),
+        r in prop_oneof![Just(0.4), 0.01f64..2.0],
+        threshold in prop_oneof![Just(0.01f32), Just(0.5f32), 0.0f32..1.0],
+    ) {
+        let grid = AnchorGrid::new(ScanGeometry::frog()).unwrap();
+        let out = sparse_grid(&grid, &cells);
+        let plain = grid.decode_with(&out, threshold, 0.8).unwrap();
+        let voted = grid.decode_voting(&out, threshold, 0.8, r).unwrap();
+        // Radius 0 is SPEC 6's decoding exactly.
+        prop_assert_eq!(&grid.decode_voting(&out, threshold, 0.8, 0.0).unwrap(), &plain);
+        prop_assert_eq!(voted.len(), plain.len());
+        for (v, p) in voted.iter().zip(&plain) {
+            prop_assert_eq!(v.score.to_bits(), p.score.to_bits());
+            let moved = ((v.x as f64 - p.x as f64).powi(2) + (v.y as f64 - p.y as f64).powi(2)).sqrt();
+            // A convex combination of points strictly within r (plus the
+            // rounding of the f32 result).
+            prop_assert!(moved < r + 1e-5, "{:?} -> {:?}: {} m, radius {}", p, v, moved, r);
+        }
+        // Where a detection ends up does not depend on the threshold it is
+        // reported from (voters are every candidate from VOTE_FLOOR).
+        if threshold >= VOTE_FLOOR {
+            let low: Vec<Detection> = grid
+                .decode_voting(&out, VOTE_FLOOR, 0.8, r)
+                .unwrap()
+                .into_iter()
+                .filter(|d| d.score >= threshold)
+                .collect();
+            prop_assert_eq!(&low, &voted);
+        }
+        // The batch path is the per-scan one.
+        let mut two = out.clone();
+        two.extend_from_slice(&out);
+        let batch = grid.decode_batch(&two, threshold, 0.8, r).unwrap();
+        prop_assert_eq!(batch.scan(0), &voted[..]);
+        prop_assert_eq!(batch.scan(1), &voted[..]);
+    }
+
+    #[test]
+    fn vote_radius_must_be_finite_and_not_negative(r in prop_oneof![Just(f64::NAN), Just(f64::INFINITY), Just(f64::NEG_INFINITY), -10.0f64..-1e-300]) {
+        let grid = AnchorGrid::new(ScanGeometry::frog()).unwrap();
+        let out = vec![0.0f32; grid.grid_len()];
+        prop_assert!(grid.decode_voting(&out, 0.5, 0.8, r).is_err());
+        prop_assert!(grid.decode_batch(&out, 0.5, 0.8, r).is_err());
     }
 }

@@ -94,6 +94,12 @@ pub struct DetectorOptions {
     pub geometry: Option<ScanGeometry>,
     /// LFE-PPN NMS distance (metres); `None`: `2 * person_radius`.
     pub nms_distance: Option<f64>,
+    /// LFE-PPN position voting radius (metres,
+    /// [`frog_core::ppn::AnchorGrid::decode_voting`]): each kept detection
+    /// moves to the score-weighted mean of the candidates this close to
+    /// it. `None`: the person radius; `Some(0.0)`: no voting (SPEC 6's
+    /// decoding alone). LFE-Peaks ignores it.
+    pub vote_radius: Option<f64>,
     /// LFE-Peaks scoring; `None`: the paper's mean over the person's points.
     pub peak_score: Option<PeakScore>,
     /// Fewest returns of the scan within a person's radius of a detection
@@ -124,6 +130,7 @@ impl Default for DetectorOptions {
             score_threshold: None,
             geometry: None,
             nms_distance: None,
+            vote_radius: None,
             peak_score: None,
             min_support: DEFAULT_MIN_SUPPORT,
             calibrate: true,
@@ -147,6 +154,7 @@ pub struct Detector {
     decode_threshold: f32,
     calibration: Option<ScoreCalibration>,
     nms_distance: f64,
+    vote_radius: f64,
     min_support: usize,
     peaks: PeakParams,
     input: Vec<f32>,
@@ -222,10 +230,13 @@ impl Detector {
                 });
             }
         }
-        if let Some(d) = options.nms_distance {
-            if !(d >= 0.0 && d.is_finite()) {
+        for (name, value) in [
+            ("nms_distance", options.nms_distance),
+            ("vote_radius", options.vote_radius),
+        ] {
+            if let Some(d) = value.filter(|d| !(*d >= 0.0 && d.is_finite())) {
                 return Err(DetectError::Option {
-                    name: "nms_distance",
+                    name,
                     value: d.to_string(),
                     expected: "a finite distance >= 0 (metres)",
                 });
@@ -345,6 +356,7 @@ impl Detector {
             nms_distance: options
                 .nms_distance
                 .unwrap_or(2.0 * geometry.person_radius()),
+            vote_radius: options.vote_radius.unwrap_or(geometry.person_radius()),
             min_support: options.min_support,
             metadata,
             peaks,
@@ -375,6 +387,10 @@ impl Detector {
     /// LFE-PPN's NMS distance (metres), also used to merge windows.
     pub fn nms_distance(&self) -> f64 {
         self.nms_distance
+    }
+    /// LFE-PPN's position voting radius (metres; 0: no voting).
+    pub fn vote_radius(&self) -> f64 {
+        self.vote_radius
     }
     /// Fewest returns within a person's radius of a kept detection.
     pub fn min_support(&self) -> usize {
@@ -623,7 +639,12 @@ impl Detector {
         let out = &self.output[b * n..(b + 1) * n];
         match &self.grid {
             Some(grid) => grid
-                .decode_with(out, self.decode_threshold, self.nms_distance)
+                .decode_voting(
+                    out,
+                    self.decode_threshold,
+                    self.nms_distance,
+                    self.vote_radius,
+                )
                 .map_err(|e| DetectError::Decode {
                     path: self.path.clone(),
                     reason: e.to_string(),

@@ -62,6 +62,7 @@ pub struct Detector {
     geometry: frog_core::ScanGeometry,
     threshold: f32,
     min_support: usize,
+    vote_radius: f64,
     calibrated: bool,
     metadata: HashMap<String, String>,
     path: PathBuf,
@@ -92,7 +93,7 @@ impl Detector {
 #[pymethods]
 impl Detector {
     #[new]
-    #[pyo3(signature = (model, *, threads=1, score_threshold=None, geometry=None, nms_distance=None, peak_score=None, min_support=frog_infer::DEFAULT_MIN_SUPPORT as i64, calibrate=true))]
+    #[pyo3(signature = (model, *, threads=1, score_threshold=None, geometry=None, nms_distance=None, vote_radius=None, peak_score=None, min_support=frog_infer::DEFAULT_MIN_SUPPORT as i64, calibrate=true))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -101,6 +102,7 @@ impl Detector {
         score_threshold: Option<f32>,
         geometry: Option<&ScanGeometry>,
         nms_distance: Option<f64>,
+        vote_radius: Option<f64>,
         peak_score: Option<&str>,
         min_support: i64,
         calibrate: bool,
@@ -139,6 +141,7 @@ impl Detector {
             score_threshold,
             geometry: geometry.map(|g| g.inner),
             nms_distance,
+            vote_radius,
             peak_score,
             min_support,
             calibrate,
@@ -155,6 +158,7 @@ impl Detector {
             geometry: *inner.geometry(),
             threshold: inner.score_threshold(),
             min_support: inner.min_support(),
+            vote_radius: inner.vote_radius(),
             calibrated: inner.calibrated(),
             metadata: inner.metadata().raw.clone(),
             path: model,
@@ -181,6 +185,11 @@ impl Detector {
     #[getter]
     fn min_support(&self) -> usize {
         self.min_support
+    }
+    /// LFE-PPN's position voting radius in metres (0: none).
+    #[getter]
+    fn vote_radius(&self) -> f64 {
+        self.vote_radius
     }
     /// Whether scores are calibrated: ``calibrate`` and a model file that
     /// stores a calibration (``score_calibration`` metadata).

@@ -150,13 +150,14 @@ impl AnchorGrid {
     }
 
     /// Detections of network outputs `(S, A, 3)` or `(B, S, A, 3)` float32.
-    #[pyo3(signature = (grid, threshold=0.01, nms_distance=None))]
+    #[pyo3(signature = (grid, threshold=0.01, nms_distance=None, vote_radius=0.0))]
     fn decode<'py>(
         &self,
         py: Python<'py>,
         grid: &Bound<'py, PyAny>,
         threshold: f32,
         nms_distance: Option<f64>,
+        vote_radius: f64,
     ) -> PyResult<Ragged<'py>> {
         let input = arrays::float32(grid, "grid")?;
         let (s, a) = (self.inner.sectors(), self.inner.anchors());
@@ -178,7 +179,7 @@ impl AnchorGrid {
         let nms = nms_distance.unwrap_or(2.0 * self.inner.geometry().person_radius());
         let data = input.data();
         let dets = py
-            .detach(|| self.inner.decode_batch(&data, threshold, nms))
+            .detach(|| self.inner.decode_batch(&data, threshold, nms, vote_radius))
             .map_err(value_error)?;
         arrays::ragged_detections(py, &dets)
     }

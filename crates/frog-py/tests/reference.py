@@ -75,8 +75,10 @@ class Grid:
         out[..., 2] = np.where(positive, dl, 0.0)
         return out
 
-    def decode(self, grid, threshold=0.01, nms_distance=None):
-        """Rows ``score, x, y`` (float32) of one scan's output ``(S, A, 3)``."""
+    def decode(self, grid, threshold=0.01, nms_distance=None, vote_radius=0.0):
+        """Rows ``score, x, y`` (float32) of one scan's output ``(S, A, 3)``;
+        ``vote_radius`` > 0: each kept row moved to the score-weighted mean
+        of the candidates (score >= min(threshold, 0.01)) strictly closer."""
         nms_distance = 2.0 * self.radius if nms_distance is None else nms_distance
         grid = np.asarray(grid, dtype=np.float32)
         score = grid[..., 0].ravel()
@@ -87,7 +89,17 @@ class Grid:
         cand = np.flatnonzero(score >= threshold)
         cand = cand[np.lexsort((cand, -score[cand].astype(np.float64)))]
         rows = np.stack([score[cand], x[cand], y[cand]], axis=1)
-        return nms(rows, nms_distance)
+        kept = nms(rows, nms_distance)
+        if vote_radius > 0:
+            voters = np.flatnonzero(score >= min(threshold, 0.01))
+            vx, vy = x[voters].astype(np.float64), y[voters].astype(np.float64)
+            w = score[voters].astype(np.float64)
+            for row in kept:
+                near = np.hypot(vx - float(row[1]), vy - float(row[2])) < vote_radius
+                if w[near].sum() > 0:
+                    row[1] = np.float32((w[near] * vx[near]).sum() / w[near].sum())
+                    row[2] = np.float32((w[near] * vy[near]).sum() / w[near].sum())
+        return kept
 
 
 def wrap(a):

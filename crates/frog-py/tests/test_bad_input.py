@@ -61,6 +61,9 @@ def test_grid_rejects():
         grid.decode(np.zeros((120, 30, 3), F32), float("nan"))
     with pytest.raises(ValueError, match="NMS distance"):
         grid.decode(np.zeros((120, 30, 3), F32), 0.5, -1.0)
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="vote radius"):
+            grid.decode(np.zeros((120, 30, 3), F32), 0.5, 0.8, bad)
     with pytest.raises(ValueError, match="coordinates must be finite"):
         grid.encode([np.array([[np.nan, 0.0]], F32)])
     with pytest.raises(ValueError, match=r"positive overlap 0 must lie in \(0, 1\]"):

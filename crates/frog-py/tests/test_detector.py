@@ -65,10 +65,20 @@ def test_ppn_detections_equal_python_decode():
     x = scans(9, seed=3)
     rows, idx, num = det.detect(x)
     grid = frog_py.AnchorGrid(G)
-    want = grid.decode(onnx_outputs("tiny-ppn.onnx", x), threshold=0.05)
+    # By default the detector votes over a person radius.
+    assert det.vote_radius == pytest.approx(0.4)
+    want = grid.decode(onnx_outputs("tiny-ppn.onnx", x), threshold=0.05, vote_radius=0.4)
     for a, b in zip((rows, idx, num), want):
         np.testing.assert_array_equal(a, b)
     assert len(rows) > 0
+    # vote_radius=0: SPEC 6's decoding; any other radius: decode's.
+    for vote in (0.0, 0.25):
+        got = frog_py.Detector(MODELS / "tiny-ppn.onnx", score_threshold=0.05, min_support=0, vote_radius=vote).detect(x)
+        for a, b in zip(got, grid.decode(onnx_outputs("tiny-ppn.onnx", x), threshold=0.05, vote_radius=vote)):
+            np.testing.assert_array_equal(a, b)
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="vote_radius"):
+            frog_py.Detector(MODELS / "tiny-ppn.onnx", vote_radius=bad)
     # By default, decoding then the support rule (3 returns within 0.4 m).
     for min_points in (3, 1, 8):
         kw = {} if min_points == 3 else {"min_support": min_points}

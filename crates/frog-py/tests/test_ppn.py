@@ -63,11 +63,15 @@ def test_decode_matches_numpy_and_nms():
     out = rng.uniform(-1, 1, size=(6, 120, 30, 3)).astype(np.float32)
     out[..., 0] = rng.uniform(0, 1, size=(6, 120, 30)) ** 8  # mostly low scores
     out[0, ..., 0] = np.round(out[0, ..., 0], 1)  # many ties
-    for threshold, nms in [(0.01, None), (0.3, 0.5), (0.9, 0.0)]:
-        det, idx, num = grid.decode(out, threshold, nms)
+    for threshold, nms, vote in [(0.01, None, 0.0), (0.3, 0.5, 0.0), (0.9, 0.0, 0.0), (0.3, None, 0.4), (0.005, 0.8, 1.5)]:
+        det, idx, num = grid.decode(out, threshold, nms, vote)
         assert det.dtype == np.float32 and idx.dtype == num.dtype == np.int64
+        if vote:
+            plain = grid.decode(out, threshold, nms)
+            np.testing.assert_array_equal(plain[0][:, 0], det[:, 0])  # scores, order kept
+            assert (plain[0][:, 1:] != det[:, 1:]).any(), "voting moved something"
         for b in range(6):
-            expected = ref.decode(out[b], threshold, nms)
+            expected = ref.decode(out[b], threshold, nms, vote)
             got = det[idx[b] : idx[b] + num[b]]
             assert got.shape == expected.shape
             np.testing.assert_array_equal(got[:, 0], expected[:, 0])

@@ -23,6 +23,9 @@ pub struct DetectRequest {
     pub score_threshold: f32,
     /// Fewest scan returns within a person's radius of a model's detection.
     pub min_support: usize,
+    /// LFE-PPN position voting radius (metres); `None`: the person radius;
+    /// 0: none (`frog_infer::DetectorOptions::vote_radius`).
+    pub vote_radius: Option<f64>,
     /// Apply the model's stored score calibration, if any.
     pub calibrate: bool,
 }
@@ -108,6 +111,7 @@ pub fn run_detect(
         intra_threads: request.threads,
         score_threshold: Some(request.score_threshold),
         min_support: request.min_support,
+        vote_radius: request.vote_radius,
         calibrate: request.calibrate,
         ..DetectorOptions::default()
     };

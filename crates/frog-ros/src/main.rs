@@ -55,6 +55,9 @@ Parameters (-p name:=value):
   score_threshold  lowest score published (default: the model's recommended one)
   scan_near, scan_far  normalisation range; must equal the model's (default: the model's)
   person_radius    NMS distance / 2 and marker radius (default: the model's)
+  vote_radius      LFE-PPN position voting: each detection moves to the score-weighted
+                   mean of the candidates this close (metres; default: person_radius;
+                   0: SPEC 6's decoding alone)
   reliable_scan    subscribe reliable instead of best effort (false)
   intra_threads    ONNX Runtime threads (1)
   min_support      fewest scan returns (at or beyond the model's near) within the model's
@@ -110,6 +113,11 @@ struct ReplayArgs {
     #[arg(long, default_value_t = frog_infer::DEFAULT_MIN_SUPPORT as u64,
           value_parser = clap::value_parser!(u64).range(0..=frog_infer::MAX_MIN_SUPPORT as u64))]
     min_support: u64,
+    /// LFE-PPN position voting (metres): each detection moves to the
+    /// score-weighted mean of the candidates this close to it (default:
+    /// the model's person radius; 0: SPEC 6's decoding alone).
+    #[arg(long, allow_negative_numbers = true)]
+    vote_radius: Option<f64>,
     /// Report the network's own scores even when the model stores a score
     /// calibration (`--score-threshold` then applies to those).
     #[arg(long)]
@@ -211,6 +219,11 @@ struct DetectArgs {
     #[arg(long, default_value_t = frog_infer::DEFAULT_MIN_SUPPORT as u64,
           value_parser = clap::value_parser!(u64).range(0..=frog_infer::MAX_MIN_SUPPORT as u64))]
     min_support: u64,
+    /// LFE-PPN position voting (metres): each detection moves to the
+    /// score-weighted mean of the candidates this close to it (default:
+    /// the model's person radius; 0: SPEC 6's decoding alone).
+    #[arg(long, allow_negative_numbers = true)]
+    vote_radius: Option<f64>,
     /// Report the network's own scores even when the model stores a score
     /// calibration (`--score-threshold` then applies to those).
     #[arg(long)]
@@ -282,6 +295,7 @@ fn detect(args: DetectArgs, quiet: bool) -> i32 {
         threads,
         score_threshold: args.score_threshold,
         min_support: args.min_support as usize,
+        vote_radius: args.vote_radius,
         calibrate: !args.no_calibration,
     };
     let bar = if quiet {
@@ -469,6 +483,7 @@ fn replay(args: ReplayArgs, quiet: bool) -> i32 {
         threads: args.threads,
         score_threshold: args.score_threshold,
         min_support: args.min_support as usize,
+        vote_radius: args.vote_radius,
         calibrate: !args.no_calibration,
     };
     if !(1..=64).contains(&request.threads) {

@@ -43,6 +43,7 @@ pub const PARAMETERS: &[&str] = &[
     "scan_far",
     "score_threshold",
     "person_radius",
+    "vote_radius",
     "reliable_scan",
     "intra_threads",
     "min_support",
@@ -92,6 +93,10 @@ pub struct NodeConfig {
     pub scan_far: Option<f64>,
     pub score_threshold: Option<f32>,
     pub person_radius: Option<f64>,
+    /// LFE-PPN position voting radius (metres; 0: none); `None`:
+    /// `person_radius`, else the model's
+    /// (`frog_infer::DetectorOptions::vote_radius`).
+    pub vote_radius: Option<f64>,
     pub reliable_scan: bool,
     pub intra_threads: usize,
     /// Fewest scan returns within a person's radius of a published
@@ -186,6 +191,11 @@ impl NodeConfig {
                 "person_radius",
                 |v| v > 0.0 && v <= MAX_PERSON_RADIUS,
                 "a radius in metres, above 0 and at most 1000",
+            )?,
+            vote_radius: p.double_in(
+                "vote_radius",
+                |v| (0.0..=MAX_PERSON_RADIUS).contains(&v),
+                "a radius in metres from 0 (no voting) to 1000",
             )?,
             reliable_scan: p.bool("reliable_scan")?.unwrap_or(false),
             intra_threads: p
@@ -584,6 +594,7 @@ pub fn load_detector(config: &NodeConfig) -> Result<LaserScanDetector, NodeError
         intra_threads: config.intra_threads,
         score_threshold: config.score_threshold,
         nms_distance: config.person_radius.map(|r| 2.0 * r),
+        vote_radius: config.vote_radius.or(config.person_radius),
         min_support: config.min_support,
         calibrate: config.calibrate_scores,
         ..DetectorOptions::default()
@@ -1044,6 +1055,19 @@ mod tests {
                 .person_radius,
             Some(1000.0)
         );
+        // vote_radius: metres from 0 (no voting); unset, person_radius's.
+        for bad in [
+            "vote_radius:=-0.1",
+            "vote_radius:=1e308",
+            "vote_radius:=nan",
+        ] {
+            let e = config(&["--ros-args", "-p", bad]).unwrap_err().to_string();
+            assert!(e.contains("vote_radius"), "{bad}: {e}");
+        }
+        let vote = |args: &[&str]| config(args).unwrap().vote_radius;
+        assert_eq!(vote(&["--ros-args", "-p", "vote_radius:=0"]), Some(0.0));
+        assert_eq!(vote(&["--ros-args", "-p", "vote_radius:=0.3"]), Some(0.3));
+        assert_eq!(vote(&[]), None);
         assert!(config(&["--ros-args", "-p", "min_support:=-1"]).is_err());
         assert!(config(&["--ros-args", "-p", "min_support:=2.5"]).is_err());
         assert_eq!(

@@ -188,6 +188,9 @@ pub struct ReplayRequest {
     pub score_threshold: Option<f32>,
     /// Fewest scan returns within a person's radius of a detection.
     pub min_support: usize,
+    /// LFE-PPN position voting radius (metres); `None`: the person radius;
+    /// 0: none (`frog_infer::DetectorOptions::vote_radius`).
+    pub vote_radius: Option<f64>,
     /// Apply the model's stored score calibration, if any.
     pub calibrate: bool,
 }
@@ -252,6 +255,7 @@ pub fn run_replay(
         intra_threads: request.threads,
         score_threshold: request.score_threshold,
         min_support: request.min_support,
+        vote_radius: request.vote_radius,
         calibrate: request.calibrate,
         ..DetectorOptions::default()
     };
