@@ -414,13 +414,10 @@ fn sim_command(args: &SimArgs) -> anyhow::Result<()> {
     if let Some(why) = io::non_utf8_hdf5_output("--out", &args.out) {
         return Err(UsageError(why).into());
     }
-    if let Some(dir) = io::missing_output_folder(&args.out) {
-        return Err(UsageError(format!(
-            "--out {}: the folder {} does not exist",
-            args.out.display(),
-            dir.display()
-        ))
-        .into());
+    // A missing folder, a link loop, a name ending in '/', a stream that
+    // is not there: as every frog-eval output.
+    if let Some(why) = io::output_problem("--out", &args.out) {
+        return Err(UsageError(why).into());
     }
     let started = Instant::now();
     let len = config.scene_length;
@@ -703,6 +700,32 @@ fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
         }
         names.push((name, path));
     }
+    // No output may be an input or another output (a curve file included).
+    let mut inputs: Vec<(&str, &Path)> = vec![("--dataset", dataset_path.as_path())];
+    inputs.extend(names.iter().map(|(_, p)| ("--detections", p.as_path())));
+    let mut outputs: Vec<(&str, PathBuf)> = Vec::new();
+    outputs.extend(args.json.iter().map(|p| ("--json", p.clone())));
+    outputs.extend(args.plot.iter().map(|p| ("--plot", p.clone())));
+    if let Some(dir) = &args.curves {
+        outputs.push(("--curves", dir.clone()));
+        for (name, _) in &names {
+            for (protocol, distances) in [
+                (Protocol::Frog, &options.request.frog),
+                (Protocol::Drow, &options.request.drow),
+            ] {
+                for &d in distances.iter() {
+                    outputs.push((
+                        "--curves",
+                        dir.join(report::curve_file_name(name, protocol, d)),
+                    ));
+                }
+            }
+        }
+    }
+    let outputs: Vec<(&str, &Path)> = outputs.iter().map(|(f, p)| (*f, p.as_path())).collect();
+    if let Some(why) = io::output_clash(&outputs, &inputs) {
+        return Err(UsageError(why).into());
+    }
     // Both cores: the dataset and the detection files are read at once
     // (errors are still reported dataset first, then in argument order).
     let (dataset, files) = rayon::join(
@@ -893,6 +916,13 @@ fn synth_command(args: &SynthArgs) -> anyhow::Result<()> {
         if let Some(why) = io::output_problem(flag, path) {
             return Err(UsageError(why).into());
         }
+    }
+    let outputs = [
+        ("--dataset", args.dataset.as_path()),
+        ("--detections", args.detections.as_path()),
+    ];
+    if let Some(why) = io::output_clash(&outputs, &[]) {
+        return Err(UsageError(why).into());
     }
     let config = synth::SynthConfig {
         scans: args.scans,

@@ -1712,3 +1712,177 @@ fn a_bad_output_fails_before_any_output_is_replaced() {
         assert_eq!(std::fs::read(&old_h5).unwrap(), b"old");
     }
 }
+
+/// No output may be an input or another output, under any name: refused
+/// before any work (exit 2), every file as it was.
+#[test]
+fn an_output_never_replaces_an_input_or_another_output() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let (dataset0, detections0) = sample();
+    let (dataset, detections) = (d.join("d.h5"), d.join("m.npz"));
+    std::fs::copy(&dataset0, &dataset).unwrap();
+    std::fs::copy(&detections0, &detections).unwrap();
+    std::os::unix::fs::symlink("m.npz", d.join("link.npz")).unwrap();
+    let before = |p: &Path| std::fs::read(p).unwrap();
+    let (ds_bytes, det_bytes) = (before(&dataset), before(&detections));
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let evaluate = |extra: &[&str]| {
+        let mut args = vec!["--dataset".to_string(), s(&dataset), "--detections".into()];
+        args.push(format!("m={}", s(&detections)));
+        args.extend(extra.iter().map(|a| a.to_string()));
+        frog_eval(&args.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let curves = d.join("cc");
+    std::fs::create_dir(&curves).unwrap();
+    std::fs::create_dir(d.join("c2")).unwrap();
+    let curve_of_m = curves.join("m.frog.d0.50.csv");
+    std::os::unix::fs::symlink("../m.npz", &curve_of_m).unwrap();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec!["--json".into(), s(&dataset)],
+            "that is the input --dataset",
+        ),
+        (
+            vec!["--json".into(), s(&d.join("link.npz"))],
+            "that is the input --detections",
+        ),
+        (
+            vec!["--json".into(), format!("{}/./m.npz", d.display())],
+            "that is the input --detections",
+        ),
+        (
+            vec![
+                "--json".into(),
+                format!(
+                    "{}/../{}/m.npz",
+                    d.display(),
+                    d.file_name().unwrap().to_str().unwrap()
+                ),
+            ],
+            "that is the input --detections",
+        ),
+        (
+            vec![
+                "--json".into(),
+                s(&d.join("r.svg")),
+                "--plot".into(),
+                s(&d.join("r.svg")),
+            ],
+            "the same file as --json",
+        ),
+        (
+            vec!["--curves".into(), s(&curves)],
+            "that is the input --detections",
+        ),
+        (
+            vec![
+                "--curves".into(),
+                s(&d.join("new")),
+                "--json".into(),
+                s(&d.join("new")),
+            ],
+            "the same file as --json",
+        ),
+        (
+            vec![
+                "--curves".into(),
+                s(&d.join("c2")),
+                "--json".into(),
+                s(&d.join("c2/m.frog.d0.30.csv")),
+            ],
+            "the same file as --json",
+        ),
+    ];
+    for (extra, why) in &cases {
+        let extra: Vec<&str> = extra.iter().map(String::as_str).collect();
+        assert_bad_input(&evaluate(&extra), &[why]);
+        assert_eq!(before(&dataset), ds_bytes, "{extra:?}");
+        assert_eq!(before(&detections), det_bytes, "{extra:?}");
+        assert!(!d.join("r.svg").exists() && !d.join("new").exists());
+        assert_eq!(std::fs::read_dir(d.join("c2")).unwrap().count(), 0);
+    }
+    // /dev/null takes several outputs.
+    let out = frog_eval(&[
+        "synth",
+        "--scans",
+        "5",
+        "--dataset",
+        "/dev/null",
+        "--detections",
+        "/dev/null",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // synth: its two outputs on one file.
+    for other in [s(&d.join("same.h5")), format!("{}/./same.h5", d.display())] {
+        let out = frog_eval(&[
+            "synth",
+            "--scans",
+            "5",
+            "--dataset",
+            &s(&d.join("same.h5")),
+            "--detections",
+            &other,
+        ]);
+        assert_bad_input(&out, &["--detections", "the same file as --dataset"]);
+        assert!(!d.join("same.h5").exists());
+    }
+}
+
+/// Folders and streams that cannot take outputs, refused up front.
+#[test]
+fn outputs_that_cannot_be_written_are_refused_before_any_work() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let json = d.join("old.json");
+    std::fs::write(&json, b"old").unwrap();
+    let (dataset, detections) = sample();
+    let s = json.to_str().unwrap();
+    // --curves through a file however it is spelled, or under /proc.
+    let mut bad_curves: Vec<String> = ["/", "/.", "//", "/./"]
+        .iter()
+        .map(|tail| format!("{s}{tail}"))
+        .collect();
+    bad_curves.extend(["/dev/fd".to_string(), "/proc/self/new".to_string()]);
+    for curves in &bad_curves {
+        let out = frog_eval(&[
+            "--dataset",
+            &dataset,
+            "--detections",
+            &detections,
+            "--json",
+            s,
+            "--curves",
+            curves,
+        ]);
+        assert_bad_input(&out, &["--curves"]);
+        assert_eq!(std::fs::read(&json).unwrap(), b"old", "{curves}");
+    }
+    // sim --out: as every output (a trailing '/', a folder, a stream not there).
+    for (out, why) in [
+        (format!("{}/x.h5/", d.display()), "ends in '/'"),
+        (format!("{}/missing/x.h5", d.display()), "does not exist"),
+        ("/dev/fd/987".to_string(), "nothing is there to write to"),
+    ] {
+        let got = frog_eval(&["sim", "--scans", "5", "--out", &out, "-q"]);
+        assert_bad_input(&got, &["--out", why]);
+    }
+    // synth --detections at a folder reached through /proc.
+    let old = d.join("old.h5");
+    std::fs::write(&old, b"old").unwrap();
+    let out = frog_eval(&[
+        "synth",
+        "--scans",
+        "5",
+        "--dataset",
+        old.to_str().unwrap(),
+        "--detections",
+        "/dev/fd",
+    ]);
+    assert_bad_input(&out, &["--detections /dev/fd", "is a directory"]);
+    assert_eq!(std::fs::read(&old).unwrap(), b"old");
+}

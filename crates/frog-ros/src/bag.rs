@@ -1034,10 +1034,12 @@ impl BagWriter {
         if layout == BagLayout::Bare && out.is_dir() {
             return Err(err("it is a directory".into()));
         }
-        if layout == BagLayout::Bare && given.as_os_str().as_encoded_bytes().ends_with(b"/") {
-            // `new.mcap/` asks for a folder, and a name ending in .mcap is
-            // one file: writing a plain file there would answer a question
-            // nobody asked (every other writer refuses the '/' too).
+        let raw = given.as_os_str().as_encoded_bytes();
+        if layout == BagLayout::Bare && (raw.ends_with(b"/") || raw.ends_with(b"/.")) {
+            // `new.mcap/` (or `new.mcap/.`) asks for a folder, and a name
+            // ending in .mcap is one file: writing a plain file there
+            // would answer a question nobody asked (frog-eval's writers
+            // refuse the '/' too).
             return Err(err(
                 "it ends in '/', which names a folder, but a name ending in .mcap is one bare file: drop the '/' (or name a bag directory without .mcap)".into(),
             ));
@@ -1493,7 +1495,7 @@ mod tests {
         assert_eq!(write(&slashed, 2), dir.join("real/bag"));
         // A bare bag's name with a trailing slash asks for a folder: refused
         // (new, or through a link to a file), nothing written.
-        for name in ["fresh.mcap/", "a.mcap/"] {
+        for name in ["fresh.mcap/", "a.mcap/", "fresh.mcap/."] {
             let slashed = PathBuf::from(format!("{}/{name}", dir.display()));
             let err = BagWriter::check_output(&slashed).unwrap_err().to_string();
             assert!(err.contains("ends in '/'"), "{name}: {err}");

@@ -69,7 +69,8 @@ fn folder_missing(dir: &Path) -> bool {
 /// Why an output cannot be written at `path` (given as `flag`), checked
 /// before any work, so that no output is replaced when a later one of the
 /// same command would fail: a link loop, a directory, a folder that does
-/// not exist. Streams (`/dev/stdout`, FIFOs) pass: they are written in place.
+/// not exist. Streams (`/dev/stdout`, FIFOs) pass, written in place, when
+/// they are there: not a descriptor that is not open, nor a folder.
 pub fn output_problem(flag: &str, path: &Path) -> Option<String> {
     use std::os::unix::ffi::OsStrExt;
     let shown = path.display();
@@ -81,10 +82,22 @@ pub fn output_problem(flag: &str, path: &Path) -> Option<String> {
     }
     match output_target(path) {
         Err(e) => Some(format!("{flag} {shown}: {e}")),
-        // `/dev/fd/9` with descriptor 9 not open: nothing is there to write to.
-        Ok(OutputTarget::Special) => std::fs::metadata(path)
-            .is_err_and(|e| e.kind() == std::io::ErrorKind::NotFound)
-            .then(|| format!("{flag} {shown}: nothing is there to write to (a file descriptor that is not open?)")),
+        // `/dev/fd/9` with descriptor 9 not open: nothing is there to
+        // write to; `/dev/fd` itself is a folder.
+        Ok(OutputTarget::Special) => match std::fs::metadata(path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                let fd_folder = folder_of(path)
+                    .canonicalize()
+                    .is_ok_and(|d| d.file_name().is_some_and(|n| n == "fd"));
+                Some(if fd_folder {
+                    format!("{flag} {shown}: nothing is there to write to (a file descriptor that is not open?)")
+                } else {
+                    format!("{flag} {shown}: nothing is there to write to (under /proc an output must exist already: a stream, not a new file)")
+                })
+            }
+            Ok(meta) if meta.is_dir() => Some(format!("{flag} {shown}: is a directory")),
+            _ => None,
+        },
         Ok(OutputTarget::Regular(target)) => missing_output_folder(&target).map(|dir| {
             format!(
                 "{flag} {shown}: the folder {} does not exist",
@@ -101,6 +114,14 @@ pub fn output_problem(flag: &str, path: &Path) -> Option<String> {
 /// after the other outputs were written.
 pub fn folder_output_problem(flag: &str, dir: &Path) -> Option<String> {
     let shown = dir.display();
+    // `file/` and `file/.` name `file` (the system then refuses them as
+    // "not a directory", which the checks below would not see).
+    let dir = &dir.components().collect::<PathBuf>();
+    if in_proc(dir) || dir.canonicalize().is_ok_and(|c| c.starts_with("/proc")) {
+        return Some(format!(
+            "{flag} {shown}: a folder under /proc (file descriptors, processes), where no outputs can be made"
+        ));
+    }
     if std::fs::symlink_metadata(dir).is_ok() {
         return (!dir.is_dir()).then(|| {
             format!("{flag} {shown}: exists and is not a folder (or a link to one); the outputs are files written inside a folder")
@@ -140,6 +161,36 @@ pub fn same_file(a: &Path, b: &Path) -> bool {
     }
     // Not written yet: where each will be written.
     matches!((written_at(a), written_at(b)), (Some(x), Some(y)) if x == y)
+}
+
+/// Why these outputs cannot be written together, if they cannot: one of
+/// them is one of the `inputs` (an output replacing what the command
+/// reads, under any name: a link, `./x`, `/dev/fd/N` open on it), or two
+/// of them are one file (the second would replace the first). Pairs are
+/// `(flag, path)`; checked before any work. A character device (`/dev/null`,
+/// a terminal) may take several outputs.
+pub fn output_clash(outputs: &[(&str, &Path)], inputs: &[(&str, &Path)]) -> Option<String> {
+    use std::os::unix::fs::FileTypeExt;
+    let device = |p: &Path| std::fs::metadata(p).is_ok_and(|m| m.file_type().is_char_device());
+    for (k, &(flag, out)) in outputs.iter().enumerate() {
+        let shown = out.display();
+        if let Some((input_flag, input)) = inputs.iter().find(|(_, i)| same_file(out, i)) {
+            return Some(format!(
+                "{flag} {shown}: that is the input {input_flag} {}; write the output elsewhere",
+                input.display()
+            ));
+        }
+        if device(out) {
+            continue;
+        }
+        if let Some((other_flag, other)) = outputs[..k].iter().find(|(_, o)| same_file(out, o)) {
+            return Some(format!(
+                "{flag} {shown}: the same file as {other_flag} {}; give each output its own name",
+                other.display()
+            ));
+        }
+    }
+    None
 }
 
 /// Where a file written at `path` lands: links followed (writers write
