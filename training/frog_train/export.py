@@ -358,7 +358,7 @@ def _derive(proto, model, names: tuple[str, ...], originals: list[str], planar: 
     init = {t.name: t for t in proto.graph.initializer}
     absent = [n for n in names if FUSED_PREFIX + n not in init]
     if absent:
-        raise BadInput(
+        raise SystemExit(
             f"the exported graph holds no {', '.join(FUSED_PREFIX + n for n in absent)}: an exporter this code does not "
             "know; nothing written"
         )
@@ -472,7 +472,7 @@ def _check_written(path: Path, model, meta: dict[str, str], width: int, fused: b
     derived = {FUSED_PREFIX + n for n in _fused_names(model)} if fused else set()
     loose = _computed_convolution_weights(proto.graph, derived)
     if missing or loose:
-        raise BadInput(
+        raise SystemExit(
             f"{path}: the exported graph lost weight names (missing {missing[:4]}, convolutions reading no "
             f"initializer {loose[:4]}): an exporter this code does not know; nothing written"
         )
@@ -583,6 +583,11 @@ def _restore_weight_names(proto, model) -> None:
 def export(checkpoint: str | Path, out: str | Path, threshold: float | None = None, int8: str | None = None) -> dict:
     """Writes ``checkpoint`` (a ``.pt`` of ``fit``, or an exported fp32
     ``.onnx``) to ``out``; returns the metadata written."""
+    for flag, o in (("--out", out), ("--int8", int8)):
+        # `m.onnx/` names a folder; pathlib would drop the '/' and write
+        # the file (the Rust writers refuse it too).
+        if o and str(o).endswith(("/", "/.")) and not Path(o).is_dir():
+            raise BadInput(f"{flag} {o}: ends in '/', a folder's name; give the file's name")
     out = Path(out)
     source = Path(checkpoint)
     for o in (source, out, int8):
@@ -750,7 +755,7 @@ def _quantize_to(fp32: Path, out: Path, tmp: Path, Reader, geometry, config: Fit
     if loose := _computed_convolution_weights(proto.graph):
         # The quantiser would calibrate such weights as activations (one
         # scale each), silently: LFE-PPN's fused head is written that way.
-        raise BadInput(
+        raise SystemExit(
             f"{fp32}: convolutions whose weights are computed in the graph ({', '.join(loose[:4])}): quantise an "
             "unfused export (frog_train export --int8 does)"
         )

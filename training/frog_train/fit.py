@@ -33,6 +33,7 @@ import frog_py
 
 from . import data as frog_data
 from .errors import BadInput
+from .paths import leads_through_proc
 from .geometry import geometry_from_text, geometry_record
 from .losses import ppn_loss, segmentation_loss
 from .model import POINTS_PER_SECTOR, TRAINING_ONLY, LfePeaks, LfePpn, parameter_count
@@ -192,6 +193,9 @@ def pick_device(name: str) -> torch.device:
     device = torch.device(name)
     if device.type == "cuda" and device.index is None:
         device = torch.device("cuda", local)
+    if device.type == "cuda" and not device.index < torch.cuda.device_count():
+        raise BadInput(f"--device {name}: this machine has {torch.cuda.device_count()} CUDA device(s) "
+                       "PyTorch can use; --device cpu (or auto) trains on the CPU")
     return device
 
 
@@ -733,6 +737,33 @@ class WeightAverage:
         self.steps += 1
 
 
+def _check_numbers(config: FitConfig) -> None:
+    """Refuses numbers no run can use, before anything is drawn or built
+    (torch would fail later with a traceback, or train on NaN)."""
+    finite = math.isfinite
+    checks = [
+        ("--lr", config.lr, config.lr > 0 and finite(config.lr), "a learning rate > 0"),
+        ("--weight-decay", config.weight_decay, config.weight_decay >= 0 and finite(config.weight_decay), "a finite decay >= 0"),
+        ("--lr-decay", config.lr_decay, 0 < config.lr_decay <= 1, "a factor per epoch in (0, 1] (1: constant)"),
+        ("--regression-weight", config.regression_weight,
+         config.regression_weight >= 0 and finite(config.regression_weight), "a finite weight >= 0"),
+        ("--positive-overlap", config.positive_overlap, 0 < config.positive_overlap <= 1, "an overlap in (0, 1]"),
+        ("--epochs", config.epochs, config.epochs >= 1, "at least 1"),
+        ("--epoch-scans", config.epoch_scans, config.epoch_scans >= 1, "at least 1 scan"),
+        ("--val-scans", config.val_scans, config.val_scans >= 1, "at least 1 scan"),
+        ("--batch-size", config.batch_size, config.batch_size >= 1, "at least 1 scan"),
+        ("--scene-length", config.scene_length, config.scene_length >= 1, "at least 1 scan"),
+        ("--patience", config.patience, config.patience >= 1, "at least 1 epoch"),
+        ("--threads", config.threads, config.threads >= 0, "0 (PyTorch's default) or more"),
+        ("--max-batches", config.max_batches, config.max_batches >= 0, "0 (no limit) or more"),
+        ("--channels", " ".join(map(str, config.channels)),
+         len(config.channels) == 3 and all(c >= 1 for c in config.channels), "three widths >= 1"),
+    ]
+    for flag, value, ok, expected in checks:
+        if not ok:
+            raise BadInput(f"{flag} {value}: expected {expected}")
+
+
 def _unusable_run_folder(out: Path) -> str | None:
     """Why ``out`` cannot be (or become) a run folder, checked before any
     data is drawn: it is created only once the run is accepted."""
@@ -743,6 +774,8 @@ def _unusable_run_folder(out: Path) -> str | None:
 
 
 def _run_folder_problem(out: Path) -> str | None:
+    if leads_through_proc(out):
+        return "a path through /proc (processes, file descriptors), where no run folder can be made"
     if out.is_symlink() and not out.exists():
         return "a link to nothing; expected the run's folder"
     if out.exists():
@@ -801,9 +834,17 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         raise BadInput(f"--range-dropout {config.range_dropout}: expected a share of each scan's returns in [0, 1] (0: none)")
     if not config.objectness_range_reference >= 0:
         raise BadInput(f"--objectness-range-reference {config.objectness_range_reference}: expected metres >= 0 (0: unweighted)")
+    _check_numbers(config)
+    try:
+        geometry = geometry_from_text(config.geometry)
+    except ValueError as e:
+        raise BadInput(str(e)) from None
     world = int(os.environ.get("WORLD_SIZE", 1))
     rank = int(os.environ.get("RANK", 0))
-    device = pick_device(config.device)
+    try:
+        device = pick_device(config.device)
+    except (RuntimeError, ValueError) as e:
+        raise BadInput(f"--device {config.device}: {str(e).splitlines()[0]}") from None
     if world > 1 and not dist.is_initialized():
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
     if device.type == "cuda":
@@ -815,7 +856,10 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
     out = Path(config.out)
     if reason := _unusable_run_folder(out):
         raise BadInput(f"--out {out}: {reason}")
-    geometry = geometry_from_text(config.geometry)
+    if not resume and any((out / name).exists() for name in ("last.pt", "best.pt")):
+        # A new run would replace that run's checkpoints (and an --init
+        # taken from them) before its first epoch ends.
+        raise BadInput(f"--out {out}: holds a run already (last.pt, best.pt); --resume continues it, or give a new --out")
     if config.model == "lfe-ppn" and geometry.num_beams % POINTS_PER_SECTOR:
         # The grid's sectors are 6 beams (SPEC 6); the exported model and
         # the detector refuse other widths, so refuse before any training.
@@ -849,7 +893,10 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         # Only now: a run refused above (bad --init, files, geometry)
         # leaves no empty folder behind (a resumed run's folder holds
         # last.pt, checked below).
-        out.mkdir(parents=True, exist_ok=True)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as e:  # /sys, a read-only mount: known only on trying
+            raise BadInput(f"--out {out}: cannot create it: {e.strerror or e}") from None
     model = model.to(device)
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     scheduler = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=config.lr_decay)
@@ -859,7 +906,12 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
     if resume:
         if not last.exists():
             raise BadInput(f"--resume: no checkpoint at {last}")
-        saved = torch.load(last, map_location=device, weights_only=True)
+        try:
+            saved = torch.load(last, map_location=device, weights_only=True)
+            saved["config"], saved["model"]  # noqa: B018 (a checkpoint has both)
+        except Exception as e:  # noqa: BLE001 (torch.load raises many kinds)
+            raise BadInput(f"--resume: {last}: not a frog_train checkpoint ({type(e).__name__}); "
+                           "start a new --out, or restore the file") from None
         # What decides the data order and the network must not change
         # under a resumed run (the batches skipped would be the wrong ones).
         fixed = ["model", "data", "geometry", "seed", "epoch_scans", "batch_size", "scene_length", "channels", "val_data",

@@ -17,6 +17,7 @@ pytest.importorskip("onnx")
 
 import frog_py  # noqa: E402
 from frog_train.export import export  # noqa: E402
+from frog_train.errors import BadInput  # noqa: E402
 from frog_train.fit import FitConfig, fit  # noqa: E402
 
 
@@ -1346,3 +1347,53 @@ def test_refusals_exit_2(tmp_path, capsys):
     assert main(["export", str(tmp_path / "missing.pt"), "--out", str(tmp_path / "m.onnx")]) == 2
     assert "missing.pt: no such file" in capsys.readouterr().err
     assert not (tmp_path / "run").exists() and not (tmp_path / "m.onnx").exists()
+
+
+def test_numbers_no_run_can_use_are_refused_before_anything_is_drawn(tmp_path):
+    small = dict(epochs=1, epoch_scans=16, val_scans=8, batch_size=16, threads=1, channels=(8, 16, 16), max_batches=1)
+    for field, bad, flag in [
+        ("lr", float("nan"), "--lr"), ("lr", -1.0, "--lr"), ("weight_decay", -0.1, "--weight-decay"),
+        ("lr_decay", 0.0, "--lr-decay"), ("regression_weight", float("nan"), "--regression-weight"),
+        ("positive_overlap", 2.0, "--positive-overlap"), ("epochs", 0, "--epochs"), ("epoch_scans", 0, "--epoch-scans"),
+        ("val_scans", 0, "--val-scans"), ("batch_size", 0, "--batch-size"), ("scene_length", 0, "--scene-length"),
+        ("patience", -1, "--patience"), ("threads", -3, "--threads"), ("max_batches", -1, "--max-batches"),
+        ("channels", (0, 16, 16), "--channels"), ("channels", (-8, 16, 16), "--channels"),
+        ("geometry", "bogus", "--geometry"), ("device", "bogus", "--device"),
+    ]:
+        with pytest.raises(BadInput, match=flag):
+            fit(FitConfig(out=str(tmp_path / "bad"), **{**small, field: bad}))
+    if not torch.cuda.is_available():
+        with pytest.raises(BadInput, match="--device cuda: this machine has 0 CUDA"):
+            fit(FitConfig(out=str(tmp_path / "bad"), device="cuda", **small))
+    for out in ("/proc/self/xrun", "/proc/xrun"):
+        with pytest.raises(BadInput, match="/proc"):
+            fit(FitConfig(out=out, **small))
+    assert not (tmp_path / "bad").exists()
+
+
+def test_a_run_folder_is_never_replaced_nor_an_unreadable_one_resumed(tmp_path):
+    small = dict(epochs=1, epoch_scans=16, val_scans=8, batch_size=16, threads=1, channels=(8, 16, 16), max_batches=1)
+    run = tmp_path / "run"
+    fit(FitConfig(out=str(run), **small))
+    kept = {n: (run / n).read_bytes() for n in ("best.pt", "last.pt")}
+    # A new run there, or one started from its own best.pt, would replace it.
+    for extra in ({}, {"init": str(run / "best.pt")}):
+        with pytest.raises(BadInput, match="holds a run already"):
+            fit(FitConfig(out=str(run), **small, **extra))
+    assert {n: (run / n).read_bytes() for n in kept} == kept
+    (run / "last.pt").write_bytes(b"notpt")
+    with pytest.raises(BadInput, match="--resume: .*last.pt: not a frog_train checkpoint"):
+        fit(FitConfig(out=str(run), **small), resume=True)
+
+
+def test_export_refuses_an_output_named_as_a_folder(tmp_path):
+    run = tmp_path / "run"
+    fit(FitConfig(out=str(run), epochs=1, epoch_scans=16, val_scans=8, batch_size=16, threads=1,
+                  channels=(8, 16, 16), max_batches=1))
+    (tmp_path / "keep.onnx").write_bytes(b"old")
+    for flag, out, int8 in (("--out", f"{tmp_path}/keep.onnx/", None), ("--out", f"{tmp_path}/new.onnx/.", None),
+                            ("--int8", f"{tmp_path}/m.onnx", f"{tmp_path}/i.onnx/")):
+        with pytest.raises(BadInput, match=f"{flag} .*ends in '/'"):
+            export(run / "best.pt", out, int8=int8)
+    assert (tmp_path / "keep.onnx").read_bytes() == b"old"
+    assert not (tmp_path / "new.onnx").exists() and not (tmp_path / "m.onnx").exists()
