@@ -48,8 +48,10 @@ pub enum DetectCommandError {
     Geometry { dataset: PathBuf, reason: String },
     #[error("--score-threshold {0}: expected a probability in [0, 1]")]
     Threshold(f32),
-    #[error("--out {out}: the folder {dir} does not exist")]
-    OutputFolder { out: PathBuf, dir: PathBuf },
+    /// `--out` cannot be written (frog-eval's check of every output: a
+    /// missing folder, a name ending in '/', a link loop, a stream not there).
+    #[error("{0}")]
+    Output(String),
     #[error("--out {out}: that is the input {input}; write somewhere else")]
     OutIsInput { out: PathBuf, input: PathBuf },
     #[error("{dataset}: its sensor {recorded} is not the one model {model} was trained for ({expected}); resample the scans or use a model for this sensor")]
@@ -86,11 +88,8 @@ pub fn run_detect(
         return Err(DetectCommandError::Threshold(request.score_threshold));
     }
     // The output must be writable before the whole dataset is run.
-    if let Some(dir) = frog_eval::io::missing_output_folder(&request.out) {
-        return Err(DetectCommandError::OutputFolder {
-            out: request.out.clone(),
-            dir,
-        });
+    if let Some(why) = frog_eval::io::output_problem("--out", &request.out) {
+        return Err(DetectCommandError::Output(why));
     }
     // Never over an input: a model or dataset replaced by detections.
     let inputs = std::iter::once(&request.dataset).chain(request.model.as_ref());

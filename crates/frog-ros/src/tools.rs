@@ -243,12 +243,8 @@ pub fn run_replay(
         BagWriter::check_output(out)?;
     }
     if let Some(npz) = &request.npz {
-        if let Some(dir) = frog_eval::io::missing_output_folder(npz) {
-            return Err(ToolError::Usage(format!(
-                "--npz {}: the folder {} does not exist",
-                npz.display(),
-                dir.display()
-            )));
+        if let Some(why) = frog_eval::io::output_problem("--npz", npz) {
+            return Err(ToolError::Usage(why));
         }
     }
     let options = DetectorOptions {
@@ -373,12 +369,8 @@ pub fn run_bag2h5(
     if let Some(why) = frog_eval::io::non_utf8_hdf5_output("--out", out) {
         return Err(ToolError::Usage(why));
     }
-    if let Some(dir) = frog_eval::io::missing_output_folder(out) {
-        return Err(ToolError::Usage(format!(
-            "--out {}: the folder {} does not exist",
-            out.display(),
-            dir.display()
-        )));
+    if let Some(why) = frog_eval::io::output_problem("--out", out) {
+        return Err(ToolError::Usage(why));
     }
     refuse_overwriting_input("--out", out, bag)?;
     let mut scans: Vec<f32> = Vec::new();

@@ -1027,3 +1027,44 @@ fn output_names_that_are_not_utf8_are_usage_errors() {
         "temporary files left: {names:?}"
     );
 }
+
+/// detect --out, replay --npz and bag2h5 --out are checked as frog-eval
+/// checks every output, before any scan is run: a name ending in '/', a
+/// stream that is not there, a folder through /proc, a link loop.
+#[test]
+fn outputs_that_cannot_be_written_are_refused_before_any_scan() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (data, bag) = dataset_and_bag(d, 6);
+    std::os::unix::fs::symlink("loop-b.npz", d.join("loop-a.npz")).unwrap();
+    std::os::unix::fs::symlink("loop-a.npz", d.join("loop-b.npz")).unwrap();
+    let bag = bag.to_str().unwrap();
+    let ppn = model("tiny-ppn.onnx");
+    let bad = [
+        (format!("{}/x.npz/", d.display()), "ends in '/'"),
+        ("/dev/fd/987".to_string(), "nothing is there to write to"),
+        ("/dev/fd".to_string(), "is a directory"),
+        (format!("{}/loop-a.npz", d.display()), "link"),
+    ];
+    for (out, why) in &bad {
+        let detect = frog_ros(
+            &[
+                "detect",
+                "--dataset",
+                &data,
+                "--model",
+                &ppn,
+                "--out",
+                out,
+                "-q",
+            ],
+            &[],
+        );
+        assert_usage_error(&detect, &["--out", why]);
+        let replay = frog_ros(&["replay", bag, "--model", &ppn, "--npz", out, "-q"], &[]);
+        assert_usage_error(&replay, &["--npz", why]);
+        let bag2h5 = frog_ros(&["bag2h5", bag, "--out", out, "-q"], &[]);
+        assert_usage_error(&bag2h5, &["--out", why]);
+    }
+    assert!(!d.join("x.npz").exists());
+}
