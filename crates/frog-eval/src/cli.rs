@@ -932,8 +932,8 @@ fn synth_command(args: &SynthArgs) -> anyhow::Result<()> {
         ..synth::SynthConfig::frog_test_split()
     };
     let set = synth::generate(&config);
-    // The error names the file.
-    synth::write_dataset(&args.dataset, &set).map_err(anyhow::Error::msg)?;
+    synth::write_dataset(&args.dataset, &set)
+        .with_context(|| format!("{}: cannot write the dataset", args.dataset.display()))?;
     synth::write_detections_npz(&args.detections, &set.detections)
         .with_context(|| format!("{}: cannot write detections", args.detections.display()))?;
     // Status on stderr (either output may be /dev/stdout).
@@ -976,7 +976,8 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     };
     let set = synth::generate(&config);
     let (dataset_path, detections_path) = (dir.join("bench.h5"), dir.join("bench.npz"));
-    synth::write_dataset(&dataset_path, &set).map_err(anyhow::Error::msg)?;
+    synth::write_dataset(&dataset_path, &set)
+        .with_context(|| format!("{}: cannot write the dataset", dataset_path.display()))?;
     synth::write_detections_npz(&detections_path, &set.detections)?;
     println!(
         "generated {} scans, {:.2} people/scan, {:.1} detections/scan in {}",

@@ -352,9 +352,8 @@ pub fn write_dataset_streamed(
     settings: Option<&str>,
     blocks: impl IntoIterator<Item = DatasetBlock>,
 ) -> std::io::Result<()> {
-    let hdf5_error = |e: hdf5::Error| {
-        std::io::Error::other(format!("{}: cannot write HDF5: {e}", path.display()))
-    };
+    // The caller names the file (once).
+    let hdf5_error = |e: hdf5::Error| std::io::Error::other(format!("HDF5: {e}"));
     let (n, w) = (num_scans, num_beams);
     super::write_atomically_with(path, |tmp| -> std::io::Result<()> {
         let file = hdf5::File::create(tmp).map_err(hdf5_error)?;
@@ -382,7 +381,7 @@ pub fn write_dataset_streamed(
                 {
                     return Err(std::io::Error::new(
                         std::io::ErrorKind::InvalidData,
-                        format!("{}: inconsistent block of {k} scans", path.display()),
+                        format!("an inconsistent block of {k} scans"),
                     ));
                 }
                 let mut offset = rest.circles.len() / 6;
@@ -410,7 +409,7 @@ pub fn write_dataset_streamed(
             if written != n && w > 0 {
                 return Err(std::io::Error::new(
                     std::io::ErrorKind::InvalidData,
-                    format!("{}: {written} scans given for {n}", path.display()),
+                    format!("{written} scans given for {n}"),
                 ));
             }
             write_annotations(&file, &rest, settings).map_err(hdf5_error)
@@ -421,7 +420,8 @@ pub fn write_dataset_streamed(
     })
 }
 
-/// Writes a FROG-format dataset (SPEC section 2) atomically: `scans`
+/// Writes a FROG-format dataset (SPEC section 2) atomically (errors do
+/// not name `path`: the caller does, once): `scans`
 /// chunked by scan rows with shuffle + gzip as FROG's files are, `circles`
 /// gzip-compressed, the per-scan arrays plain, and `settings` (a JSON
 /// record of how the data were made) as the root attribute `settings`.
@@ -430,9 +430,8 @@ pub fn write_dataset(
     arrays: &DatasetArrays,
     settings: Option<&str>,
 ) -> std::io::Result<()> {
-    let hdf5_error = |e: hdf5::Error| {
-        std::io::Error::other(format!("{}: cannot write HDF5: {e}", path.display()))
-    };
+    // The caller names the file (once).
+    let hdf5_error = |e: hdf5::Error| std::io::Error::other(format!("HDF5: {e}"));
     super::write_atomically_with(path, |tmp| -> std::io::Result<()> {
         let file = hdf5::File::create(tmp).map_err(hdf5_error)?;
         let n = arrays.circle_idx.len();
