@@ -15,7 +15,8 @@ MODELS = Path(__file__).resolve().parents[3] / "models"
 SHIPPED = {"lfe-ppn.onnx": "lfe-ppn", "lfe-ppn-int8.onnx": "lfe-ppn", "lfe-peaks.onnx": "lfe-peaks"}
 # Held-out scenes: a seed no training, validation or test split used.
 SCENES = frog_py.simulate(400, seed=31337, scene_length=20)
-# Measured by this test's own call (21 Dec): 0.688, 0.655, 0.698.
+# Measured by this test's own call (21 Dec, second session, with position
+# voting): 0.705, 0.674, 0.698 (without it, vote_radius=0: 0.688, 0.655).
 FLOOR = {"lfe-ppn.onnx": 0.55, "lfe-ppn-int8.onnx": 0.52, "lfe-peaks.onnx": 0.55}
 
 
