@@ -107,6 +107,11 @@ class FitConfig:
     Kept by ``--resume`` (the run's own), as ``range_dropout`` is."""
     range_dropout: float = 0.02
     channels: tuple[int, int, int] = (32, 64, 128)
+    val_vote_radius: float = -1.0
+    """LFE-PPN validation: position voting as the detector does it
+    (``frog_py.Detector``'s ``vote_radius``, metres; negative: the person
+    radius, the detector's default). A run resumed from before the option
+    keeps 0, no voting, so that its epochs compare with each other."""
     device: str = "auto"
     threads: int = 0
     max_batches: int = 0
@@ -264,12 +269,15 @@ MIN_SUPPORT = frog_py.DEFAULT_MIN_SUPPORT
 ``min_support``): validation scores what the shipped detector keeps."""
 
 
-def detections(kind: str, outputs: np.ndarray, scans: np.ndarray, geometry, grid):
+def detections(kind: str, outputs: np.ndarray, scans: np.ndarray, geometry, grid, vote_radius: float = -1.0):
     """Scored detections ``(rows, idx, num)`` from network outputs that are
     already probabilities (the exported graph's outputs), as the detector
-    keeps them: decoded (or LFE-Peaks), then with support."""
+    keeps them: decoded with position voting (``vote_radius``; negative:
+    the person radius, the detector's default) or LFE-Peaks, then with
+    support."""
     if kind == "lfe-ppn":
-        rows, idx, num = grid.decode(outputs, threshold=0.01)
+        radius = float(geometry.person_radius) if vote_radius < 0 else vote_radius
+        rows, idx, num = grid.decode(outputs, threshold=0.01, vote_radius=radius)
     else:
         rows, idx, num = frog_py.peaks(scans, outputs, geometry, score="mean")
     return supported(scans, rows, idx, num, geometry)
@@ -306,7 +314,7 @@ def validate(model, config: FitConfig, geometry, grid, scans, circles, device) -
         with torch.no_grad():
             for batch in frog_data.batches(scans, circles, 256, None):
                 out = net(_network_input(batch.scans, geometry, device)).cpu().numpy()
-                det, det_idx, det_num = detections(config.model, out, batch.scans, geometry, grid)
+                det, det_idx, det_num = detections(config.model, out, batch.scans, geometry, grid, config.val_vote_radius)
                 rows, idx, num = batch.flat_circles()
                 evaluator.add(np.ascontiguousarray(rows[:, :2]), idx, num, det, det_idx, det_num)
     finally:
@@ -756,6 +764,8 @@ def _check_numbers(config: FitConfig) -> None:
         ("--patience", config.patience, config.patience >= 1, "at least 1 epoch"),
         ("--threads", config.threads, config.threads >= 0, "0 (PyTorch's default) or more"),
         ("--max-batches", config.max_batches, config.max_batches >= 0, "0 (no limit) or more"),
+        ("val_vote_radius", config.val_vote_radius, finite(config.val_vote_radius),
+         "a finite radius in metres (negative: the person radius; 0: no voting)"),
         ("--channels", " ".join(map(str, config.channels)),
          len(config.channels) == 3 and all(c >= 1 for c in config.channels), "three widths >= 1"),
     ]
@@ -944,6 +954,12 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         if gamma != config.objectness_focal_gamma and lead:
             print(f"--resume: objectness_focal_gamma {gamma:g} as the run in {last} had it", flush=True)
         config.objectness_focal_gamma = gamma
+        # Its validation's decoding (runs from before voting: none), so
+        # that the epochs' mAPs, and the best one, compare.
+        voting = float(before.get("val_vote_radius", 0.0))
+        if voting != config.val_vote_radius and lead:
+            print(f"--resume: val_vote_radius {voting:g} as the run in {last} had it", flush=True)
+        config.val_vote_radius = voting
         # The run's dropouts too (the network's layers were built from this
         # command line's: set to the run's before any step).
         for key, default in (("dropout", 0.1), ("range_dropout", 0.02)):

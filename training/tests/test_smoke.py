@@ -470,6 +470,16 @@ def test_init_from_an_exported_model_rebuilds_its_network(tmp_path):
     r = frog_py.evaluate(val["circles"], val["circle_idx"], val["circle_num"], *det.detect(val["scans"]))
     assert r["ground_truth"] > 0 and np.isfinite(r["mean"]["ap"])
     assert abs(tuned["history"][0]["map"] - r["mean"]["ap"]) < 1e-3
+    # ... position voting included (the detector's default); without it
+    # (val_vote_radius 0, the runs from before it) as the detector without.
+    plain = fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "plain"), "init": str(onnx_path), "lr": 1e-9,
+                             "val_vote_radius": 0.0}))
+    det0 = frog_py.Detector(onnx_path, score_threshold=0.01, vote_radius=0.0)
+    r0 = frog_py.evaluate(val["circles"], val["circle_idx"], val["circle_num"], *det0.detect(val["scans"]))
+    assert abs(plain["history"][0]["map"] - r0["mean"]["ap"]) < 1e-3
+    assert r0["mean"]["ap"] != r["mean"]["ap"], "voting changes something here"
+    with pytest.raises(BadInput, match="val_vote_radius"):
+        fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "nan"), "val_vote_radius": float("nan")}))
     with pytest.raises(SystemExit, match="expected metres >= 0"):
         fit(FitConfig(**{**config.__dict__, "out": str(tmp_path / "nan"), "objectness_range_reference": float("nan")}))
     # A refused --init leaves no empty run folder; a file as --out is refused.
