@@ -469,7 +469,7 @@ class Detector:
         """Fewest scan returns within a person's radius of a kept detection."""
     @property
     def vote_radius(self) -> float:
-        """LFE-PPN's position voting radius in metres (0: none)."""
+        """LFE-PPN's position voting radius in metres (0: none; always 0 for LFE-Peaks)."""
     @property
     def calibrated(self) -> bool:
         """Whether the scores reported are calibrated (``calibrate`` and a

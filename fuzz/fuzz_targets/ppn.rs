@@ -33,7 +33,10 @@ fuzz_target!(|data: &[u8]| {
                 assert_eq!(v.score.to_bits(), d.score.to_bits());
                 assert!(v.x.is_finite() && v.y.is_finite());
                 let moved = ((v.x as f64 - d.x as f64).powi(2) + (v.y as f64 - d.y as f64).powi(2)).sqrt();
-                assert!(moved < r + 1e-5 * (1.0 + (d.x as f64).hypot(d.y as f64)), "{d:?} -> {v:?}");
+                // A mean of points within r, rounded to f32: half an ulp of
+                // the result's size, which is at most |d| + r.
+                let size = (d.x as f64).hypot(d.y as f64) + r;
+                assert!(moved <= r + size * 2f64.powi(-22), "{d:?} -> {v:?}");
             }
         }
         let (mut fast, mut literal) = (dets.clone(), dets.clone());

@@ -64,7 +64,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sets", default=",".join(SETS), help=f"comma-separated, of {', '.join(SETS)} (default: all)")
     p.add_argument("--no-calibration", action="store_true", help="score the networks' own outputs (calibrate=False)")
     p.add_argument("--share", type=float, default=1.0, help="draw this share of each set's scans (a quick look: 0.1)")
+    p.add_argument("--vote-radius", type=float, default=None,
+                   help="LFE-PPN position voting radius in metres (default: the detector's, the person radius; "
+                        "0: SPEC 6's positions)")
     args = p.parse_args(argv)
+    if args.vote_radius is not None and not (args.vote_radius >= 0 and math.isfinite(args.vote_radius)):
+        p.error(f"--vote-radius {args.vote_radius}: expected a finite radius >= 0 in metres (0: no voting)")
     names = [s for s in args.sets.split(",") if s]
     unknown = [s for s in names if s not in SETS]
     if unknown or not names:
@@ -78,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
         for m in args.models:
             if m != "legs" and m not in detectors:
                 kwargs = {"calibrate": False} if args.no_calibration else {}
-                detectors[m] = frog_py.Detector(m, score_threshold=0.01, **kwargs)
+                detectors[m] = frog_py.Detector(m, score_threshold=0.01, vote_radius=args.vote_radius, **kwargs)
     except (ValueError, OSError, RuntimeError) as e:
         p.error(str(e))
     frog = frog_py.ScanGeometry(720)

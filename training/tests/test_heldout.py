@@ -107,3 +107,21 @@ def test_a_cell_is_one_line_and_its_escapes_cannot_be_forged():
     assert heldout._cell("a\\|b") == "a\\\\\\|b"
     assert heldout._cell("a\\nb") == "a\\\\nb"
     assert heldout._cell("plain/é.onnx") == "plain/é.onnx"
+
+
+def test_vote_radius_reaches_the_detector_and_is_checked(capsys):
+    model = str(MODELS / "lfe-ppn.onnx")
+    cells = {}
+    for vote in ("0", "0.4"):
+        assert heldout.main(["--sets", "test", "--share", "0.02", "--vote-radius", vote, model]) == 0
+        cells[vote] = float(capsys.readouterr().out.strip().splitlines()[-1].split("|")[2])
+    data = heldout.SETS["test"](0.02)
+    for vote, got in cells.items():
+        det = frog_py.Detector(model, score_threshold=0.01, vote_radius=float(vote))
+        assert abs(got - heldout.score(det.detect(data["scans"]), data)) < 1e-4
+    assert cells["0"] != cells["0.4"]
+    for bad in ("-1", "nan", "inf"):
+        with pytest.raises(SystemExit) as e:
+            heldout.main(["--sets", "test", "--vote-radius", bad, model])
+        assert e.value.code == 2
+        assert "--vote-radius" in capsys.readouterr().err

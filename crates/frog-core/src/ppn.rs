@@ -519,9 +519,10 @@ impl AnchorGrid {
             return Err(PpnError::VoteRadius(vote_radius));
         }
         let voting = vote_radius > 0.0;
-        // Voters below the threshold are decoded only when voting.
+        // Voters below the threshold are decoded only when voting; never
+        // below 0 (a negative weight would throw a mean anywhere).
         let floor = if voting {
-            threshold.min(VOTE_FLOOR)
+            threshold.min(VOTE_FLOOR).max(0.0)
         } else {
             threshold
         };
@@ -532,8 +533,8 @@ impl AnchorGrid {
         let mut voters: Vec<Detection> = Vec::new();
         for (i, cell) in grid.chunks_exact(CHANNELS).enumerate() {
             let score = cell[0];
-            // `!(score >= floor)` also drops NaN scores.
-            if !(score >= floor) {
+            // `!(score >= ...)` also drops NaN scores.
+            if !(score >= floor.min(threshold)) {
                 continue;
             }
             let (s, a) = (i / self.anchors, i % self.anchors);
@@ -552,7 +553,7 @@ impl AnchorGrid {
             let (x, y) = ((dist * cos) as f32, (dist * sin) as f32);
             if x.is_finite() && y.is_finite() {
                 let detection = Detection { score, x, y };
-                if voting {
+                if voting && score >= floor {
                     voters.push(detection);
                 }
                 if score >= threshold {
@@ -583,6 +584,13 @@ impl AnchorGrid {
     ) -> Result<PerScan<Detection>, PpnError> {
         let scans = grids.len() / self.grid_len();
         self.check_batch_len(grids.len(), scans)?;
+        // Checked here too: an empty batch would not reach decode_voting's.
+        if !(nms_distance >= 0.0) {
+            return Err(PpnError::NmsDistance(nms_distance));
+        }
+        if !(vote_radius >= 0.0 && vote_radius.is_finite()) {
+            return Err(PpnError::VoteRadius(vote_radius));
+        }
         let per_scan: Vec<Vec<Detection>> = grids
             .par_chunks_exact(self.grid_len())
             .map(|grid| self.decode_voting(grid, threshold, nms_distance, vote_radius))
@@ -722,12 +730,13 @@ fn is_close(a: &Detection, b: &Detection, min_distance: f64) -> bool {
 
 /// Position voting: moves each of `kept` to the score-weighted mean position
 /// of the `voters` strictly closer than `radius` to where it was (its own
-/// candidate among them, so it always has a vote); a detection whose voters
-/// all score 0 stays. The sums run in `voters`' order, in `f64`, so the
+/// candidate among them, so it always has a vote); voters scoring 0, less
+/// or NaN weigh nothing, and a detection without a weighing voter stays. The sums run in `voters`' order, in `f64`, so the
 /// result does not depend on how the voters are found: [`vote_literal`] is
 /// the same arithmetic over every voter (a property test checks the bits).
 /// Each result is a convex combination of points within `radius`, so a
-/// detection moves less than `radius`.
+/// detection moves less than `radius` (up to the `f32` rounding of the
+/// result, relative to its coordinates' size).
 pub fn vote(kept: &mut [Detection], voters: &[Detection], radius: f64) {
     // Below this many distance tests the literal loop is fastest.
     const SMALL: usize = 4096;
@@ -768,6 +777,9 @@ fn voted<'a>(d: Detection, voters: impl Iterator<Item = &'a Detection>) -> Detec
     let (mut w, mut x, mut y) = (0.0f64, 0.0f64, 0.0f64);
     for v in voters {
         let s = v.score as f64;
+        if !(s > 0.0) {
+            continue;
+        }
         w += s;
         x += s * v.x as f64;
         y += s * v.y as f64;

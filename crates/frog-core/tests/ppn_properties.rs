@@ -343,3 +343,33 @@ proptest! {
         prop_assert!(grid.decode_batch(&out, 0.5, 0.8, r).is_err());
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+    /// Negative (or NaN) scores never vote: with any threshold, a voted
+    /// position stays finite and within the radius (a negative weight would
+    /// throw a mean anywhere).
+    #[test]
+    fn scores_at_or_below_zero_never_vote(
+        cells in prop::collection::vec((1500usize..1800, prop_oneof![-1.0f32..1.0, Just(f32::NAN), Just(-0.0f32)], -2.0f32..2.0, -2.0f32..2.0), 0..300),
+        threshold in prop_oneof![Just(-2.0f32), -1.0f32..0.02, Just(f32::NEG_INFINITY)],
+    ) {
+        let grid = AnchorGrid::new(ScanGeometry::frog()).unwrap();
+        let out = sparse_grid(&grid, &cells);
+        let plain = grid.decode_with(&out, threshold, 0.8).unwrap();
+        let voted = grid.decode_voting(&out, threshold, 0.8, 0.4).unwrap();
+        prop_assert_eq!(voted.len(), plain.len());
+        for (v, p) in voted.iter().zip(&plain) {
+            prop_assert!(v.x.is_finite() && v.y.is_finite());
+            let moved = ((v.x as f64 - p.x as f64).powi(2) + (v.y as f64 - p.y as f64).powi(2)).sqrt();
+            prop_assert!(moved < 0.4 + 1e-5, "{:?} -> {:?}", p, v);
+            if !(p.score > 0.0) && !out.chunks_exact(3).any(|c| c[0] > 0.0) {
+                prop_assert_eq!(v, p);
+            }
+        }
+        // An empty batch checks the radius too.
+        prop_assert!(grid.decode_batch(&[], 0.5, 0.8, f64::NAN).is_err());
+        prop_assert!(grid.decode_batch(&[], 0.5, f64::NAN, 0.4).is_err());
+    }
+}

@@ -356,7 +356,11 @@ impl Detector {
             nms_distance: options
                 .nms_distance
                 .unwrap_or(2.0 * geometry.person_radius()),
-            vote_radius: options.vote_radius.unwrap_or(geometry.person_radius()),
+            // LFE-Peaks has no candidates to vote: 0, whatever was asked.
+            vote_radius: match kind {
+                ModelKind::Ppn { .. } => options.vote_radius.unwrap_or(geometry.person_radius()),
+                ModelKind::Peaks => 0.0,
+            },
             min_support: options.min_support,
             metadata,
             peaks,
@@ -388,7 +392,8 @@ impl Detector {
     pub fn nms_distance(&self) -> f64 {
         self.nms_distance
     }
-    /// LFE-PPN's position voting radius (metres; 0: no voting).
+    /// LFE-PPN's position voting radius (metres; 0: no voting; always 0
+    /// for LFE-Peaks).
     pub fn vote_radius(&self) -> f64 {
         self.vote_radius
     }

@@ -186,7 +186,7 @@ impl Detector {
     fn min_support(&self) -> usize {
         self.min_support
     }
-    /// LFE-PPN's position voting radius in metres (0: none).
+    /// LFE-PPN's position voting radius in metres (0: none; always 0 for LFE-Peaks).
     #[getter]
     fn vote_radius(&self) -> f64 {
         self.vote_radius

@@ -78,7 +78,7 @@ class Grid:
     def decode(self, grid, threshold=0.01, nms_distance=None, vote_radius=0.0):
         """Rows ``score, x, y`` (float32) of one scan's output ``(S, A, 3)``;
         ``vote_radius`` > 0: each kept row moved to the score-weighted mean
-        of the candidates (score >= min(threshold, 0.01)) strictly closer."""
+        of the candidates (score >= min(threshold, 0.01), above 0) strictly closer."""
         nms_distance = 2.0 * self.radius if nms_distance is None else nms_distance
         grid = np.asarray(grid, dtype=np.float32)
         score = grid[..., 0].ravel()
@@ -91,7 +91,7 @@ class Grid:
         rows = np.stack([score[cand], x[cand], y[cand]], axis=1)
         kept = nms(rows, nms_distance)
         if vote_radius > 0:
-            voters = np.flatnonzero(score >= min(threshold, 0.01))
+            voters = np.flatnonzero((score >= max(min(threshold, 0.01), 0.0)) & (score > 0))
             vx, vy = x[voters].astype(np.float64), y[voters].astype(np.float64)
             w = score[voters].astype(np.float64)
             for row in kept:

@@ -79,6 +79,8 @@ def test_ppn_detections_equal_python_decode():
     for bad in (-1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="vote_radius"):
             frog_py.Detector(MODELS / "tiny-ppn.onnx", vote_radius=bad)
+    # LFE-Peaks has nothing to vote.
+    assert frog_py.Detector(MODELS / "tiny-peaks.onnx", vote_radius=0.3).vote_radius == 0.0
     # By default, decoding then the support rule (3 returns within 0.4 m).
     for min_points in (3, 1, 8):
         kw = {} if min_points == 3 else {"min_support": min_points}

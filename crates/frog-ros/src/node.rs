@@ -587,10 +587,11 @@ pub fn percentiles(samples: &mut [f64]) -> Option<(f64, f64, f64)> {
     Some((at(0.5), at(0.99), samples[samples.len() - 1]))
 }
 
-/// Loads the node's detector, refusing normalisation overrides the model
-/// was not trained with.
-pub fn load_detector(config: &NodeConfig) -> Result<LaserScanDetector, NodeError> {
-    let options = DetectorOptions {
+/// The detector's options from the node's parameters: `person_radius`
+/// sets the NMS distance (twice it) and, unless `vote_radius` is given,
+/// the voting radius; unset, both are the model's.
+fn detector_options(config: &NodeConfig) -> DetectorOptions {
+    DetectorOptions {
         intra_threads: config.intra_threads,
         score_threshold: config.score_threshold,
         nms_distance: config.person_radius.map(|r| 2.0 * r),
@@ -598,8 +599,13 @@ pub fn load_detector(config: &NodeConfig) -> Result<LaserScanDetector, NodeError
         min_support: config.min_support,
         calibrate: config.calibrate_scores,
         ..DetectorOptions::default()
-    };
-    let mut detector = Detector::load(&config.model_file, &options)?;
+    }
+}
+
+/// Loads the node's detector, refusing normalisation overrides the model
+/// was not trained with.
+pub fn load_detector(config: &NodeConfig) -> Result<LaserScanDetector, NodeError> {
+    let mut detector = Detector::load(&config.model_file, &detector_options(config))?;
     let g = *detector.geometry();
     for (name, given, trained) in [
         ("scan_near", config.scan_near, g.near()),
@@ -1068,6 +1074,26 @@ mod tests {
         assert_eq!(vote(&["--ros-args", "-p", "vote_radius:=0"]), Some(0.0));
         assert_eq!(vote(&["--ros-args", "-p", "vote_radius:=0.3"]), Some(0.3));
         assert_eq!(vote(&[]), None);
+        // What reaches the detector: person_radius's unless given; the model's unset.
+        let options = |args: &[&str]| {
+            let o = detector_options(&config(args).unwrap());
+            (o.nms_distance, o.vote_radius)
+        };
+        assert_eq!(options(&[]), (None, None));
+        assert_eq!(
+            options(&["--ros-args", "-p", "person_radius:=0.3"]),
+            (Some(0.6), Some(0.3))
+        );
+        assert_eq!(
+            options(&[
+                "--ros-args",
+                "-p",
+                "person_radius:=0.3",
+                "-p",
+                "vote_radius:=0"
+            ]),
+            (Some(0.6), Some(0.0))
+        );
         assert!(config(&["--ros-args", "-p", "min_support:=-1"]).is_err());
         assert!(config(&["--ros-args", "-p", "min_support:=2.5"]).is_err());
         assert_eq!(
