@@ -195,7 +195,13 @@ def pick_device(name: str) -> torch.device:
     local = int(os.environ.get("LOCAL_RANK", 0))
     if name == "auto":
         return torch.device("cuda", local) if torch.cuda.is_available() else torch.device("cpu")
-    device = torch.device(name)
+    try:
+        device = torch.device(name)
+    except RuntimeError as e:
+        raise BadInput(f"--device {name}: {str(e).splitlines()[0]}") from None
+    if device.type not in ("cpu", "cuda"):
+        # mps, xpu, meta...: frog_train trains on the CPU or CUDA only.
+        raise BadInput(f"--device {name}: expected auto, cpu or cuda[:N]")
     if device.type == "cuda" and device.index is None:
         device = torch.device("cuda", local)
     if device.type == "cuda" and not device.index < torch.cuda.device_count():
@@ -762,6 +768,8 @@ def _check_numbers(config: FitConfig) -> None:
         ("--batch-size", config.batch_size, config.batch_size >= 1, "at least 1 scan"),
         ("--scene-length", config.scene_length, config.scene_length >= 1, "at least 1 scan"),
         ("--patience", config.patience, config.patience >= 1, "at least 1 epoch"),
+        ("--seed", config.seed, 0 <= config.seed < 2**63, "a whole number from 0 to 2^63 - 1"),
+        ("--val-seed", config.val_seed, 0 <= config.val_seed < 2**63, "a whole number from 0 to 2^63 - 1"),
         ("--threads", config.threads, config.threads >= 0, "0 (PyTorch's default) or more"),
         ("--max-batches", config.max_batches, config.max_batches >= 0, "0 (no limit) or more"),
         ("val_vote_radius", config.val_vote_radius, finite(config.val_vote_radius),
@@ -784,6 +792,13 @@ def _unusable_run_folder(out: Path) -> str | None:
 
 
 def _run_folder_problem(out: Path) -> str | None:
+    prefix = Path()
+    for part in out.parts:
+        # `nodir/../run`: made with its parents, `nodir` comes into being
+        # and the path becomes `run`, which the checks below did not see.
+        if part == ".." and prefix != Path() and not os.path.lexists(prefix):
+            return f"'..' after {prefix}, which does not exist; give the path without it"
+        prefix = prefix / part
     if leads_through_proc(out):
         return "a path through /proc (processes, file descriptors), where no run folder can be made"
     if out.is_symlink() and not out.exists():
@@ -842,7 +857,7 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         raise BadInput(f"--dropout {config.dropout}: expected a probability in [0, 1) (0: none; 1 would drop every feature)")
     if not 0.0 <= config.range_dropout <= 1.0:
         raise BadInput(f"--range-dropout {config.range_dropout}: expected a share of each scan's returns in [0, 1] (0: none)")
-    if not config.objectness_range_reference >= 0:
+    if not (config.objectness_range_reference >= 0 and math.isfinite(config.objectness_range_reference)):
         raise BadInput(f"--objectness-range-reference {config.objectness_range_reference}: expected metres >= 0 (0: unweighted)")
     _check_numbers(config)
     try:
@@ -918,7 +933,9 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
             raise BadInput(f"--resume: no checkpoint at {last}")
         try:
             saved = torch.load(last, map_location=device, weights_only=True)
-            saved["config"], saved["model"]  # noqa: B018 (a checkpoint has both)
+            missing = [k for k in ("config", "model", "optimizer", "scheduler", "state") if k not in saved]
+            if missing or not isinstance(saved["config"], dict) or not isinstance(saved["state"], dict):
+                raise KeyError(f"no {', '.join(missing) or 'config/state records'}")
         except Exception as e:  # noqa: BLE001 (torch.load raises many kinds)
             raise BadInput(f"--resume: {last}: not a frog_train checkpoint ({type(e).__name__}); "
                            "start a new --out, or restore the file") from None
@@ -970,12 +987,18 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         for layer in model.modules():
             if isinstance(layer, torch.nn.Dropout):
                 layer.p = config.dropout
-        model.load_state_dict(saved["model"])
-        optimizer.load_state_dict(saved["optimizer"])
-        scheduler.load_state_dict(saved["scheduler"])
-        if "torch_rng" in saved:
-            torch.set_rng_state(saved["torch_rng"])
-        state = saved["state"]
+        try:
+            model.load_state_dict(saved["model"])
+            optimizer.load_state_dict(saved["optimizer"])
+            scheduler.load_state_dict(saved["scheduler"])
+            if "torch_rng" in saved:
+                torch.set_rng_state(saved["torch_rng"])
+            state = {**saved["state"]}
+            int(state["epoch"]), int(state["batch"]), float(state["best_map"]), int(state["best_epoch"])
+            list(state["history"])
+        except (KeyError, RuntimeError, ValueError, TypeError) as e:
+            raise BadInput(f"--resume: {last}: a checkpoint this run cannot continue from "
+                           f"({type(e).__name__}: {str(e).splitlines()[0][:200]}); start a new --out") from None
         if "ema" in saved:
             weights, steps = checkpoint_weights(saved, f"--resume {last}")
             resumed_average = {"model": weights, "steps": steps}

@@ -1407,3 +1407,31 @@ def test_export_refuses_an_output_named_as_a_folder(tmp_path):
             export(run / "best.pt", out, int8=int8)
     assert (tmp_path / "keep.onnx").read_bytes() == b"old"
     assert not (tmp_path / "new.onnx").exists() and not (tmp_path / "m.onnx").exists()
+
+
+def test_paths_devices_seeds_and_checkpoints_no_run_can_use(tmp_path):
+    small = dict(epochs=1, epoch_scans=16, val_scans=8, batch_size=16, threads=1, channels=(8, 16, 16), max_batches=1)
+    run = tmp_path / "run"
+    fit(FitConfig(out=str(run), **small))
+    kept = (run / "last.pt").read_bytes()
+    # `nodir/../run` would make nodir, then be run: refused, nothing made.
+    with pytest.raises(BadInput, match="'..' after"):
+        fit(FitConfig(out=str(tmp_path / "nodir" / ".." / "run"), **small))
+    assert not (tmp_path / "nodir").exists() and (run / "last.pt").read_bytes() == kept
+    for device in ("mps", "xpu", "meta", "bogus"):
+        with pytest.raises(BadInput, match="--device"):
+            fit(FitConfig(out=str(tmp_path / "d"), device=device, **small))
+    for field, flag in (("seed", "--seed"), ("val_seed", "--val-seed")):
+        for bad in (-1, 2**70):
+            with pytest.raises(BadInput, match=flag):
+                fit(FitConfig(out=str(tmp_path / "s"), **{**small, field: bad}))
+    with pytest.raises(BadInput, match="--objectness-range-reference"):
+        fit(FitConfig(out=str(tmp_path / "r"), objectness_range_reference=float("inf"), **small))
+    assert not any((tmp_path / n).exists() for n in ("d", "s", "r"))
+    # A checkpoint that loads but lacks what a run continues from.
+    saved = torch.load(run / "last.pt", weights_only=True)
+    for broken in ({k: v for k, v in saved.items() if k != "optimizer"}, {**saved, "state": {}},
+                   {**saved, "model": {}}):
+        torch.save(broken, run / "last.pt")
+        with pytest.raises(BadInput, match="--resume"):
+            fit(FitConfig(out=str(run), **small), resume=True)

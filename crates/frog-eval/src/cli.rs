@@ -707,7 +707,18 @@ fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
     outputs.extend(args.json.iter().map(|p| ("--json", p.clone())));
     outputs.extend(args.plot.iter().map(|p| ("--plot", p.clone())));
     if let Some(dir) = &args.curves {
-        outputs.push(("--curves", dir.clone()));
+        // The folder itself may be an input folder (curves are new files);
+        // not the --json or --plot file.
+        for (flag, file) in [("--json", &args.json), ("--plot", &args.plot)] {
+            if let Some(file) = file.as_deref().filter(|f| io::same_file(f, dir)) {
+                return Err(UsageError(format!(
+                    "{flag} {}: the same file as --curves {}; give each output its own name",
+                    file.display(),
+                    dir.display()
+                ))
+                .into());
+            }
+        }
         for (name, _) in &names {
             for (protocol, distances) in [
                 (Protocol::Frog, &options.request.frog),
@@ -725,6 +736,17 @@ fn evaluate_command(args: &EvalArgs) -> anyhow::Result<()> {
     let outputs: Vec<(&str, &Path)> = outputs.iter().map(|(f, p)| (*f, p.as_path())).collect();
     if let Some(why) = io::output_clash(&outputs, &inputs) {
         return Err(UsageError(why).into());
+    }
+    // Each curve file as any output (a folder or a link loop under its
+    // name in an existing --curves folder would fail after --json).
+    let curves_exist = args.curves.as_deref().is_some_and(Path::is_dir);
+    for &(flag, path) in outputs
+        .iter()
+        .filter(|(f, _)| *f == "--curves" && curves_exist)
+    {
+        if let Some(why) = io::output_problem(flag, path) {
+            return Err(UsageError(why).into());
+        }
     }
     // Both cores: the dataset and the detection files are read at once
     // (errors are still reported dataset first, then in argument order).

@@ -584,6 +584,43 @@ fn kitti_directory_and_h5_detections_agree_with_npz() {
     }
     assert_eq!(outputs[0], outputs[1]);
     assert_eq!(outputs[0], outputs[2]);
+    // A file of the KITTI folder is never an output; new files in it (the
+    // curves, a JSON) are fine, the folder itself as --curves too.
+    let kitti_arg = format!("m={}", kitti.display());
+    let with = |extra: &[&str]| {
+        let mut args = vec![
+            "--dataset",
+            dataset.to_str().unwrap(),
+            "--detections",
+            &kitti_arg,
+            "-q",
+        ];
+        args.extend_from_slice(extra);
+        frog_eval(&args)
+    };
+    let scan0 = std::fs::read(kitti.join("000000.txt")).unwrap();
+    let inside = kitti.join("000000.txt");
+    assert_bad_input(
+        &with(&["--json", inside.to_str().unwrap()]),
+        &["a file of the input folder --detections"],
+    );
+    assert_eq!(std::fs::read(&inside).unwrap(), scan0);
+    let new_json = kitti.join("r.json");
+    let out = with(&[
+        "--json",
+        new_json.to_str().unwrap(),
+        "--curves",
+        kitti.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(kitti.join("m.frog.d0.50.csv").is_file() && new_json.is_file());
+    for extra in ["r.json", "m.frog.d0.50.csv"] {
+        std::fs::remove_file(kitti.join(extra)).unwrap();
+    }
     // A gap in the KITTI numbering is an error naming the missing scan.
     std::fs::rename(kitti.join("000001.txt"), kitti.join("000002.txt")).unwrap();
     let out = run_pair(dataset.to_str().unwrap(), kitti.to_str().unwrap());
@@ -1782,7 +1819,7 @@ fn an_output_never_replaces_an_input_or_another_output() {
                 "--json".into(),
                 s(&d.join("new")),
             ],
-            "the same file as --json",
+            "the same file as --curves",
         ),
         (
             vec![
@@ -1862,9 +1899,40 @@ fn outputs_that_cannot_be_written_are_refused_before_any_work() {
         assert_bad_input(&out, &["--curves"]);
         assert_eq!(std::fs::read(&json).unwrap(), b"old", "{curves}");
     }
+    // --curves through a folder that does not exist and '..' (made with
+    // its parents, `nodir/../x` becomes `x`, which no check saw).
+    let nodir = format!("{}/nodir/../cc", d.display());
+    let out = frog_eval(&[
+        "--dataset",
+        &dataset,
+        "--detections",
+        &detections,
+        "--json",
+        s,
+        "--curves",
+        &nodir,
+    ]);
+    assert_bad_input(&out, &["--curves", "'..' after"]);
+    assert!(!d.join("nodir").exists());
+    // A folder under a curve file's name in an existing --curves folder.
+    let cc = d.join("cc");
+    std::fs::create_dir_all(cc.join("synthetic.frog.d0.30.csv")).unwrap();
+    let out = frog_eval(&[
+        "--dataset",
+        &dataset,
+        "--detections",
+        &detections,
+        "--json",
+        s,
+        "--curves",
+        cc.to_str().unwrap(),
+    ]);
+    assert_bad_input(&out, &["--curves", "is a directory"]);
+    assert_eq!(std::fs::read(&json).unwrap(), b"old");
     // sim --out: as every output (a trailing '/', a folder, a stream not there).
     for (out, why) in [
         (format!("{}/x.h5/", d.display()), "ends in '/'"),
+        (format!("{}/x.h5/.", d.display()), "ends in '/'"),
         (format!("{}/missing/x.h5", d.display()), "does not exist"),
         ("/dev/fd/987".to_string(), "nothing is there to write to"),
     ] {

@@ -48,6 +48,8 @@ pub enum DetectCommandError {
     Geometry { dataset: PathBuf, reason: String },
     #[error("--score-threshold {0}: expected a probability in [0, 1]")]
     Threshold(f32),
+    #[error("--vote-radius {0}: expected a finite distance >= 0 (metres; 0: no voting)")]
+    VoteRadius(f64),
     /// `--out` cannot be written (frog-eval's check of every output: a
     /// missing folder, a name ending in '/', a link loop, a stream not there).
     #[error("{0}")]
@@ -86,6 +88,13 @@ pub fn run_detect(
     }
     if !(0.0..=1.0).contains(&request.score_threshold) {
         return Err(DetectCommandError::Threshold(request.score_threshold));
+    }
+    // Checked for the leg baseline too, which does not vote.
+    if let Some(r) = request
+        .vote_radius
+        .filter(|r| !(*r >= 0.0 && r.is_finite()))
+    {
+        return Err(DetectCommandError::VoteRadius(r));
     }
     // The output must be writable before the whole dataset is run.
     if let Some(why) = frog_eval::io::output_problem("--out", &request.out) {

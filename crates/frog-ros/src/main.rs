@@ -115,7 +115,8 @@ struct ReplayArgs {
     min_support: u64,
     /// LFE-PPN position voting (metres): each detection moves to the
     /// score-weighted mean of the candidates this close to it (default:
-    /// the model's person radius; 0: SPEC 6's decoding alone).
+    /// the model's person radius; 0: SPEC 6's decoding alone; LFE-PPN only:
+    /// LFE-Peaks and `legs` do not vote).
     #[arg(long, allow_negative_numbers = true)]
     vote_radius: Option<f64>,
     /// Report the network's own scores even when the model stores a score
@@ -221,7 +222,8 @@ struct DetectArgs {
     min_support: u64,
     /// LFE-PPN position voting (metres): each detection moves to the
     /// score-weighted mean of the candidates this close to it (default:
-    /// the model's person radius; 0: SPEC 6's decoding alone).
+    /// the model's person radius; 0: SPEC 6's decoding alone; LFE-PPN only:
+    /// LFE-Peaks and `legs` do not vote).
     #[arg(long, allow_negative_numbers = true)]
     vote_radius: Option<f64>,
     /// Report the network's own scores even when the model stores a score

@@ -1067,4 +1067,45 @@ fn outputs_that_cannot_be_written_are_refused_before_any_scan() {
         assert_usage_error(&bag2h5, &["--out", why]);
     }
     assert!(!d.join("x.npz").exists());
+    // A file of a bag folder (its metadata.yaml) is part of the input.
+    let bagdir = d.join("bagdir");
+    let made = frog_ros(
+        &["h52bag", &data, "--out", bagdir.to_str().unwrap(), "-q"],
+        &[],
+    );
+    assert!(
+        made.status.success(),
+        "{}",
+        String::from_utf8_lossy(&made.stderr)
+    );
+    let meta = bagdir.join("metadata.yaml");
+    let yaml = std::fs::read(&meta).unwrap();
+    let b = bagdir.to_str().unwrap();
+    let m = meta.to_str().unwrap();
+    assert_usage_error(
+        &frog_ros(&["replay", b, "--model", &ppn, "--npz", m, "-q"], &[]),
+        &["--npz", "that is the input"],
+    );
+    assert_usage_error(
+        &frog_ros(&["bag2h5", b, "--out", m, "-q"], &[]),
+        &["--out", "that is the input"],
+    );
+    assert_eq!(std::fs::read(&meta).unwrap(), yaml);
+    // --vote-radius is checked for the leg baseline too.
+    let legs = frog_ros(
+        &[
+            "detect",
+            "--dataset",
+            &data,
+            "--model",
+            "legs",
+            "--out",
+            &format!("{}/l.npz", d.display()),
+            "--vote-radius",
+            "-1",
+            "-q",
+        ],
+        &[],
+    );
+    assert_usage_error(&legs, &["--vote-radius -1"]);
 }

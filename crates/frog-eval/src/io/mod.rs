@@ -74,7 +74,8 @@ fn folder_missing(dir: &Path) -> bool {
 pub fn output_problem(flag: &str, path: &Path) -> Option<String> {
     use std::os::unix::ffi::OsStrExt;
     let shown = path.display();
-    if path.as_os_str().as_bytes().ends_with(b"/") && !path.is_dir() {
+    let bytes = path.as_os_str().as_bytes();
+    if (bytes.ends_with(b"/") || bytes.ends_with(b"/.")) && !path.is_dir() {
         // `n.npz/` names a folder: the rename at the end would fail.
         return Some(format!(
             "{flag} {shown}: ends in '/', a folder's name; give the file's name"
@@ -117,6 +118,14 @@ pub fn folder_output_problem(flag: &str, dir: &Path) -> Option<String> {
     // `file/` and `file/.` name `file` (the system then refuses them as
     // "not a directory", which the checks below would not see).
     let dir = &dir.components().collect::<PathBuf>();
+    if let Some(missing) = missing_before_parent_dir(dir) {
+        // `nodir/../w`: made with its parents, `nodir` comes into being
+        // and the path becomes `w`, which no check before it saw.
+        return Some(format!(
+            "{flag} {shown}: '..' after {}, which does not exist; give the path without it",
+            missing.display()
+        ));
+    }
     if in_proc(dir) || dir.canonicalize().is_ok_and(|c| c.starts_with("/proc")) {
         return Some(format!(
             "{flag} {shown}: a folder under /proc (file descriptors, processes), where no outputs can be made"
@@ -140,6 +149,22 @@ pub fn folder_output_problem(flag: &str, dir: &Path) -> Option<String> {
             existing.display()
         )
     })
+}
+
+/// The first prefix of `path` that does not exist and is followed by a
+/// `..` component, if any.
+fn missing_before_parent_dir(path: &Path) -> Option<PathBuf> {
+    let mut prefix = PathBuf::new();
+    for c in path.components() {
+        if c == std::path::Component::ParentDir
+            && !prefix.as_os_str().is_empty()
+            && std::fs::symlink_metadata(&prefix).is_err()
+        {
+            return Some(prefix);
+        }
+        prefix.push(c);
+    }
+    None
 }
 
 /// Whether an output at `path` is written in place to a stream
@@ -177,6 +202,19 @@ pub fn output_clash(outputs: &[(&str, &Path)], inputs: &[(&str, &Path)]) -> Opti
         if let Some((input_flag, input)) = inputs.iter().find(|(_, i)| same_file(out, i)) {
             return Some(format!(
                 "{flag} {shown}: that is the input {input_flag} {}; write the output elsewhere",
+                input.display()
+            ));
+        }
+        // A file already inside an input folder (a DR-SPAAM directory's
+        // 000003.txt) is part of that input; new files there are not.
+        let existing = std::fs::canonicalize(out).ok().filter(|o| o.is_file());
+        if let Some((input_flag, input)) = existing.and_then(|o| {
+            inputs.iter().find(|(_, i)| {
+                i.is_dir() && std::fs::canonicalize(i).is_ok_and(|d| o.starts_with(d))
+            })
+        }) {
+            return Some(format!(
+                "{flag} {shown}: a file of the input folder {input_flag} {}; write the output elsewhere",
                 input.display()
             ));
         }
