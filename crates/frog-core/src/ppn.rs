@@ -522,7 +522,7 @@ impl AnchorGrid {
         // Voters below the threshold are decoded only when voting; never
         // below 0 (a negative weight would throw a mean anywhere).
         let floor = if voting {
-            threshold.min(VOTE_FLOOR).max(0.0)
+            threshold.clamp(0.0, VOTE_FLOOR)
         } else {
             threshold
         };
