@@ -198,7 +198,7 @@ def pick_device(name: str) -> torch.device:
     try:
         device = torch.device(name)
     except RuntimeError as e:
-        raise BadInput(f"--device {name}: {str(e).splitlines()[0]}") from None
+        raise BadInput(f"--device {name}: {(str(e).splitlines() or [''])[0]}") from None
     if device.type not in ("cpu", "cuda"):
         # mps, xpu, meta...: frog_train trains on the CPU or CUDA only.
         raise BadInput(f"--device {name}: expected auto, cpu or cuda[:N]")
@@ -869,7 +869,7 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
     try:
         device = pick_device(config.device)
     except (RuntimeError, ValueError) as e:
-        raise BadInput(f"--device {config.device}: {str(e).splitlines()[0]}") from None
+        raise BadInput(f"--device {config.device}: {(str(e).splitlines() or [''])[0]}") from None
     if world > 1 and not dist.is_initialized():
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
     if device.type == "cuda":
@@ -932,13 +932,17 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         if not last.exists():
             raise BadInput(f"--resume: no checkpoint at {last}")
         try:
-            saved = torch.load(last, map_location=device, weights_only=True)
-            missing = [k for k in ("config", "model", "optimizer", "scheduler", "state") if k not in saved]
-            if missing or not isinstance(saved["config"], dict) or not isinstance(saved["state"], dict):
-                raise KeyError(f"no {', '.join(missing) or 'config/state records'}")
+            # On the CPU: a full GPU is not a bad checkpoint (the weights
+            # reach the device through load_state_dict below).
+            saved = torch.load(last, map_location="cpu", weights_only=True)
         except Exception as e:  # noqa: BLE001 (torch.load raises many kinds)
             raise BadInput(f"--resume: {last}: not a frog_train checkpoint ({type(e).__name__}); "
                            "start a new --out, or restore the file") from None
+        missing = [k for k in ("config", "model", "optimizer", "scheduler", "state") if k not in saved] \
+            if isinstance(saved, dict) else ["everything"]
+        if missing or not isinstance(saved["config"], dict) or not isinstance(saved["state"], dict):
+            raise BadInput(f"--resume: {last}: not a frog_train checkpoint (no {', '.join(missing) or 'config/state records'}); "
+                           "start a new --out, or restore the file")
         # What decides the data order and the network must not change
         # under a resumed run (the batches skipped would be the wrong ones).
         fixed = ["model", "data", "geometry", "seed", "epoch_scans", "batch_size", "scene_length", "channels", "val_data",
@@ -995,10 +999,14 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
                 torch.set_rng_state(saved["torch_rng"])
             state = {**saved["state"]}
             int(state["epoch"]), int(state["batch"]), float(state["best_map"]), int(state["best_epoch"])
-            list(state["history"])
+            if not isinstance(state["history"], list):
+                raise TypeError("state's history is not a list")
+        except torch.cuda.OutOfMemoryError:
+            raise  # the device's, not the checkpoint's
         except (KeyError, RuntimeError, ValueError, TypeError) as e:
+            first = (str(e).splitlines() or [""])[0][:200]
             raise BadInput(f"--resume: {last}: a checkpoint this run cannot continue from "
-                           f"({type(e).__name__}: {str(e).splitlines()[0][:200]}); start a new --out") from None
+                           f"({type(e).__name__}: {first}); start a new --out") from None
         if "ema" in saved:
             weights, steps = checkpoint_weights(saved, f"--resume {last}")
             resumed_average = {"model": weights, "steps": steps}

@@ -494,7 +494,8 @@ impl AnchorGrid {
 
     /// [`AnchorGrid::decode_with`], then position voting: each detection
     /// kept by NMS moves to the score-weighted mean position of the
-    /// candidates (before NMS, score `>= min(threshold, VOTE_FLOOR)`)
+    /// candidates (before NMS, score `>= min(threshold, VOTE_FLOOR)` and
+    /// above 0: a score at or below 0 never votes)
     /// strictly closer than `vote_radius` to it ([`vote`]); scores, order
     /// and which detections are kept do not change. `vote_radius` 0: no
     /// voting, SPEC 6's decoding exactly.

@@ -605,18 +605,28 @@ fn kitti_directory_and_h5_detections_agree_with_npz() {
         &["a file of the input folder --detections"],
     );
     assert_eq!(std::fs::read(&inside).unwrap(), scan0);
-    let new_json = kitti.join("r.json");
-    let out = with(&[
-        "--json",
-        new_json.to_str().unwrap(),
-        "--curves",
-        kitti.to_str().unwrap(),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    // A scan file not there yet would join the input on the next read.
+    let future = kitti.join("000009.txt");
+    assert_bad_input(
+        &with(&["--json", future.to_str().unwrap()]),
+        &["a file of the input folder --detections"],
     );
+    assert!(!future.exists());
+    let new_json = kitti.join("r.json");
+    // Twice: the files the first run wrote are no input of the second.
+    for _ in 0..2 {
+        let out = with(&[
+            "--json",
+            new_json.to_str().unwrap(),
+            "--curves",
+            kitti.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
     assert!(kitti.join("m.frog.d0.50.csv").is_file() && new_json.is_file());
     for extra in ["r.json", "m.frog.d0.50.csv"] {
         std::fs::remove_file(kitti.join(extra)).unwrap();

@@ -80,18 +80,15 @@ fn refuse_overwriting_input(flag: &'static str, out: &Path, input: &Path) -> Res
     let Ok(out_real) = out.canonicalize() else {
         return Ok(()); // does not exist yet
     };
-    // A file already inside a bag folder is the bag's (metadata.yaml, a
-    // .mcap): replacing it would break the input.
-    if input.is_dir() && input.canonicalize().is_ok_and(|d| out_real.starts_with(d)) {
-        return Err(ToolError::OutIsInput {
-            flag,
-            out: out.to_path_buf(),
-            input: input.to_path_buf(),
-        });
-    }
+    // A bag folder's files: its .mcap files and its metadata.yaml
+    // (replacing that would make the folder no bag); other files there
+    // are not the input.
     let mut inputs = vec![input.to_path_buf()];
     if let Ok(files) = crate::bag::bag_files(input) {
         inputs.extend(files);
+    }
+    if input.is_dir() {
+        inputs.push(input.join("metadata.yaml"));
     }
     for i in inputs {
         if let Ok(real) = i.canonicalize() {

@@ -1091,6 +1091,27 @@ fn outputs_that_cannot_be_written_are_refused_before_any_scan() {
         &["--out", "that is the input"],
     );
     assert_eq!(std::fs::read(&meta).unwrap(), yaml);
+    // Other files in the bag folder are no input: a rerun writing one works.
+    let npz = bagdir.join("new.npz");
+    for _ in 0..2 {
+        let out = frog_ros(
+            &[
+                "replay",
+                b,
+                "--model",
+                &ppn,
+                "--npz",
+                npz.to_str().unwrap(),
+                "-q",
+            ],
+            &[],
+        );
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
     // --vote-radius is checked for the leg baseline too.
     let legs = frog_ros(
         &[

@@ -13,6 +13,13 @@ use std::path::Path;
 
 /// Reads a directory of per-scan KITTI files. Every scan `0..N-1` must have
 /// its file (an empty file is a scan without detections).
+/// Whether a file of a detections folder is one the reader takes: a scan
+/// number and `.txt` (`000003.txt`).
+pub fn is_scan_file_name(name: &str) -> bool {
+    name.strip_suffix(".txt")
+        .is_some_and(|stem| !stem.is_empty() && stem.bytes().all(|b| b.is_ascii_digit()))
+}
+
 pub fn read_dir(dir: &Path) -> Result<PerScan<Detection>, ReadError> {
     let io = |error| ReadError::Io {
         path: dir.into(),
@@ -22,12 +29,10 @@ pub fn read_dir(dir: &Path) -> Result<PerScan<Detection>, ReadError> {
     for entry in std::fs::read_dir(dir).map_err(io)? {
         let entry = entry.map_err(io)?;
         let name = entry.file_name();
-        let Some(stem) = name.to_str().and_then(|n| n.strip_suffix(".txt")) else {
+        let Some(stem) = name.to_str().filter(|n| is_scan_file_name(n)) else {
             continue;
         };
-        if stem.is_empty() || !stem.bytes().all(|b| b.is_ascii_digit()) {
-            continue;
-        }
+        let stem = &stem[..stem.len() - ".txt".len()];
         let index: usize = stem.parse().map_err(|_| ReadError::Format {
             path: entry.path(),
             expected: "a file named by its scan number".into(),

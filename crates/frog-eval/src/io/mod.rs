@@ -205,13 +205,18 @@ pub fn output_clash(outputs: &[(&str, &Path)], inputs: &[(&str, &Path)]) -> Opti
                 input.display()
             ));
         }
-        // A file already inside an input folder (a DR-SPAAM directory's
-        // 000003.txt) is part of that input; new files there are not.
-        let existing = std::fs::canonicalize(out).ok().filter(|o| o.is_file());
-        if let Some((input_flag, input)) = existing.and_then(|o| {
-            inputs.iter().find(|(_, i)| {
-                i.is_dir() && std::fs::canonicalize(i).is_ok_and(|d| o.starts_with(d))
-            })
+        // A scan file of an input folder (a DR-SPAAM directory's
+        // 000003.txt, what its reader takes) is part of that input, made
+        // yet or not; any other file there is not.
+        let scan_file = out
+            .file_name()
+            .and_then(|n| n.to_str())
+            .is_some_and(kitti::is_scan_file_name);
+        let folder = written_at(out).and_then(|w| w.parent().map(Path::to_path_buf));
+        if let Some((input_flag, input)) = folder.filter(|_| scan_file).and_then(|f| {
+            inputs
+                .iter()
+                .find(|(_, i)| i.is_dir() && std::fs::canonicalize(i).is_ok_and(|d| d == f))
         }) {
             return Some(format!(
                 "{flag} {shown}: a file of the input folder {input_flag} {}; write the output elsewhere",
