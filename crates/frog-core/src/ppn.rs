@@ -513,12 +513,7 @@ impl AnchorGrid {
         vote_radius: f64,
     ) -> Result<Vec<Detection>, PpnError> {
         self.check_len(grid.len())?;
-        if !(nms_distance >= 0.0) {
-            return Err(PpnError::NmsDistance(nms_distance));
-        }
-        if !(vote_radius >= 0.0 && vote_radius.is_finite()) {
-            return Err(PpnError::VoteRadius(vote_radius));
-        }
+        check_radii(nms_distance, vote_radius)?;
         let voting = vote_radius > 0.0;
         // Voters below the threshold are decoded only when voting; never
         // below 0 (a negative weight would throw a mean anywhere).
@@ -586,18 +581,25 @@ impl AnchorGrid {
         let scans = grids.len() / self.grid_len();
         self.check_batch_len(grids.len(), scans)?;
         // Checked here too: an empty batch would not reach decode_voting's.
-        if !(nms_distance >= 0.0) {
-            return Err(PpnError::NmsDistance(nms_distance));
-        }
-        if !(vote_radius >= 0.0 && vote_radius.is_finite()) {
-            return Err(PpnError::VoteRadius(vote_radius));
-        }
+        check_radii(nms_distance, vote_radius)?;
         let per_scan: Vec<Vec<Detection>> = grids
             .par_chunks_exact(self.grid_len())
             .map(|grid| self.decode_voting(grid, threshold, nms_distance, vote_radius))
             .collect::<Result<_, _>>()?;
         Ok(PerScan::from_scans(per_scan))
     }
+}
+
+/// The decoder's distances: NMS's a number >= 0 (infinity keeps one
+/// detection), voting's finite and >= 0.
+fn check_radii(nms_distance: f64, vote_radius: f64) -> Result<(), PpnError> {
+    if !(nms_distance >= 0.0) {
+        return Err(PpnError::NmsDistance(nms_distance));
+    }
+    if !(vote_radius >= 0.0 && vote_radius.is_finite()) {
+        return Err(PpnError::VoteRadius(vote_radius));
+    }
+    Ok(())
 }
 
 fn check_overlap(positive_overlap: f64) -> Result<(), PpnError> {
@@ -732,8 +734,9 @@ fn is_close(a: &Detection, b: &Detection, min_distance: f64) -> bool {
 /// Position voting: moves each of `kept` to the score-weighted mean position
 /// of the `voters` strictly closer than `radius` to where it was (its own
 /// candidate among them, so it always has a vote); voters scoring 0, less
-/// or NaN weigh nothing, and a detection without a weighing voter stays. The sums run in `voters`' order, in `f64`, so the
-/// result does not depend on how the voters are found: [`vote_literal`] is
+/// or NaN weigh nothing, and a detection without a weighing voter stays.
+/// The sums run in `voters`' order, in `f64`, so the result does not
+/// depend on how the voters are found: [`vote_literal`] is
 /// the same arithmetic over every voter (a property test checks the bits).
 /// Each result is a convex combination of points within `radius`, so a
 /// detection moves less than `radius` (up to the `f32` rounding of the
