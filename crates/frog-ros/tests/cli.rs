@@ -59,6 +59,16 @@ fn dataset(dir: &Path, name: &str, geometry: frog_core::ScanGeometry, scans: usi
     path.display().to_string()
 }
 
+/// Asserts the command succeeded, showing its stderr when it did not.
+#[track_caller]
+fn assert_succeeded(out: &Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 #[track_caller]
 fn assert_usage_error(out: &Output, needles: &[&str]) {
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -220,11 +230,7 @@ fn detect_recorded_as(limits: Option<(f64, f64)>, expect: impl Fn(f32) -> f32) {
         ],
         &[],
     );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_succeeded(&out);
     let got = frog_eval::io::read_detections(&out_path)
         .unwrap()
         .detections;
@@ -359,11 +365,7 @@ fn the_leg_baseline_needs_no_onnx_runtime() {
         ],
         &[("ORT_DYLIB_PATH", "/nonexistent/libonnxruntime.so")],
     );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_succeeded(&out);
 }
 
 /// A command line, its environment, and what its error must say.
@@ -551,11 +553,7 @@ fn bench_reports_latency_against_its_baseline() {
         ],
         &[],
     );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_succeeded(&out);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
         text.contains("\"detect_median_ms\"")
@@ -701,11 +699,7 @@ fn replay_writes_outputs_of_the_longest_names() {
             ],
             &[],
         );
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        assert_succeeded(&out);
         let read = frog_ros::bag::BagReader::open(target).unwrap();
         assert_eq!(read.filter(|m| m.is_ok()).count(), 6 * 4, "{target:?}");
         let dets = frog_eval::io::read_detections(&npz).unwrap();
@@ -727,11 +721,7 @@ fn dataset_and_bag(d: &Path, scans: usize) -> (String, std::path::PathBuf) {
         &["h52bag", &data, "--out", bag.to_str().unwrap(), "-q"],
         &[],
     );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_succeeded(&out);
     (data, bag)
 }
 
@@ -1073,11 +1063,7 @@ fn outputs_that_cannot_be_written_are_refused_before_any_scan() {
         &["h52bag", &data, "--out", bagdir.to_str().unwrap(), "-q"],
         &[],
     );
-    assert!(
-        made.status.success(),
-        "{}",
-        String::from_utf8_lossy(&made.stderr)
-    );
+    assert_succeeded(&made);
     let meta = bagdir.join("metadata.yaml");
     let yaml = std::fs::read(&meta).unwrap();
     let b = bagdir.to_str().unwrap();
@@ -1106,11 +1092,7 @@ fn outputs_that_cannot_be_written_are_refused_before_any_scan() {
             ],
             &[],
         );
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        assert_succeeded(&out);
     }
     // --vote-radius is checked for the leg baseline too.
     let legs = frog_ros(
