@@ -197,7 +197,7 @@ def pick_device(name: str) -> torch.device:
         return torch.device("cuda", local) if torch.cuda.is_available() else torch.device("cpu")
     try:
         device = torch.device(name)
-    except RuntimeError as e:
+    except (RuntimeError, ValueError) as e:
         raise BadInput(f"--device {name}: {(str(e).splitlines() or [''])[0]}") from None
     if device.type not in ("cpu", "cuda"):
         # mps, xpu, meta...: frog_train trains on the CPU or CUDA only.
@@ -768,6 +768,13 @@ def _check_numbers(config: FitConfig) -> None:
         ("--batch-size", config.batch_size, config.batch_size >= 1, "at least 1 scan"),
         ("--scene-length", config.scene_length, config.scene_length >= 1, "at least 1 scan"),
         ("--patience", config.patience, config.patience >= 1, "at least 1 epoch"),
+        ("--dropout", config.dropout, 0.0 <= config.dropout < 1.0,
+         "a probability in [0, 1) (0: none; 1 would drop every feature)"),
+        ("--range-dropout", config.range_dropout, 0.0 <= config.range_dropout <= 1.0,
+         "a share of each scan's returns in [0, 1] (0: none)"),
+        ("--objectness-range-reference", config.objectness_range_reference,
+         config.objectness_range_reference >= 0 and finite(config.objectness_range_reference),
+         "metres >= 0 (0: unweighted)"),
         ("--seed", config.seed, 0 <= config.seed < 2**63, "a whole number from 0 to 2^63 - 1"),
         ("--val-seed", config.val_seed, 0 <= config.val_seed < 2**63, "a whole number from 0 to 2^63 - 1"),
         ("--threads", config.threads, config.threads >= 0, "0 (PyTorch's default) or more"),
@@ -853,12 +860,6 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
                          f"[0, {MAX_FOCAL_GAMMA:g}] (0: the plain BCE; the focal loss's usual 1-5)")
     if config.objectness_focal_gamma > 0 and config.model != "lfe-ppn":
         raise BadInput(f"--objectness-focal-gamma {config.objectness_focal_gamma}: LFE-Peaks has no anchors (only LFE-PPN takes it)")
-    if not 0.0 <= config.dropout < 1.0:
-        raise BadInput(f"--dropout {config.dropout}: expected a probability in [0, 1) (0: none; 1 would drop every feature)")
-    if not 0.0 <= config.range_dropout <= 1.0:
-        raise BadInput(f"--range-dropout {config.range_dropout}: expected a share of each scan's returns in [0, 1] (0: none)")
-    if not (config.objectness_range_reference >= 0 and math.isfinite(config.objectness_range_reference)):
-        raise BadInput(f"--objectness-range-reference {config.objectness_range_reference}: expected metres >= 0 (0: unweighted)")
     _check_numbers(config)
     try:
         geometry = geometry_from_text(config.geometry)
@@ -866,10 +867,7 @@ def fit(config: FitConfig, resume: bool = False) -> dict:
         raise BadInput(str(e)) from None
     world = int(os.environ.get("WORLD_SIZE", 1))
     rank = int(os.environ.get("RANK", 0))
-    try:
-        device = pick_device(config.device)
-    except (RuntimeError, ValueError) as e:
-        raise BadInput(f"--device {config.device}: {(str(e).splitlines() or [''])[0]}") from None
+    device = pick_device(config.device)
     if world > 1 and not dist.is_initialized():
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
     if device.type == "cuda":
